@@ -1,0 +1,483 @@
+"""Typed, frozen configuration (ARCHITECTURE "config.py"; defaults from MODEL 1, 3, 6, 7, 8).
+
+A :class:`Config` is built from defaults, then a YAML file, then ``section.key=value`` overrides from the
+command line. Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the file and
+the dotted key, e.g. ``my.yaml: radio.n_antennas: expected a positive integer, got -4``.
+
+Every field carries its check and a one-line help text in ``metadata``; ``describe()`` renders the key
+reference that the README shows. Derived quantities (wavelength, RU bandwidth, noise power, ...) are computed
+properties, never configured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from isac_cosim.errors import ConfigError
+
+SPEED_OF_LIGHT_MPS = 299_792_458.0
+BOLTZMANN_J_PER_K = 1.380649e-23
+REFERENCE_TEMPERATURE_K = 290.0
+
+
+# --------------------------------------------------------------------------------------------- checks
+def _positive(v: Any) -> bool:
+    return v > 0
+
+
+def _non_negative(v: Any) -> bool:
+    return v >= 0
+
+
+def _unit_interval(v: Any) -> bool:
+    return 0.0 <= v <= 1.0
+
+
+def _open_unit_interval(v: Any) -> bool:
+    return 0.0 < v < 1.0
+
+
+def _choice(*options: str) -> Callable[[Any], bool]:
+    def check(v: Any) -> bool:
+        return v in options
+
+    check.options = options  # type: ignore[attr-defined]
+    return check
+
+
+def _knob(default: Any, help: str, check: Callable[[Any], bool] | None = None, expect: str = "") -> Any:
+    """A config field with its validation rule and documentation."""
+    meta = {"help": help, "check": check, "expect": expect}
+    if isinstance(default, (list, dict, tuple)) and not isinstance(default, tuple):
+        return field(default_factory=lambda: default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _pos(default: Any, help: str) -> Any:
+    kind = "integer" if isinstance(default, int) and not isinstance(default, bool) else "number"
+    return _knob(default, help, _positive, f"a positive {kind}")
+
+
+def _nonneg(default: Any, help: str) -> Any:
+    kind = "integer" if isinstance(default, int) and not isinstance(default, bool) else "number"
+    return _knob(default, help, _non_negative, f"a non-negative {kind}")
+
+
+def _one_of(default: str, help: str, *options: str) -> Any:
+    return _knob(default, help, _choice(*options), "one of " + ", ".join(repr(o) for o in options))
+
+
+# --------------------------------------------------------------------------------------------- sections
+@dataclass(frozen=True)
+class TimeConfig:
+    """MODEL 1: long-term slot Δ (SUMO step), T short-term slots of δ = Δ/T each."""
+
+    long_slot_s: float | None = _knob(
+        None, "long-term slot Δ [s]; null = the .sumocfg step length (SUMO default 0.1 s)", _positive,
+        "a positive number or null")
+    short_slots: int = _pos(10, "T, short-term slots per long-term slot (δ = Δ/T)")
+    duration_s: float | None = _knob(
+        None, "simulated seconds to run after warm-up; null = until the .sumocfg end (or the demand empties)",
+        _positive, "a positive number or null")
+    warmup_s: float = _nonneg(0.0, "simulated seconds SUMO runs alone before the measured run (fills the network)")
+
+
+@dataclass(frozen=True)
+class RsuConfig:
+    """One RSU placed explicitly (``traffic.rsu_mode: yaml``)."""
+
+    x_m: float = _knob(0.0, "x of the array's element 0 in network coordinates [m]")
+    y_m: float = _knob(0.0, "y of the array's element 0 in network coordinates [m]")
+    axis_deg: float = _knob(0.0, "direction of the ULA axis, counter-clockwise from +x [deg]")
+    height_m: float = _pos(15.0, "mast height [m]")
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    """MODEL 7: CAV bicycle model with actuation lag and bounds."""
+
+    lag_s: float = _pos(0.02, "actuation lag ξ [s]")
+    length_m: float = _pos(4.0, "wheel base / vehicle length D_v of the bicycle model [m]")
+    accel_min_mps2: float = _knob(-3.0, "lower bound of u and z [m/s²]", lambda v: v < 0, "a negative number")
+    accel_max_mps2: float = _pos(5.0, "upper bound of u and z [m/s²]")
+    speed_max_mps: float = _pos(40.0, "upper bound of the longitudinal speed ϑ cos θ [m/s]")
+    steer_max_rad: float = _knob(0.1, "steering bound α_max [rad]", lambda v: 0 < v < math.pi / 2,
+                                 "a number in (0, π/2)")
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """SUMO coupling: CAV/HDV roles, RSU placement, actuation (MODEL 7)."""
+
+    role_mode: str = _one_of(
+        "auto", "how vehicles are marked CAV or HDV: vType parameter 'isac.role', a vType id pattern, a seeded "
+        "random draw, or auto (parameter if any vType has it, else pattern if set, else random)",
+        "auto", "param", "pattern", "random")
+    cav_share: float = _knob(0.5, "CAV share for the random draw", _unit_interval, "a number in [0, 1]")
+    cav_vtype_pattern: str = _knob("", "regular expression on vType ids that marks CAVs (role_mode pattern)")
+    rsu_mode: str = _one_of(
+        "auto", "RSU placement: from 'rsus' below, from POIs of type 'rsu' in the additional files, or along the "
+        "busiest multi-lane edges (auto: POIs if present, else 'rsus' if given, else along the busiest edges)",
+        "auto", "yaml", "poi", "busiest")
+    rsus: tuple[RsuConfig, ...] = _knob((), "explicit RSUs (list of {x_m, y_m, axis_deg, height_m})")
+    rsu_spacing_m: float = _pos(250.0, "spacing of automatically placed RSUs along the road [m]")
+    rsu_height_m: float = _pos(15.0, "mast height of POI and automatically placed RSUs [m]")
+    rsu_setback_m: float = _nonneg(2.0, "distance of automatic RSUs from the outer road edge [m]")
+    rsu_max_count: int = _pos(16, "at most this many automatically placed RSUs")
+    lateral_resolution_m: float = _nonneg(
+        0.8, "SUMO sublane resolution used for lateral CAV actuation; 0 = keep the .sumocfg's (no lateral motion "
+        "unless it enables the sublane model)")
+    cav_speed_mode: int = _knob(
+        25, "SUMO speed mode for CAVs (bits: 1 safe speed, 8 right of way, 16 red lights; MODEL 7 bounds are "
+        "applied by the kinematic model, not by SUMO)", lambda v: 0 <= v <= 127, "an integer in [0, 127]")
+    collision_action: str = _one_of("warn", "SUMO --collision.action", "warn", "teleport", "remove", "none")
+    car_following: str = _one_of("", "HDV car-following model for vTypes that set none ('' = SUMO default Krauss)",
+                                 "", "Krauss", "IDM")
+    sumo_args: tuple[str, ...] = _knob((), "extra command-line arguments passed to SUMO")
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig, metadata={"help": "CAV dynamics (MODEL 7)"})
+
+
+@dataclass(frozen=True)
+class RadioConfig:
+    """MODEL 3–6: numerology, power, noise, arrays, beams, sensing thresholds."""
+
+    carrier_hz: float = _pos(28e9, "carrier frequency f_c [Hz]")
+    tone_spacing_hz: float = _pos(120e3, "OFDM tone spacing Δf [Hz]")
+    n_tones: int = _pos(1024, "OFDM tones N")
+    n_resource_units: int = _pos(64, "resource units K (Q = N/K contiguous tones each)")
+    n_symbols: int = _pos(14, "symbols per sensing interval N_s")
+    n_antennas: int = _pos(32, "ULA elements M = M_t = M_r")
+    rsu_power_dbm: float = _knob(23.0, "RSU transmit power over the whole carrier [dBm]")
+    noise_figure_db: float = _nonneg(9.0, "receiver noise figure [dB]")
+    rcs_m2: float = _pos(10.0, "radar cross-section σ_RCS [m²]")
+    bsm_bytes: int = _pos(1000, "size of one delivered item (BSM or sensing report) [bytes]")
+    cluster_size: int = _knob(2, "RSUs per serving cluster (1 or 2)", lambda v: v in (1, 2), "1 or 2")
+    vehicle_antenna_height_m: float = _nonneg(1.5, "vehicle antenna height [m]")
+    detection_snr_db: float = _knob(20.0, "echo SNR below which a target is not detected [dB]")
+    floor_angle_deg: float = _nonneg(0.05, "estimation-error floor on θ [deg]")
+    floor_range_m: float = _nonneg(0.1, "estimation-error floor on d [m]")
+    floor_speed_mps: float = _nonneg(0.1, "estimation-error floor on v_r [m/s]")
+    beam: str = _one_of("angle_mrt", "beamformer of the heuristic policies", "angle_mrt", "csi_mrt", "zf",
+                        "single_rsu")
+    scheduler: str = _one_of("round_robin", "RU scheduler", "round_robin", "request_weighted")
+    ru_pattern: str = _one_of("contiguous", "which RUs a vehicle gets: a contiguous block, or a comb spread over "
+                              "the band (a sensing design knob, MODEL 6)", "contiguous", "comb")
+
+    @property
+    def wavelength_m(self) -> float:
+        return SPEED_OF_LIGHT_MPS / self.carrier_hz
+
+    @property
+    def tones_per_ru(self) -> int:
+        return self.n_tones // self.n_resource_units
+
+    @property
+    def ru_bandwidth_hz(self) -> float:
+        return self.tones_per_ru * self.tone_spacing_hz
+
+    @property
+    def bandwidth_hz(self) -> float:
+        return self.n_tones * self.tone_spacing_hz
+
+    @property
+    def symbol_s(self) -> float:
+        """OFDM symbol with normal cyclic prefix, (1 + 144/2048)/Δf (MODEL 3)."""
+        return (1.0 + 144.0 / 2048.0) / self.tone_spacing_hz
+
+    @property
+    def rsu_power_w(self) -> float:
+        return 10.0 ** ((self.rsu_power_dbm - 30.0) / 10.0)
+
+    @property
+    def noise_tone_w(self) -> float:
+        """σ²_tone = k_B T0 F Δf (MODEL 3)."""
+        return BOLTZMANN_J_PER_K * REFERENCE_TEMPERATURE_K * 10.0 ** (self.noise_figure_db / 10.0) * self.tone_spacing_hz
+
+    @property
+    def noise_ru_w(self) -> float:
+        """σ²_RU = k_B T0 F w (MODEL 3)."""
+        return self.noise_tone_w * self.tones_per_ru
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """What a CAV knows (ARCHITECTURE perception.py; MODEL 12 'none')."""
+
+    onboard_range_m: float = _pos(100.0, "range of the on-board sensor (leader only) [m]")
+    onboard_sigma_pos_m: float = _nonneg(0.5, "on-board gap noise σ [m]")
+    onboard_sigma_speed_mps: float = _nonneg(0.1, "on-board speed noise σ [m/s]")
+    share_range_m: float = _pos(100.0, "Δq_th: CAVs within this gap receive shared items [m]")
+    max_age_s: float = _pos(1.0, "estimates older than this are dropped [s]")
+
+
+@dataclass(frozen=True)
+class VoIConfig:
+    """MODEL 8: value of information."""
+
+    threshold_bits: float = _nonneg(0.05, "DL_th: items with VoI ≥ this are selected [bit]")
+    window: int = _knob(200, "F, most recent samples per (CAV, candidate) pair", lambda v: v >= 8,
+                        "an integer ≥ 8")
+    holdout: float = _knob(0.5, "share of the window held out for averaging the log-likelihood ratio",
+                           _open_unit_interval, "a number in (0, 1)")
+    ridge: float = _nonneg(1e-3, "ridge regularisation of the conditional Gaussian fits")
+    estimator: str = _one_of("mi", "conditional MI (MODEL 8) or the paper's simplified ratio", "mi", "ratio")
+    n_slots: int = _pos(4, "slots of the compact augmented state")
+    min_samples: int = _knob(16, "pairs with fewer samples get no estimate", lambda v: v >= 4, "an integer ≥ 4")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """MODEL 7: constant time headway, TTC, risk threshold."""
+
+    standstill_gap_m: float = _nonneg(2.0, "d_0 of the desired gap d = d_0 + T_v ϑ [m]")
+    time_headway_s: float = _pos(1.0, "T_v of the desired gap [s]")
+    react_s: float = _nonneg(1.0, "δ_react of the risk threshold Ξ_th = δ_react + ϑ/|z_min| [s]")
+    brake_mps2: float = _pos(3.0, "braking capability |z_min| [m/s²]")
+    cth_gain_gap: float = _pos(0.45, "CTH controller gain on the spacing error [1/s²]")
+    cth_gain_speed: float = _pos(1.0, "CTH controller gain on the velocity error [1/s]")
+    lane_keep_gain: float = _pos(0.5, "lane-keeping steering gain on the lateral offset [rad/m]")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward weights of the RL environment (paper eq. U-v, made well-posed)."""
+
+    ttc_cap_s: float = _pos(10.0, "TTC is clipped to this before entering the reward [s]")
+    w_ttc: float = _nonneg(1.0, "weight of the bounded TTC term")
+    w_risk: float = _nonneg(1.0, "weight of the risk indicator")
+    w_spacing: float = _nonneg(0.05, "weight of the normalised spacing error")
+    w_velocity: float = _nonneg(0.05, "weight of the normalised velocity error")
+    collision_penalty: float = _nonneg(10.0, "penalty on a collision")
+    w_crb: float = _nonneg(1.0, "RSU: weight of the normalised CRB sum")
+    w_rate: float = _nonneg(1.0, "RSU: penalty per violated rate constraint")
+
+
+@dataclass(frozen=True)
+class AgentsConfig:
+    """Policies and MADDPG hyper-parameters (paper Table I)."""
+
+    policy: str = _knob("nearest", "decision policy: a baseline name or ckpt:PATH")
+    n_cav_slots: int | None = _knob(None, "CAV agent slots; null = from the demand", _positive,
+                                    "a positive integer or null")
+    n_candidates: int = _pos(8, "candidate HDVs per CAV in the request action")
+    lr_actor: float = _pos(1e-4, "actor learning rate")
+    lr_critic: float = _pos(1e-4, "critic learning rate")
+    gamma_long: float = _knob(0.95, "discount of the long-term agents", _unit_interval, "a number in [0, 1]")
+    gamma_short: float = _knob(0.0, "discount of the short-term agents", _unit_interval, "a number in [0, 1]")
+    hidden: tuple[int, ...] = _knob((512, 256), "hidden layer sizes")
+    batch_size: int = _pos(64, "minibatch size")
+    buffer_long: int = _pos(10_000, "replay buffer, long-term transitions")
+    buffer_short: int = _pos(100_000, "replay buffer, short-term transitions")
+    tau: float = _knob(0.01, "soft target update rate", _open_unit_interval, "a number in (0, 1)")
+    reward: RewardConfig = field(default_factory=RewardConfig, metadata={"help": "reward weights"})
+
+
+@dataclass(frozen=True)
+class RecordingConfig:
+    """MCAP logging (ARCHITECTURE recording/)."""
+
+    enabled: bool = _knob(True, "write run.mcap")
+    radio: str = _one_of("served", "which RSU–vehicle pairs /radio/slot records", "all", "served", "none")
+    radio_decimation: int = _pos(1, "record every n-th short-term slot of the radio streams")
+    flush_every_s: float = _pos(1.0, "flush the open chunk every this many simulated seconds")
+    segment_s: float | None = _knob(None, "start a new file every this many simulated seconds; null = one file",
+                                    _positive, "a positive number or null")
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration of one run."""
+
+    seed: int = _knob(0, "seed of SUMO and of every random draw", _non_negative, "a non-negative integer")
+    time: TimeConfig = field(default_factory=TimeConfig, metadata={"help": "time scales"})
+    traffic: TrafficConfig = field(default_factory=TrafficConfig, metadata={"help": "SUMO coupling"})
+    radio: RadioConfig = field(default_factory=RadioConfig, metadata={"help": "radio layer"})
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig, metadata={"help": "CAV perception"})
+    voi: VoIConfig = field(default_factory=VoIConfig, metadata={"help": "value of information"})
+    safety: SafetyConfig = field(default_factory=SafetyConfig, metadata={"help": "safety and control"})
+    agents: AgentsConfig = field(default_factory=AgentsConfig, metadata={"help": "policies and learning"})
+    recording: RecordingConfig = field(default_factory=RecordingConfig, metadata={"help": "MCAP logging"})
+
+
+# --------------------------------------------------------------------------------------------- loading
+_SECTION_TYPES: dict[str, type] = {}
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    if cls not in _SECTION_TYPES:
+        _SECTION_TYPES[cls] = typing.get_type_hints(cls)  # type: ignore[assignment]
+    return _SECTION_TYPES[cls]  # type: ignore[return-value]
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _type_name(args[0]) + " or null"
+    if origin is tuple:
+        return "a list of " + _type_name(typing.get_args(tp)[0]).removeprefix("a ").removeprefix("an ")
+    return {int: "an integer", float: "a number", str: "a string", bool: "true or false"}.get(tp, "a mapping")
+
+
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    """Convert a YAML value to the annotated type or raise ConfigError naming ``where``."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(value, args[0], where)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
+        return _build(tp, value, where)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+        item = typing.get_args(tp)[0]
+        return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+    elif tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif tp is str:
+        if isinstance(value, str):
+            return value
+    raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+
+
+def _build(cls: type, data: dict[str, Any], where: str) -> Any:
+    hints = _hints(cls)
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        dotted = f"{where}{key}" if where.endswith(": ") else f"{where}.{key}"
+        if key not in names:
+            known = ", ".join(names)
+            raise ConfigError(f"{dotted}: unknown key (known keys here: {known})")
+        f = names[key]
+        tp = hints[key]
+        coerced = _coerce(value, tp, dotted)
+        check = f.metadata.get("check")
+        if check is not None and coerced is not None and not _passes(check, coerced):
+            expect = f.metadata.get("expect") or "a valid value"
+            raise ConfigError(f"{dotted}: expected {expect}, got {value!r}")
+        kwargs[key] = coerced
+    return cls(**kwargs)
+
+
+def _passes(check: Callable[[Any], bool], value: Any) -> bool:
+    if isinstance(value, tuple):
+        return all(check(v) for v in value)
+    try:
+        return bool(check(value))
+    except TypeError:
+        return False
+
+
+def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _parse_override(text: str) -> tuple[list[str], Any]:
+    if "=" not in text:
+        raise ConfigError(f"--set {text}: expected section.key=value")
+    key, raw = text.split("=", 1)
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.strip().split("."), value
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = (),
+                extra: dict[str, Any] | None = None) -> Config:
+    """Build a :class:`Config` from defaults, a YAML file, a dict and ``a.b=value`` overrides (in that order).
+
+    Raises ConfigError naming the file (or ``--set``) and the dotted key.
+    """
+    data: dict[str, Any] = {}
+    label = "config"
+    if path is not None:
+        p = Path(path)
+        label = str(p)
+        if not p.is_file():
+            raise ConfigError(f"{p}: config file not found")
+        try:
+            loaded = yaml.safe_load(p.read_text()) or {}
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{p}: cannot read the config file ({exc})") from None
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            at = f" at line {mark.line + 1}" if mark is not None else ""
+            raise ConfigError(f"{p}: not valid YAML{at}") from None
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"{p}: expected a mapping of sections at the top level")
+        data = loaded
+    cfg = _build(Config, data, f"{label}: ") if data else Config()
+    if extra:
+        cfg = _build(Config, _merge(to_dict(cfg), extra), "config: ")
+    if overrides:
+        merged = to_dict(cfg)
+        for text in overrides:
+            keys, value = _parse_override(text)
+            node = {keys[-1]: value}
+            for k in reversed(keys[:-1]):
+                node = {k: node}
+            try:
+                merged = _merge(merged, node)
+                cfg = _build(Config, merged, "--set: ")
+            except ConfigError as exc:
+                raise ConfigError(f"--set {text}: {str(exc).split(': ', 2)[-1]}") from None
+    return cfg
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """Plain nested dict (tuples as lists), suitable for YAML/JSON."""
+
+    def plain(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, (tuple, list)):
+            return [plain(x) for x in v]
+        return v
+
+    return plain(cfg)
+
+
+def dump_config(cfg: Config, path: str | Path) -> None:
+    """Write the resolved configuration as YAML."""
+    Path(path).write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False, allow_unicode=True))
+
+
+def describe(cls: type = Config, prefix: str = "") -> list[tuple[str, str, str]]:
+    """(dotted key, default, help) for every leaf key: the reference table in the README."""
+    rows: list[tuple[str, str, str]] = []
+    hints = _hints(cls)
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}{f.name}"
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            rows.extend(describe(tp, key + "."))
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        shown = yaml.safe_dump(to_dict(default) if isinstance(default, tuple) else default,
+                               default_flow_style=True).strip().removesuffix("...").strip()
+        rows.append((key, shown, f.metadata.get("help", "")))
+    return rows
