@@ -133,8 +133,9 @@ class TrafficConfig:
     rsu_setback_m: float = _nonneg(2.0, "distance of automatic RSUs from the outer road edge [m]")
     rsu_max_count: int = _pos(16, "at most this many automatically placed RSUs")
     lateral_resolution_m: float = _nonneg(
-        0.8, "SUMO sublane resolution used for lateral CAV actuation; 0 = keep the .sumocfg's (no lateral motion "
-        "unless it enables the sublane model)")
+        4.0, "SUMO sublane resolution, which enables lateral CAV actuation (positions stay continuous; one sublane "
+        "per lane keeps SUMO's step cost low: 2.7 ms vs 4.4 ms at 0.8 m with 300 vehicles); 0 = keep the "
+        ".sumocfg's (no lateral motion unless it enables the sublane model)")
     cav_speed_mode: int = _knob(
         25, "SUMO speed mode for CAVs (bits: 1 safe speed, 8 right of way, 16 red lights; MODEL 7 bounds are "
         "applied by the kinematic model, not by SUMO)", lambda v: 0 <= v <= 127, "an integer in [0, 127]")
@@ -165,6 +166,8 @@ class RadioConfig:
     floor_angle_deg: float = _nonneg(0.05, "estimation-error floor on θ [deg]")
     floor_range_m: float = _nonneg(0.1, "estimation-error floor on d [m]")
     floor_speed_mps: float = _nonneg(0.1, "estimation-error floor on v_r [m/s]")
+    sense_rus: int = _pos(4, "RUs of the sensing-only beam toward a requested HDV")
+    comm_rus_max: int = _pos(4, "most RUs a CAV's downlink asks for in one short-term slot")
     beam: str = _one_of("angle_mrt", "beamformer of the heuristic policies", "angle_mrt", "csi_mrt", "zf",
                         "single_rsu")
     scheduler: str = _one_of("round_robin", "RU scheduler", "round_robin", "request_weighted")
@@ -230,6 +233,8 @@ class VoIConfig:
     ridge: float = _nonneg(1e-3, "ridge regularisation of the conditional Gaussian fits")
     estimator: str = _one_of("mi", "conditional MI (MODEL 8) or the paper's simplified ratio", "mi", "ratio")
     n_slots: int = _pos(4, "slots of the compact augmented state")
+    rescore_every_s: float = _pos(0.5, "VoI estimates are recomputed from the windows this often (samples are "
+                                  "added every long-term slot) [s]")
     min_samples: int = _knob(16, "pairs with fewer samples get no estimate", lambda v: v >= 4, "an integer ≥ 4")
 
 
@@ -243,7 +248,10 @@ class SafetyConfig:
     brake_mps2: float = _pos(3.0, "braking capability |z_min| [m/s²]")
     cth_gain_gap: float = _pos(0.45, "CTH controller gain on the spacing error [1/s²]")
     cth_gain_speed: float = _pos(1.0, "CTH controller gain on the velocity error [1/s]")
-    lane_keep_gain: float = _pos(0.5, "lane-keeping steering gain on the lateral offset [rad/m]")
+    cth_gain_accel: float = _nonneg(0.5, "CTH feed-forward gain on the leader's acceleration, used when it is known "
+                                    "from V2X or ISAC tracks [-]")
+    cruise_gain: float = _pos(0.5, "gain towards the allowed speed when no leader is known [1/s]")
+    lane_keep_omega_rps: float = _pos(0.5, "natural frequency of the lane-keeping steering loop [rad/s]")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,1 @@
+"""Decision policies for isac-cosim: heuristic baselines (``baselines.py``) and learned agents."""

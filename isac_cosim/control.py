@@ -1,0 +1,45 @@
+"""Heuristic CAV control laws (MODEL 7): constant-time-headway car following and lane keeping.
+
+These are the default long-term decisions of the heuristic policies; learned policies replace them. Pure and
+batched over CAVs, arrays of shape (n,).
+
+* CTH following: u = k_e·e + k_v·(ϑ_{v−1} − ϑ_v) + k_a·z_{v−1}, with e = Δq − (d_0 + T_v ϑ_v) and the leader's
+  acceleration z_{v−1} only where it is known (a V2X broadcast or an ISAC track), else 0;
+* cruise: u = k_c·(ϑ_free − ϑ_v) towards the speed SUMO would drive freely;
+* u = min(cruise, following), clipped to [accel_min, accel_max];
+* lane keeping: the linearised lateral dynamics q̈ ≈ ϑ² α / D_v are closed with a critically damped loop of
+  natural frequency ω: α = −D_v (ω² q + 2ω ϑ ψ) / ϑ², clipped to ±α_max.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from isac_cosim.config import DynamicsConfig, SafetyConfig
+from isac_cosim.safety import spacing_error_m
+
+
+def cth_acceleration(gap_m: np.ndarray, speed_mps: np.ndarray, leader_speed_mps: np.ndarray,
+                     leader_accel_mps2: np.ndarray, free_speed_mps: np.ndarray, safety: SafetyConfig,
+                     dyn: DynamicsConfig) -> np.ndarray:
+    """Acceleration command u (n,). ``gap_m``/``leader_speed_mps`` NaN = no leader known; accel NaN = unknown."""
+    speed = np.asarray(speed_mps, float)
+    free = np.where(np.isfinite(free_speed_mps), free_speed_mps, dyn.speed_max_mps)
+    cruise = safety.cruise_gain * (free - speed)
+    known = np.isfinite(gap_m) & np.isfinite(leader_speed_mps)
+    gap = np.where(known, gap_m, 0.0)
+    lead_v = np.where(known, leader_speed_mps, speed)
+    lead_a = np.where(known & np.isfinite(leader_accel_mps2), leader_accel_mps2, 0.0)
+    follow = (safety.cth_gain_gap * spacing_error_m(gap, speed, safety)
+              + safety.cth_gain_speed * (lead_v - speed) + safety.cth_gain_accel * lead_a)
+    u = np.where(known, np.minimum(cruise, follow), cruise)
+    return np.clip(u, dyn.accel_min_mps2, dyn.accel_max_mps2)
+
+
+def lane_keeping_steer(lateral_offset_m: np.ndarray, heading_rel_rad: np.ndarray, speed_mps: np.ndarray,
+                       safety: SafetyConfig, dyn: DynamicsConfig) -> np.ndarray:
+    """Steering α (n,) that returns the CAV to its lane centre (critically damped)."""
+    w = safety.lane_keep_omega_rps
+    v = np.maximum(np.asarray(speed_mps, float), 1.0)
+    alpha = -dyn.length_m * (w * w * np.asarray(lateral_offset_m) + 2.0 * w * v * np.asarray(heading_rel_rad)) / v**2
+    return np.clip(alpha, -dyn.steer_max_rad, dyn.steer_max_rad)

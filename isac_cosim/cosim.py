@@ -1,0 +1,666 @@
+"""The two-time-scale co-simulation of one scenario (MODEL 1; paper Algorithm 1). It composes, it holds no physics.
+
+Per long-term slot τ (one SUMO step Δ):
+  snapshot → departures/arrivals → each CAV's leader view (perception) → serving clusters (radio) → candidate
+  sets and VoI update (voi) → CAV controls from the policy → MODEL 7 integration (traffic/kinematics) → V2X
+  broadcasts queued to the CAVs that subscribed.
+Per short-term slot t = 0 … T−1 (δ = Δ/T):
+  extrapolated positions p(τ) + ṗ(τ)·tδ → requests β → radio plan (RU demand, beams) → OFDMA schedule →
+  ``evaluate_slot`` → network tracks of the sensed vehicles → deliveries (MODEL 5 delivery test) into each CAV's
+  knowledge → safety metrics from the ground truth and from each CAV's own view.
+Then the CAV motion is applied and SUMO steps.
+
+Decisions come from a :class:`isac_cosim.decisions.Policy`; the co-simulation knows no RL. Observers (the MCAP
+recorder) receive one :class:`LongSlotRecord` and T :class:`ShortSlotRecord` per long-term slot.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Callable, Iterator, Protocol, Sequence
+
+import numpy as np
+
+from isac_cosim import safety
+from isac_cosim.config import Config
+from isac_cosim.decisions import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
+from isac_cosim.errors import NumericalError
+from isac_cosim.perception import Estimates, Perception, v2x_estimates
+from isac_cosim.radio.allocation import Allocation, make_scheduler, serving_clusters
+from isac_cosim.radio.beams import Beams
+from isac_cosim.radio.comms import delivers
+from isac_cosim.radio.geometry import SlotGeometry
+from isac_cosim.radio.slot import RadioOutcome, evaluate_slot
+from isac_cosim.registry import VehicleRegistry
+from isac_cosim.traffic.backend import TrafficBackend
+from isac_cosim.traffic.kinematics import CavDynamics
+from isac_cosim.traffic.rsus import RsuSite
+from isac_cosim.traffic.snapshot import TrafficSnapshot
+from isac_cosim.voi import VoITracker
+
+BROADCAST_SLOTS = 4
+"""Candidate CAV broadcasts per CAV (MODEL 8 long-term candidates): the CAVs nearest ahead, leader first."""
+MIN_LOS_COSINE = 0.05
+"""Radial velocities whose line of sight is this close to perpendicular to the road give no speed estimate."""
+
+
+@dataclass(frozen=True)
+class LongSlotRecord:
+    """What happened at the start of long-term slot τ (for observers)."""
+
+    time_s: float
+    snapshot: TrafficSnapshot
+    vehicle_index: np.ndarray
+    """(V,) stable integer index of every snapshot row (see ``registry.VehicleRegistry``)."""
+    cav_rows: np.ndarray
+    controls: Controls
+    leader: LeaderView
+    candidates: Candidates
+    new_vehicles: list[tuple[int, str]]
+    """Registry entries added in this slot: (index, SUMO id)."""
+    bc_rows: np.ndarray
+    """(n_cav, B) candidate CAV broadcasts (snapshot rows, −1 empty); ``bc_voi`` their long-term VoI."""
+    bc_voi: np.ndarray
+
+
+@dataclass(frozen=True)
+class ShortSlotRecord:
+    """One short-term slot (for observers). Rows ``veh_rows`` index the long-term snapshot."""
+
+    time_s: float
+    slot_index: int
+    veh_rows: np.ndarray
+    """(V_a,) snapshot rows of the vehicles that had RUs (the radio arrays below are over these)."""
+    allocation: Allocation
+    outcome: RadioOutcome
+    request_cav_rows: np.ndarray
+    request_target_rows: np.ndarray
+    delivered_cav_rows: np.ndarray
+    failed_cav_rows: np.ndarray
+    truth: safety.SlotSafety
+    truth_cav_rows: np.ndarray
+    """(n,) snapshot rows of the CAVs with a leader (the rows of ``truth``)."""
+    own: safety.SlotSafety
+    own_cav_rows: np.ndarray
+    """(n',) snapshot rows of the CAVs that know a leader (the rows of ``own``)."""
+    n_cavs: int
+    stats_delta: dict
+    """Increments of the :class:`RunStats` counters during this slot (the long-term slot's VoI counters are
+    included in its slot 0)."""
+
+
+class Observer(Protocol):
+    def on_long_slot(self, record: LongSlotRecord) -> None: ...
+
+    def on_short_slot(self, record: ShortSlotRecord) -> None: ...
+
+
+@dataclass
+class RunStats:
+    """Counters behind the radio and VoI part of the run summary."""
+
+    items_requested: int = 0
+    items_delivered: int = 0
+    items_empty: int = 0
+    deliveries_attempted: int = 0
+    deliveries_failed: int = 0
+    crb_theta_sum_rad2: float = 0.0
+    crb_d_sum_m2: float = 0.0
+    hdv_estimates_delivered: int = 0
+    sum_rate_bps_total: float = 0.0
+    short_slots: int = 0
+    sensed_pairs: int = 0
+    detected_pairs: int = 0
+    voi_selected_sum_bits: float = 0.0
+    voi_selected_count: int = 0
+    collisions: int = 0
+    teleports: int = 0
+
+    def counters(self) -> dict[str, float]:
+        return dict(self.__dict__)
+
+    def add(self, delta: dict) -> None:
+        for k, v in delta.items():
+            setattr(self, k, getattr(self, k) + v)
+
+    def summary(self) -> dict[str, float]:
+        nan = float("nan")
+        return {
+            "delivery_ratio": self.items_delivered / self.items_requested if self.items_requested else nan,
+            "items_requested": self.items_requested,
+            "items_delivered": self.items_delivered,
+            "rate_outage": self.deliveries_failed / self.deliveries_attempted if self.deliveries_attempted else 0.0,
+            "crb_theta_mean_rad2": (self.crb_theta_sum_rad2 / self.hdv_estimates_delivered
+                                    if self.hdv_estimates_delivered else nan),
+            "crb_d_mean_m2": self.crb_d_sum_m2 / self.hdv_estimates_delivered if self.hdv_estimates_delivered else nan,
+            "hdv_estimates_delivered": self.hdv_estimates_delivered,
+            "sum_rate_mbps": self.sum_rate_bps_total / self.short_slots / 1e6 if self.short_slots else 0.0,
+            "detection_ratio": self.detected_pairs / self.sensed_pairs if self.sensed_pairs else nan,
+            "voi_selected_mean_bits": (self.voi_selected_sum_bits / self.voi_selected_count
+                                       if self.voi_selected_count else nan),
+            "collisions": self.collisions,
+            "teleports": self.teleports,
+        }
+
+
+@dataclass
+class Timers:
+    """Wall-clock seconds per component (for ``scripts/bench_cosim.py``)."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+
+class CoSimulation:
+    """MODEL 1 for one scenario; see the module docstring."""
+
+    def __init__(self, backend: TrafficBackend, rsus: Sequence[RsuSite], config: Config, policy: Policy,
+                 observers: Sequence[Observer] = ()) -> None:
+        self.backend = backend
+        self.config = config
+        self.policy = policy
+        self.observers = list(observers)
+        self.rsu_ids = [s.rsu_id for s in rsus]
+        self.rsu_pos_m = np.array([s.pos_m for s in rsus], float).reshape(-1, 3)
+        self.rsu_axis = np.array([s.axis for s in rsus], float).reshape(-1, 3)
+        self.long_slot_s = backend.step_length_s
+        self.n_short = config.time.short_slots
+        self.short_slot_s = self.long_slot_s / self.n_short
+        seeds = np.random.SeedSequence(config.seed).spawn(3)
+        self.rng_radio = np.random.default_rng(seeds[0])
+        self.perception = Perception(config.perception, np.random.default_rng(seeds[1]))
+        self.policy.reset(int(seeds[2].generate_state(1)[0]))
+        self.dynamics = CavDynamics(config.traffic.dynamics)
+        self.scheduler = make_scheduler(config.radio.scheduler, config.radio.ru_pattern)
+        self.registry = VehicleRegistry()
+        self.truth = safety.SafetyAccumulator(self.short_slot_s)
+        self.own_view = safety.SafetyAccumulator(self.short_slot_s)
+        self.stats = RunStats()
+        self.timers = Timers()
+        self.voi_short = VoITracker.from_config(config.voi, own_dim=2, cand_dim=4, target_dim=2)
+        self.voi_long = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2)
+        self._roles: dict[str, bool] = {}
+        self._rate = IndexedValues(0.0)
+        self._crb_theta = IndexedValues(np.nan)
+        self._crb_d = IndexedValues(np.nan)
+        self._last_u = IndexedValues(0.0)
+        self._vidx = np.zeros(0, np.int64)
+        self._rate_rows = np.zeros(0)
+        self._voi_cache: dict = {}
+        self._rescore_every = max(1, int(round(config.voi.rescore_every_s / self.long_slot_s)))
+        self.snapshot: TrafficSnapshot | None = None
+        self.start_time_s = 0.0
+        self.long_slots = 0
+
+    # ------------------------------------------------------------------------------------------ lifecycle
+    def start(self) -> TrafficSnapshot:
+        with self.timers("traffic"):
+            self.snapshot = self.backend.start()
+        self.start_time_s = self.snapshot.time_s
+        self._check_snapshot(self.snapshot)
+        return self.snapshot
+
+    def run(self, duration_s: float | None, on_progress: Callable[[float], None] | None = None) -> dict:
+        """Run until ``duration_s`` simulated seconds have passed (None: until the demand empties)."""
+        if self.snapshot is None:
+            self.start()
+        n_slots = None if duration_s is None else int(round(duration_s / self.long_slot_s))
+        while n_slots is None or self.long_slots < n_slots:
+            if not self.step():
+                break
+            if on_progress is not None:
+                on_progress(self.sim_seconds)
+        return self.summary()
+
+    @property
+    def sim_seconds(self) -> float:
+        return self.long_slots * self.long_slot_s
+
+    def summary(self) -> dict:
+        out = {**self.truth.summary(), **self.own_view.summary("view_"), **self.stats.summary()}
+        n_cav = sum(self._roles.values())
+        out.update(vehicles_seen=len(self._roles), cavs_seen=n_cav, hdvs_seen=len(self._roles) - n_cav,
+                   sim_seconds=round(self.sim_seconds, 9), rsus=len(self.rsu_ids))
+        return out
+
+    # ------------------------------------------------------------------------------------------ one slot τ
+    def step(self) -> bool:
+        """Run one long-term slot (T short-term slots) and step SUMO. False when the demand is exhausted."""
+        snap = self.snapshot
+        assert snap is not None, "call start() first"
+        if snap.n_vehicles == 0 and self.backend.finished():
+            return False
+        self._stats_mark = self.stats.counters()
+        self._handle_events(snap)
+        vehicle_index = self.registry.indices(snap.ids.tolist())
+        self._vidx = vehicle_index
+        self._rate_rows = self._rate.get(vehicle_index)
+        cav_rows = np.flatnonzero(snap.is_cav)
+        cav_ids = tuple(snap.ids[cav_rows].tolist())
+        with self.timers("perception"):
+            leader = self.perception.leader_view(snap, cav_rows, cav_ids)
+        with self.timers("radio"):
+            antenna = snap.pos_m.copy()
+            antenna[:, 2] += self.config.radio.vehicle_antenna_height_m
+            clusters = (serving_clusters(self.rsu_pos_m, antenna, self.config.radio.cluster_size)
+                        if len(self.rsu_ids) else np.zeros((snap.n_vehicles, 0), np.int64))
+        with self.timers("voi"):
+            candidates, bc_rows, bc_voi = self._voi_update(snap, cav_rows, cav_ids)
+        view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, self.dynamics.heading_of(list(cav_ids)),
+                            candidates, bc_rows, bc_voi, self.config)
+        with self.timers("policy"):
+            controls = self.policy.long_term(view)
+        self._check_controls(controls, cav_ids, snap.time_s)
+        with self.timers("traffic"):
+            _, v_end, dq = self.dynamics.advance(list(cav_ids), snap.speed_mps[cav_rows],
+                                                 snap.lateral_offset_m[cav_rows], snap.accel_mps2[cav_rows],
+                                                 controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short)
+        self._last_u.set(vehicle_index[cav_rows], np.asarray(controls.u_mps2, float))
+        pending = self._queue_broadcasts(snap, cav_rows, controls, bc_rows)
+        record = LongSlotRecord(snap.time_s, snap, vehicle_index, cav_rows, controls, leader, candidates,
+                                self.registry.take_new(), bc_rows, bc_voi)
+        for obs in self.observers:
+            obs.on_long_slot(record)
+        vel = snap.velocity_mps
+        for t in range(self.n_short):
+            self._short_slot(snap, t, antenna, vel, clusters, cav_rows, cav_ids, leader, candidates, pending)
+        with self.timers("traffic"):
+            self.backend.apply(cav_ids, v_end, dq)
+            self.snapshot = self.backend.step()
+        self._check_snapshot(self.snapshot)
+        self.long_slots += 1
+        return True
+
+    def _handle_events(self, snap: TrafficSnapshot) -> None:
+        ev = snap.events
+        new = [v for v in snap.ids.tolist() if v not in self._roles]
+        if new:
+            self._roles.update(zip(new, snap.is_cav[snap.index_of(new)].tolist()))
+        if ev.arrived:
+            gone = list(ev.arrived)
+            self.perception.forget(gone)
+            self.dynamics.forget(gone)
+            for vid in gone:
+                self._voi_cache.pop(vid, None)
+                self.voi_short.forget(vid)
+                self.voi_short.forget_candidate(vid)
+                self.voi_long.forget(vid)
+                self.voi_long.forget_candidate(vid)
+        self.stats.collisions += len(ev.collisions)
+        self.stats.teleports += len(ev.teleport_start)
+
+    # ------------------------------------------------------------------------------------------ VoI (MODEL 8)
+    def _voi_update(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: tuple[str, ...]
+                    ) -> tuple[Candidates, np.ndarray, np.ndarray]:
+        cfg = self.config
+        n_cav = cav_rows.size
+        c_slots = cfg.agents.n_candidates
+        hdv_rows = np.flatnonzero(~snap.is_cav)
+        xy = snap.pos_m[:, :2]
+        heading = snap.heading_rad
+        h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        rows, dist = _nearest(xy[cav_rows], xy[hdv_rows], c_slots, cfg.perception.share_range_m)
+        cand_rows = np.where(rows >= 0, hdv_rows[np.maximum(rows, 0)], -1)
+        valid = cand_rows >= 0
+        rel = xy[np.maximum(cand_rows, 0)] - xy[cav_rows][:, None, :]
+        along = np.einsum("ncj,nj->nc", rel, h[cav_rows])
+        lateral = np.einsum("ncj,nj->nc", rel, np.stack([-h[cav_rows, 1], h[cav_rows, 0]], axis=1))
+        own_speed = snap.speed_mps[cav_rows]
+        cand_speed = snap.speed_mps[np.maximum(cand_rows, 0)]
+        closing = own_speed[:, None] - cand_speed
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ttc = np.where(valid & (along > 0) & (closing > 0), along / closing, np.inf)
+        gap = snap.gap_m[cav_rows]
+        lead = snap.leader_index[cav_rows]
+        lead_speed = np.where(lead >= 0, snap.speed_mps[np.maximum(lead, 0)], own_speed)
+        e = np.where(np.isfinite(gap), safety.spacing_error_m(np.minimum(gap, 1e3), own_speed, cfg.safety), 0.0)
+        e_v = safety.velocity_error_mps(own_speed, lead_speed)
+        own = np.stack([e, e_v], axis=1)
+        rate = self._rate_rows[cav_rows]
+        pair_c, pair_k = np.nonzero(valid)
+        ids = snap.ids
+        cav_keys = [cav_ids[i] for i in pair_c.tolist()]
+        cand_keys = ids[cand_rows[pair_c, pair_k]].tolist()
+        features = np.stack([along[pair_c, pair_k], lateral[pair_c, pair_k], cand_speed[pair_c, pair_k],
+                             np.log1p(rate[pair_c] / 1e6)], axis=1)
+        self.voi_short.observe(cav_keys, cand_keys, own[pair_c], features, own[pair_c])
+        bits = np.full((n_cav, c_slots), np.nan)
+        if pair_c.size:
+            bits[pair_c, pair_k] = self._scores(self.voi_short, "short", cav_keys, cand_keys)
+        selected = valid & (np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits)
+        self.stats.voi_selected_sum_bits += float(bits[selected].sum())
+        self.stats.voi_selected_count += int(selected.sum())
+        age = np.full((n_cav, c_slots), np.inf)
+        if pair_c.size:
+            age[pair_c, pair_k] = self.perception.knowledge_age_s(snap.time_s, cav_keys, cand_keys)
+        candidates = Candidates(cand_rows, np.where(valid, dist, np.inf), valid & (along > 0), bits, selected, age,
+                                ttc)
+        bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, cav_ids, own, h)
+        return candidates, bc_rows, bc_voi
+
+    def _broadcast_candidates(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: tuple[str, ...],
+                              own_err: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Long-term candidates: CAVs ahead within the share range, the leader first (MODEL 8 long-term VoI)."""
+        n_cav = cav_rows.size
+        rows, _ = _nearest(snap.pos_m[cav_rows, :2], snap.pos_m[cav_rows, :2], BROADCAST_SLOTS + 1,
+                           self.config.perception.share_range_m)
+        rows = np.where(rows == np.arange(n_cav)[:, None], -1, rows)
+        bc = np.where(rows >= 0, cav_rows[np.maximum(rows, 0)], -1)
+        rel = snap.pos_m[np.maximum(bc, 0), :2] - snap.pos_m[cav_rows, None, :2]
+        ahead = np.einsum("ncj,nj->nc", rel, h[cav_rows]) > 0
+        bc = np.where(ahead, bc, -1)
+        lead = snap.leader_index[cav_rows]
+        lead_is_cav = (lead >= 0) & snap.is_cav[np.maximum(lead, 0)]
+        first = np.where(lead_is_cav, lead, -1)
+        bc = np.where(bc == first[:, None], -1, bc)
+        bc = np.concatenate([first[:, None], bc], axis=1)
+        order = np.argsort(bc < 0, axis=1, kind="stable")
+        bc = np.take_along_axis(bc, order, axis=1)[:, :BROADCAST_SLOTS]
+        pc, pk = np.nonzero(bc >= 0)
+        voi = np.full(bc.shape, np.nan)
+        if pc.size:
+            u_own = self._last_u.get(self._vidx[cav_rows])
+            own = np.concatenate([np.stack([u_own, self.dynamics.heading_of(list(cav_ids))], axis=1), own_err], 1)
+            b_ids = snap.ids[bc[pc, pk]].tolist()
+            u_b = self._last_u.get(self._vidx[bc[pc, pk]])
+            rel_b = snap.pos_m[bc[pc, pk], :2] - snap.pos_m[cav_rows[pc], :2]
+            feat = np.stack([u_b, np.einsum("nj,nj->n", rel_b, h[cav_rows[pc]]), snap.speed_mps[bc[pc, pk]],
+                             snap.accel_mps2[bc[pc, pk]]], axis=1)
+            lead_rows = np.maximum(lead[pc], 0)
+            target = np.stack([snap.accel_mps2[lead_rows], snap.lateral_offset_m[lead_rows]], axis=1)
+            target[lead[pc] < 0] = 0.0
+            keys_c = [cav_ids[i] for i in pc.tolist()]
+            self.voi_long.observe(keys_c, b_ids, own[pc], feat, target)
+            voi[pc, pk] = self._scores(self.voi_long, "long", keys_c, b_ids)
+        return bc, voi
+
+    def _scores(self, tracker: VoITracker, kind: str, cav_keys: list[str], cand_keys: list[str]) -> np.ndarray:
+        """VoI bits of the pairs: re-estimated every ``voi.rescore_every_s``, else the last estimate per pair."""
+        if self.long_slots % self._rescore_every == 0:
+            bits, _, _ = tracker.scores(cav_keys, cand_keys)
+            for c, k, b in zip(cav_keys, cand_keys, bits.tolist()):
+                self._voi_cache.setdefault(c, {})[(kind, k)] = b
+            return bits
+        cache = self._voi_cache
+        return np.fromiter((cache.get(c, {}).get((kind, k), np.nan) for c, k in zip(cav_keys, cand_keys)), float,
+                           len(cav_keys))
+
+    def _queue_broadcasts(self, snap: TrafficSnapshot, cav_rows: np.ndarray, controls: Controls,
+                          bc_rows: np.ndarray) -> dict:
+        """V2X items each CAV receives during this slot: the subscribed CAVs' states at τ (MODEL 5 items)."""
+        if controls.subscribe is None or not np.any(controls.subscribe):
+            return {"cav": np.zeros(0, np.int64), "rows": np.zeros(0, np.int64), "open": np.zeros(0, bool),
+                    "count": np.zeros(cav_rows.size, np.int64), "est": None}
+        sub = np.asarray(controls.subscribe, bool) & (bc_rows >= 0)
+        pc, pk = np.nonzero(sub)
+        b_rows = bc_rows[pc, pk]
+        cav_pos = {r: i for i, r in enumerate(cav_rows.tolist())}
+        u_b = np.asarray(controls.u_mps2, float)[[cav_pos[r] for r in b_rows.tolist()]]
+        est = v2x_estimates(snap, b_rows, u_b)
+        return {"cav": pc, "rows": b_rows, "open": np.ones(pc.size, bool),
+                "count": np.bincount(pc, minlength=cav_rows.size), "est": est}
+
+    # ------------------------------------------------------------------------------------------ slot t
+    def _short_slot(self, snap: TrafficSnapshot, t: int, antenna: np.ndarray, vel: np.ndarray, clusters: np.ndarray,
+                    cav_rows: np.ndarray, cav_ids: tuple[str, ...], leader: LeaderView, candidates: Candidates,
+                    pending: dict) -> None:
+        cfg = self.config
+        elapsed = t * self.short_slot_s
+        time_s = snap.time_s + elapsed
+        pos = antenna + vel * elapsed
+        with self.timers("radio"):
+            predicted_u = self._predicted_u(snap, pos, vel, elapsed)
+        last_rate = self._rate_rows
+        budget = int(cfg.radio.n_resource_units * max(len(self.rsu_ids), 1)
+                     // (max(cfg.radio.cluster_size, 1) * cfg.radio.sense_rus))
+        view = ShortTermView(time_s, t, self.short_slot_s, snap, pos, vel, cav_rows, cav_ids, leader, candidates, pending["count"],
+                             self.rsu_pos_m, self.rsu_axis, clusters, predicted_u, last_rate, budget, cfg)
+        with self.timers("policy"):
+            req = np.asarray(self.policy.requests(view), bool) & (candidates.rows >= 0)
+            plan = self.policy.radio_plan(view, req)
+        rc, rk = np.nonzero(req)
+        n_req = np.bincount(rc, minlength=cav_rows.size)
+        with self.timers("radio"):
+            outcome, active, alloc = self._radio(snap, pos, vel, clusters, predicted_u, plan)
+        with self.timers("perception"):
+            delivered, failed = self._deliver(snap, time_s, cav_rows, cav_ids, candidates, rc, rk, n_req, pending,
+                                              outcome, active)
+        with self.timers("safety"):
+            truth, truth_rows, own, own_rows = self._safety(snap, cav_rows, leader, elapsed)
+        if self.observers:
+            now = self.stats.counters()
+            delta = {k: v - self._stats_mark[k] for k, v in now.items()}
+            self._stats_mark = now
+            rec = ShortSlotRecord(time_s, t, active, alloc, outcome, cav_rows[rc], candidates.rows[rc, rk],
+                                  cav_rows[delivered], cav_rows[failed], truth, truth_rows, own, own_rows,
+                                  int(cav_rows.size), delta)
+            for obs in self.observers:
+                obs.on_short_slot(rec)
+
+    def _predicted_u(self, snap: TrafficSnapshot, pos: np.ndarray, vel: np.ndarray, elapsed: float) -> np.ndarray:
+        """Direction cosines (R, V) the RSUs steer at: CAVs from their broadcasts (exact at τ, extrapolated), HDVs
+        from the network's track when it is fresh, else the extrapolated position (acquisition, not modelled)."""
+        target = pos.copy()
+        hdv = np.flatnonzero(~snap.is_cav)
+        if hdv.size:
+            found, est = self.perception.tracks.lookup(self._vidx[hdv])
+            age = snap.time_s + elapsed - est.time_s
+            fresh = found & (age <= self.config.perception.max_age_s)
+            h = np.stack([np.cos(snap.heading_rad[hdv]), np.sin(snap.heading_rad[hdv])], axis=1)
+            pred = est.xy_m + (est.speed_mps * age)[:, None] * h
+            sel = hdv[fresh]
+            target[sel, :2] = pred[fresh]
+        diff = target[None, :, :] - self.rsu_pos_m[:, None, :]
+        d = np.sqrt(np.einsum("rvi,rvi->rv", diff, diff))
+        return np.clip(np.einsum("rvi,ri->rv", diff, self.rsu_axis) / np.maximum(d, 1e-9), -1.0, 1.0)
+
+    def _radio(self, snap: TrafficSnapshot, pos: np.ndarray, vel: np.ndarray, clusters: np.ndarray,
+               predicted_u: np.ndarray, plan: RadioPlan) -> tuple[RadioOutcome, np.ndarray, Allocation]:
+        cfg = self.config.radio
+        demand = np.asarray(plan.demand_ru, np.int64)
+        active = np.flatnonzero(demand > 0)
+        keys = self.registry.indices(snap.ids[active].tolist())
+        cl = clusters[active][:, :1] if plan.beam == "single_rsu" else clusters[active]
+        alloc = self.scheduler.schedule(demand[active], cl, len(self.rsu_ids), cfg.n_resource_units,
+                                        weight=np.asarray(plan.weight, float)[active], veh_keys=keys)
+        geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
+        beams = self._beams(plan, predicted_u, active)
+        outcome = evaluate_slot(geom, beams, alloc, cfg, self.rng_radio)
+        bad = ~np.isfinite(outcome.rate_bps)
+        if bad.any():
+            vid = snap.ids[active[np.flatnonzero(bad)[0]]]
+            raise NumericalError(f"vehicle {vid!r} at t = {snap.time_s:.3f} s: non-finite rate from the radio layer")
+        self._rate_rows = np.zeros(snap.n_vehicles)
+        self._rate_rows[active] = outcome.rate_bps
+        self._rate.set(self._vidx, self._rate_rows)
+        self.stats.sum_rate_bps_total += float(outcome.rate_bps.sum())
+        self.stats.short_slots += 1
+        self.stats.sensed_pairs += int(outcome.detected.size)
+        self.stats.detected_pairs += int(np.count_nonzero(outcome.detected))
+        self._update_tracks(snap, pos, active, outcome)
+        return outcome, active, alloc
+
+    def _beams(self, plan: RadioPlan, predicted_u: np.ndarray, active: np.ndarray) -> Beams:
+        scale = None if plan.power_scale is None else np.clip(np.asarray(plan.power_scale)[:, active], 0.0, 1.0)
+        if plan.beam == "angle_mrt":
+            steer = predicted_u[:, active]
+            if plan.steer_offset_u is not None:
+                steer = np.clip(steer + np.asarray(plan.steer_offset_u)[:, active], -1.0, 1.0)
+            return Beams("angle_mrt", steer_u=steer, power_scale=scale)
+        kind = "csi_mrt" if plan.beam == "single_rsu" else plan.beam
+        return Beams(kind, power_scale=scale)
+
+    def _update_tracks(self, snap: TrafficSnapshot, pos: np.ndarray, active: np.ndarray,
+                       outcome: RadioOutcome) -> None:
+        """Fuse this slot's detections into the network's tracks (position: radio fusion; speed: radial speeds
+        projected on the lane direction, inverse-variance fused over RSUs)."""
+        det = np.flatnonzero(outcome.detected)
+        if det.size == 0:
+            return
+        pv = outcome.pair_veh[det]
+        pr = outcome.pair_rsu[det]
+        rows = active[pv]
+        los = pos[rows] - self.rsu_pos_m[pr]
+        los /= np.linalg.norm(los, axis=1, keepdims=True)
+        heading = snap.heading_rad[rows]
+        cosine = np.cos(heading) * los[:, 0] + np.sin(heading) * los[:, 1]
+        usable = np.abs(cosine) >= MIN_LOS_COSINE
+        n_a = active.size
+        w = np.where(usable, cosine**2 / outcome.var_vr_m2ps2[det], 0.0)
+        s = np.where(usable, -outcome.vr_hat_mps[det] / np.where(usable, cosine, 1.0), 0.0)
+        wsum = np.bincount(pv, weights=w, minlength=n_a)
+        speed = np.bincount(pv, weights=w * s, minlength=n_a) / np.maximum(wsum, 1e-300)
+        inv_th = np.bincount(pv, weights=1.0 / outcome.crb_theta_rad2[det], minlength=n_a)
+        inv_d = np.bincount(pv, weights=1.0 / outcome.crb_d_m2[det], minlength=n_a)
+        valid = np.flatnonzero(outcome.est_valid)
+        index = self._vidx[active[valid]]
+        speed_var = np.where(wsum[valid] > 0, 1.0 / np.maximum(wsum[valid], 1e-300), np.inf)
+        speed_val = np.where(wsum[valid] > 0, speed[valid], snap.speed_mps[active[valid]])
+        self.perception.tracks.update(index, snap.time_s, outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid],
+                                      speed_val, np.where(np.isfinite(speed_var), speed_var, 1e4))
+        self._crb_theta.set(index, 1.0 / inv_th[valid])
+        self._crb_d.set(index, 1.0 / inv_d[valid])
+
+    def _deliver(self, snap: TrafficSnapshot, time_s: float, cav_rows: np.ndarray, cav_ids: tuple[str, ...],
+                 candidates: Candidates, rc: np.ndarray, rk: np.ndarray, n_req: np.ndarray, pending: dict,
+                 outcome: RadioOutcome, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """MODEL 5 delivery test per CAV: its bundle (open broadcasts + requested reports) arrives iff δ·R ≥ 8000·n."""
+        open_count = (np.bincount(pending["cav"][pending["open"]], minlength=cav_rows.size)
+                      if pending["cav"].size else np.zeros(cav_rows.size, np.int64))
+        n_items = open_count + n_req
+        want = np.flatnonzero(n_items > 0)
+        if want.size == 0:
+            return want, want
+        rate_by_row = np.zeros(snap.n_vehicles)
+        rate_by_row[active] = outcome.rate_bps
+        ok = delivers(rate_by_row[cav_rows[want]], n_items[want], self.short_slot_s, self.config.radio.bsm_bytes)
+        delivered, failed = want[ok], want[~ok]
+        st = self.stats
+        st.deliveries_attempted += want.size
+        st.deliveries_failed += failed.size
+        st.items_requested += int(n_items[want].sum())
+        got = np.zeros(cav_rows.size, bool)
+        got[delivered] = True
+        if pending["cav"].size:
+            sel = np.flatnonzero(pending["open"] & got[pending["cav"]])
+            if sel.size:
+                est = pending["est"]
+                self.perception.receive([cav_ids[i] for i in pending["cav"][sel].tolist()],
+                                        snap.ids[pending["rows"][sel]].tolist(), _take(est, sel))
+                pending["open"][sel] = False
+                st.items_delivered += sel.size
+        rsel = np.flatnonzero(got[rc])
+        if rsel.size:
+            tgt_rows = candidates.rows[rc[rsel], rk[rsel]]
+            tgt_index = self._vidx[tgt_rows]
+            found, est = self.perception.tracks.lookup(tgt_index)
+            fresh = found & (time_s - est.time_s <= self.config.perception.max_age_s)
+            st.items_delivered += int(rsel.size)
+            st.items_empty += int(np.count_nonzero(~fresh))
+            keep = np.flatnonzero(fresh)
+            if keep.size:
+                self.perception.receive([cav_ids[i] for i in rc[rsel][keep].tolist()],
+                                        snap.ids[tgt_rows[keep]].tolist(), _take(est, keep))
+                st.crb_theta_sum_rad2 += float(self._crb_theta.get(tgt_index[keep]).sum())
+                st.crb_d_sum_m2 += float(self._crb_d.get(tgt_index[keep]).sum())
+                st.hdv_estimates_delivered += keep.size
+        return delivered, failed
+
+    def _safety(self, snap: TrafficSnapshot, cav_rows: np.ndarray, leader: LeaderView, elapsed: float
+                ) -> tuple[safety.SlotSafety, np.ndarray]:
+        cfg = self.config.safety
+        lead = snap.leader_index[cav_rows]
+        has = lead >= 0
+        rows = cav_rows[has]
+        v = snap.speed_mps[rows]
+        v_l = snap.speed_mps[lead[has]]
+        gap = safety.extrapolate_gap_m(snap.gap_m[rows], v, v_l, elapsed)
+        truth = safety.evaluate(gap, v, v_l, cfg)
+        self.truth.add(truth, cav_rows.size)
+        own_speed = snap.speed_mps[cav_rows]
+        known = np.isfinite(leader.gap_m) & np.isfinite(leader.speed_mps)
+        gap_own = safety.extrapolate_gap_m(leader.gap_m[known], own_speed[known], leader.speed_mps[known], elapsed)
+        own = safety.evaluate(gap_own, own_speed[known], leader.speed_mps[known], cfg)
+        self.own_view.add(own, cav_rows.size)
+        return truth, rows, own, cav_rows[known]
+
+    # ------------------------------------------------------------------------------------------ checks
+    def _check_snapshot(self, snap: TrafficSnapshot) -> None:
+        for name in ("pos_m", "speed_mps", "accel_mps2", "heading_rad"):
+            arr = getattr(snap, name)
+            bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
+            if bad.any():
+                vid = snap.ids[np.flatnonzero(bad)[0]]
+                raise NumericalError(f"vehicle {vid!r} at t = {snap.time_s:.3f} s: non-finite {name} from traffic")
+
+    def _check_controls(self, controls: Controls, cav_ids: tuple[str, ...], time_s: float) -> None:
+        for name in ("u_mps2", "alpha_rad"):
+            arr = np.asarray(getattr(controls, name), float)
+            if arr.shape != (len(cav_ids),):
+                raise ValueError(f"policy {self.policy.name}: {name} has shape {arr.shape}, expected ({len(cav_ids)},)")
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                vid = cav_ids[int(np.flatnonzero(bad)[0])]
+                raise NumericalError(f"vehicle {vid!r} at t = {time_s:.3f} s: policy {self.policy.name} returned a "
+                                     f"non-finite {name}")
+
+
+class IndexedValues:
+    """A float per stable vehicle index (``registry.VehicleRegistry``), grown on demand; ``fill`` where unset."""
+
+    def __init__(self, fill: float = 0.0, capacity: int = 1024) -> None:
+        self.fill = fill
+        self.values = np.full(capacity, fill)
+
+    def _ensure(self, index: np.ndarray) -> None:
+        if index.size and int(index.max()) >= self.values.size:
+            grown = np.full(max(2 * self.values.size, int(index.max()) + 1), self.fill)
+            grown[: self.values.size] = self.values
+            self.values = grown
+
+    def get(self, index: np.ndarray) -> np.ndarray:
+        self._ensure(index)
+        return self.values[index]
+
+    def set(self, index: np.ndarray, values: np.ndarray) -> None:
+        self._ensure(index)
+        self.values[index] = values
+
+
+def _take(est: Estimates, sel: np.ndarray) -> Estimates:
+    return Estimates(est.xy_m[sel], est.cov_xy_m2[sel], est.speed_mps[sel], est.speed_var_m2ps2[sel],
+                     est.accel_mps2[sel], est.time_s[sel], est.source)
+
+
+def _nearest(a_xy: np.ndarray, b_xy: np.ndarray, k: int, max_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each row of ``a_xy`` (n, 2), the ≤ k nearest rows of ``b_xy`` (m, 2) within ``max_m``, nearest first.
+
+    Returns (idx (n, k) int64 with −1 padding, distance (n, k) with inf padding).
+    """
+    n, m = a_xy.shape[0], b_xy.shape[0]
+    if n == 0 or m == 0:
+        return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
+    d2 = (a_xy[:, 0, None] - b_xy[None, :, 0]) ** 2 + (a_xy[:, 1, None] - b_xy[None, :, 1]) ** 2
+    kk = min(k, m)
+    part = np.argpartition(d2, kk - 1, axis=1)[:, :kk] if kk < m else np.broadcast_to(np.arange(m), (n, m))
+    d2k = np.take_along_axis(d2, part, axis=1)
+    order = np.argsort(d2k, axis=1, kind="stable")
+    part = np.take_along_axis(part, order, axis=1)
+    dist = np.sqrt(np.take_along_axis(d2k, order, axis=1))
+    ok = dist <= max_m
+    idx = np.where(ok, part, -1)
+    dist = np.where(ok, dist, np.inf)
+    if kk < k:
+        idx = np.concatenate([idx, np.full((n, k - kk), -1, np.int64)], axis=1)
+        dist = np.concatenate([dist, np.full((n, k - kk), np.inf)], axis=1)
+    return idx, dist

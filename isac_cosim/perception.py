@@ -1,0 +1,269 @@
+"""What each CAV knows about other vehicles (ARCHITECTURE perception.py; MODEL 6, 7, 12).
+
+Three sources feed a CAV's knowledge:
+
+* its **on-board sensor**: range-limited (``perception.onboard_range_m``), leader only, Gaussian noise on gap and
+  speed (σ = 0.5 m, 0.1 m/s), sampled once per long-term slot;
+* **V2X broadcasts** of other CAVs (position, speed, acceleration u, steering α), relayed by the RSUs and received
+  only in a slot whose delivery test passes (MODEL 5);
+* **ISAC reports** of HDVs: the network's track of the HDV (horizontal position with the CRB-consistent covariance
+  of MODEL 2/6, speed from the radial velocities), delivered on request; each report keeps its age and source.
+
+Knowledge is one fused best estimate per (CAV, vehicle) pair, stored in flat arrays (rows handed out by a
+dictionary keyed by SUMO ids). Estimates are predicted forward at constant velocity (constant acceleration for
+broadcasts) with a random-acceleration process noise, and fused with the on-board measurement by inverse
+variance. Data association is by SUMO id: a report says which vehicle it describes (the RSU tracks it), and the
+CAV's predecessor is the one SUMO names; the *values* a CAV uses are only what it measured or received.
+
+The network side (:class:`NetworkTracks`) keeps the RSUs' latest fused track of every sensed vehicle; it is what an
+ISAC report carries and what the RSUs steer their beams at.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from isac_cosim.config import PerceptionConfig
+from isac_cosim.decisions import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, LeaderView
+from isac_cosim.traffic.snapshot import TrafficSnapshot
+
+PROCESS_ACCEL_STD_MPS2 = 1.0
+"""Random-acceleration process noise used to age an estimate [m/s²]."""
+
+
+def _inflate(var_pos: np.ndarray, var_speed: np.ndarray, age_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    q = PROCESS_ACCEL_STD_MPS2
+    return var_pos + (0.5 * q * age_s**2) ** 2, var_speed + (q * age_s) ** 2
+
+
+class _Rows:
+    """Row allocator: key → row of preallocated arrays, with recycling."""
+
+    def __init__(self, capacity: int) -> None:
+        self.index: dict = {}
+        self.free: list[int] = list(range(capacity - 1, -1, -1))
+        self.capacity = capacity
+
+    def get(self, keys: Sequence) -> np.ndarray:
+        idx = self.index
+        return np.fromiter((idx.get(k, -1) for k in keys), np.int64, len(keys))
+
+    def ensure(self, keys: Sequence, grow: "callable") -> np.ndarray:
+        out = np.empty(len(keys), np.int64)
+        for i, k in enumerate(keys):
+            row = self.index.get(k)
+            if row is None:
+                if not self.free:
+                    grow()
+                row = self.free.pop()
+                self.index[k] = row
+            out[i] = row
+        return out
+
+    def release(self, keys: Sequence) -> np.ndarray:
+        rows = [self.index.pop(k) for k in keys if k in self.index]
+        self.free.extend(rows)
+        return np.asarray(rows, np.int64)
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """A batch of estimates of n vehicles at time t: xy (n, 2), cov (n, 2, 2), speed/var/accel (n,)."""
+
+    xy_m: np.ndarray
+    cov_xy_m2: np.ndarray
+    speed_mps: np.ndarray
+    speed_var_m2ps2: np.ndarray
+    accel_mps2: np.ndarray
+    time_s: np.ndarray
+    source: int
+
+
+class NetworkTracks:
+    """The RSUs' latest fused track of each sensed vehicle (what ISAC reports carry and beams steer at).
+
+    Indexed by the run's stable vehicle index (``registry.VehicleRegistry``), so that lookups in the short-term
+    loop are array gathers. Time is −inf for a vehicle never sensed.
+    """
+
+    def __init__(self, capacity: int = 1024) -> None:
+        self._alloc(capacity)
+
+    def _alloc(self, n: int) -> None:
+        self.t = np.full(n, -np.inf)
+        self.xy = np.full((n, 2), np.nan)
+        self.cov = np.full((n, 2, 2), np.nan)
+        self.speed = np.full(n, np.nan)
+        self.speed_var = np.full(n, np.inf)
+
+    def _ensure(self, max_index: int) -> None:
+        n = self.t.size
+        if max_index < n:
+            return
+        old = (self.t, self.xy, self.cov, self.speed, self.speed_var)
+        self._alloc(max(2 * n, max_index + 1))
+        for new, a in zip((self.t, self.xy, self.cov, self.speed, self.speed_var), old):
+            new[:n] = a
+
+    def update(self, index: np.ndarray, t_s: float, xy_m: np.ndarray, cov_m2: np.ndarray, speed_mps: np.ndarray,
+               speed_var: np.ndarray) -> None:
+        """Replace the tracks of the vehicles ``index`` (n,) with this slot's fused estimates."""
+        if index.size == 0:
+            return
+        self._ensure(int(index.max()))
+        self.t[index] = t_s
+        self.xy[index] = xy_m
+        self.cov[index] = cov_m2
+        self.speed[index] = speed_mps
+        self.speed_var[index] = speed_var
+
+    def lookup(self, index: np.ndarray) -> tuple[np.ndarray, Estimates]:
+        """(found (n,) bool, estimates in order; vehicles never sensed hold NaN and time −inf)."""
+        if index.size:
+            self._ensure(int(index.max()))
+        t = self.t[index]
+        return np.isfinite(t), Estimates(self.xy[index], self.cov[index], self.speed[index], self.speed_var[index],
+                                         np.full(index.size, np.nan), t, SOURCE_ISAC)
+
+
+class Perception:
+    """Per-CAV knowledge store, on-board sensor and leader view (module docstring)."""
+
+    def __init__(self, cfg: PerceptionConfig, rng: np.random.Generator, capacity: int = 4096) -> None:
+        self.cfg = cfg
+        self.rng = rng
+        self._rows = _Rows(capacity)
+        self._by_vehicle: dict[str, set] = {}
+        self._alloc(capacity)
+        self.tracks = NetworkTracks()
+        self.delivered_items = 0
+
+    # --------------------------------------------------------------------------------------------- storage
+    def _alloc(self, n: int) -> None:
+        self.t = np.full(n, -np.inf)
+        self.xy = np.zeros((n, 2))
+        self.var_pos = np.full(n, np.inf)
+        self.speed = np.zeros(n)
+        self.speed_var = np.full(n, np.inf)
+        self.accel = np.full(n, np.nan)
+        self.source = np.zeros(n, np.int8)
+
+    def _grow(self) -> None:
+        old = self._rows.capacity
+        saved = (self.t, self.xy, self.var_pos, self.speed, self.speed_var, self.accel, self.source)
+        self._alloc(2 * old)
+        for new, a in zip((self.t, self.xy, self.var_pos, self.speed, self.speed_var, self.accel, self.source), saved):
+            new[:old] = a
+        self._rows.free.extend(range(2 * old - 1, old - 1, -1))
+        self._rows.capacity = 2 * old
+
+    def receive(self, cav_ids: Sequence[str], target_ids: Sequence[str], est: Estimates) -> None:
+        """Store delivered items: CAV ``cav_ids[i]`` now knows ``est[i]`` about ``target_ids[i]``.
+
+        A newer item replaces an older one for the same pair (the network's track already fuses all sensing).
+        """
+        if not len(cav_ids):
+            return
+        keys = list(zip(cav_ids, target_ids))
+        rows = self._rows.ensure(keys, self._grow)
+        for c, tgt in keys:
+            self._by_vehicle.setdefault(c, set()).add((c, tgt))
+            self._by_vehicle.setdefault(tgt, set()).add((c, tgt))
+        newer = est.time_s >= self.t[rows]
+        rows, sel = rows[newer], np.flatnonzero(newer)
+        self.t[rows] = est.time_s[sel]
+        self.xy[rows] = est.xy_m[sel]
+        self.var_pos[rows] = 0.5 * np.trace(est.cov_xy_m2[sel], axis1=1, axis2=2)
+        self.speed[rows] = est.speed_mps[sel]
+        self.speed_var[rows] = est.speed_var_m2ps2[sel]
+        self.accel[rows] = est.accel_mps2[sel]
+        self.source[rows] = est.source
+        self.delivered_items += len(keys)
+
+    def forget(self, vehicle_ids: Sequence[str]) -> None:
+        """Drop every pair involving these vehicles (they left the network)."""
+        for vid in vehicle_ids:
+            pairs = self._by_vehicle.pop(vid, set())
+            for c, tgt in pairs:
+                other = tgt if c == vid else c
+                self._by_vehicle.get(other, set()).discard((c, tgt))
+            self._rows.release(list(pairs))
+
+    def knowledge_age_s(self, time_s: float, cav_ids: Sequence[str], target_ids: Sequence[str]) -> np.ndarray:
+        """Age of each CAV's information about each target (inf if none), shape (n,)."""
+        rows = self._rows.get(list(zip(cav_ids, target_ids)))
+        return np.where(rows >= 0, time_s - self.t[np.maximum(rows, 0)], np.inf)
+
+    # --------------------------------------------------------------------------------------------- sensing
+    def onboard(self, snap: TrafficSnapshot, cav_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """On-board measurement of the leader's gap and speed, (n_cav,) each, NaN outside the range."""
+        gap = snap.gap_m[cav_rows]
+        lead = snap.leader_index[cav_rows]
+        visible = (lead >= 0) & (gap <= self.cfg.onboard_range_m)
+        noise = self.rng.standard_normal((cav_rows.size, 2))
+        lead_speed = snap.speed_mps[np.maximum(lead, 0)]
+        g = np.where(visible, gap + self.cfg.onboard_sigma_pos_m * noise[:, 0], np.nan)
+        v = np.where(visible, lead_speed + self.cfg.onboard_sigma_speed_mps * noise[:, 1], np.nan)
+        return g, v
+
+    def leader_view(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: Sequence[str]) -> LeaderView:
+        """Each CAV's fused belief about its predecessor at the snapshot time (MODEL 7: what it knows)."""
+        n = cav_rows.size
+        t_now = snap.time_s
+        g_on, v_on = self.onboard(snap, cav_rows)
+        var_g_on = np.where(np.isfinite(g_on), self.cfg.onboard_sigma_pos_m**2, np.inf)
+        var_v_on = np.where(np.isfinite(v_on), self.cfg.onboard_sigma_speed_mps**2, np.inf)
+        lead = snap.leader_index[cav_rows]
+        lead_ids = snap.leader_id[cav_rows].tolist()
+        rows = self._rows.get(list(zip(cav_ids, lead_ids)))
+        have = (rows >= 0) & (lead >= 0)
+        r = np.maximum(rows, 0)
+        age = np.where(have, t_now - self.t[r], np.inf)
+        have &= age <= self.cfg.max_age_s
+        age = np.where(have, age, 0.0)
+        heading = snap.heading_rad[cav_rows]
+        h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        accel = np.where(have, self.accel[r], np.nan)
+        a0 = np.nan_to_num(accel)
+        speed_pred = self.speed[r] + a0 * age
+        travel = self.speed[r] * age + 0.5 * a0 * age**2
+        own_front = snap.pos_m[cav_rows, :2] + 0.5 * snap.length_m[cav_rows, None] * h
+        lead_len = snap.length_m[np.maximum(lead, 0)]
+        lead_back = self.xy[r] + (travel - 0.5 * lead_len)[:, None] * h
+        gap_st = np.einsum("ij,ij->i", lead_back - own_front, h)
+        var_pos, var_speed = _inflate(self.var_pos[r], self.speed_var[r], age)
+        var_g_st = np.where(have, var_pos, np.inf)
+        var_v_st = np.where(have, var_speed, np.inf)
+        gap, var_g = _fuse(g_on, var_g_on, np.where(have, gap_st, np.nan), var_g_st)
+        speed, var_v = _fuse(v_on, var_v_on, np.where(have, speed_pred, np.nan), var_v_st)
+        source = (np.where(np.isfinite(g_on), SOURCE_ONBOARD, 0)
+                  | np.where(have, self.source[r], 0)).astype(np.int8)
+        newest = np.where(np.isfinite(g_on), 0.0, np.where(have, age, np.inf))
+        return LeaderView(gap, var_g, speed, var_v, accel, newest, source)
+
+    def leader_view_extrapolated(self, view: LeaderView, own_speed_mps: np.ndarray, elapsed_s: float) -> LeaderView:
+        """The view after ``elapsed_s`` at constant velocities (MODEL 1), for the CAV-view safety metrics."""
+        gap = view.gap_m - (own_speed_mps - view.speed_mps) * elapsed_s
+        return LeaderView(gap, view.gap_var_m2, view.speed_mps, view.speed_var_m2ps2, view.accel_mps2,
+                          view.age_s + elapsed_s, view.source)
+
+
+def _fuse(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse-variance fusion of two estimates; NaN/inf-variance inputs are ignored. Shapes (n,)."""
+    wa = np.where(np.isfinite(a) & np.isfinite(var_a), 1.0 / np.maximum(var_a, 1e-12), 0.0)
+    wb = np.where(np.isfinite(b) & np.isfinite(var_b), 1.0 / np.maximum(var_b, 1e-12), 0.0)
+    w = wa + wb
+    with np.errstate(invalid="ignore", divide="ignore"):
+        value = (wa * np.nan_to_num(a) + wb * np.nan_to_num(b)) / w
+        var = 1.0 / w
+    return np.where(w > 0, value, np.nan), np.where(w > 0, var, np.inf)
+
+
+def v2x_estimates(snap: TrafficSnapshot, rows: np.ndarray, accel_cmd_mps2: np.ndarray) -> Estimates:
+    """Broadcast states of the CAVs at ``rows`` (exact: a CAV knows itself), with the acceleration it reports."""
+    n = rows.size
+    return Estimates(snap.pos_m[rows, :2].copy(), np.zeros((n, 2, 2)), snap.speed_mps[rows].copy(), np.zeros(n),
+                     np.asarray(accel_cmd_mps2, float), np.full(n, snap.time_s), SOURCE_V2X)

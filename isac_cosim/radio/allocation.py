@@ -1,0 +1,364 @@
+"""Serving clusters, OFDMA resource units and schedulers (MODEL 5, 6).
+
+* Serving cluster 𝓡_v: the RSUs with the largest large-scale gain, i.e. the nearest, nearest first.
+* RU assignment ρ_vᵏ ∈ {0, 1}. OFDMA rule: an RSU carries at most one stream per RU; a vehicle with ρ_vᵏ = 1 is
+  served on RU k by every RSU of its cluster. HDVs may be given RUs: a sensing-only beam.
+
+Schedulers are objects chosen by name (:func:`make_scheduler`) that turn per-vehicle RU demand into an
+:class:`Allocation`. They work on *cluster groups*: vehicles with the same RSU set compete for the same
+resource, so the RUs are first shared out between the few groups (max–min fair water-filling under the per-RSU
+capacity K, then first-fit RU sets), and then, inside every group at once, handed to vehicles in priority order.
+No per-vehicle Python loop; the loops run over groups (≤ R·(R−1)/2 + R).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from isac_cosim.errors import UserError
+
+
+class OfdmaError(UserError):
+    """An allocation breaks the OFDMA rule or references RSUs that do not exist (MODEL 5)."""
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """Serving clusters and RU assignment of one short-term slot (MODEL 5).
+
+    clusters: (V, C) int64, RSU indices of each vehicle's serving cluster, nearest first; −1 pads shorter
+              clusters (a vehicle with no RSU gets no RU).
+    rho:      (V, K) bool, ρ_vᵏ: vehicle v is served (or, if an HDV, illuminated) on RU k by its whole cluster.
+    """
+
+    clusters: np.ndarray
+    rho: np.ndarray
+
+    def __post_init__(self) -> None:
+        clusters = np.asarray(self.clusters, dtype=np.int64)
+        rho = np.asarray(self.rho, dtype=bool)
+        if clusters.ndim != 2 or rho.ndim != 2 or clusters.shape[0] != rho.shape[0]:
+            raise OfdmaError(f"clusters (V, C) and rho (V, K) disagree: {clusters.shape} vs {rho.shape}")
+        object.__setattr__(self, "clusters", clusters)
+        object.__setattr__(self, "rho", rho)
+
+    @classmethod
+    def from_entries(cls, clusters: np.ndarray, veh: np.ndarray, ru: np.ndarray, n_ru: int) -> Allocation:
+        """Build from the active (vehicle, RU) entries (each (A,) int64, no repeats) without scanning ρ."""
+        rho = np.zeros((clusters.shape[0], n_ru), dtype=bool)
+        rho[veh, ru] = True
+        alloc = cls(clusters, rho)
+        order = np.lexsort((veh, ru))
+        alloc.__dict__["entries"] = (np.asarray(ru, dtype=np.int64)[order], np.asarray(veh, dtype=np.int64)[order])
+        return alloc
+
+    @cached_property
+    def entries(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ru, veh), each (A,) int64: the ρ = 1 entries in RU-major order (cached)."""
+        flat = np.flatnonzero(self.rho.T.ravel())
+        n_veh = self.rho.shape[0]
+        return flat // n_veh, flat % n_veh
+
+
+class StreamTable(NamedTuple):
+    """The streams of a slot in OFDMA order, derived from an :class:`Allocation` (MODEL 5).
+
+    Entries are the A active (vehicle, RU) pairs, RU-major: entry a is vehicle ``veh[a]`` on RU ``ru[a]``, and
+    ``slot[a]`` is its index among the ≤ J vehicles active on that RU (the victims of that RU).
+
+    ru, veh, slot:  (A,) int64
+    n_slots:        J = the most vehicles active on one RU (≤ R)
+    server:         (K, R) int64, the vehicle RSU r serves on RU k, −1 where r is idle on k
+    server_slot:    (K, R) int64, the slot of that vehicle on RU k, −1 where idle
+    entry_server:   (A, R) int64, server[ru[a]]: whom each RSU serves on the entry's RU
+    entry_owner:    (A, R) int64, server_slot[ru[a]]
+    stream_entry:   (S,) int64, the entry a of every stream (RSU r beams on RU ru[a] toward veh[a])
+    stream_rsu:     (S,) int64, the RSU of every stream
+    stream_cell:    (S,) int64, stream_entry·R + stream_rsu, the stream's cell in (A, R) arrays
+    """
+
+    ru: np.ndarray
+    veh: np.ndarray
+    slot: np.ndarray
+    n_slots: int
+    server: np.ndarray
+    server_slot: np.ndarray
+    entry_server: np.ndarray
+    entry_owner: np.ndarray
+    stream_entry: np.ndarray
+    stream_rsu: np.ndarray
+    stream_cell: np.ndarray
+
+
+def serving_clusters(rsu_pos_m: np.ndarray, veh_pos_m: np.ndarray, cluster_size: int) -> np.ndarray:
+    """The ``cluster_size`` nearest RSUs of each vehicle, nearest first (MODEL 5); (V, C) int64.
+
+    rsu_pos_m: (R, 3); veh_pos_m: (V, 3). Free-space large-scale gain falls with the 3-D distance, so the largest
+    gain is the nearest RSU. Ties go to the lower RSU index.
+    """
+    diff = veh_pos_m[:, None, :] - rsu_pos_m[None, :, :]
+    d2 = np.einsum("vri,vri->vr", diff, diff)
+    c = min(cluster_size, rsu_pos_m.shape[0])
+    return np.argsort(d2, axis=1, kind="stable")[:, :c].astype(np.int64)
+
+
+def stream_table(alloc: Allocation, n_rsus: int) -> StreamTable:
+    """Derive the stream structure of ``alloc`` and enforce the OFDMA rule (MODEL 5).
+
+    Raises OfdmaError naming the RSU, the RU and the vehicles in conflict, an out-of-range or repeated RSU in a
+    cluster, or a vehicle that has RUs but no RSU.
+    """
+    clusters = alloc.clusters
+    n_ru = alloc.rho.shape[1]
+    n_col = clusters.shape[1]
+    lowest, highest = clusters.min(initial=0), clusters.max(initial=-1)
+    if lowest < -1 or highest >= n_rsus:
+        v = int(np.flatnonzero(((clusters < -1) | (clusters >= n_rsus)).any(axis=1))[0])
+        raise OfdmaError(f"vehicle {v}: cluster {clusters[v].tolist()} names an RSU outside 0..{n_rsus - 1}")
+    if n_col > 1:
+        if n_col == 2:
+            dup = (clusters[:, 0] == clusters[:, 1]) & (clusters[:, 0] >= 0)
+        else:
+            srt = np.sort(clusters, axis=1)
+            dup = ((srt[:, 1:] == srt[:, :-1]) & (srt[:, 1:] >= 0)).any(axis=1)
+        if dup.any():
+            v = int(np.flatnonzero(dup)[0])
+            raise OfdmaError(f"vehicle {v}: cluster {clusters[v].tolist()} repeats an RSU")
+    ru, veh = alloc.entries
+    n_entries = ru.size
+    rsu = clusters.take(veh, axis=0).ravel()
+    entry = np.repeat(np.arange(n_entries), n_col)
+    if lowest < 0:
+        ok = rsu >= 0
+        orphan = ~ok.reshape(n_entries, n_col).any(axis=1)
+        if orphan.any():
+            raise OfdmaError(f"vehicle {int(veh[orphan][0])} has RUs but an empty serving cluster")
+        entry, rsu = entry[ok], rsu[ok]
+    counts = np.bincount(ru, minlength=n_ru)
+    n_slots = int(counts.max(initial=0))
+    slot = np.arange(n_entries) - (np.cumsum(counts) - counts).take(ru)
+    cell = ru.take(entry) * n_rsus + rsu
+    load = np.bincount(cell, minlength=n_ru * n_rsus)
+    if load.max(initial=0) > 1:
+        k, r = divmod(int(np.argmax(load)), n_rsus)
+        clash = np.unique(veh[entry[cell == k * n_rsus + r]])
+        raise OfdmaError(f"OFDMA rule broken: RSU {r} would carry vehicles {clash[0]} and {clash[1]} on RU {k} "
+                         "(an RSU carries at most one stream per RU)")
+    server = np.full((n_ru, n_rsus), -1, dtype=np.int64)
+    server_slot = np.full((n_ru, n_rsus), -1, dtype=np.int64)
+    server.ravel()[cell] = veh.take(entry)
+    server_slot.ravel()[cell] = slot.take(entry)
+    return StreamTable(ru=ru, veh=veh, slot=slot, n_slots=n_slots, server=server, server_slot=server_slot,
+                       entry_server=server.take(ru, axis=0), entry_owner=server_slot.take(ru, axis=0),
+                       stream_entry=entry, stream_rsu=rsu, stream_cell=entry * n_rsus + rsu)
+
+
+def validate_allocation(alloc: Allocation, n_rsus: int, n_ru: int | None = None) -> None:
+    """Raise OfdmaError unless ``alloc`` obeys the OFDMA rule with R RSUs (and K RUs, if given) (MODEL 5)."""
+    if n_ru is not None and alloc.rho.shape[1] != n_ru:
+        raise OfdmaError(f"rho has {alloc.rho.shape[1]} RUs per vehicle, expected K = {n_ru}")
+    stream_table(alloc, n_rsus)
+
+
+# --------------------------------------------------------------------------------------------- schedulers
+class Scheduler(Protocol):
+    """Turns per-vehicle RU demand into an OFDMA-compliant :class:`Allocation` (MODEL 5)."""
+
+    name: str
+
+    def schedule(self, demand_ru: np.ndarray, clusters: np.ndarray, n_rsus: int, n_ru: int,
+                 weight: np.ndarray | None = None, veh_keys: np.ndarray | None = None) -> Allocation:
+        """demand_ru (V,) int RUs wanted (0 = none); clusters (V, C); weight (V,) ≥ 0; veh_keys (V,) unique ids."""
+        ...
+
+
+def _pick(candidates: np.ndarray, n: int, pattern: str) -> np.ndarray:
+    """n of the free RUs ``candidates`` (sorted): the lowest (contiguous) or evenly spread (comb)."""
+    n = min(n, candidates.size)
+    if n <= 0:
+        return candidates[:0]
+    if pattern == "comb":
+        return candidates[((np.arange(n) + 0.5) * candidates.size / n).astype(np.int64)]
+    return candidates[:n]
+
+
+def water_fill(demand: np.ndarray, share: np.ndarray, member: np.ndarray, capacity: int) -> np.ndarray:
+    """Max–min fair RU quotas of cluster groups under a per-RSU capacity (progressive filling).
+
+    demand (G,) RUs wanted per group; share (G,) > 0 growth rate of each group's allocation (its weight);
+    member (G, R) bool, the RSUs of each group. Every unfrozen group grows at its rate until its demand is met
+    or one of its RSUs is full. Returns (G,) int64 quotas with Σ_{g∋r} quota_g ≤ capacity.
+    """
+    demand = demand.astype(np.float64)
+    alloc = np.zeros_like(demand)
+    frozen = (demand <= 0) | (share <= 0)
+    used = np.zeros(member.shape[1])
+    memf = member.astype(np.float64)
+    while not frozen.all():
+        act = ~frozen
+        rate = share[act] @ memf[act]
+        t_group = np.min((demand[act] - alloc[act]) / share[act])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_rsu = np.where(rate > 0, (capacity - used) / rate, np.inf)
+        t = max(min(t_group, float(t_rsu.min())), 0.0)
+        alloc[act] += share[act] * t
+        used += rate * t
+        full = used >= capacity - 1e-9
+        frozen |= alloc >= demand - 1e-9
+        frozen |= (member & full).any(axis=1)
+    return np.floor(alloc + 1e-9).astype(np.int64)
+
+
+class _GroupScheduler:
+    """Shared machinery: cluster groups, water-filled quotas, first-fit RU sets, in-group priority order."""
+
+    name = ""
+
+    def __init__(self, ru_pattern: str = "contiguous") -> None:
+        if ru_pattern not in ("contiguous", "comb"):
+            raise UserError(f"radio.ru_pattern: expected 'contiguous' or 'comb', got {ru_pattern!r}")
+        self.ru_pattern = ru_pattern
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the service history (a new episode)."""
+        self._now = 0
+        self._keys = np.zeros(0, dtype=np.int64)
+        self._last = np.zeros(0, dtype=np.int64)
+
+    def _last_served(self, keys: np.ndarray) -> np.ndarray:
+        """Short-term slot each vehicle was last served (vehicles new to the scheduler: now)."""
+        if self._keys.size == 0:
+            return np.full(keys.size, self._now, dtype=np.int64)
+        idx = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
+        return np.where(self._keys[idx] == keys, self._last[idx], self._now)
+
+    def _priority(self, last: np.ndarray, keys: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _share(self, demand: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def schedule(self, demand_ru: np.ndarray, clusters: np.ndarray, n_rsus: int, n_ru: int,
+                 weight: np.ndarray | None = None, veh_keys: np.ndarray | None = None) -> Allocation:
+        """Allocate RUs for one short-term slot; see :class:`Scheduler`. Advances the scheduler's state."""
+        clusters = np.asarray(clusters, dtype=np.int64)
+        n_veh = clusters.shape[0]
+        keys = np.arange(n_veh, dtype=np.int64) if veh_keys is None else np.asarray(veh_keys, dtype=np.int64)
+        w = np.ones(n_veh) if weight is None else np.asarray(weight, dtype=np.float64)
+        valid = clusters >= 0
+        demand = np.minimum(np.asarray(demand_ru, dtype=np.int64), n_ru)
+        demand = np.where(valid.any(axis=1), np.maximum(demand, 0), 0)
+        last = self._last_served(keys)
+        act = np.flatnonzero(demand > 0)
+        veh = ru = act[:0]
+        if act.size:
+            rank = np.empty(n_veh, dtype=np.int64)
+            rank[self._priority(last, keys, w)] = np.arange(n_veh)
+            veh, ru = self._fill(act, demand, w, rank, clusters, valid, n_rsus, n_ru)
+        new_last = last.copy()
+        new_last[veh] = self._now
+        order = np.argsort(keys, kind="stable")
+        self._keys, self._last = keys[order], new_last[order]
+        self._now += 1
+        return Allocation.from_entries(clusters, veh, ru, n_ru)
+
+    def _fill(self, act: np.ndarray, demand: np.ndarray, w: np.ndarray, rank: np.ndarray, clusters: np.ndarray,
+              valid: np.ndarray, n_rsus: int, n_ru: int) -> tuple[np.ndarray, np.ndarray]:
+        """The (vehicle, RU) entries granted to the vehicles ``act`` with positive demand."""
+        bits = np.where(valid[act], np.left_shift(np.int64(1), np.maximum(clusters[act], 0)), 0).sum(axis=1)
+        masks, group = np.unique(bits, return_inverse=True)
+        n_groups = masks.size
+        member = ((masks[:, None] >> np.arange(n_rsus)) & 1).astype(bool)
+        g_demand = np.bincount(group, weights=demand[act], minlength=n_groups).astype(np.int64)
+        g_share = self._share(np.bincount(group, weights=demand[act], minlength=n_groups),
+                              np.bincount(group, weights=demand[act] * w[act], minlength=n_groups))
+        quota = water_fill(g_demand, g_share, member, n_ru)
+        lists = self._group_rus(quota, g_demand, member, n_ru)
+        sizes = np.array([x.size for x in lists], dtype=np.int64)
+        pool = np.concatenate(lists)
+        pool_start = np.cumsum(sizes) - sizes
+
+        order = np.lexsort((rank[act], group))
+        veh, g, n = act[order], group[order], demand[act][order]
+        csum = np.cumsum(n)
+        g_first = np.searchsorted(g, np.arange(n_groups))
+        before = csum - n - (csum - n)[np.minimum(g_first, g.size - 1)][g]
+        units = np.clip(sizes[g] - before, 0, n)
+        total = int(units.sum())
+        if total == 0:
+            return veh[:0], veh[:0]
+        tok = np.repeat(np.arange(veh.size), units)
+        unit = np.arange(total) - np.repeat(np.cumsum(units) - units, units)
+        if self.ru_pattern == "comb":
+            tg = g[tok]
+            srt = np.lexsort((tok, unit, tg))
+            pos = np.empty(total, dtype=np.int64)
+            tok_start = np.cumsum(np.bincount(tg, minlength=n_groups))
+            tok_start = tok_start - np.bincount(tg, minlength=n_groups)
+            pos[srt] = np.arange(total) - tok_start[tg[srt]]
+        else:
+            pos = before[tok] + unit
+        return veh[tok], pool[pool_start[g[tok]] + pos]
+
+    def _group_rus(self, quota: np.ndarray, g_demand: np.ndarray, member: np.ndarray, n_ru: int
+                   ) -> list[np.ndarray]:
+        """First-fit RU sets of the groups: quotas first (largest first), then leftovers to unmet demand."""
+        free = np.ones((member.shape[1], n_ru), dtype=bool)
+        order = np.argsort(-quota, kind="stable")
+        lists: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * quota.size
+        rsus = [np.flatnonzero(m) for m in member]
+        for want in (quota, g_demand):
+            for g in order:
+                need = int(want[g]) - lists[g].size
+                if need <= 0:
+                    continue
+                take = _pick(np.flatnonzero(free[rsus[g]].all(axis=0)), need, self.ru_pattern)
+                free[rsus[g][:, None], take] = False
+                lists[g] = np.sort(np.concatenate([lists[g], take]))
+        return lists
+
+
+class RoundRobinScheduler(_GroupScheduler):
+    """Round robin: inside a group the vehicle served longest ago goes first; groups share by demand.
+
+    Stateful: the history is keyed by ``veh_keys`` (pass stable ids, e.g. integer-coded SUMO ids, so that
+    vehicles entering and leaving do not perturb the rotation; default: the row index).
+    """
+
+    name = "round_robin"
+
+    def _priority(self, last: np.ndarray, keys: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        return np.lexsort((keys, last))
+
+    def _share(self, demand: np.ndarray, weighted: np.ndarray) -> np.ndarray:
+        return demand
+
+
+class RequestWeightedScheduler(_GroupScheduler):
+    """Request-weighted: higher weight first (ties: served longest ago); groups share by Σ weight·demand."""
+
+    name = "request_weighted"
+
+    def _priority(self, last: np.ndarray, keys: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        return np.lexsort((keys, last, -weight))
+
+    def _share(self, demand: np.ndarray, weighted: np.ndarray) -> np.ndarray:
+        return weighted
+
+
+SCHEDULERS = {"round_robin": RoundRobinScheduler, "request_weighted": RequestWeightedScheduler}
+
+
+def make_scheduler(name: str, ru_pattern: str = "contiguous") -> Scheduler:
+    """A scheduler by its config name (``radio.scheduler``) with the RU pattern ``radio.ru_pattern``."""
+    try:
+        cls = SCHEDULERS[name]
+    except KeyError:
+        known = ", ".join(SCHEDULERS)
+        raise UserError(f"radio.scheduler: unknown scheduler {name!r} (known: {known})") from None
+    return cls(ru_pattern)

@@ -1,0 +1,220 @@
+"""Beamformers under the per-RSU power constraint and their response toward every victim (MODEL 4, 5, 12).
+
+A :class:`Beams` value says how every RSU r forms the beam f_rk of the stream it carries on RU k (MODEL 5: one
+stream per RSU and RU, toward vehicle s = srv(r, k)):
+
+* ``angle_mrt``: f_rk = √p_rs · ā(û_rs)/√M, steered at a predicted direction cosine û (no phase);
+* ``csi_mrt``:   f_rk = √p_rs · h_rsᵏ/‖h_rsᵏ‖ (phase aligned: coherent joint transmission);
+* ``zf``:        local zero-forcing f_rk ∝ P⊥{h_rv′ᵏ} h_rsᵏ, nulls toward the vehicles other RSUs serve on RU k
+                 (MODEL 12); phase aligned like CSI-MRT;
+* ``raw``:       any f (R, K, M), e.g. from a learned policy, with Σ_k ‖f_rk‖² ≤ P_r.
+
+p_rs = power_scale[r, s] · P_r/K, so Σ_k ‖f_rk‖² ≤ P_r holds by construction (MODEL 3, paper E16 corrected).
+
+:func:`beam_responses` evaluates h_rvᵏᴴ f_rk for every victim (v active on k) and every RSU in closed form:
+with α = λ/(4πd)·e^{jφ}, φ = 2πf_k d/c (MODEL 4) and D_M the array factor (:mod:`array`),
+
+    angle-MRT  h_rvᴴ f = |α_rv| e^{−jφ_rv} √(p/M) D_M(u_rv − û_rs)
+    CSI-MRT    h_rvᴴ f = |α_rv| e^{j(φ_rs − φ_rv)} √(p/M) D_M(u_rv − u_rs)
+    ZF         h_rvᴴ f = |α_rv| e^{j(φ_rs − φ_rv)} √p ā_vᴴP⊥ā_s / ‖P⊥ā_s‖, P⊥ from pseudo-inverted Gram matrices of D_M values,
+
+so the cost is O(A·R) for A active (vehicle, RU) entries (plus tiny J×J solves for ZF); only raw beams need
+length-M vectors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from isac_cosim.config import RadioConfig
+from isac_cosim.radio.allocation import StreamTable
+from isac_cosim.radio.array import array_factor, dirichlet_gain, dirichlet_ratio, steering_vector
+from isac_cosim.radio.channel import los_phase_rad, ru_offsets_hz
+from isac_cosim.radio.geometry import PairGeometry, check_vehicle_finite
+
+BEAM_KINDS = ("angle_mrt", "csi_mrt", "zf", "raw")
+ZF_MIN_RESIDUAL = 1e-6
+"""A ZF beam whose ‖P⊥ā_s‖² falls below this fraction of M cannot serve s and is switched off."""
+
+
+@dataclass(frozen=True)
+class Beams:
+    """How every RSU beams on the RUs it serves (MODEL 4, 12).
+
+    kind:        one of BEAM_KINDS
+    steer_u:     (R, V) float64, predicted direction cosines û (angle_mrt only; RSU r steers û[r, s] toward s)
+    power_scale: (R, V) float64 in [0, 1] or None (= 1): per-RU power of RSU r toward s as a share of P_r/K
+    weights:     (R, K, M) complex, raw beams (raw only); entries of RUs an RSU does not serve are ignored
+    coherent:    combine a cluster's signals coherently (MODEL 5); default False for angle_mrt, else True
+    """
+
+    kind: str
+    steer_u: np.ndarray | None = None
+    power_scale: np.ndarray | None = None
+    weights: np.ndarray | None = None
+    coherent: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in BEAM_KINDS:
+            raise ValueError(f"beam kind {self.kind!r}: expected one of {', '.join(BEAM_KINDS)}")
+        if self.coherent is None:
+            object.__setattr__(self, "coherent", self.kind != "angle_mrt")
+        if self.kind == "angle_mrt":
+            if self.steer_u is None:
+                raise ValueError("angle_mrt beams need steer_u (R, V)")
+            steer = np.asarray(self.steer_u, dtype=np.float64)
+            check_vehicle_finite("steer_u", steer, vehicle_axis=1)
+            object.__setattr__(self, "steer_u", steer)
+        if self.power_scale is not None:
+            scale = np.asarray(self.power_scale, dtype=np.float64)
+            check_vehicle_finite("power_scale", scale, vehicle_axis=1)
+            if scale.min(initial=0.0) < 0.0 or scale.max(initial=0.0) > 1.0:
+                raise ValueError("power_scale: expected values in [0, 1] (share of P_r/K per RU)")
+            object.__setattr__(self, "power_scale", scale)
+        if self.kind == "raw":
+            if self.weights is None:
+                raise ValueError("raw beams need weights (R, K, M)")
+            object.__setattr__(self, "weights", np.asarray(self.weights, dtype=np.complex128))
+
+
+def angle_mrt(steer_u: np.ndarray, power_scale: np.ndarray | None = None, coherent: bool = False) -> Beams:
+    """Angle-MRT beams steered at predicted direction cosines steer_u (R, V) (MODEL 4)."""
+    return Beams("angle_mrt", steer_u=steer_u, power_scale=power_scale, coherent=coherent)
+
+
+def csi_mrt(power_scale: np.ndarray | None = None) -> Beams:
+    """CSI-MRT beams f = √p h/‖h‖, coherent joint transmission (MODEL 4, 5)."""
+    return Beams("csi_mrt", power_scale=power_scale)
+
+
+def zero_forcing(power_scale: np.ndarray | None = None) -> Beams:
+    """Local zero-forcing beams, nulls toward other RSUs' victims on the same RU (MODEL 12)."""
+    return Beams("zf", power_scale=power_scale)
+
+
+def raw_beams(weights: np.ndarray, coherent: bool = True) -> Beams:
+    """Arbitrary beams (R, K, M) complex under Σ_k ‖f_rk‖² ≤ P_r (checked when evaluated)."""
+    return Beams("raw", weights=weights, coherent=coherent)
+
+
+def make_beams(kind: str, steer_u: np.ndarray | None = None, power_scale: np.ndarray | None = None,
+               weights: np.ndarray | None = None) -> Beams:
+    """Beams by name (``radio.beam``; 'single_rsu' is CSI-MRT over clusters of size 1, see serving_clusters)."""
+    if kind == "single_rsu":
+        kind = "csi_mrt"
+    return Beams(kind, steer_u=steer_u, power_scale=power_scale, weights=weights)
+
+
+def project_power(weights: np.ndarray, rsu_power_w: float) -> np.ndarray:
+    """Scale each RSU's beams (R, K, M) down, where needed, to Σ_k ‖f_rk‖² ≤ P_r (MODEL 4)."""
+    total = np.sum(np.abs(weights) ** 2, axis=(1, 2))
+    scale = np.sqrt(np.minimum(1.0, rsu_power_w / np.where(total > 0, total, 1.0)))
+    return weights * scale[:, None, None]
+
+
+class BeamResponse(NamedTuple):
+    """Beam responses of a slot, indexed like :class:`StreamTable` entries (MODEL 5).
+
+    amplitude:   (A, R) complex128, h_rvᵏᴴ f_rk for victim entry a = (v, k) and RSU r (0 where r is idle on k);
+                 None when only powers were asked for
+    power:       (A, R) float64, |h_rvᵏᴴ f_rk|²
+    stream_gain: (S,) float64, |ā(u_rs)ᴴ f_rk|² of every stream toward its own vehicle (the sensing gain) [W]
+    """
+
+    amplitude: np.ndarray | None
+    power: np.ndarray
+    stream_gain: np.ndarray
+
+
+def beam_responses(beams: Beams, table: StreamTable, pg: PairGeometry, config: RadioConfig,
+                   coherent: bool) -> BeamResponse:
+    """h_rvᵏᴴ f_rk for every active (v, k) and every RSU r, in closed form for MRT and ZF (MODEL 4, 5, 12).
+
+    The beam gain toward each victim, |ā(u_rv)ᴴ f_rk|², times the path gain (λ/4πd_rv)² is the received
+    power; the phases e^{j(φ_rs − φ_rv)} (CSI-aligned beams) or e^{−jφ_rv} (angle-MRT, raw) are formed only when
+    the combining is coherent.
+    """
+    n_ru, n_rsu = table.server.shape
+    n_veh = pg.d_m.shape[1]
+    m = config.n_antennas
+    server = table.entry_server
+    has = server >= 0
+    offsets = np.arange(n_rsu) * n_veh
+    idx_rv = table.veh[:, None] + offsets
+    idx_rs = np.maximum(server, 0) + offsets
+    per_ru_w = config.rsu_power_w / n_ru
+    p = per_ru_w * has if beams.power_scale is None else per_ru_w * has * beams.power_scale.take(idx_rs)
+    d_rv = pg.d_m.take(idx_rv)
+    path2 = (config.wavelength_m / (4.0 * np.pi)) ** 2 / (d_rv * d_rv)
+    u_rv = pg.u.take(idx_rv)
+
+    if beams.kind == "raw":
+        _check_raw_power(beams.weights, table, config)
+        f = beams.weights[np.arange(n_rsu), table.ru[:, None]]
+        shape = np.einsum("arm,arm->ar", np.conj(steering_vector(u_rv, m)), f) * has
+    else:
+        t = u_rv - (beams.steer_u if beams.kind == "angle_mrt" else pg.u).take(idx_rs)
+        if beams.kind == "zf":
+            x, resid2 = _zf_projection(table, pg, m, u_rv, t)
+            p = np.where(resid2 >= ZF_MIN_RESIDUAL * m, p, 0.0)
+            shape = np.sqrt(p / np.maximum(resid2, ZF_MIN_RESIDUAL * m)) * x
+        elif not coherent:
+            gain = p * dirichlet_gain(t, m)
+            return BeamResponse(None, path2 * gain, gain.take(table.stream_cell))
+        else:
+            shape = np.sqrt(p / m) * dirichlet_ratio(t, m) * np.exp(0.5j * np.pi * (m - 1) * t)
+    gain = shape.real**2 + shape.imag**2
+    amplitude = None
+    if coherent:
+        freq = config.carrier_hz + ru_offsets_hz(config).take(table.ru)[:, None]
+        phase = -los_phase_rad(freq, d_rv)
+        if beams.kind in ("csi_mrt", "zf"):
+            phase = phase + los_phase_rad(freq, pg.d_m.take(idx_rs))
+        amplitude = np.sqrt(path2) * np.exp(1j * phase) * shape
+    return BeamResponse(amplitude, path2 * gain, gain.take(table.stream_cell))
+
+
+def _check_raw_power(weights: np.ndarray, table: StreamTable, config: RadioConfig) -> None:
+    n_ru, n_rsu = table.server.shape
+    if weights.shape != (n_rsu, n_ru, config.n_antennas):
+        raise ValueError(f"raw beams: expected weights of shape {(n_rsu, n_ru, config.n_antennas)}, "
+                         f"got {weights.shape}")
+    if not np.isfinite(weights).all():
+        r, k = np.argwhere(~np.isfinite(weights).all(axis=2))[0]
+        raise ValueError(f"raw beams: non-finite weights of RSU {r} on RU {k}")
+    used = np.sum(np.abs(weights) ** 2, axis=2) * (table.server.T >= 0)
+    total = used.sum(axis=1)
+    if np.any(total > config.rsu_power_w * (1.0 + 1e-9)):
+        r = int(np.argmax(total))
+        raise ValueError(f"raw beams: RSU {r} radiates {total[r]:.4g} W > P_r = {config.rsu_power_w:.4g} W "
+                         "(Σ_k ‖f_rk‖² ≤ P_r, MODEL 4); see project_power")
+
+
+def _zf_projection(table: StreamTable, pg: PairGeometry, m: int, u_rv: np.ndarray, t_rs: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """ā_vᴴ P⊥ ā_s (A, R) and ‖P⊥ā_s‖² (A, R) for local ZF, from Gram matrices of D_M values (MODEL 12).
+
+    P⊥ projects out the steering vectors, seen from r, of the other vehicles active on the stream's RU;
+    ā_vᴴP⊥ā_s = D(u_v − u_s) − [D(u_v − u_n)]ₙ Γ⁺ [D(u_n − u_s)]ₙ with Γ = [D(u_n − u_n′)].
+    """
+    n_ru, n_rsu = table.server.shape
+    n_slots = table.n_slots
+    rr = np.arange(n_rsu)
+    victims = np.full((n_ru, n_slots), -1, dtype=np.int64)
+    victims[table.ru, table.slot] = table.veh
+    own = table.server_slot
+    mask = (victims[:, None, :] >= 0) & (own[:, :, None] >= 0) & (np.arange(n_slots) != own[:, :, None])
+    u_null = pg.u[rr[None, :, None], np.maximum(victims, 0)[:, None, :]]
+    u_s = pg.u[rr[None, :], np.maximum(table.server, 0)]
+    pair = mask[..., :, None] & mask[..., None, :]
+    gram = np.where(pair, array_factor(u_null[..., :, None] - u_null[..., None, :], m), np.eye(n_slots))
+    b = np.where(mask, array_factor(u_null - u_s[..., None], m), 0.0)
+    y = np.einsum("krij,krj->kri", np.linalg.pinv(gram, hermitian=True), b)
+    resid2 = m - np.real(np.sum(np.conj(b) * y, axis=-1))
+    ka = table.ru
+    cross = array_factor(u_rv[:, :, None] - u_null[ka], m)
+    x = array_factor(t_rs, m) - np.sum(cross * y[ka], axis=-1)
+    return x, resid2[ka]

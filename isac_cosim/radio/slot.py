@@ -1,0 +1,184 @@
+"""One short-term slot of the radio layer: ``evaluate_slot`` and its outcome (MODEL 2–6).
+
+``evaluate_slot(geometry, beams, allocation, config, rng)`` computes, for one slot, the geometry of every
+RSU–vehicle pair, the SINR of every active (vehicle, RU) entry, the rate of every CAV, and for every sensed
+pair (an RSU beaming toward a vehicle on at least one RU) the echo SNR, the four CRBs, the 20 dB detection
+decision, noisy estimates and the horizontal-position estimate, fused per vehicle. The cost follows OFDMA:
+O(R·V) geometry plus O(K·R·victims per RU) radio, no V×V×K×M tensors.
+
+Noise draws: one ``rng.standard_normal((3, P))`` call per slot, rows (d, u, v_r), column p for pair p (pairs
+ordered by RSU, then vehicle); drawn for every pair, detected or not, so the stream of draws depends only on P.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from isac_cosim.config import RadioConfig
+from isac_cosim.errors import UserError
+from isac_cosim.radio import sensing
+from isac_cosim.radio.allocation import Allocation, StreamTable, stream_table
+from isac_cosim.radio.beams import BeamResponse, Beams, beam_responses
+from isac_cosim.radio.channel import ru_offsets_hz
+from isac_cosim.radio.comms import entry_sinr, rate_bps
+from isac_cosim.radio.geometry import PairGeometry, SlotGeometry, pair_geometry, position_gradients, position_xy
+
+_TINY_W = 1e-300
+"""Added to the per-RU beam gains used as B_rms² weights: equal weights when a pair receives no power."""
+
+
+@dataclass(frozen=True)
+class RadioOutcome:
+    """Everything the radio layer computes for one short-term slot. R RSUs, V vehicles, K RUs, P sensed pairs.
+
+    Geometry (MODEL 2), (R, V) float64: ``d_m``, ``u``, ``v_r_mps``.
+
+    Communication (MODEL 5):
+      sinr:     (V, K) float64, linear Γ_vᵏ on every ρ = 1 entry (HDVs included), NaN where ρ_vᵏ = 0
+      rate_bps: (V,) float64, R_v = Σ_k ρ_vᵏ w log₂(1 + Γ_vᵏ) for CAVs; 0 for HDVs (nobody decodes them)
+      coherent: whether joint transmission was combined coherently
+
+    Sensing (MODEL 6), one row per (RSU, vehicle) pair the RSU beams toward, ordered by (RSU, vehicle):
+      pair_rsu, pair_veh: (P,) int64
+      n_ru:               (P,) int64, RUs in 𝓣_rv
+      G:                  (P,) int64, resource elements |𝓣_rv|·N_s = n_ru·Q·N_s
+      snr_echo_tot:       (P,) float64, linear SNR_tot
+      brms2_hz2:          (P,) float64, B_rms² of the pair's tones
+      crb_u, crb_theta_rad2, crb_d_m2, crb_vr_m2ps2: (P,) float64 (inf where SNR_tot = 0)
+      detected:           (P,) bool, SNR_tot ≥ detection_snr_db (20 dB)
+      var_u, var_theta_rad2, var_d_m2, var_vr_m2ps2: (P,) float64, CRB + floor² (the u floor is floor_θ²(1−u²))
+      d_hat_m, u_hat, theta_hat_rad, vr_hat_mps: (P,) float64, truth + N(0, var); NaN where not detected;
+                          u_hat is clipped to [−1, 1]; d_hat is NaN also when B_rms = 0 (one tone: no range)
+      xy_hat_m:           (P, 2) float64, horizontal position from (d_hat, u_hat) (MODEL 2) on the true side of
+                          the array axis (a ULA cannot tell the sides apart); NaN without a range estimate
+
+    Fusion per vehicle (MODEL 2, 6), inverse-covariance weighting over the RSUs that detected (and ranged) it,
+    each with the covariance J·diag(var_d, var_u)·Jᵀ of MODEL 2 (J at the true (d, u)):
+      est_xy_m: (V, 2), est_cov_xy_m2: (V, 2, 2) float64, NaN where est_valid is False; est_valid: (V,) bool
+    """
+
+    d_m: np.ndarray
+    u: np.ndarray
+    v_r_mps: np.ndarray
+    sinr: np.ndarray
+    rate_bps: np.ndarray
+    coherent: bool
+    pair_rsu: np.ndarray
+    pair_veh: np.ndarray
+    n_ru: np.ndarray
+    G: np.ndarray
+    snr_echo_tot: np.ndarray
+    brms2_hz2: np.ndarray
+    crb_u: np.ndarray
+    crb_theta_rad2: np.ndarray
+    crb_d_m2: np.ndarray
+    crb_vr_m2ps2: np.ndarray
+    detected: np.ndarray
+    var_u: np.ndarray
+    var_theta_rad2: np.ndarray
+    var_d_m2: np.ndarray
+    var_vr_m2ps2: np.ndarray
+    d_hat_m: np.ndarray
+    u_hat: np.ndarray
+    theta_hat_rad: np.ndarray
+    vr_hat_mps: np.ndarray
+    xy_hat_m: np.ndarray
+    est_xy_m: np.ndarray
+    est_cov_xy_m2: np.ndarray
+    est_valid: np.ndarray
+
+
+def check_slot_inputs(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig) -> None:
+    """Shape and numerology checks shared by :func:`evaluate_slot` and the reference."""
+    n_rsu, n_veh, n_ru = geometry.n_rsus, geometry.n_vehicles, config.n_resource_units
+    if config.n_tones % n_ru:
+        raise UserError(f"radio.n_resource_units: {n_ru} does not divide n_tones = {config.n_tones} (MODEL 3)")
+    if allocation.rho.shape != (n_veh, n_ru):
+        raise ValueError(f"allocation.rho: expected shape ({n_veh}, {n_ru}), got {allocation.rho.shape}")
+    for name in ("steer_u", "power_scale"):
+        arr = getattr(beams, name)
+        if arr is not None and arr.shape != (n_rsu, n_veh):
+            raise ValueError(f"beams.{name}: expected shape ({n_rsu}, {n_veh}), got {arr.shape}")
+
+
+def evaluate_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig,
+                  rng: np.random.Generator) -> RadioOutcome:
+    """Evaluate one short-term slot (MODEL 2–6); see :class:`RadioOutcome` for the arrays returned.
+
+    Raises OfdmaError (a UserError) if the allocation breaks the OFDMA rule, NumericalError naming the vehicle
+    index for non-finite inputs or a vehicle at an RSU's position.
+    """
+    check_slot_inputs(geometry, beams, allocation, config)
+    n_veh, n_ru = geometry.n_vehicles, config.n_resource_units
+    pg = pair_geometry(geometry)
+    table = stream_table(allocation, geometry.n_rsus)
+    resp = _responses(beams, table, pg, config)
+    gamma = entry_sinr(table, resp.amplitude, resp.power, config.noise_ru_w)
+    sinr = np.full((n_veh, n_ru), np.nan)
+    sinr[table.veh, table.ru] = gamma
+    rate = rate_bps(table.veh, gamma, config.ru_bandwidth_hz, n_veh) * geometry.is_cav
+    return _sense(geometry, pg, table, resp.stream_gain, sinr, rate, bool(beams.coherent), config, rng)
+
+
+def _responses(beams: Beams, table: StreamTable, pg: PairGeometry, config: RadioConfig) -> BeamResponse:
+    if table.ru.size == 0:
+        empty = np.zeros((0, table.server.shape[1]))
+        return BeamResponse(empty.astype(np.complex128) if beams.coherent else None, empty, np.zeros(0))
+    return beam_responses(beams, table, pg, config, bool(beams.coherent))
+
+
+def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: np.ndarray, sinr: np.ndarray,
+           rate: np.ndarray, coherent: bool, config: RadioConfig, rng: np.random.Generator) -> RadioOutcome:
+    """Sensing of every pair an RSU beams toward, from the per-stream beam gains ``gain`` (S,) (MODEL 6)."""
+    n_veh = geometry.n_vehicles
+    key = table.stream_rsu * n_veh + table.veh[table.stream_entry]
+    is_pair = np.zeros(geometry.n_rsus * n_veh, dtype=bool)
+    is_pair[key] = True
+    pairs = np.flatnonzero(is_pair)
+    n_pairs = pairs.size
+    inv = (np.cumsum(is_pair) - 1).take(key)
+    pr, pv = np.divmod(pairs, n_veh)
+
+    f = ru_offsets_hz(config).take(table.ru.take(table.stream_entry))
+    first = np.empty(n_pairs)
+    first[inv[::-1]] = f[::-1]
+    f = f - first.take(inv)
+    w = gain + _TINY_W
+    wsum = np.bincount(inv, weights=w, minlength=n_pairs)
+    mean = np.bincount(inv, weights=w * f, minlength=n_pairs) / wsum
+    dev = f - mean.take(inv)
+    brms2 = np.bincount(inv, weights=w * dev * dev, minlength=n_pairs) / wsum + sensing.ru_bandwidth_rms2_hz2(config)
+    n_ru = np.bincount(inv, minlength=n_pairs)
+
+    d, u, vr = pg.d_m.take(pairs), pg.u.take(pairs), pg.v_r_mps.take(pairs)
+    beta2 = sensing.echo_beta2(d, config.wavelength_m, config.rcs_m2)
+    snr = sensing.echo_snr_tot(beta2, np.bincount(inv, weights=gain, minlength=n_pairs), config)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crb_u, crb_th, crb_d, crb_v = sensing.crbs(snr, brms2, u, config)
+    var_u, var_th, var_d, var_v = sensing.estimate_variances(crb_u, crb_th, crb_d, crb_v, u, config)
+    detected = snr >= sensing.detection_threshold(config)
+
+    z = rng.standard_normal((3, n_pairs))
+    miss = np.where(detected, 0.0, np.nan)
+    ranged = np.where(var_d < np.inf, miss, np.nan)
+    d_hat = d + np.sqrt(var_d) * z[0] + ranged
+    u_hat = np.clip(u + np.sqrt(var_u) * z[1], -1.0, 1.0) + miss
+    vr_hat = vr + np.sqrt(var_v) * z[2] + miss
+
+    diff = geometry.veh_pos_m.take(pv, axis=0) - geometry.rsu_pos_m.take(pr, axis=0)
+    axis_xy = geometry.rsu_axis[:, :2].take(pr, axis=0)
+    side = np.where(diff[:, 1] * axis_xy[:, 0] >= diff[:, 0] * axis_xy[:, 1], 1.0, -1.0)
+    xy_hat = position_xy(d_hat, u_hat, diff[:, 2], side, geometry.rsu_pos_m[:, :2].take(pr, axis=0), axis_xy)
+    use = np.flatnonzero(ranged == 0.0)
+    grad_d, grad_u = position_gradients(diff[use, :2], d.take(use), u.take(use), axis_xy.take(use, axis=0))
+    est_xy, est_cov, est_valid = sensing.fuse_positions(pv.take(use), xy_hat.take(use, axis=0), grad_d, grad_u,
+                                                        var_d.take(use), var_u.take(use), n_veh)
+    return RadioOutcome(
+        d_m=pg.d_m, u=pg.u, v_r_mps=pg.v_r_mps, sinr=sinr, rate_bps=rate, coherent=coherent,
+        pair_rsu=pr, pair_veh=pv, n_ru=n_ru, G=n_ru * config.tones_per_ru * config.n_symbols,
+        snr_echo_tot=snr, brms2_hz2=brms2, crb_u=crb_u, crb_theta_rad2=crb_th, crb_d_m2=crb_d,
+        crb_vr_m2ps2=crb_v, detected=detected, var_u=var_u, var_theta_rad2=var_th, var_d_m2=var_d,
+        var_vr_m2ps2=var_v, d_hat_m=d_hat, u_hat=u_hat, theta_hat_rad=np.arccos(u_hat), vr_hat_mps=vr_hat,
+        xy_hat_m=xy_hat, est_xy_m=est_xy, est_cov_xy_m2=est_cov, est_valid=est_valid)

@@ -1,0 +1,140 @@
+"""A crash-safe MCAP file: written as ``NAME.part``, renamed to ``NAME`` once ``finish()`` has run.
+
+mcap 1.6's ``Writer`` (zstd, 1 MiB chunks, every index) has no context manager and cannot append, and a
+torn file keeps only its complete chunks (research note §3). :class:`McapFile` adds:
+
+* the ``.part`` → final rename, after an fsync, so a complete file can be told from a crashed one by its name;
+* ``flush()``, which closes the open chunk and hands it to the OS: a SIGKILL loses only what came after;
+* registration of the log's channels (protobuf with the embedded descriptor set, or JSON with a JSON Schema);
+* a context manager and an idempotent :meth:`close`.
+
+File naming of a run directory (:func:`segment_name`): ``run.mcap`` for an unsegmented run, else ``run-0001.mcap``,
+``run-0002.mcap``, … (``recording.segment_s``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Mapping
+
+from mcap.writer import CompressionType, IndexType, Writer
+
+from isac_cosim import __version__
+from isac_cosim.recording.schemas import JSON_CHANNELS, PROTOBUF_CHANNELS, channel_metadata
+
+LIBRARY = f"isac-cosim/{__version__}"
+"""MCAP header ``library`` of every file the project writes (readers check the ``isac-cosim/`` prefix)."""
+CHUNK_BYTES = 1 << 20
+PART_SUFFIX = ".part"
+RUN_STEM = "run"
+
+
+def segment_name(index: int | None) -> str:
+    """``run.mcap`` (index None) or ``run-0001.mcap`` for segment 1, …"""
+    return f"{RUN_STEM}.mcap" if index is None else f"{RUN_STEM}-{index:04d}.mcap"
+
+
+class McapFile:
+    """One MCAP file being written; see the module docstring. Not thread-safe (one writer per process)."""
+
+    def __init__(self, path: Path, *, library: str = LIBRARY, chunk_bytes: int = CHUNK_BYTES,
+                 compression: CompressionType = CompressionType.ZSTD) -> None:
+        self.path = Path(path)
+        self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
+        self._stream = open(self.part_path, "wb")
+        self.writer = Writer(self._stream, chunk_size=chunk_bytes, compression=compression,
+                             index_types=IndexType.ALL)
+        self.writer.start(profile="", library=library)
+        self.channels: dict[str, int] = {}
+        self._schemas: dict[tuple[str, str], int] = {}
+        self.closed = False
+
+    # ------------------------------------------------------------------------------------------ registration
+    def schema(self, name: str, encoding: str, data: bytes) -> int:
+        key = (name, encoding)
+        if key not in self._schemas:
+            self._schemas[key] = self.writer.register_schema(name=name, encoding=encoding, data=data)
+        return self._schemas[key]
+
+    def log_channel(self, topic: str) -> int:
+        """Register one of the log's channels (:mod:`schemas`) and return its id."""
+        if topic in PROTOBUF_CHANNELS:
+            spec = PROTOBUF_CHANNELS[topic]
+            sid = self.schema(spec.full_name, "protobuf", spec.file_descriptor_set())
+            encoding = "protobuf"
+        else:
+            name, js, _ = JSON_CHANNELS[topic]
+            sid = self.schema(name, "jsonschema", json.dumps(js).encode())
+            encoding = "json"
+        return self.channel(topic, encoding, sid, channel_metadata(topic))
+
+    def channel(self, topic: str, message_encoding: str, schema_id: int,
+                metadata: Mapping[str, str] | None = None) -> int:
+        cid = self.writer.register_channel(topic=topic, message_encoding=message_encoding, schema_id=schema_id,
+                                           metadata=dict(metadata or {}))
+        self.channels[topic] = cid
+        return cid
+
+    # ------------------------------------------------------------------------------------------ data
+    def write(self, channel_id: int, time_ns: int, data: bytes, sequence: int = 0) -> None:
+        self.writer.add_message(channel_id=channel_id, log_time=time_ns, data=data, publish_time=time_ns,
+                                sequence=sequence)
+
+    def metadata(self, name: str, data: Mapping[str, str]) -> None:
+        self.writer.add_metadata(name, dict(data))
+
+    def flush(self) -> None:
+        """Close the open chunk and hand everything to the OS (no fsync)."""
+        self.writer.flush()
+
+    def close(self, rename: bool = True) -> Path:
+        """Write the summary and footer, fsync, close and rename ``.part`` → final. Idempotent."""
+        if self.closed:
+            return self.path if rename else self.part_path
+        self.closed = True
+        try:
+            self.writer.finish()
+            self._stream.flush()
+            os.fsync(self._stream.fileno())
+        finally:
+            self._stream.close()
+        if rename:
+            os.replace(self.part_path, self.path)
+            return self.path
+        return self.part_path
+
+    def __enter__(self) -> McapFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def flatten(prefix: str, value: object, out: dict[str, str]) -> dict[str, str]:
+    """Flatten nested mappings to dotted keys with JSON values (MCAP metadata is a str → str map)."""
+    if isinstance(value, Mapping) and value:
+        for k, v in value.items():
+            flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
+    else:
+        out[prefix] = json.dumps(value, allow_nan=True, default=str)
+    return out
+
+
+def unflatten(data: Mapping[str, str]) -> dict:
+    """Inverse of :func:`flatten` (values parsed as JSON)."""
+    out: dict = {}
+    for key, text in data.items():
+        node = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            nxt = node.setdefault(p, {})
+            if not isinstance(nxt, dict):
+                nxt = node[p] = {}
+            node = nxt
+        try:
+            node[parts[-1]] = json.loads(text)
+        except ValueError:
+            node[parts[-1]] = text
+    return out

@@ -1,0 +1,120 @@
+"""Protobuf wire encoding straight from NumPy arrays (for the columnar log messages).
+
+The log's heavy messages hold only scalars and *packed* repeated numeric fields, one array per column. Their
+wire format is simple: a packed field is ``tag, varint(byte length), payload``, and the payload of a fixed-width
+field (``double``, ``float``) is the array's little-endian bytes. Encoding it with ``ndarray.tobytes()`` costs
+about a microsecond per column, where building a upb message from ``arr.tolist()`` costs ~60 ns per element.
+Varint columns (``uint32``, ``sint32``, ``bool``) are encoded vectorised (:func:`varints`). The output parses
+with any protobuf library against the descriptors of :mod:`isac_cosim.recording.schemas` (tested).
+
+Wire types: 0 varint, 1 64-bit, 2 length-delimited, 5 32-bit.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+WIRE_VARINT = 0
+WIRE_I64 = 1
+WIRE_LEN = 2
+WIRE_I32 = 5
+
+_U8 = np.uint8
+_U64 = np.uint64
+
+
+def varint(value: int) -> bytes:
+    """One unsigned varint (value ≥ 0)."""
+    if value < 0x80:
+        return bytes((value,))
+    out = bytearray()
+    while value >= 0x80:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+def tag(field_number: int, wire_type: int) -> bytes:
+    return varint((field_number << 3) | wire_type)
+
+
+def zigzag(values: np.ndarray) -> np.ndarray:
+    """ZigZag mapping of signed integers (sint32/sint64), (n,) int64 → (n,) uint64."""
+    v = np.asarray(values, dtype=np.int64)
+    return ((v << 1) ^ (v >> 63)).astype(_U64)
+
+
+def varints(values: np.ndarray) -> bytes:
+    """Concatenated unsigned varints of a non-negative integer array (any shape; C order)."""
+    v = np.asarray(values).ravel()
+    if v.size == 0:
+        return b""
+    v = v.astype(_U64, copy=False)
+    top = int(v.max())
+    if top < 0x80:
+        return v.astype(_U8).tobytes()
+    n_col = (top.bit_length() + 6) // 7
+    shifts = (7 * np.arange(n_col, dtype=_U64))[None, :]
+    groups = (v[:, None] >> shifts) & _U64(0x7F)
+    n_bytes = np.ones(v.size, dtype=np.int64)
+    for k in range(1, n_col):
+        n_bytes += v >= _U64(1 << (7 * k))
+    col = np.arange(n_col)[None, :]
+    groups |= (col < (n_bytes[:, None] - 1)).astype(_U64) << _U64(7)
+    return groups.astype(_U8)[col < n_bytes[:, None]].tobytes()
+
+
+def packed(field_tag: bytes, payload: bytes) -> bytes:
+    """A packed repeated field (tag already with wire type 2); empty arrays are omitted, as protobuf does."""
+    if not payload:
+        return b""
+    return field_tag + varint(len(payload)) + payload
+
+
+_D = struct.Struct("<d")
+_F = struct.Struct("<f")
+
+
+def scalar_double(field_tag: bytes, value: float) -> bytes:
+    return field_tag + _D.pack(value) if value != 0.0 or np.signbit(value) else b""
+
+
+def scalar_float(field_tag: bytes, value: float) -> bytes:
+    return field_tag + _F.pack(value) if value != 0.0 else b""
+
+
+def scalar_varint(field_tag: bytes, value: int) -> bytes:
+    return field_tag + varint(int(value)) if value else b""
+
+
+def scalar_svarint(field_tag: bytes, value: int) -> bytes:
+    v = int(value)
+    return field_tag + varint((v << 1) ^ (v >> 63)) if v else b""
+
+
+def scalar_string(field_tag: bytes, value: str) -> bytes:
+    if not value:
+        return b""
+    data = value.encode()
+    return field_tag + varint(len(data)) + data
+
+
+def array_payload(kind: str, values) -> bytes:  # noqa: ANN001
+    """The packed payload of a column of protobuf scalar type ``kind``."""
+    if kind == "double":
+        return np.asarray(values, dtype="<f8").tobytes()
+    if kind == "float":
+        return np.asarray(values, dtype="<f4").tobytes()
+    if kind == "bool":
+        return np.asarray(values, dtype=bool).view(_U8).tobytes()
+    if kind in ("uint32", "uint64"):
+        arr = np.asarray(values)
+        if arr.size and arr.dtype.kind == "i" and int(arr.min()) < 0:
+            raise ValueError(f"negative value in an unsigned column: {int(arr.min())}")
+        return varints(arr)
+    if kind in ("sint32", "sint64"):
+        return varints(zigzag(values))
+    raise ValueError(f"unsupported packed column type {kind!r}")

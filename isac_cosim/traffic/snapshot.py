@@ -1,0 +1,102 @@
+"""The traffic state handed to the rest of the system once per long-term slot (MODEL 1, 2, 7).
+
+A :class:`TrafficSnapshot` holds one row per vehicle in the network, keyed by SUMO id. Rows are in the order the
+backend returns them; every consumer that keeps state across slots keys it by ``ids``, never by row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+HDV = 0
+CAV = 1
+
+
+@dataclass(frozen=True)
+class TrafficEvents:
+    """What happened during the last SUMO step (ids are SUMO vehicle ids)."""
+
+    departed: tuple[str, ...] = ()
+    arrived: tuple[str, ...] = ()
+    teleport_start: tuple[str, ...] = ()
+    teleport_end: tuple[str, ...] = ()
+    collisions: tuple[tuple[str, str, str], ...] = ()
+    """(collider, victim, type) as reported by SUMO's collision detection."""
+
+
+@dataclass(frozen=True)
+class TrafficSnapshot:
+    """Vehicle states at the start of long-term slot τ.
+
+    Arrays (V = number of vehicles in the network):
+
+    * ``ids``: (V,) object, SUMO vehicle ids.
+    * ``is_cav``: (V,) bool, role of each vehicle (MODEL 7: CAVs are controlled, HDVs are driven by SUMO).
+    * ``vtype``: (V,) object, SUMO vType ids.
+    * ``pos_m``: (V, 3) float64, vehicle centre (x, y, z) in network coordinates; z is the road height.
+    * ``speed_mps``: (V,) float64, longitudinal speed along the lane, as SUMO realised it.
+    * ``accel_mps2``: (V,) float64, acceleration SUMO realised in the last step (not the command).
+    * ``heading_rad``: (V,) float64, direction of travel, counter-clockwise from +x.
+    * ``lane_id``: (V,) object, SUMO lane ids; ``lane_index``: (V,) int64, index of the lane on its edge.
+    * ``lateral_offset_m``: (V,) float64, offset from the lane centre (positive to the left).
+    * ``length_m``: (V,) float64.
+    * ``leader_index``: (V,) int64, row of the nearest vehicle ahead in the same lane, −1 if none or not queried.
+    * ``leader_id``: (V,) object, SUMO id of that vehicle, '' if none.
+    * ``gap_m``: (V,) float64, bumper-to-bumper gap to the leader Δq (MODEL 7), +inf if none.
+    * ``allowed_speed_mps``: (V,) float64, the speed SUMO would drive freely (lane limit × speed factor, vType
+      maximum); NaN where not queried.
+
+    Leaders and allowed speeds are queried for CAVs (the vehicles whose safety is measured, MODEL 7); HDV rows
+    hold −1 / '' / +inf / NaN there.
+    """
+
+    time_s: float
+    ids: np.ndarray
+    is_cav: np.ndarray
+    vtype: np.ndarray
+    pos_m: np.ndarray
+    speed_mps: np.ndarray
+    accel_mps2: np.ndarray
+    heading_rad: np.ndarray
+    lane_id: np.ndarray
+    lane_index: np.ndarray
+    lateral_offset_m: np.ndarray
+    length_m: np.ndarray
+    leader_index: np.ndarray
+    leader_id: np.ndarray
+    gap_m: np.ndarray
+    allowed_speed_mps: np.ndarray
+    events: TrafficEvents = field(default_factory=TrafficEvents)
+
+    @property
+    def n_vehicles(self) -> int:
+        return int(self.ids.shape[0])
+
+    @property
+    def velocity_mps(self) -> np.ndarray:
+        """(V, 3) velocity vector (horizontal; the road height is taken as constant over a slot)."""
+        v = np.zeros((self.n_vehicles, 3))
+        v[:, 0] = self.speed_mps * np.cos(self.heading_rad)
+        v[:, 1] = self.speed_mps * np.sin(self.heading_rad)
+        return v
+
+    def index_of(self, vehicle_ids: np.ndarray | list[str]) -> np.ndarray:
+        """Rows of the given SUMO ids (−1 where absent)."""
+        lookup = {vid: i for i, vid in enumerate(self.ids.tolist())}
+        return np.array([lookup.get(v, -1) for v in vehicle_ids], dtype=np.int64)
+
+
+def empty_snapshot(time_s: float = 0.0) -> TrafficSnapshot:
+    """A snapshot with no vehicles."""
+    o = np.empty(0, dtype=object)
+    f = np.empty(0)
+    return TrafficSnapshot(time_s, o, np.empty(0, bool), o, np.empty((0, 3)), f, f, f, o, np.empty(0, np.int64), f, f,
+                           np.empty(0, np.int64), o, f, f)
+
+
+def leader_rows(ids: np.ndarray, leader_id: np.ndarray) -> np.ndarray:
+    """Map leader ids to rows of ``ids`` (−1 for '' or for a leader not in the snapshot). Shapes (V,)."""
+    lookup = {vid: i for i, vid in enumerate(ids.tolist())}
+    return np.fromiter((lookup.get(l, -1) for l in leader_id.tolist()), dtype=np.int64, count=len(leader_id))

@@ -1,0 +1,208 @@
+"""The libsumo backend: one SUMO simulation in this process, stepped once per long-term slot (MODEL 1).
+
+SUMO is started from the real binary found by ``sumolib.checkBinary("sumo")`` with a fixed seed. Vehicle state is
+read through libsumo variable subscriptions set up once per vehicle at departure, so a step costs one
+``simulationStep`` plus one ``getAllSubscriptionResults``; leaders and allowed speeds are subscribed for CAVs
+only. CAVs get their motion from :class:`isac_cosim.traffic.kinematics.CavDynamics` through ``setSpeed`` and
+``changeSublane`` (the choice is explained in ``kinematics.py``); HDVs are SUMO's own and react to the CAVs.
+
+libsumo supports one simulation per process; :class:`SumoBackend` refuses to start a second one.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from isac_cosim.errors import ScenarioError
+from isac_cosim.traffic.roles import RoleMarker
+from isac_cosim.traffic.scenario import Scenario
+from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot, leader_rows
+
+CAV_LANE_CHANGE_MODE = 0b0101_0000_0001
+"""Strategic lane changes only (the route must be followed), no cooperative/speed-gain/keep-right changes, and
+TraCI's sublane requests are executed while avoiding immediate collisions (SUMO lane-change-mode bits)."""
+
+_ACTIVE: list["SumoBackend"] = []
+
+
+def _libsumo():
+    import libsumo
+
+    return libsumo
+
+
+class SumoBackend:
+    """libsumo backend implementing :class:`isac_cosim.traffic.backend.TrafficBackend`."""
+
+    def __init__(self, scenario: Scenario, roles: RoleMarker, *, seed: int, step_length_s: float,
+                 lateral_resolution_m: float | None, cav_speed_mode: int = 25, collision_action: str = "warn",
+                 car_following: str = "", warmup_s: float = 0.0, leader_lookahead_m: float = 200.0,
+                 cav_max_speed_lat_mps: float = 5.0, extra_args: Sequence[str] = (), log_file: Path | None = None):
+        self.scenario = scenario
+        self.roles = roles
+        self.seed = seed
+        self.step_length_s = step_length_s
+        self.lateral_resolution_m = lateral_resolution_m
+        self.lateral_enabled = bool(lateral_resolution_m)
+        self.cav_speed_mode = cav_speed_mode
+        self.collision_action = collision_action
+        self.car_following = car_following
+        self.warmup_s = warmup_s
+        self.leader_lookahead_m = leader_lookahead_m
+        self.cav_max_speed_lat_mps = cav_max_speed_lat_mps
+        self.extra_args = tuple(extra_args)
+        self.log_file = log_file
+        self._cav: dict[str, bool] = {}
+        self._vtype: dict[str, str] = {}
+        self._min_gap: dict[str, float] = {}
+        self._running = False
+        self.time_s = scenario.begin_s
+
+    # ------------------------------------------------------------------------------------------ lifecycle
+    def command(self) -> list[str]:
+        """The SUMO command line (the binary from sumolib.checkBinary)."""
+        import sumolib
+
+        cmd = [sumolib.checkBinary("sumo"), "-c", str(self.scenario.sumocfg),
+               "--route-files", ",".join(str(p) for p in self.scenario.route_files),
+               "--seed", str(self.seed), "--step-length", repr(self.step_length_s),
+               "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
+               "--collision.action", self.collision_action]
+        if self.lateral_resolution_m:
+            cmd += ["--lateral-resolution", repr(self.lateral_resolution_m)]
+        if self.car_following:
+            cmd += ["--carfollow.model", self.car_following]
+        if self.log_file is not None:
+            cmd += ["--error-log", str(self.log_file)]
+        return cmd + list(self.extra_args)
+
+    def start(self) -> TrafficSnapshot:
+        if _ACTIVE:
+            raise RuntimeError("libsumo runs one simulation per process; close the running one first")
+        ls = _libsumo()
+        try:
+            ls.start(self.command())
+        except Exception as exc:  # libsumo raises TraCIException / FatalTraCIError with SUMO's message
+            message = " ".join(str(exc).split()) or type(exc).__name__
+            raise ScenarioError(f"{self.scenario.sumocfg}: SUMO refused to start: {message}") from None
+        _ACTIVE.append(self)
+        self._running = True
+        c = ls.constants if hasattr(ls, "constants") else ls
+        self._vars = [c.VAR_POSITION3D, c.VAR_SPEED, c.VAR_ACCELERATION, c.VAR_ANGLE, c.VAR_LANE_ID,
+                      c.VAR_LANE_INDEX, c.VAR_LANEPOSITION_LAT, c.VAR_LENGTH]
+        self._cav_vars = self._vars + [c.VAR_ALLOWED_SPEED]
+        self._c = c
+        ls.simulation.subscribe([c.VAR_DEPARTED_VEHICLES_IDS, c.VAR_ARRIVED_VEHICLES_IDS,
+                                 c.VAR_TELEPORT_STARTING_VEHICLES_IDS, c.VAR_TELEPORT_ENDING_VEHICLES_IDS])
+        snapshot = self._advance()
+        warm_steps = int(round(self.warmup_s / self.step_length_s))
+        for _ in range(warm_steps):
+            snapshot = self._advance()
+        return snapshot
+
+    def close(self) -> None:
+        if self._running:
+            _libsumo().close()
+            self._running = False
+            _ACTIVE.remove(self)
+
+    def __enter__(self) -> "SumoBackend":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------------------------------ stepping
+    def step(self) -> TrafficSnapshot:
+        return self._advance()
+
+    def finished(self) -> bool:
+        return _libsumo().simulation.getMinExpectedNumber() <= 0
+
+    def _on_depart(self, departed: Sequence[str]) -> None:
+        ls = _libsumo()
+        veh = ls.vehicle
+        for vid in departed:
+            vtype = veh.getTypeID(vid)
+            cav = self.roles.is_cav(vid, vtype)
+            self._cav[vid] = cav
+            self._vtype[vid] = vtype
+            if cav:
+                veh.subscribe(vid, self._cav_vars)
+                veh.subscribeLeader(vid, self.leader_lookahead_m)
+                self._min_gap[vid] = veh.getMinGap(vid)
+                veh.setSpeedMode(vid, self.cav_speed_mode)
+                if self.lateral_enabled:
+                    veh.setLaneChangeMode(vid, CAV_LANE_CHANGE_MODE)
+                    veh.setMaxSpeedLat(vid, self.cav_max_speed_lat_mps)
+                    veh.setParameter(vid, "laneChangeModel.lcAccelLat", "100")
+            else:
+                veh.subscribe(vid, self._vars)
+
+    def _advance(self) -> TrafficSnapshot:
+        ls = _libsumo()
+        c = self._c
+        ls.simulationStep()
+        self.time_s = ls.simulation.getTime()
+        sim = ls.simulation.getSubscriptionResults()
+        departed = tuple(sim[c.VAR_DEPARTED_VEHICLES_IDS])
+        arrived = tuple(sim[c.VAR_ARRIVED_VEHICLES_IDS])
+        self._on_depart(departed)
+        for vid in arrived:
+            self._cav.pop(vid, None)
+            self._vtype.pop(vid, None)
+            self._min_gap.pop(vid, None)
+        collisions = tuple((col.collider, col.victim, col.type) for col in ls.simulation.getCollisions())
+        events = TrafficEvents(departed, arrived, tuple(sim[c.VAR_TELEPORT_STARTING_VEHICLES_IDS]),
+                               tuple(sim[c.VAR_TELEPORT_ENDING_VEHICLES_IDS]), collisions)
+        return self._snapshot(ls.vehicle.getAllSubscriptionResults(), events)
+
+    def _snapshot(self, results: dict, events: TrafficEvents) -> TrafficSnapshot:
+        c = self._c
+        ids_list = list(results)
+        rows = list(results.values())
+        n = len(rows)
+        ids = np.array(ids_list, dtype=object)
+        is_cav = np.fromiter((self._cav.get(v, False) for v in ids_list), bool, n)
+        front = np.array([r[c.VAR_POSITION3D] for r in rows], float).reshape(n, 3)
+        angle_deg = np.fromiter((r[c.VAR_ANGLE] for r in rows), float, n)
+        length = np.fromiter((r[c.VAR_LENGTH] for r in rows), float, n)
+        heading = np.radians(90.0 - angle_deg)
+        centre = front.copy()
+        centre[:, 0] -= 0.5 * length * np.cos(heading)
+        centre[:, 1] -= 0.5 * length * np.sin(heading)
+        leader_id = np.full(n, "", dtype=object)
+        gap = np.full(n, math.inf)
+        allowed = np.full(n, math.nan)
+        for i in np.flatnonzero(is_cav):
+            r = rows[i]
+            lead = r.get(c.VAR_LEADER)
+            if lead and lead[0]:
+                leader_id[i] = lead[0]
+                gap[i] = lead[1] + self._min_gap.get(ids_list[i], 0.0)
+            allowed[i] = r[c.VAR_ALLOWED_SPEED]
+        return TrafficSnapshot(
+            time_s=self.time_s, ids=ids, is_cav=is_cav,
+            vtype=np.array([self._vtype.get(v, "") for v in ids_list], dtype=object),
+            pos_m=centre,
+            speed_mps=np.fromiter((r[c.VAR_SPEED] for r in rows), float, n),
+            accel_mps2=np.fromiter((r[c.VAR_ACCELERATION] for r in rows), float, n),
+            heading_rad=heading,
+            lane_id=np.array([r[c.VAR_LANE_ID] for r in rows], dtype=object),
+            lane_index=np.fromiter((r[c.VAR_LANE_INDEX] for r in rows), np.int64, n),
+            lateral_offset_m=np.fromiter((r[c.VAR_LANEPOSITION_LAT] for r in rows), float, n),
+            length_m=length,
+            leader_index=leader_rows(ids, leader_id),
+            leader_id=leader_id, gap_m=gap, allowed_speed_mps=allowed, events=events)
+
+    def apply(self, vehicle_ids: Sequence[str], speed_mps: np.ndarray, lateral_shift_m: np.ndarray) -> None:
+        veh = _libsumo().vehicle
+        lateral = self.lateral_enabled
+        for vid, v, dq in zip(vehicle_ids, np.asarray(speed_mps).tolist(), np.asarray(lateral_shift_m).tolist()):
+            veh.setSpeed(vid, v)
+            if lateral and abs(dq) > 1e-6:
+                veh.changeSublane(vid, dq)
