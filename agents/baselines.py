@@ -10,24 +10,25 @@ following on the CAV's own leader view, lane keeping) and differs in what it ask
   broadcasts whose long-term VoI reaches DL_th (MODEL 8 ŝ_v).
 * ``all``: requests every candidate HDV in coverage (within Δq_th) and subscribes to every candidate broadcast;
   what the RUs cannot carry is not delivered.
+* ``random``: random (CAV, HDV) pairs up to the RU budget.
+* ``aoi``: the pairs whose information is oldest first.
+* ``ttc``: the pairs with the smallest closing TTC first (ties: gap).
+* ``genie``: perfect states of every vehicle at every CAV (an upper bound); no radio traffic.
 
-Budget rule (shared): request pairs are taken in the baseline's priority order while the RU-streams they need —
-``radio.sense_rus`` per newly illuminated HDV and one per newly served CAV — fit into K·R/|cluster| streams of a
-slot (a prefix of the priority order, computed with array ops). RU demand: a CAV asks for enough RUs to carry
-its items at the rate its nearest RSU would give it alone (free-space SNR, MODEL 3–5), at most
-``radio.comm_rus_max``; a requested HDV gets a sensing-only beam of ``radio.sense_rus`` RUs. Beams: angle-MRT
-at the RSUs' predicted directions (``radio.beam`` selects another kind).
+Budget rule and RU demand (shared, ``isac_cosim/planning.py``): request pairs are taken in the baseline's
+priority order while the RU-streams they need fit into the slot; a CAV asks for the RUs its items need, a
+requested HDV gets a sensing-only beam of ``radio.sense_rus`` RUs. Beams: angle-MRT at the RSUs' predicted
+directions (``radio.beam`` selects another kind).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from isac_cosim.config import Config
 from isac_cosim.control import cth_acceleration, lane_keeping_steer
 from isac_cosim.decisions import Controls, LongTermView, RadioPlan, ShortTermView
+from isac_cosim.planning import budgeted, default_radio_plan
 
 
 class HeuristicPolicy:
@@ -83,64 +84,7 @@ class HeuristicPolicy:
         return req
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
-        cfg = self.config.radio
-        n_veh = view.snapshot.n_vehicles
-        demand = np.zeros(n_veh, np.int64)
-        weight = np.zeros(n_veh)
-        n_items = view.pending_items + requests.sum(axis=1)
-        cav = np.flatnonzero(n_items > 0)
-        if cav.size:
-            rows = view.cav_rows[cav]
-            per_ru = items_per_ru(view, rows)
-            demand[rows] = np.minimum(np.ceil(n_items[cav] / np.maximum(per_ru, 1)), cfg.comm_rus_max)
-            weight[rows] = n_items[cav]
-        rc, rk = np.nonzero(requests)
-        if rc.size:
-            targets = view.candidates.rows[rc, rk]
-            demand[targets] = cfg.sense_rus
-            np.add.at(weight, targets, 1.0)
-        return RadioPlan(demand, weight, beam=cfg.beam)
-
-
-def items_per_ru(view: ShortTermView, rows: np.ndarray) -> np.ndarray:
-    """Items of ``radio.bsm_bytes`` one RU carries in a slot to each CAV at ``rows``, from the free-space SNR of
-    its nearest RSU alone (MODEL 3–5: |α|²·M·P_r/K / σ²_RU; no interference, no joint-transmission gain)."""
-    cfg = view.config.radio
-    if view.clusters.shape[1] == 0:
-        return np.zeros(rows.size)
-    near = view.clusters[rows, 0]
-    d = np.linalg.norm(view.veh_pos_m[rows] - view.rsu_pos_m[near], axis=1)
-    snr = (cfg.wavelength_m / (4 * math.pi * d)) ** 2 * cfg.n_antennas * cfg.rsu_power_w / cfg.n_resource_units
-    snr /= cfg.noise_ru_w
-    bits = cfg.ru_bandwidth_hz * np.log2(1.0 + snr) * view.short_slot_s
-    return np.floor(bits / (8 * cfg.bsm_bytes))
-
-
-def budgeted(priority: np.ndarray, view: ShortTermView) -> np.ndarray:
-    """Requests (n_cav, C) bool: the longest prefix of the pairs sorted by ``priority`` whose RU-streams fit.
-
-    A pair costs ``radio.sense_rus`` streams if its HDV is not yet illuminated by an earlier pair and one stream
-    if its CAV is not yet served; the slot offers K·R/|cluster| streams (MODEL 5 OFDMA rule).
-    """
-    cfg = view.config.radio
-    valid = np.isfinite(priority) & (view.candidates.rows >= 0)
-    pc, pk = np.nonzero(valid)
-    out = np.zeros(priority.shape, bool)
-    if pc.size == 0:
-        return out
-    order = np.argsort(-priority[pc, pk], kind="stable")
-    pc, pk = pc[order], pk[order]
-    hdv = view.candidates.rows[pc, pk]
-    first_hdv = np.zeros(pc.size, bool)
-    first_hdv[np.unique(hdv, return_index=True)[1]] = True
-    first_cav = np.zeros(pc.size, bool)
-    first_cav[np.unique(pc, return_index=True)[1]] = True
-    cost = first_hdv * cfg.sense_rus + first_cav * 1
-    n_rsu = view.rsu_pos_m.shape[0]
-    capacity = cfg.n_resource_units * n_rsu // max(min(cfg.cluster_size, n_rsu), 1)
-    take = np.cumsum(cost) <= capacity
-    out[pc[take], pk[take]] = True
-    return out
+        return default_radio_plan(view, requests)
 
 
 class NoSharing(HeuristicPolicy):
@@ -188,6 +132,70 @@ class ShareAll(HeuristicPolicy):
         return view.cav_broadcast_rows >= 0
 
 
+class RandomPairs(HeuristicPolicy):
+    """MODEL 12 ``random``: random (CAV, HDV) pairs up to the RU budget (seeded, redrawn every short-term slot)."""
+
+    name = "random"
+    static_requests = False
+
+    def priority(self, view: ShortTermView) -> np.ndarray:
+        p = self.rng.random(view.candidates.rows.shape)
+        return np.where(view.candidates.rows >= 0, p, -np.inf)
+
+
+class AgeOfInformation(HeuristicPolicy):
+    """MODEL 12 ``aoi``: the largest age since the last delivered update first (never delivered = oldest).
+
+    The ages are those of the current short-term slot, so a pair served in slot t drops back in slot t + 1."""
+
+    name = "aoi"
+    static_requests = False
+
+    def priority(self, view: ShortTermView) -> np.ndarray:
+        age = np.minimum(view.candidate_age_s, 1e6)
+        return np.where(view.candidates.rows >= 0, age, -np.inf)
+
+
+class GreedyTTC(HeuristicPolicy):
+    """MODEL 12 ``ttc``: the smallest closing TTC first (ties and non-closing pairs: by gap), RUs to the most
+    critical pairs until the budget is spent. TTCs are the CAV's estimate from its own speed and the candidate's
+    announced distance and speed."""
+
+    name = "ttc"
+
+    def priority(self, view: ShortTermView) -> np.ndarray:
+        c = view.candidates
+        valid = c.rows >= 0
+        key_ttc = np.where(np.isfinite(c.ttc_s), c.ttc_s, 1e9)
+        order = np.lexsort((c.distance_m.ravel(), key_ttc.ravel()))
+        rank = np.empty(order.size)
+        rank[order] = np.arange(order.size)
+        return np.where(valid, -rank.reshape(c.rows.shape), -np.inf)
+
+
+class Genie(HeuristicPolicy):
+    """MODEL 12 ``genie``: perfect HDV (and CAV) states at every CAV — the leader's true gap, speed and acceleration
+    feed the same CTH law; no requests are needed. An upper bound on what information can buy."""
+
+    name = "genie"
+    uses_v2x = False
+
+    def long_term(self, view: LongTermView) -> Controls:
+        cfg = self.config
+        snap, rows = view.snapshot, view.cav_rows
+        lead = snap.leader_index[rows]
+        has = lead >= 0
+        lr = np.maximum(lead, 0)
+        gap = np.where(has, snap.gap_m[rows], np.nan)
+        u = cth_acceleration(gap, snap.speed_mps[rows], np.where(has, snap.speed_mps[lr], np.nan),
+                             np.where(has, snap.accel_mps2[lr], np.nan), snap.allowed_speed_mps[rows], cfg.safety,
+                             cfg.traffic.dynamics)
+        alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
+                                   cfg.safety, cfg.traffic.dynamics)
+        return Controls(u, alpha, None)
+
+
 BASELINES: dict[str, type[HeuristicPolicy]] = {
-    cls.name: cls for cls in (NoSharing, Nearest, ValueOfInformation, ShareAll)
+    cls.name: cls for cls in (NoSharing, Nearest, ValueOfInformation, ShareAll, RandomPairs, AgeOfInformation,
+                              GreedyTTC, Genie)
 }

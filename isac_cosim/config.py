@@ -233,7 +233,7 @@ class VoIConfig:
     ridge: float = _nonneg(1e-3, "ridge regularisation of the conditional Gaussian fits")
     estimator: str = _one_of("mi", "conditional MI (MODEL 8) or the paper's simplified ratio", "mi", "ratio")
     n_slots: int = _pos(4, "slots of the compact augmented state")
-    rescore_every_s: float = _pos(0.5, "VoI estimates are recomputed from the windows this often (samples are "
+    rescore_every_s: float = _pos(1.0, "VoI estimates are recomputed from the windows this often (samples are "
                                   "added every long-term slot) [s]")
     min_samples: int = _knob(16, "pairs with fewer samples get no estimate", lambda v: v >= 4, "an integer ≥ 4")
 

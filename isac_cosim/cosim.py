@@ -161,6 +161,21 @@ class Timers:
             self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
 
 
+@dataclass
+class _LongSlot:
+    """State shared by the phases of one long-term slot."""
+
+    view: LongTermView
+    antenna: np.ndarray
+    vel: np.ndarray
+    clusters: np.ndarray
+    v_end: np.ndarray | None = None
+    dq: np.ndarray | None = None
+    pending: dict | None = None
+    short: ShortTermView | None = None
+    last: tuple | None = None
+
+
 class CoSimulation:
     """MODEL 1 for one scenario; see the module docstring."""
 
@@ -196,7 +211,6 @@ class CoSimulation:
         self._last_u = IndexedValues(0.0)
         self._vidx = np.zeros(0, np.int64)
         self._rate_rows = np.zeros(0)
-        self._voi_cache: dict = {}
         self._rescore_every = max(1, int(round(config.voi.rescore_every_s / self.long_slot_s)))
         self.snapshot: TrafficSnapshot | None = None
         self.start_time_s = 0.0
@@ -235,11 +249,33 @@ class CoSimulation:
 
     # ------------------------------------------------------------------------------------------ one slot τ
     def step(self) -> bool:
-        """Run one long-term slot (T short-term slots) and step SUMO. False when the demand is exhausted."""
+        """Run one long-term slot (T short-term slots) with ``self.policy`` and step SUMO.
+
+        Returns False when the demand is exhausted. The same slot can be driven from outside, phase by phase,
+        with :meth:`prepare_long`, :meth:`commit_long`, :meth:`prepare_short`, :meth:`commit_short` and
+        :meth:`finish_long` (the RL environment does that).
+        """
+        view = self.prepare_long()
+        if view is None:
+            return False
+        with self.timers("policy"):
+            controls = self.policy.long_term(view)
+        self.commit_long(controls)
+        for t in range(self.n_short):
+            short = self.prepare_short(t)
+            with self.timers("policy"):
+                req = self.policy.requests(short)
+                plan = self.policy.radio_plan(short, np.asarray(req, bool) & (short.candidates.rows >= 0))
+            self.commit_short(req, plan)
+        self.finish_long()
+        return True
+
+    def prepare_long(self) -> LongTermView | None:
+        """Start long-term slot τ: events, leader views, clusters, candidates and VoI. None when finished."""
         snap = self.snapshot
         assert snap is not None, "call start() first"
         if snap.n_vehicles == 0 and self.backend.finished():
-            return False
+            return None
         self._stats_mark = self.stats.counters()
         self._handle_events(snap)
         vehicle_index = self.registry.indices(snap.ids.tolist())
@@ -248,7 +284,7 @@ class CoSimulation:
         cav_rows = np.flatnonzero(snap.is_cav)
         cav_ids = tuple(snap.ids[cav_rows].tolist())
         with self.timers("perception"):
-            leader = self.perception.leader_view(snap, cav_rows, cav_ids)
+            leader = self.perception.leader_view(snap, cav_rows, vehicle_index)
         with self.timers("radio"):
             antenna = snap.pos_m.copy()
             antenna[:, 2] += self.config.radio.vehicle_antenna_height_m
@@ -258,28 +294,34 @@ class CoSimulation:
             candidates, bc_rows, bc_voi = self._voi_update(snap, cav_rows, cav_ids)
         view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, self.dynamics.heading_of(list(cav_ids)),
                             candidates, bc_rows, bc_voi, self.config)
-        with self.timers("policy"):
-            controls = self.policy.long_term(view)
+        self._slot = _LongSlot(view=view, antenna=antenna, vel=snap.velocity_mps, clusters=clusters)
+        return view
+
+    def commit_long(self, controls: Controls) -> None:
+        """Apply the long-term decision: MODEL 7 integration and the V2X broadcasts of this slot."""
+        slot = self._slot
+        view = slot.view
+        snap, cav_rows, cav_ids = view.snapshot, view.cav_rows, view.cav_ids
         self._check_controls(controls, cav_ids, snap.time_s)
         with self.timers("traffic"):
-            _, v_end, dq = self.dynamics.advance(list(cav_ids), snap.speed_mps[cav_rows],
-                                                 snap.lateral_offset_m[cav_rows], snap.accel_mps2[cav_rows],
-                                                 controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short)
-        self._last_u.set(vehicle_index[cav_rows], np.asarray(controls.u_mps2, float))
-        pending = self._queue_broadcasts(snap, cav_rows, controls, bc_rows)
-        record = LongSlotRecord(snap.time_s, snap, vehicle_index, cav_rows, controls, leader, candidates,
-                                self.registry.take_new(), bc_rows, bc_voi)
+            _, slot.v_end, slot.dq = self.dynamics.advance(
+                list(cav_ids), snap.speed_mps[cav_rows], snap.lateral_offset_m[cav_rows], snap.accel_mps2[cav_rows],
+                controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short)
+        self._last_u.set(self._vidx[cav_rows], np.asarray(controls.u_mps2, float))
+        slot.pending = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
+        record = LongSlotRecord(snap.time_s, snap, self._vidx, cav_rows, controls, view.leader, view.candidates,
+                                self.registry.take_new(), view.cav_broadcast_rows, view.cav_broadcast_voi_bits)
         for obs in self.observers:
             obs.on_long_slot(record)
-        vel = snap.velocity_mps
-        for t in range(self.n_short):
-            self._short_slot(snap, t, antenna, vel, clusters, cav_rows, cav_ids, leader, candidates, pending)
+
+    def finish_long(self) -> None:
+        """Hand the CAV motion to SUMO and step it (the end of long-term slot τ)."""
+        slot = self._slot
         with self.timers("traffic"):
-            self.backend.apply(cav_ids, v_end, dq)
+            self.backend.apply(slot.view.cav_ids, slot.v_end, slot.dq)
             self.snapshot = self.backend.step()
         self._check_snapshot(self.snapshot)
         self.long_slots += 1
-        return True
 
     def _handle_events(self, snap: TrafficSnapshot) -> None:
         ev = snap.events
@@ -288,10 +330,9 @@ class CoSimulation:
             self._roles.update(zip(new, snap.is_cav[snap.index_of(new)].tolist()))
         if ev.arrived:
             gone = list(ev.arrived)
-            self.perception.forget(gone)
+            self.perception.forget(self.registry.indices(gone))
             self.dynamics.forget(gone)
             for vid in gone:
-                self._voi_cache.pop(vid, None)
                 self.voi_short.forget(vid)
                 self.voi_short.forget_candidate(vid)
                 self.voi_long.forget(vid)
@@ -310,7 +351,7 @@ class CoSimulation:
         heading = snap.heading_rad
         h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         rows, dist = _nearest(xy[cav_rows], xy[hdv_rows], c_slots, cfg.perception.share_range_m)
-        cand_rows = np.where(rows >= 0, hdv_rows[np.maximum(rows, 0)], -1)
+        cand_rows = _lookup(hdv_rows, rows)
         valid = cand_rows >= 0
         rel = xy[np.maximum(cand_rows, 0)] - xy[cav_rows][:, None, :]
         along = np.einsum("ncj,nj->nc", rel, h[cav_rows])
@@ -336,13 +377,14 @@ class CoSimulation:
         self.voi_short.observe(cav_keys, cand_keys, own[pair_c], features, own[pair_c])
         bits = np.full((n_cav, c_slots), np.nan)
         if pair_c.size:
-            bits[pair_c, pair_k] = self._scores(self.voi_short, "short", cav_keys, cand_keys)
+            bits[pair_c, pair_k] = self._scores(self.voi_short, cav_keys, cand_keys)
         selected = valid & (np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits)
         self.stats.voi_selected_sum_bits += float(bits[selected].sum())
         self.stats.voi_selected_count += int(selected.sum())
         age = np.full((n_cav, c_slots), np.inf)
         if pair_c.size:
-            age[pair_c, pair_k] = self.perception.knowledge_age_s(snap.time_s, cav_keys, cand_keys)
+            age[pair_c, pair_k] = self.perception.knowledge_age_s(snap.time_s, self._vidx[cav_rows[pair_c]],
+                                                                  self._vidx[cand_rows[pair_c, pair_k]])
         candidates = Candidates(cand_rows, np.where(valid, dist, np.inf), valid & (along > 0), bits, selected, age,
                                 ttc)
         bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, cav_ids, own, h)
@@ -355,7 +397,7 @@ class CoSimulation:
         rows, _ = _nearest(snap.pos_m[cav_rows, :2], snap.pos_m[cav_rows, :2], BROADCAST_SLOTS + 1,
                            self.config.perception.share_range_m)
         rows = np.where(rows == np.arange(n_cav)[:, None], -1, rows)
-        bc = np.where(rows >= 0, cav_rows[np.maximum(rows, 0)], -1)
+        bc = _lookup(cav_rows, rows)
         rel = snap.pos_m[np.maximum(bc, 0), :2] - snap.pos_m[cav_rows, None, :2]
         ahead = np.einsum("ncj,nj->nc", rel, h[cav_rows]) > 0
         bc = np.where(ahead, bc, -1)
@@ -381,19 +423,13 @@ class CoSimulation:
             target[lead[pc] < 0] = 0.0
             keys_c = [cav_ids[i] for i in pc.tolist()]
             self.voi_long.observe(keys_c, b_ids, own[pc], feat, target)
-            voi[pc, pk] = self._scores(self.voi_long, "long", keys_c, b_ids)
+            voi[pc, pk] = self._scores(self.voi_long, keys_c, b_ids)
         return bc, voi
 
-    def _scores(self, tracker: VoITracker, kind: str, cav_keys: list[str], cand_keys: list[str]) -> np.ndarray:
-        """VoI bits of the pairs: re-estimated every ``voi.rescore_every_s``, else the last estimate per pair."""
-        if self.long_slots % self._rescore_every == 0:
-            bits, _, _ = tracker.scores(cav_keys, cand_keys)
-            for c, k, b in zip(cav_keys, cand_keys, bits.tolist()):
-                self._voi_cache.setdefault(c, {})[(kind, k)] = b
-            return bits
-        cache = self._voi_cache
-        return np.fromiter((cache.get(c, {}).get((kind, k), np.nan) for c, k in zip(cav_keys, cand_keys)), float,
-                           len(cav_keys))
+    def _scores(self, tracker: VoITracker, cav_keys: list[str], cand_keys: list[str]) -> np.ndarray:
+        """VoI bits of the pairs: re-estimated every ``voi.rescore_every_s``, else each pair's last estimate."""
+        bits, _, _ = tracker.scores(cav_keys, cand_keys, refresh=self.long_slots % self._rescore_every == 0)
+        return bits
 
     def _queue_broadcasts(self, snap: TrafficSnapshot, cav_rows: np.ndarray, controls: Controls,
                           bc_rows: np.ndarray) -> dict:
@@ -411,70 +447,91 @@ class CoSimulation:
                 "count": np.bincount(pc, minlength=cav_rows.size), "est": est}
 
     # ------------------------------------------------------------------------------------------ slot t
-    def _short_slot(self, snap: TrafficSnapshot, t: int, antenna: np.ndarray, vel: np.ndarray, clusters: np.ndarray,
-                    cav_rows: np.ndarray, cav_ids: tuple[str, ...], leader: LeaderView, candidates: Candidates,
-                    pending: dict) -> None:
+    def prepare_short(self, t: int) -> ShortTermView:
+        """The view of short-term slot t: extrapolated positions p(τ) + ṗ(τ)·tδ (MODEL 1) and radio state."""
         cfg = self.config
+        slot = self._slot
+        view = slot.view
+        snap = view.snapshot
         elapsed = t * self.short_slot_s
-        time_s = snap.time_s + elapsed
-        pos = antenna + vel * elapsed
-        with self.timers("radio"):
-            predicted_u = self._predicted_u(snap, pos, vel, elapsed)
-        last_rate = self._rate_rows
+        pos = slot.antenna + slot.vel * elapsed
         budget = int(cfg.radio.n_resource_units * max(len(self.rsu_ids), 1)
                      // (max(cfg.radio.cluster_size, 1) * cfg.radio.sense_rus))
-        view = ShortTermView(time_s, t, self.short_slot_s, snap, pos, vel, cav_rows, cav_ids, leader, candidates, pending["count"],
-                             self.rsu_pos_m, self.rsu_axis, clusters, predicted_u, last_rate, budget, cfg)
-        with self.timers("policy"):
-            req = np.asarray(self.policy.requests(view), bool) & (candidates.rows >= 0)
-            plan = self.policy.radio_plan(view, req)
+        short = ShortTermView(snap.time_s + elapsed, t, self.short_slot_s, snap, pos, slot.vel, view.cav_rows,
+                              view.cav_ids, view.leader, view.candidates, slot.pending["count"], self.rsu_pos_m,
+                              self.rsu_axis, slot.clusters, self._rate_rows, budget, cfg,
+                              predict_u=lambda rows: self._predicted_u(snap, pos, rows, elapsed),
+                              age_fn=lambda: self._candidate_age(view, snap.time_s + elapsed))
+        slot.short = short
+        return short
+
+    def commit_short(self, requests: np.ndarray, plan: RadioPlan) -> None:
+        """Run short-term slot t with these requests β (n_cav, C) and this radio plan."""
+        slot = self._slot
+        short = slot.short
+        snap, cav_rows, cav_ids = short.snapshot, short.cav_rows, short.cav_ids
+        candidates = short.candidates
+        req = np.asarray(requests, bool) & (candidates.rows >= 0)
         rc, rk = np.nonzero(req)
         n_req = np.bincount(rc, minlength=cav_rows.size)
         with self.timers("radio"):
-            outcome, active, alloc = self._radio(snap, pos, vel, clusters, predicted_u, plan)
+            outcome, active, alloc = self._radio(snap, short, slot.clusters, plan)
         with self.timers("perception"):
-            delivered, failed = self._deliver(snap, time_s, cav_rows, cav_ids, candidates, rc, rk, n_req, pending,
-                                              outcome, active)
+            delivered, failed = self._deliver(snap, short.time_s, cav_rows, cav_ids, candidates, rc, rk, n_req,
+                                              slot.pending, outcome, active)
         with self.timers("safety"):
-            truth, truth_rows, own, own_rows = self._safety(snap, cav_rows, leader, elapsed)
+            truth, truth_rows, own, own_rows = self._safety(snap, cav_rows, short.leader,
+                                                            short.slot_index * self.short_slot_s)
+        slot.last = (outcome, active, alloc, truth, truth_rows, delivered, failed)
         if self.observers:
             now = self.stats.counters()
             delta = {k: v - self._stats_mark[k] for k, v in now.items()}
             self._stats_mark = now
-            rec = ShortSlotRecord(time_s, t, active, alloc, outcome, cav_rows[rc], candidates.rows[rc, rk],
-                                  cav_rows[delivered], cav_rows[failed], truth, truth_rows, own, own_rows,
-                                  int(cav_rows.size), delta)
+            rec = ShortSlotRecord(short.time_s, short.slot_index, active, alloc, outcome, cav_rows[rc],
+                                  candidates.rows[rc, rk], cav_rows[delivered], cav_rows[failed], truth, truth_rows,
+                                  own, own_rows, int(cav_rows.size), delta)
             for obs in self.observers:
                 obs.on_short_slot(rec)
 
-    def _predicted_u(self, snap: TrafficSnapshot, pos: np.ndarray, vel: np.ndarray, elapsed: float) -> np.ndarray:
-        """Direction cosines (R, V) the RSUs steer at: CAVs from their broadcasts (exact at τ, extrapolated), HDVs
-        from the network's track when it is fresh, else the extrapolated position (acquisition, not modelled)."""
-        target = pos.copy()
-        hdv = np.flatnonzero(~snap.is_cav)
+    def _candidate_age(self, view: LongTermView, time_s: float) -> np.ndarray:
+        cand = view.candidates.rows
+        pc, pk = np.nonzero(cand >= 0)
+        age = np.full(cand.shape, np.inf)
+        if pc.size:
+            age[pc, pk] = self.perception.knowledge_age_s(time_s, self._vidx[view.cav_rows[pc]],
+                                                          self._vidx[cand[pc, pk]])
+        return age
+
+    def _predicted_u(self, snap: TrafficSnapshot, pos: np.ndarray, rows: np.ndarray, elapsed: float) -> np.ndarray:
+        """Direction cosines (R, n) the RSUs steer at for snapshot ``rows``: CAVs from their broadcasts (exact at τ,
+        extrapolated), HDVs from the network's track when it is fresh, else the extrapolated position (initial
+        acquisition is not modelled)."""
+        target = pos[rows].copy()
+        hdv = np.flatnonzero(~snap.is_cav[rows])
         if hdv.size:
-            found, est = self.perception.tracks.lookup(self._vidx[hdv])
+            found, est = self.perception.tracks.lookup(self._vidx[rows[hdv]])
             age = snap.time_s + elapsed - est.time_s
             fresh = found & (age <= self.config.perception.max_age_s)
-            h = np.stack([np.cos(snap.heading_rad[hdv]), np.sin(snap.heading_rad[hdv])], axis=1)
-            pred = est.xy_m + (est.speed_mps * age)[:, None] * h
-            sel = hdv[fresh]
-            target[sel, :2] = pred[fresh]
+            if fresh.any():
+                heading = snap.heading_rad[rows[hdv[fresh]]]
+                h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+                target[hdv[fresh], :2] = est.xy_m[fresh] + (est.speed_mps[fresh] * age[fresh])[:, None] * h
         diff = target[None, :, :] - self.rsu_pos_m[:, None, :]
         d = np.sqrt(np.einsum("rvi,rvi->rv", diff, diff))
         return np.clip(np.einsum("rvi,ri->rv", diff, self.rsu_axis) / np.maximum(d, 1e-9), -1.0, 1.0)
 
-    def _radio(self, snap: TrafficSnapshot, pos: np.ndarray, vel: np.ndarray, clusters: np.ndarray,
-               predicted_u: np.ndarray, plan: RadioPlan) -> tuple[RadioOutcome, np.ndarray, Allocation]:
+    def _radio(self, snap: TrafficSnapshot, short: ShortTermView, clusters: np.ndarray, plan: RadioPlan
+               ) -> tuple[RadioOutcome, np.ndarray, Allocation]:
         cfg = self.config.radio
+        pos, vel = short.veh_pos_m, short.veh_vel_mps
         demand = np.asarray(plan.demand_ru, np.int64)
         active = np.flatnonzero(demand > 0)
-        keys = self.registry.indices(snap.ids[active].tolist())
+        keys = self._vidx[active]
         cl = clusters[active][:, :1] if plan.beam == "single_rsu" else clusters[active]
         alloc = self.scheduler.schedule(demand[active], cl, len(self.rsu_ids), cfg.n_resource_units,
                                         weight=np.asarray(plan.weight, float)[active], veh_keys=keys)
         geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
-        beams = self._beams(plan, predicted_u, active)
+        beams = self._beams(plan, short, active)
         outcome = evaluate_slot(geom, beams, alloc, cfg, self.rng_radio)
         bad = ~np.isfinite(outcome.rate_bps)
         if bad.any():
@@ -490,10 +547,10 @@ class CoSimulation:
         self._update_tracks(snap, pos, active, outcome)
         return outcome, active, alloc
 
-    def _beams(self, plan: RadioPlan, predicted_u: np.ndarray, active: np.ndarray) -> Beams:
+    def _beams(self, plan: RadioPlan, short: ShortTermView, active: np.ndarray) -> Beams:
         scale = None if plan.power_scale is None else np.clip(np.asarray(plan.power_scale)[:, active], 0.0, 1.0)
         if plan.beam == "angle_mrt":
-            steer = predicted_u[:, active]
+            steer = short.predict_u(active)
             if plan.steer_offset_u is not None:
                 steer = np.clip(steer + np.asarray(plan.steer_offset_u)[:, active], -1.0, 1.0)
             return Beams("angle_mrt", steer_u=steer, power_scale=scale)
@@ -555,8 +612,8 @@ class CoSimulation:
             sel = np.flatnonzero(pending["open"] & got[pending["cav"]])
             if sel.size:
                 est = pending["est"]
-                self.perception.receive([cav_ids[i] for i in pending["cav"][sel].tolist()],
-                                        snap.ids[pending["rows"][sel]].tolist(), _take(est, sel))
+                self.perception.receive(self._vidx[cav_rows[pending["cav"][sel]]],
+                                        self._vidx[pending["rows"][sel]], _take(est, sel))
                 pending["open"][sel] = False
                 st.items_delivered += sel.size
         rsel = np.flatnonzero(got[rc])
@@ -569,8 +626,7 @@ class CoSimulation:
             st.items_empty += int(np.count_nonzero(~fresh))
             keep = np.flatnonzero(fresh)
             if keep.size:
-                self.perception.receive([cav_ids[i] for i in rc[rsel][keep].tolist()],
-                                        snap.ids[tgt_rows[keep]].tolist(), _take(est, keep))
+                self.perception.receive(self._vidx[cav_rows[rc[rsel][keep]]], tgt_index[keep], _take(est, keep))
                 st.crb_theta_sum_rad2 += float(self._crb_theta.get(tgt_index[keep]).sum())
                 st.crb_d_sum_m2 += float(self._crb_d.get(tgt_index[keep]).sum())
                 st.hdv_estimates_delivered += keep.size
@@ -635,6 +691,14 @@ class IndexedValues:
     def set(self, index: np.ndarray, values: np.ndarray) -> None:
         self._ensure(index)
         self.values[index] = values
+
+
+def _lookup(values: np.ndarray, idx: np.ndarray, fill: int = -1) -> np.ndarray:
+    """values[idx] where idx ≥ 0, else ``fill`` (safe for an empty ``values``)."""
+    out = np.full(idx.shape, fill, dtype=values.dtype)
+    ok = idx >= 0
+    out[ok] = values[idx[ok]]
+    return out
 
 
 def _take(est: Estimates, sel: np.ndarray) -> Estimates:

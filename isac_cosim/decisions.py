@@ -12,8 +12,9 @@ in ``snapshot`` is there for the vehicle's own state and for upper-bound baselin
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -119,13 +120,27 @@ class ShortTermView:
     rsu_axis: np.ndarray
     clusters: np.ndarray
     """(V, C) serving clusters (MODEL 5), snapshot rows."""
-    predicted_u: np.ndarray
-    """(R, V) direction cosines toward each vehicle's predicted position, as the RSUs' trackers see it."""
     last_rate_bps: np.ndarray
     """(V,) rate each vehicle got in the previous short-term slot (0 if none)."""
     sensing_budget: int
     """How many HDVs the RUs can illuminate this slot at ``radio.sense_rus`` RUs each (an upper bound)."""
     config: Config
+    predict_u: Callable[[np.ndarray], np.ndarray] = field(repr=False, compare=False, default=None)
+    """rows (n,) → (R, n) direction cosines toward the vehicles' predicted positions, as the RSUs' trackers see
+    them (CAVs: their broadcasts; HDVs: the network's track, MODEL 1/6). Computed on demand."""
+
+    age_fn: Callable[[], np.ndarray] = field(repr=False, compare=False, default=None)
+    """() → (n_cav, C) age of each CAV's information about each candidate now (inf if none)."""
+
+    @cached_property
+    def candidate_age_s(self) -> np.ndarray:
+        """(n_cav, C) age of information at this short-term slot (deliveries of earlier slots included)."""
+        return self.age_fn()
+
+    @cached_property
+    def predicted_u(self) -> np.ndarray:
+        """(R, V) predicted direction cosines for every vehicle (see ``predict_u``)."""
+        return self.predict_u(np.arange(self.snapshot.n_vehicles))
 
 
 @dataclass(frozen=True)

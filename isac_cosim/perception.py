@@ -22,8 +22,6 @@ ISAC report carries and what the RSUs steer their beams at.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
-
 import numpy as np
 
 from isac_cosim.config import PerceptionConfig
@@ -39,34 +37,56 @@ def _inflate(var_pos: np.ndarray, var_speed: np.ndarray, age_s: np.ndarray) -> t
     return var_pos + (0.5 * q * age_s**2) ** 2, var_speed + (q * age_s) ** 2
 
 
-class _Rows:
-    """Row allocator: key → row of preallocated arrays, with recycling."""
+class PairIndex:
+    """Rows of (observer, target) pairs of stable vehicle indices, found with vectorised binary search.
 
-    def __init__(self, capacity: int) -> None:
-        self.index: dict = {}
-        self.free: list[int] = list(range(capacity - 1, -1, -1))
-        self.capacity = capacity
+    A pair is the int64 key ``observer << 32 | target``; ``keys`` is kept sorted so that :meth:`find` is one
+    ``searchsorted`` for any number of pairs. Rows of dropped pairs are recycled.
+    """
 
-    def get(self, keys: Sequence) -> np.ndarray:
-        idx = self.index
-        return np.fromiter((idx.get(k, -1) for k in keys), np.int64, len(keys))
+    def __init__(self) -> None:
+        self.keys = np.empty(0, np.int64)
+        self.rows = np.empty(0, np.int64)
+        self.free: list[int] = []
+        self.size = 0
 
-    def ensure(self, keys: Sequence, grow: "callable") -> np.ndarray:
-        out = np.empty(len(keys), np.int64)
-        for i, k in enumerate(keys):
-            row = self.index.get(k)
-            if row is None:
-                if not self.free:
-                    grow()
-                row = self.free.pop()
-                self.index[k] = row
-            out[i] = row
-        return out
+    @staticmethod
+    def key(observer: np.ndarray, target: np.ndarray) -> np.ndarray:
+        return (np.asarray(observer, np.int64) << 32) | np.asarray(target, np.int64)
 
-    def release(self, keys: Sequence) -> np.ndarray:
-        rows = [self.index.pop(k) for k in keys if k in self.index]
-        self.free.extend(rows)
-        return np.asarray(rows, np.int64)
+    def find(self, keys: np.ndarray) -> np.ndarray:
+        """Row of each key (−1 where absent)."""
+        if self.keys.size == 0:
+            return np.full(keys.shape, -1, np.int64)
+        pos = np.minimum(np.searchsorted(self.keys, keys), self.keys.size - 1)
+        return np.where(self.keys[pos] == keys, self.rows[pos], -1)
+
+    def ensure(self, keys: np.ndarray) -> tuple[np.ndarray, int]:
+        """Rows of the keys, creating missing ones; returns (rows, number of rows in use)."""
+        rows = self.find(keys)
+        missing = np.unique(keys[rows < 0])
+        if missing.size:
+            n_reuse = min(len(self.free), missing.size)
+            new = np.array(self.free[len(self.free) - n_reuse:][::-1] + list(range(self.size, self.size + missing.size
+                                                                                     - n_reuse)), np.int64)
+            del self.free[len(self.free) - n_reuse:]
+            self.size += missing.size - n_reuse
+            keys_all = np.concatenate([self.keys, missing])
+            rows_all = np.concatenate([self.rows, new])
+            order = np.argsort(keys_all, kind="stable")
+            self.keys, self.rows = keys_all[order], rows_all[order]
+            rows = self.find(keys)
+        return rows, self.size
+
+    def drop_vehicles(self, index: np.ndarray) -> np.ndarray:
+        """Remove every pair whose observer or target is in ``index``; returns their rows."""
+        if self.keys.size == 0 or index.size == 0:
+            return np.empty(0, np.int64)
+        gone = np.isin(self.keys >> 32, index) | np.isin(self.keys & 0xFFFFFFFF, index)
+        rows = self.rows[gone]
+        self.free.extend(rows.tolist())
+        self.keys, self.rows = self.keys[~gone], self.rows[~gone]
+        return rows
 
 
 @dataclass(frozen=True)
@@ -130,13 +150,16 @@ class NetworkTracks:
 
 
 class Perception:
-    """Per-CAV knowledge store, on-board sensor and leader view (module docstring)."""
+    """Per-CAV knowledge store, on-board sensor and leader view (module docstring).
+
+    Vehicles are identified by their stable run index (``registry.VehicleRegistry``) so that every lookup is an
+    array operation.
+    """
 
     def __init__(self, cfg: PerceptionConfig, rng: np.random.Generator, capacity: int = 4096) -> None:
         self.cfg = cfg
         self.rng = rng
-        self._rows = _Rows(capacity)
-        self._by_vehicle: dict[str, set] = {}
+        self._pairs = PairIndex()
         self._alloc(capacity)
         self.tracks = NetworkTracks()
         self.delivered_items = 0
@@ -151,27 +174,25 @@ class Perception:
         self.accel = np.full(n, np.nan)
         self.source = np.zeros(n, np.int8)
 
-    def _grow(self) -> None:
-        old = self._rows.capacity
+    def _ensure_capacity(self, n: int) -> None:
+        old = self.t.size
+        if n <= old:
+            return
         saved = (self.t, self.xy, self.var_pos, self.speed, self.speed_var, self.accel, self.source)
-        self._alloc(2 * old)
+        self._alloc(max(2 * old, n))
         for new, a in zip((self.t, self.xy, self.var_pos, self.speed, self.speed_var, self.accel, self.source), saved):
             new[:old] = a
-        self._rows.free.extend(range(2 * old - 1, old - 1, -1))
-        self._rows.capacity = 2 * old
 
-    def receive(self, cav_ids: Sequence[str], target_ids: Sequence[str], est: Estimates) -> None:
-        """Store delivered items: CAV ``cav_ids[i]`` now knows ``est[i]`` about ``target_ids[i]``.
+    def receive(self, cav_index: np.ndarray, target_index: np.ndarray, est: Estimates) -> None:
+        """Store delivered items: CAV ``cav_index[i]`` now knows ``est[i]`` about ``target_index[i]``.
 
         A newer item replaces an older one for the same pair (the network's track already fuses all sensing).
         """
-        if not len(cav_ids):
+        if len(cav_index) == 0:
             return
-        keys = list(zip(cav_ids, target_ids))
-        rows = self._rows.ensure(keys, self._grow)
-        for c, tgt in keys:
-            self._by_vehicle.setdefault(c, set()).add((c, tgt))
-            self._by_vehicle.setdefault(tgt, set()).add((c, tgt))
+        keys = PairIndex.key(cav_index, target_index)
+        rows, used = self._pairs.ensure(keys)
+        self._ensure_capacity(used)
         newer = est.time_s >= self.t[rows]
         rows, sel = rows[newer], np.flatnonzero(newer)
         self.t[rows] = est.time_s[sel]
@@ -183,18 +204,26 @@ class Perception:
         self.source[rows] = est.source
         self.delivered_items += len(keys)
 
-    def forget(self, vehicle_ids: Sequence[str]) -> None:
+    def forget(self, vehicle_index: np.ndarray) -> None:
         """Drop every pair involving these vehicles (they left the network)."""
-        for vid in vehicle_ids:
-            pairs = self._by_vehicle.pop(vid, set())
-            for c, tgt in pairs:
-                other = tgt if c == vid else c
-                self._by_vehicle.get(other, set()).discard((c, tgt))
-            self._rows.release(list(pairs))
+        rows = self._pairs.drop_vehicles(np.asarray(vehicle_index, np.int64))
+        self.t[rows] = -np.inf
 
-    def knowledge_age_s(self, time_s: float, cav_ids: Sequence[str], target_ids: Sequence[str]) -> np.ndarray:
+    def knowledge(self, cav_index: np.ndarray, target_index: np.ndarray) -> tuple[np.ndarray, Estimates]:
+        """(found (n,), what each CAV knows about each target: position, speed, time; NaN where unknown)."""
+        rows = self._pairs.find(PairIndex.key(cav_index, target_index))
+        found = rows >= 0
+        r = np.maximum(rows, 0)
+        nan = np.where(found, 1.0, np.nan)
+        var = self.var_pos[r] * nan
+        cov = np.zeros((rows.size, 2, 2))
+        cov[:, 0, 0] = cov[:, 1, 1] = var
+        return found, Estimates(self.xy[r] * nan[:, None], cov, self.speed[r] * nan, self.speed_var[r] * nan,
+                                self.accel[r] * nan, np.where(found, self.t[r], -np.inf), SOURCE_ISAC)
+
+    def knowledge_age_s(self, time_s: float, cav_index: np.ndarray, target_index: np.ndarray) -> np.ndarray:
         """Age of each CAV's information about each target (inf if none), shape (n,)."""
-        rows = self._rows.get(list(zip(cav_ids, target_ids)))
+        rows = self._pairs.find(PairIndex.key(cav_index, target_index))
         return np.where(rows >= 0, time_s - self.t[np.maximum(rows, 0)], np.inf)
 
     # --------------------------------------------------------------------------------------------- sensing
@@ -209,16 +238,17 @@ class Perception:
         v = np.where(visible, lead_speed + self.cfg.onboard_sigma_speed_mps * noise[:, 1], np.nan)
         return g, v
 
-    def leader_view(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: Sequence[str]) -> LeaderView:
-        """Each CAV's fused belief about its predecessor at the snapshot time (MODEL 7: what it knows)."""
+    def leader_view(self, snap: TrafficSnapshot, cav_rows: np.ndarray, vehicle_index: np.ndarray) -> LeaderView:
+        """Each CAV's fused belief about its predecessor at the snapshot time (MODEL 7: what it knows).
+
+        ``vehicle_index`` (V,) maps the snapshot's rows to stable vehicle indices."""
         n = cav_rows.size
         t_now = snap.time_s
         g_on, v_on = self.onboard(snap, cav_rows)
         var_g_on = np.where(np.isfinite(g_on), self.cfg.onboard_sigma_pos_m**2, np.inf)
         var_v_on = np.where(np.isfinite(v_on), self.cfg.onboard_sigma_speed_mps**2, np.inf)
         lead = snap.leader_index[cav_rows]
-        lead_ids = snap.leader_id[cav_rows].tolist()
-        rows = self._rows.get(list(zip(cav_ids, lead_ids)))
+        rows = self._pairs.find(PairIndex.key(vehicle_index[cav_rows], vehicle_index[np.maximum(lead, 0)]))
         have = (rows >= 0) & (lead >= 0)
         r = np.maximum(rows, 0)
         age = np.where(have, t_now - self.t[r], np.inf)

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -46,7 +47,7 @@ def summary_table(metrics: dict, title: str = "run summary") -> Table:
     table.add_column("value", justify="right")
     for key, label, fmt in SUMMARY_ROWS:
         if key in metrics or key == "vehicles_seen":
-            table.add_row(label, format_value(key, metrics.get(key), fmt, metrics))
+            table.add_row(escape(label), format_value(key, metrics.get(key), fmt, metrics))
     return table
 
 
@@ -55,7 +56,7 @@ class RunConsole:
 
     def __init__(self, quiet: bool = False) -> None:
         self.quiet = quiet
-        self.console = Console(stderr=True)
+        self.console = Console(stderr=True, soft_wrap=True)
 
     def header(self, run, out: Path) -> None:  # noqa: ANN001
         c = self.console

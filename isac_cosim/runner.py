@@ -74,17 +74,35 @@ def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | No
     return PreparedRun(scenario, config, rsus, policy or config.agents.policy, slot, duration, notes)
 
 
-def make_backend(run: PreparedRun, log_file: Path | None = None):
-    """The libsumo backend of a prepared run (imports libsumo lazily)."""
-    from isac_cosim.traffic.sumo import SumoBackend
+def make_backend(run: PreparedRun, log_file: Path | None = None, isolate: bool | None = None):
+    """The libsumo backend of a prepared run (imports libsumo lazily).
 
+    ``isolate`` runs it in a child process (``traffic/remote.py``); None = only if this process already runs a
+    libsumo simulation (libsumo holds one per process).
+    """
+    from isac_cosim.traffic import sumo
+
+    if isolate is None:
+        isolate = sumo.simulation_active()
+    if isolate:
+        import functools
+
+        from isac_cosim.traffic.remote import ProcessBackend
+
+        return ProcessBackend(functools.partial(_backend_in_child, str(run.scenario.sumocfg),
+                                                [str(p) for p in run.scenario.route_files], run.config,
+                                                run.policy_name, log_file))
     cfg = run.config
     roles, _ = make_role_marker(cfg.traffic, cfg.seed, run.scenario.vtype_params())
-    return SumoBackend(run.scenario, roles, seed=cfg.seed, step_length_s=run.long_slot_s,
+    return sumo.SumoBackend(run.scenario, roles, seed=cfg.seed, step_length_s=run.long_slot_s,
                        lateral_resolution_m=effective_lateral_resolution(run.scenario, cfg.traffic),
                        cav_speed_mode=cfg.traffic.cav_speed_mode, collision_action=cfg.traffic.collision_action,
                        car_following=cfg.traffic.car_following, warmup_s=cfg.time.warmup_s,
                        extra_args=cfg.traffic.sumo_args, log_file=log_file)
+
+
+def _backend_in_child(sumocfg: str, route_files: list[str], config: Config, policy: str, log_file: Path | None):
+    return make_backend(prepare(sumocfg, config, route_files, policy), log_file, isolate=False)
 
 
 def default_out_dir(run: PreparedRun) -> Path:

@@ -87,11 +87,17 @@ def max_rel_diff(a: object, b: object) -> float:
 
 
 def flop_estimate(n_rsu: int, n_veh: int, n_entries: int, n_pairs: int) -> int:
-    """Floating-point operations of one vectorised slot (angle-MRT, non-coherent), counted per element."""
-    geometry = 30 * n_rsu * n_veh
-    responses = 45 * n_entries * n_rsu
-    sinr = 8 * n_entries * n_rsu + 10 * n_entries
-    sensing = 140 * n_pairs
+    """Floating-point operations of one vectorised slot (angle-MRT, non-coherent), counted per element.
+
+    A transcendental (sin, sqrt, log, arccos) counts 20, a Gaussian draw 30. Geometry: 25 + sqrt per (R, V) pair;
+    beam responses: two sines and ~15 arithmetic per (entry, RSU); SINR: 4 per (entry, RSU) + log per entry;
+    sensing: bandwidth, SNR, four CRBs and variances (~40), three draws and sqrts (~150), position and fusion
+    (~60 + sqrt) per pair.
+    """
+    geometry = 45 * n_rsu * n_veh
+    responses = 55 * n_entries * n_rsu
+    sinr = 4 * n_entries * n_rsu + 25 * n_entries
+    sensing = 270 * n_pairs
     return geometry + responses + sinr + sensing
 
 

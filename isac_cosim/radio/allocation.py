@@ -13,9 +13,10 @@ No per-vehicle Python loop; the loops run over groups (≤ R·(R−1)/2 + R).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import NamedTuple, Protocol
+from typing import NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -33,6 +34,8 @@ class Allocation:
     clusters: (V, C) int64, RSU indices of each vehicle's serving cluster, nearest first; −1 pads shorter
               clusters (a vehicle with no RSU gets no RU).
     rho:      (V, K) bool, ρ_vᵏ: vehicle v is served (or, if an HDV, illuminated) on RU k by its whole cluster.
+
+    Treat it as immutable: its active entries are derived once (:attr:`entries`) and cached.
     """
 
     clusters: np.ndarray
@@ -186,31 +189,38 @@ def _pick(candidates: np.ndarray, n: int, pattern: str) -> np.ndarray:
     return candidates[:n]
 
 
-def water_fill(demand: np.ndarray, share: np.ndarray, member: np.ndarray, capacity: int) -> np.ndarray:
+def water_fill(demand: Sequence[float], share: Sequence[float], groups: Sequence[Sequence[int]], n_rsus: int,
+               capacity: int) -> list[int]:
     """Max–min fair RU quotas of cluster groups under a per-RSU capacity (progressive filling).
 
-    demand (G,) RUs wanted per group; share (G,) > 0 growth rate of each group's allocation (its weight);
-    member (G, R) bool, the RSUs of each group. Every unfrozen group grows at its rate until its demand is met
-    or one of its RSUs is full. Returns (G,) int64 quotas with Σ_{g∋r} quota_g ≤ capacity.
+    demand[g]: RUs group g wants; share[g] > 0: the rate at which its allocation grows (its weight); groups[g]:
+    its RSUs. Every unfrozen group grows at its rate until its demand is met or one of its RSUs is full.
+    Returns integer quotas with Σ_{g∋r} quota_g ≤ capacity for every RSU r. Pure Python: G and R are small.
     """
-    demand = demand.astype(np.float64)
-    alloc = np.zeros_like(demand)
-    frozen = (demand <= 0) | (share <= 0)
-    used = np.zeros(member.shape[1])
-    memf = member.astype(np.float64)
-    while not frozen.all():
-        act = ~frozen
-        rate = share[act] @ memf[act]
-        t_group = np.min((demand[act] - alloc[act]) / share[act])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_rsu = np.where(rate > 0, (capacity - used) / rate, np.inf)
-        t = max(min(t_group, float(t_rsu.min())), 0.0)
-        alloc[act] += share[act] * t
-        used += rate * t
-        full = used >= capacity - 1e-9
-        frozen |= alloc >= demand - 1e-9
-        frozen |= (member & full).any(axis=1)
-    return np.floor(alloc + 1e-9).astype(np.int64)
+    n = len(demand)
+    alloc = [0.0] * n
+    used = [0.0] * n_rsus
+    frozen = [demand[g] <= 0 or share[g] <= 0 for g in range(n)]
+    while not all(frozen):
+        act = [g for g in range(n) if not frozen[g]]
+        rate = [0.0] * n_rsus
+        for g in act:
+            for r in groups[g]:
+                rate[r] += share[g]
+        t = min((demand[g] - alloc[g]) / share[g] for g in act)
+        t = min([t] + [(capacity - used[r]) / rate[r] for r in range(n_rsus) if rate[r] > 0])
+        t = max(t, 0.0)
+        for g in act:
+            alloc[g] += share[g] * t
+        for r in range(n_rsus):
+            used[r] += rate[r] * t
+        for g in act:
+            if alloc[g] >= demand[g] - 1e-9 or any(used[r] >= capacity - 1e-9 for r in groups[g]):
+                frozen[g] = True
+    return [int(math.floor(x + 1e-9)) for x in alloc]
+
+
+_RANK_BITS = 20
 
 
 class _GroupScheduler:
@@ -231,16 +241,23 @@ class _GroupScheduler:
         self._last = np.zeros(0, dtype=np.int64)
 
     def _last_served(self, keys: np.ndarray) -> np.ndarray:
-        """Short-term slot each vehicle was last served (vehicles new to the scheduler: now)."""
+        """Queue stamp of each vehicle: (2t + 1)·2²⁰ + its service rank if last served in slot t, 2t·2²⁰ if it
+        first appeared in slot t.
+
+        Ascending stamps are the round-robin queue: a served vehicle goes to the tail, in the order it was
+        served; a newcomer joins the tail behind the vehicles served in earlier slots.
+        """
+        arrival = (2 * self._now) << _RANK_BITS
         if self._keys.size == 0:
-            return np.full(keys.size, self._now, dtype=np.int64)
+            return np.full(keys.size, arrival, dtype=np.int64)
         idx = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
-        return np.where(self._keys[idx] == keys, self._last[idx], self._now)
+        return np.where(self._keys[idx] == keys, self._last[idx], arrival)
 
     def _priority(self, last: np.ndarray, keys: np.ndarray, weight: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def _share(self, demand: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    def _share(self, demand: list[float], weighted: list[float]) -> list[float]:
+        """Per-group growth rate of the water-filling from the groups' demand and Σ weight·demand."""
         raise NotImplementedError
 
     def schedule(self, demand_ru: np.ndarray, clusters: np.ndarray, n_rsus: int, n_ru: int,
@@ -261,7 +278,8 @@ class _GroupScheduler:
             rank[self._priority(last, keys, w)] = np.arange(n_veh)
             veh, ru = self._fill(act, demand, w, rank, clusters, valid, n_rsus, n_ru)
         new_last = last.copy()
-        new_last[veh] = self._now
+        if act.size:
+            new_last[veh] = ((2 * self._now + 1) << _RANK_BITS) + rank[veh]
         order = np.argsort(keys, kind="stable")
         self._keys, self._last = keys[order], new_last[order]
         self._now += 1
@@ -273,53 +291,64 @@ class _GroupScheduler:
         bits = np.where(valid[act], np.left_shift(np.int64(1), np.maximum(clusters[act], 0)), 0).sum(axis=1)
         masks, group = np.unique(bits, return_inverse=True)
         n_groups = masks.size
-        member = ((masks[:, None] >> np.arange(n_rsus)) & 1).astype(bool)
-        g_demand = np.bincount(group, weights=demand[act], minlength=n_groups).astype(np.int64)
-        g_share = self._share(np.bincount(group, weights=demand[act], minlength=n_groups),
-                              np.bincount(group, weights=demand[act] * w[act], minlength=n_groups))
-        quota = water_fill(g_demand, g_share, member, n_ru)
-        lists = self._group_rus(quota, g_demand, member, n_ru)
+        groups = [[r for r in range(n_rsus) if (mask >> r) & 1] for mask in masks.tolist()]
+        dem = demand[act]
+        g_demand = np.bincount(group, weights=dem, minlength=n_groups).tolist()
+        g_share = self._share(g_demand, np.bincount(group, weights=dem * w[act], minlength=n_groups).tolist())
+        quota = water_fill(g_demand, g_share, groups, n_rsus, n_ru)
+        lists = self._group_rus(quota, g_demand, groups, n_rsus, n_ru)
         sizes = np.array([x.size for x in lists], dtype=np.int64)
         pool = np.concatenate(lists)
         pool_start = np.cumsum(sizes) - sizes
 
-        order = np.lexsort((rank[act], group))
-        veh, g, n = act[order], group[order], demand[act][order]
-        csum = np.cumsum(n)
-        g_first = np.searchsorted(g, np.arange(n_groups))
-        before = csum - n - (csum - n)[np.minimum(g_first, g.size - 1)][g]
+        order = np.argsort(group * rank.size + rank[act], kind="stable")
+        veh, g, n = act[order], group[order], dem[order]
+        before = np.cumsum(n) - n
+        before -= before[np.searchsorted(g, np.arange(n_groups))][g]
         units = np.clip(sizes[g] - before, 0, n)
         total = int(units.sum())
         if total == 0:
             return veh[:0], veh[:0]
         tok = np.repeat(np.arange(veh.size), units)
         unit = np.arange(total) - np.repeat(np.cumsum(units) - units, units)
+        tg = g[tok]
         if self.ru_pattern == "comb":
-            tg = g[tok]
             srt = np.lexsort((tok, unit, tg))
+            counts = np.bincount(tg, minlength=n_groups)
             pos = np.empty(total, dtype=np.int64)
-            tok_start = np.cumsum(np.bincount(tg, minlength=n_groups))
-            tok_start = tok_start - np.bincount(tg, minlength=n_groups)
-            pos[srt] = np.arange(total) - tok_start[tg[srt]]
+            pos[srt] = np.arange(total) - (np.cumsum(counts) - counts)[tg[srt]]
         else:
             pos = before[tok] + unit
-        return veh[tok], pool[pool_start[g[tok]] + pos]
+        return veh[tok], pool[pool_start[tg] + pos]
 
-    def _group_rus(self, quota: np.ndarray, g_demand: np.ndarray, member: np.ndarray, n_ru: int
-                   ) -> list[np.ndarray]:
+    def _group_rus(self, quota: list[int], g_demand: list[float], groups: list[list[int]], n_rsus: int,
+                   n_ru: int) -> list[np.ndarray]:
         """First-fit RU sets of the groups: quotas first (largest first), then leftovers to unmet demand."""
-        free = np.ones((member.shape[1], n_ru), dtype=bool)
-        order = np.argsort(-quota, kind="stable")
-        lists: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * quota.size
-        rsus = [np.flatnonzero(m) for m in member]
-        for want in (quota, g_demand):
-            for g in order:
-                need = int(want[g]) - lists[g].size
-                if need <= 0:
-                    continue
-                take = _pick(np.flatnonzero(free[rsus[g]].all(axis=0)), need, self.ru_pattern)
-                free[rsus[g][:, None], take] = False
-                lists[g] = np.sort(np.concatenate([lists[g], take]))
+        free = np.ones((n_rsus, n_ru), dtype=bool)
+        order = sorted(range(len(quota)), key=lambda g: -quota[g])
+        lists = [np.zeros(0, dtype=np.int64) for _ in quota]
+
+        def common(rsus: list[int]) -> np.ndarray:
+            both = free[rsus[0]]
+            for r in rsus[1:]:
+                both = both & free[r]
+            return np.flatnonzero(both)
+
+        def grant(g: int, want: int) -> None:
+            spare = common(groups[g])
+            if spare.size == 0:
+                return
+            take = _pick(spare, want, self.ru_pattern)
+            for r in groups[g]:
+                free[r, take] = False
+            lists[g] = np.sort(np.concatenate([lists[g], take])) if lists[g].size else take
+
+        for g in order:
+            if quota[g] > 0:
+                grant(g, quota[g])
+        for g in order:
+            if int(g_demand[g]) > lists[g].size:
+                grant(g, int(g_demand[g]) - lists[g].size)
         return lists
 
 
@@ -335,7 +364,7 @@ class RoundRobinScheduler(_GroupScheduler):
     def _priority(self, last: np.ndarray, keys: np.ndarray, weight: np.ndarray) -> np.ndarray:
         return np.lexsort((keys, last))
 
-    def _share(self, demand: np.ndarray, weighted: np.ndarray) -> np.ndarray:
+    def _share(self, demand: list[float], weighted: list[float]) -> list[float]:
         return demand
 
 
@@ -347,7 +376,7 @@ class RequestWeightedScheduler(_GroupScheduler):
     def _priority(self, last: np.ndarray, keys: np.ndarray, weight: np.ndarray) -> np.ndarray:
         return np.lexsort((keys, last, -weight))
 
-    def _share(self, demand: np.ndarray, weighted: np.ndarray) -> np.ndarray:
+    def _share(self, demand: list[float], weighted: list[float]) -> list[float]:
         return weighted
 
 

@@ -16,10 +16,9 @@ with α = λ/(4πd)·e^{jφ}, φ = 2πf_k d/c (MODEL 4) and D_M the array factor
 
     angle-MRT  h_rvᴴ f = |α_rv| e^{−jφ_rv} √(p/M) D_M(u_rv − û_rs)
     CSI-MRT    h_rvᴴ f = |α_rv| e^{j(φ_rs − φ_rv)} √(p/M) D_M(u_rv − u_rs)
-    ZF         h_rvᴴ f = |α_rv| e^{j(φ_rs − φ_rv)} √p ā_vᴴP⊥ā_s / ‖P⊥ā_s‖, P⊥ from pseudo-inverted Gram matrices of D_M values,
+    ZF         h_rvᴴ f = |α_rv| e^{j(φ_rs − φ_rv)} √p ā_vᴴP⊥ā_s / ‖P⊥ā_s‖ (P⊥ from the victims' steering vectors),
 
-so the cost is O(A·R) for A active (vehicle, RU) entries (plus tiny J×J solves for ZF); only raw beams need
-length-M vectors.
+so the cost is O(A·R) for A active (vehicle, RU) entries; only ZF and raw beams need length-M vectors.
 """
 
 from __future__ import annotations
@@ -31,13 +30,17 @@ import numpy as np
 
 from isac_cosim.config import RadioConfig
 from isac_cosim.radio.allocation import StreamTable
-from isac_cosim.radio.array import array_factor, dirichlet_gain, dirichlet_ratio, steering_vector
+from isac_cosim.radio.array import dirichlet_gain, dirichlet_ratio, steering_vector
 from isac_cosim.radio.channel import los_phase_rad, ru_offsets_hz
 from isac_cosim.radio.geometry import PairGeometry, check_vehicle_finite
 
 BEAM_KINDS = ("angle_mrt", "csi_mrt", "zf", "raw")
-ZF_MIN_RESIDUAL = 1e-6
-"""A ZF beam whose ‖P⊥ā_s‖² falls below this fraction of M cannot serve s and is switched off."""
+ZF_RCOND = 1e-3
+"""Pseudo-inverse cut-off of the ZF null space (relative singular value): victims that the array cannot tell
+apart in angle (steering vectors within 1e-3 of the span of the others) are nulled jointly; keeps ZF well posed."""
+ZF_MIN_RESIDUAL = 1e-3
+"""A ZF beam whose ‖P⊥ā_s‖² falls below this fraction of M (30 dB of array gain lost: s is nearly in the
+victims' span) cannot serve s and is switched off."""
 
 
 @dataclass(frozen=True)
@@ -195,10 +198,11 @@ def _check_raw_power(weights: np.ndarray, table: StreamTable, config: RadioConfi
 
 def _zf_projection(table: StreamTable, pg: PairGeometry, m: int, u_rv: np.ndarray, t_rs: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """ā_vᴴ P⊥ ā_s (A, R) and ‖P⊥ā_s‖² (A, R) for local ZF, from Gram matrices of D_M values (MODEL 12).
+    """ā_vᴴ P⊥ ā_s (A, R) and ‖P⊥ā_s‖² (A, R) for local ZF (MODEL 12).
 
-    P⊥ projects out the steering vectors, seen from r, of the other vehicles active on the stream's RU;
-    ā_vᴴP⊥ā_s = D(u_v − u_s) − [D(u_v − u_n)]ₙ Γ⁺ [D(u_n − u_s)]ₙ with Γ = [D(u_n − u_n′)].
+    P⊥ = I − B B⁺ projects out B, the steering vectors seen from r of the other vehicles active on the
+    stream's RU (length-M vectors, one pseudo-inverse per RSU and RU with cut-off ZF_RCOND; ZF is a baseline,
+    not a hot path).
     """
     n_ru, n_rsu = table.server.shape
     n_slots = table.n_slots
@@ -208,13 +212,11 @@ def _zf_projection(table: StreamTable, pg: PairGeometry, m: int, u_rv: np.ndarra
     own = table.server_slot
     mask = (victims[:, None, :] >= 0) & (own[:, :, None] >= 0) & (np.arange(n_slots) != own[:, :, None])
     u_null = pg.u[rr[None, :, None], np.maximum(victims, 0)[:, None, :]]
-    u_s = pg.u[rr[None, :], np.maximum(table.server, 0)]
-    pair = mask[..., :, None] & mask[..., None, :]
-    gram = np.where(pair, array_factor(u_null[..., :, None] - u_null[..., None, :], m), np.eye(n_slots))
-    b = np.where(mask, array_factor(u_null - u_s[..., None], m), 0.0)
-    y = np.einsum("krij,krj->kri", np.linalg.pinv(gram, hermitian=True), b)
-    resid2 = m - np.real(np.sum(np.conj(b) * y, axis=-1))
+    basis = np.swapaxes(steering_vector(u_null, m) * mask[..., None], -1, -2)
+    a_s = steering_vector(pg.u[rr[None, :], np.maximum(table.server, 0)], m)
+    coef = np.einsum("krjm,krm->krj", np.linalg.pinv(basis, ZF_RCOND), a_s)
+    resid = a_s - np.einsum("krmj,krj->krm", basis, coef)
+    resid2 = np.sum(resid.real**2 + resid.imag**2, axis=-1)
     ka = table.ru
-    cross = array_factor(u_rv[:, :, None] - u_null[ka], m)
-    x = array_factor(t_rs, m) - np.sum(cross * y[ka], axis=-1)
+    x = np.einsum("arm,arm->ar", np.conj(steering_vector(u_rv, m)), resid[ka])
     return x, resid2[ka]

@@ -38,7 +38,8 @@ def entry_sinr(table: StreamTable, amplitude: np.ndarray | None, power: np.ndarr
 
 def rate_bps(veh: np.ndarray, sinr: np.ndarray, ru_bandwidth_hz: float, n_vehicles: int) -> np.ndarray:
     """R_v = Σ_k ρ_vᵏ · w · log₂(1 + Γ_vᵏ) [bit/s] (MODEL 5); veh, sinr (A,) per entry → (V,) float64."""
-    return np.bincount(veh, weights=ru_bandwidth_hz * np.log2(1.0 + sinr), minlength=n_vehicles)
+    rate = np.bincount(veh, weights=ru_bandwidth_hz * np.log2(1.0 + sinr), minlength=n_vehicles)
+    return rate.astype(np.float64, copy=False)
 
 
 def slot_bits(rate_bps_: np.ndarray, slot_s: float) -> np.ndarray:

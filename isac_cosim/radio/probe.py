@@ -68,7 +68,8 @@ class _Reader:
 
     def matrix(self, key: str, rows: int | None, row_symbol: str) -> np.ndarray:
         value = self.data[key]
-        want = f"expected an {row_symbol}×3 list of numbers"
+        article = "an" if row_symbol == "R" else "a"
+        want = f"expected {article} {row_symbol}×3 list of numbers"
         if not isinstance(value, list) or not value or (rows is not None and len(value) != rows):
             extra = f" ({row_symbol} = {rows})" if rows is not None else ""
             raise self.fail(key, want + extra)

@@ -1,9 +1,8 @@
 """Plain-loop reference of one short-term slot, written for clarity, not speed (MODEL 2–6).
 
-Every quantity is computed the textbook way, in scalar Python: explicit length-M channel and beam vectors
-(lists of complex numbers), explicit inner products, an explicit list of tones for the echo SNR and B_rms², the
-MODEL 2 Jacobian J and 2×2 matrix inverses for the position covariance and the fusion. Only local zero-forcing
-uses NumPy, for its projection matrix. The tests and ``scripts/bench_radio.py`` check
+Every quantity is computed the textbook way, one RSU, vehicle, RU and tone at a time: explicit length-M
+channel and beam vectors and their inner products ``np.vdot(h, f)``, an explicit list of tones for the echo SNR
+and B_rms², the MODEL 2 Jacobian J and 2×2 matrix inverses for the position covariance and the fusion. The tests and ``scripts/bench_radio.py`` check
 :func:`isac_cosim.radio.slot.evaluate_slot` against it; it consumes the generator exactly like
 ``evaluate_slot`` (one ``standard_normal((3, P))`` draw, pairs ordered by RSU, then vehicle).
 """
@@ -17,45 +16,14 @@ import numpy as np
 
 from isac_cosim.config import SPEED_OF_LIGHT_MPS, RadioConfig
 from isac_cosim.radio.allocation import Allocation, OfdmaError
-from isac_cosim.radio.beams import ZF_MIN_RESIDUAL, Beams
+from isac_cosim.radio.beams import ZF_MIN_RESIDUAL, ZF_RCOND, Beams
 from isac_cosim.radio.channel import los_phase_rad
 from isac_cosim.radio.geometry import SlotGeometry
 from isac_cosim.radio.slot import RadioOutcome, check_slot_inputs
 
-Vector = list[complex]
-Matrix2 = tuple[tuple[float, float], tuple[float, float]]
-
-
-def steering(u: float, m: int) -> Vector:
-    """ā(u) = [e^{−jπ·i·u}]_i (MODEL 4)."""
-    return [cmath.exp(-1j * math.pi * i * u) for i in range(m)]
-
-
-def inner(x: Vector, y: Vector) -> complex:
-    """xᴴy."""
-    return sum(a.conjugate() * b for a, b in zip(x, y))
-
-
-def norm(x: Vector) -> float:
-    return math.sqrt(sum(abs(a) ** 2 for a in x))
-
-
-def scaled(c: complex, x: Vector) -> Vector:
-    return [c * a for a in x]
-
-
-def inverse2(a: Matrix2) -> Matrix2:
-    (p, q), (r, s) = a
-    det = p * s - q * r
-    return (s / det, -q / det), (-r / det, p / det)
-
-
-def add2(a: Matrix2, b: Matrix2) -> Matrix2:
-    return tuple(tuple(a[i][j] + b[i][j] for j in range(2)) for i in range(2))  # type: ignore[return-value]
-
-
-def apply2(a: Matrix2, x: tuple[float, float]) -> tuple[float, float]:
-    return a[0][0] * x[0] + a[0][1] * x[1], a[1][0] * x[0] + a[1][1] * x[1]
+def steering(u: float, m: int) -> np.ndarray:
+    """ā(u) = [e^{−jπ·i·u}]_i, i < M (MODEL 4)."""
+    return np.exp(-1j * math.pi * u * np.arange(m))
 
 
 def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig,
@@ -103,37 +71,37 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         """α_rvᵏ = λ/(4πd)·e^{+j2π f_k d/c}, the phase reduced mod 2π in float64 (MODEL 4)."""
         return lam / (4 * math.pi * d[r][v]) * cmath.exp(1j * float(los_phase_rad(ru_freq[k], d[r][v])))
 
-    def channel(r: int, v: int, k: int) -> Vector:
-        return scaled(alpha(r, v, k), steering(u[r][v], m))
+    def channel(r: int, v: int, k: int) -> np.ndarray:
+        return alpha(r, v, k) * steering(u[r][v], m)
 
-    def beam(r: int, k: int) -> Vector:
+    def beam(r: int, k: int) -> np.ndarray:
         if (r, k) not in served:
-            return [0j] * m
+            return np.zeros(m, dtype=np.complex128)
         v = served[(r, k)]
         if beams.kind == "raw":
-            return [complex(x) for x in beams.weights[r, k]]
+            return beams.weights[r, k]
         scale = 1.0 if beams.power_scale is None else float(beams.power_scale[r, v])
         p = config.rsu_power_w / n_ru * scale
         if beams.kind == "angle_mrt":
-            return scaled(math.sqrt(p / m), steering(float(beams.steer_u[r, v]), m))
+            return math.sqrt(p / m) * steering(float(beams.steer_u[r, v]), m)
         h = channel(r, v, k)
         if beams.kind == "csi_mrt":
-            return scaled(math.sqrt(p) / norm(h), h)
+            return math.sqrt(p) * h / np.linalg.norm(h)
         others = [steering(u[r][w], m) for w in active[k] if w != v]
         proj = np.eye(m, dtype=np.complex128)
         if others:
-            b = np.array(others).T
-            proj = proj - b @ np.linalg.pinv(b)
-        a_s = np.array(steering(u[r][v], m))
+            b = np.column_stack(others)
+            proj = proj - b @ np.linalg.pinv(b, ZF_RCOND)
+        a_s = steering(u[r][v], m)
         if np.vdot(a_s, proj @ a_s).real < ZF_MIN_RESIDUAL * m:
-            return [0j] * m
-        w = list(proj @ np.array(h))
-        return scaled(math.sqrt(p) / norm(w), w)
+            return np.zeros(m, dtype=np.complex128)
+        w = proj @ h
+        return math.sqrt(p) * w / np.linalg.norm(w)
 
     f = {(r, k): beam(r, k) for r in range(n_rsu) for k in range(n_ru)}
     if beams.kind == "raw":
         for r in range(n_rsu):
-            total = sum(norm(f[(r, k)]) ** 2 for k in range(n_ru) if (r, k) in served)
+            total = sum(np.linalg.norm(f[(r, k)]) ** 2 for k in range(n_ru) if (r, k) in served)
             if total > config.rsu_power_w * (1.0 + 1e-9):
                 raise ValueError(f"raw beams: RSU {r} radiates {total:.4g} W > P_r")
 
@@ -144,7 +112,7 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
             h_v = {r: channel(r, v, k) for r in range(n_rsu)}
 
             def received(sender: int) -> list[complex]:
-                return [inner(h_v[r], f[(r, k)]) for r in cluster[sender]]
+                return [complex(np.vdot(h_v[r], f[(r, k)])) for r in cluster[sender]]
 
             if beams.coherent:
                 signal = abs(sum(received(v))) ** 2
@@ -172,7 +140,7 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         for k in range(n_ru):
             if served.get((r, k)) == v:
                 n_rus += 1
-                gain = abs(inner(a, scaled(1 / math.sqrt(q_tones), f[(r, k)]))) ** 2
+                gain = abs(np.vdot(a, f[(r, k)] / math.sqrt(q_tones))) ** 2
                 for q in range(q_tones):
                     tones_hz.append(((k * q_tones + q) - (config.n_tones - 1) / 2) * config.tone_spacing_hz)
                     tone_gain.append(gain)
@@ -205,13 +173,9 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
                 row.update(d_hat=d_hat, x_hat=rsu_pos[r][0] + s_hat * ex + q_hat * nx,
                            y_hat=rsu_pos[r][1] + s_hat * ey + q_hat * ny)
                 q = abs(perp[r][v])
-                jac = ((u[r][v], d[r][v]), (d[r][v] * (1 - u[r][v] ** 2) / q, -d[r][v] ** 2 * u[r][v] / q))
-                frame = ((ex, nx), (ey, ny))
-                world = tuple(tuple(sum(frame[i][l] * jac[l][j] for l in range(2)) for j in range(2))
-                              for i in range(2))
-                var = (row["var_d"], row["var_u"])
-                row["cov"] = tuple(tuple(sum(world[i][l] * var[l] * world[j][l] for l in range(2))
-                                         for j in range(2)) for i in range(2))
+                jac = np.array([[u[r][v], d[r][v]], [d[r][v] * (1 - u[r][v] ** 2) / q, -d[r][v] ** 2 * u[r][v] / q]])
+                world = np.array([[ex, nx], [ey, ny]]) @ jac
+                row["cov"] = world @ np.diag([row["var_d"], row["var_u"]]) @ world.T
         rows.append(row)
 
     # MODEL 6: inverse-covariance fusion of the ranged detections of each vehicle.
@@ -222,18 +186,15 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         mine = [rows[p] for p, (_, w) in enumerate(pairs) if w == v and rows[p]["cov"] is not None]
         if not mine:
             continue
-        origin = (mine[0]["x_hat"], mine[0]["y_hat"])
-        info: Matrix2 = ((0.0, 0.0), (0.0, 0.0))
-        eta = (0.0, 0.0)
+        origin = np.array([mine[0]["x_hat"], mine[0]["y_hat"]])
+        info = np.zeros((2, 2))
+        eta = np.zeros(2)
         for row in mine:
-            lam_p = inverse2(row["cov"])
-            info = add2(info, lam_p)
-            step = apply2(lam_p, (row["x_hat"] - origin[0], row["y_hat"] - origin[1]))
-            eta = (eta[0] + step[0], eta[1] + step[1])
-        cov_v = inverse2(info)
-        shift = apply2(cov_v, eta)
-        est_cov[v] = cov_v
-        est_xy[v] = (origin[0] + shift[0], origin[1] + shift[1])
+            lam_p = np.linalg.inv(np.array(row["cov"]))
+            info += lam_p
+            eta += lam_p @ (np.array([row["x_hat"], row["y_hat"]]) - origin)
+        est_cov[v] = np.linalg.inv(info)
+        est_xy[v] = origin + est_cov[v] @ eta
         est_valid[v] = True
 
     def column(name: str, dtype: type = np.float64) -> np.ndarray:

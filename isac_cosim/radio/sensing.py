@@ -108,28 +108,34 @@ def estimate_variances(crb_u_: np.ndarray, crb_theta_: np.ndarray, crb_d: np.nda
     return var_u, var_theta, var_d, var_vr
 
 
-def fuse_positions(veh: np.ndarray, xy_m: np.ndarray, grad_d: np.ndarray, grad_u: np.ndarray, var_d_m2: np.ndarray,
-                   var_u: np.ndarray, n_vehicles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fuse_positions(veh: np.ndarray, xy_m: np.ndarray, grad_d: np.ndarray, grad_u: np.ndarray, info_d: np.ndarray,
+                   info_u: np.ndarray, origin_xy_m: np.ndarray, n_vehicles: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse-covariance fusion of per-pair xy estimates of the same vehicle (MODEL 2, 6).
 
-    Pair p carries the information Λ_p = ∇d ∇dᵀ/var_d + ∇u ∇uᵀ/var_u (the inverse of J·diag(var_d, var_u)·Jᵀ,
-    see :func:`geometry.position_gradients`); Λ_v = Σ_p Λ_p and x_v = Λ_v⁻¹ Σ_p Λ_p x_p, summed relative to one
-    of the estimates, which keeps the sums well conditioned.
-    veh: (P,) vehicle of each estimate; xy_m, grad_d, grad_u: (P, 2); var_d_m2, var_u: (P,).
-    Returns (est_xy_m (V, 2), est_cov_xy_m2 (V, 2, 2), est_valid (V,) bool); NaN where no (bounded) estimate.
+    Pair p carries the information Λ_p = ∇d ∇dᵀ·info_d + ∇u ∇uᵀ·info_u with info = 1/var (0: no estimate), the
+    inverse of J·diag(var_d, var_u)·Jᵀ (see :func:`geometry.position_gradients`). Λ_v = Σ_p Λ_p and
+    x_v = Λ_v⁻¹ Σ_p Λ_p x_p, summed relative to a point near the vehicle (``origin_xy_m`` of one of its pairs,
+    e.g. the RSU), which keeps the sums well conditioned.
+    veh: (P,) vehicle of each pair; xy_m, grad_d, grad_u, origin_xy_m: (P, 2) (xy_m may be NaN where info = 0);
+    info_d, info_u: (P,). Returns (est_xy_m (V, 2), est_cov_xy_m2 (V, 2, 2), est_valid (V,) bool), NaN where a
+    vehicle has no (bounded) estimate.
     """
     origin = np.zeros((n_vehicles, 2))
-    origin[veh[::-1]] = xy_m[::-1]
+    origin[veh[::-1]] = origin_xy_m[::-1]
     local = xy_m - origin.take(veh, axis=0)
-    a = grad_d / np.sqrt(var_d_m2)[:, None]
-    b = grad_u / np.sqrt(var_u)[:, None]
-    ab = a * a + b * b
-    l01 = a[:, 0] * a[:, 1] + b[:, 0] * b[:, 1]
-    la = np.bincount(veh, weights=ab[:, 0], minlength=n_vehicles)
+    has = info_d > 0
+    lx, ly = np.where(has, local[:, 0], 0.0), np.where(has, local[:, 1], 0.0)
+    dx, dy, ux, uy = grad_d[:, 0], grad_d[:, 1], grad_u[:, 0], grad_u[:, 1]
+    wdx, wux = info_d * dx, info_u * ux
+    l00 = wdx * dx + wux * ux
+    l01 = wdx * dy + wux * uy
+    l11 = info_d * dy * dy + info_u * uy * uy
+    la = np.bincount(veh, weights=l00, minlength=n_vehicles)
     lb = np.bincount(veh, weights=l01, minlength=n_vehicles)
-    lc = np.bincount(veh, weights=ab[:, 1], minlength=n_vehicles)
-    ex = np.bincount(veh, weights=ab[:, 0] * local[:, 0] + l01 * local[:, 1], minlength=n_vehicles)
-    ey = np.bincount(veh, weights=l01 * local[:, 0] + ab[:, 1] * local[:, 1], minlength=n_vehicles)
+    lc = np.bincount(veh, weights=l11, minlength=n_vehicles)
+    ex = np.bincount(veh, weights=l00 * lx + l01 * ly, minlength=n_vehicles)
+    ey = np.bincount(veh, weights=l01 * lx + l11 * ly, minlength=n_vehicles)
     det = la * lc - lb * lb
     valid = det > 0.0
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -118,7 +118,7 @@ def evaluate_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation, 
     gamma = entry_sinr(table, resp.amplitude, resp.power, config.noise_ru_w)
     sinr = np.full((n_veh, n_ru), np.nan)
     sinr[table.veh, table.ru] = gamma
-    rate = rate_bps(table.veh, gamma, config.ru_bandwidth_hz, n_veh) * geometry.is_cav
+    rate = np.where(geometry.is_cav, rate_bps(table.veh, gamma, config.ru_bandwidth_hz, n_veh), 0.0)
     return _sense(geometry, pg, table, resp.stream_gain, sinr, rate, bool(beams.coherent), config, rng)
 
 
@@ -142,17 +142,15 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: n
     pr, pv = np.divmod(pairs, n_veh)
 
     f = ru_offsets_hz(config).take(table.ru.take(table.stream_entry))
-    first = np.empty(n_pairs)
-    first[inv[::-1]] = f[::-1]
-    f = f - first.take(inv)
     w = gain + _TINY_W
     wsum = np.bincount(inv, weights=w, minlength=n_pairs)
-    mean = np.bincount(inv, weights=w * f, minlength=n_pairs) / wsum
-    dev = f - mean.take(inv)
-    brms2 = np.bincount(inv, weights=w * dev * dev, minlength=n_pairs) / wsum + sensing.ru_bandwidth_rms2_hz2(config)
+    dev = f - (np.bincount(inv, weights=w * f, minlength=n_pairs) / wsum).take(inv)
     n_ru = np.bincount(inv, minlength=n_pairs)
+    between = np.where(n_ru > 1, np.bincount(inv, weights=w * dev * dev, minlength=n_pairs) / wsum, 0.0)
+    brms2 = between + sensing.ru_bandwidth_rms2_hz2(config)
 
-    d, u, vr = pg.d_m.take(pairs), pg.u.take(pairs), pg.v_r_mps.take(pairs)
+    truth = np.stack([pg.d_m.take(pairs), pg.u.take(pairs), pg.v_r_mps.take(pairs)])
+    d, u, vr = truth
     beta2 = sensing.echo_beta2(d, config.wavelength_m, config.rcs_m2)
     snr = sensing.echo_snr_tot(beta2, np.bincount(inv, weights=gain, minlength=n_pairs), config)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -160,21 +158,21 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: n
     var_u, var_th, var_d, var_v = sensing.estimate_variances(crb_u, crb_th, crb_d, crb_v, u, config)
     detected = snr >= sensing.detection_threshold(config)
 
-    z = rng.standard_normal((3, n_pairs))
-    miss = np.where(detected, 0.0, np.nan)
-    ranged = np.where(var_d < np.inf, miss, np.nan)
-    d_hat = d + np.sqrt(var_d) * z[0] + ranged
-    u_hat = np.clip(u + np.sqrt(var_u) * z[1], -1.0, 1.0) + miss
-    vr_hat = vr + np.sqrt(var_v) * z[2] + miss
+    est = truth + np.sqrt(np.stack([var_d, var_u, var_v])) * rng.standard_normal((3, n_pairs))
+    np.clip(est[1], -1.0, 1.0, out=est[1])
+    est[:, ~detected] = np.nan
+    ranged = detected & (var_d < np.inf)
+    est[0, ~ranged] = np.nan
+    d_hat, u_hat, vr_hat = est
 
     diff = geometry.veh_pos_m.take(pv, axis=0) - geometry.rsu_pos_m.take(pr, axis=0)
     axis_xy = geometry.rsu_axis[:, :2].take(pr, axis=0)
+    rsu_xy = geometry.rsu_pos_m[:, :2].take(pr, axis=0)
     side = np.where(diff[:, 1] * axis_xy[:, 0] >= diff[:, 0] * axis_xy[:, 1], 1.0, -1.0)
-    xy_hat = position_xy(d_hat, u_hat, diff[:, 2], side, geometry.rsu_pos_m[:, :2].take(pr, axis=0), axis_xy)
-    use = np.flatnonzero(ranged == 0.0)
-    grad_d, grad_u = position_gradients(diff[use, :2], d.take(use), u.take(use), axis_xy.take(use, axis=0))
-    est_xy, est_cov, est_valid = sensing.fuse_positions(pv.take(use), xy_hat.take(use, axis=0), grad_d, grad_u,
-                                                        var_d.take(use), var_u.take(use), n_veh)
+    xy_hat = position_xy(d_hat, u_hat, diff[:, 2], side, rsu_xy, axis_xy)
+    grad_d, grad_u = position_gradients(diff[:, :2], d, u, axis_xy)
+    est_xy, est_cov, est_valid = sensing.fuse_positions(pv, xy_hat, grad_d, grad_u, ranged / var_d, ranged / var_u,
+                                                        rsu_xy, n_veh)
     return RadioOutcome(
         d_m=pg.d_m, u=pg.u, v_r_mps=pg.v_r_mps, sinr=sinr, rate_bps=rate, coherent=coherent,
         pair_rsu=pr, pair_veh=pv, n_ru=n_ru, G=n_ru * config.tones_per_ru * config.n_symbols,

@@ -15,6 +15,7 @@ File naming of a run directory (:func:`segment_name`): ``run.mcap`` for an unseg
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 from typing import Mapping
@@ -40,9 +41,9 @@ class McapFile:
     """One MCAP file being written; see the module docstring. Not thread-safe (one writer per process)."""
 
     def __init__(self, path: Path, *, library: str = LIBRARY, chunk_bytes: int = CHUNK_BYTES,
-                 compression: CompressionType = CompressionType.ZSTD) -> None:
+                 compression: CompressionType = CompressionType.ZSTD, part_path: Path | None = None) -> None:
         self.path = Path(path)
-        self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
+        self.part_path = Path(part_path) if part_path is not None else self.path.with_name(self.path.name + PART_SUFFIX)
         self._stream = open(self.part_path, "wb")
         self.writer = Writer(self._stream, chunk_size=chunk_bytes, compression=compression,
                              index_types=IndexType.ALL)
@@ -105,6 +106,13 @@ class McapFile:
             return self.path
         return self.part_path
 
+    def abort(self) -> None:
+        """Stop without finishing: close the stream and delete the ``.part`` file (a failed conversion)."""
+        if not self.closed:
+            self.closed = True
+            self._stream.close()
+        self.part_path.unlink(missing_ok=True)
+
     def __enter__(self) -> McapFile:
         return self
 
@@ -112,13 +120,36 @@ class McapFile:
         self.close()
 
 
+def json_text(value: object) -> str:
+    """Strict JSON (non-finite floats become null, as in metrics.json); anything else unknown becomes a string."""
+    try:
+        return json.dumps(value, allow_nan=False, default=str)
+    except ValueError:
+        return json.dumps(_finite(value), allow_nan=False, default=str)
+
+
+def _finite(value: object) -> object:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def json_values(data: Mapping[str, object]) -> dict[str, str]:
+    """One metadata entry per top-level key, the value as JSON (manifest, metrics)."""
+    return {str(k): json_text(v) for k, v in data.items()}
+
+
 def flatten(prefix: str, value: object, out: dict[str, str]) -> dict[str, str]:
-    """Flatten nested mappings to dotted keys with JSON values (MCAP metadata is a str → str map)."""
+    """Flatten nested mappings to dotted keys with JSON values (the config; its keys hold no dots)."""
     if isinstance(value, Mapping) and value:
         for k, v in value.items():
             flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
     else:
-        out[prefix] = json.dumps(value, allow_nan=True, default=str)
+        out[prefix] = json_text(value)
     return out
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import struct
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
@@ -30,13 +31,15 @@ _FD = descriptor_pb2.FieldDescriptorProto
 _PROTO_TYPES = {
     "double": _FD.TYPE_DOUBLE, "float": _FD.TYPE_FLOAT, "uint32": _FD.TYPE_UINT32, "uint64": _FD.TYPE_UINT64,
     "sint32": _FD.TYPE_SINT32, "sint64": _FD.TYPE_SINT64, "bool": _FD.TYPE_BOOL, "string": _FD.TYPE_STRING,
-    "message": _FD.TYPE_MESSAGE,
+    "fixed32": _FD.TYPE_FIXED32, "sfixed32": _FD.TYPE_SFIXED32, "message": _FD.TYPE_MESSAGE,
 }
 _WIRE_TYPES = {"double": wire.WIRE_I64, "float": wire.WIRE_I32, "uint32": wire.WIRE_VARINT,
                "uint64": wire.WIRE_VARINT, "sint32": wire.WIRE_VARINT, "sint64": wire.WIRE_VARINT,
-               "bool": wire.WIRE_VARINT, "string": wire.WIRE_LEN, "message": wire.WIRE_LEN}
+               "bool": wire.WIRE_VARINT, "string": wire.WIRE_LEN, "message": wire.WIRE_LEN,
+               "fixed32": wire.WIRE_I32, "sfixed32": wire.WIRE_I32}
 NUMPY_DTYPES = {"double": np.float64, "float": np.float32, "uint32": np.int64, "uint64": np.int64,
-                "sint32": np.int64, "sint64": np.int64, "bool": np.bool_, "string": object}
+                "sint32": np.int64, "sint64": np.int64, "bool": np.bool_, "string": object, "fixed32": np.int64,
+                "sfixed32": np.int64}
 """dtype of a decoded column (integers widen to int64 so that indices and −1 pads mix freely)."""
 
 
@@ -134,13 +137,13 @@ def _field_encoder(number: int, col: Col, repeated: bool) -> Callable[[Any], byt
         if kind == "string":
             t = wire.tag(number, wire.WIRE_LEN)
             return lambda v: b"".join(wire.scalar_string(t, s) or t + b"\x00" for s in v)
-        t = wire.tag(number, wire.WIRE_LEN)
-        return lambda v: wire.packed(t, wire.array_payload(kind, v))
+        return wire.packed_encoder(number, kind)
     t = wire.tag(number, _WIRE_TYPES[kind])
     return {"double": lambda v: wire.scalar_double(t, v), "float": lambda v: wire.scalar_float(t, v),
             "uint32": lambda v: wire.scalar_varint(t, v), "uint64": lambda v: wire.scalar_varint(t, v),
             "bool": lambda v: wire.scalar_varint(t, bool(v)), "sint32": lambda v: wire.scalar_svarint(t, v),
-            "sint64": lambda v: wire.scalar_svarint(t, v), "string": lambda v: wire.scalar_string(t, v)}[kind]
+            "sint64": lambda v: wire.scalar_svarint(t, v), "string": lambda v: wire.scalar_string(t, v),
+            "fixed32": lambda v: t + struct.pack("<I", v) if v else b""}[kind]
 
 
 # ---------------------------------------------------------------------------------------------- messages
@@ -157,12 +160,12 @@ VEHICLES = MessageSpec(
     "VehicleStates", "Traffic snapshot at the start of a long-term slot: one row per vehicle in the network.",
     _slot_scalars(False),
     (("vehicle", (
-        Col("index", "uint32", "vehicle index (/vehicles/registry)"),
+        Col("index", "fixed32", "vehicle index (/vehicles/registry)"),
         Col("x_m", "double"), Col("y_m", "double"), Col("z_m", "float", "road height"),
         Col("speed_mps", "float"), Col("accel_mps2", "float"), Col("heading_rad", "float", "CCW from +x"),
-        Col("lane", "uint32", "lane index (/traffic/lanes)"), Col("lane_index", "uint32", "lane on its edge"),
+        Col("lane", "fixed32", "lane index (/traffic/lanes)"), Col("lane_index", "uint32", "lane on its edge"),
         Col("lateral_offset_m", "float"), Col("is_cav", "bool"),
-        Col("leader", "sint32", "vehicle index of the leader (CAVs only), −1 if none"),
+        Col("leader", "sfixed32", "vehicle index of the leader (CAVs only), −1 if none"),
         Col("gap_m", "float", "bumper-to-bumper gap to the leader, +inf if none"),
         Col("allowed_speed_mps", "float", "NaN where not queried (HDVs)"),
     )),))
@@ -171,7 +174,7 @@ LEADER_VIEW = MessageSpec(
     "LeaderView", "What each CAV believes about its predecessor at the start of a long-term slot (MODEL 7).",
     _slot_scalars(False),
     (("cav", (
-        Col("cav", "uint32", "vehicle index of the CAV"), Col("gap_m", "float"), Col("gap_var_m2", "float"),
+        Col("cav", "fixed32", "vehicle index of the CAV"), Col("gap_m", "float"), Col("gap_var_m2", "float"),
         Col("speed_mps", "float"), Col("speed_var_m2ps2", "float"), Col("accel_mps2", "float"),
         Col("age_s", "float"), Col("source", "uint32", "bits: 1 on-board, 2 V2X, 4 ISAC"),
     )),))
@@ -180,54 +183,54 @@ VOI = MessageSpec(
     "VoIScores", "Candidates and their value of information for one long-term slot (MODEL 8).",
     _slot_scalars(False),
     (("candidate", (
-        Col("candidate_cav", "uint32"), Col("candidate_target", "uint32", "vehicle index of the candidate HDV"),
+        Col("candidate_cav", "fixed32"), Col("candidate_target", "fixed32", "vehicle index of the candidate HDV"),
         Col("candidate_rank", "uint32", "0 = nearest"), Col("candidate_distance_m", "float"),
         Col("candidate_ahead", "bool"), Col("candidate_voi_bits", "float", "short-term VoI, NaN if none"),
         Col("candidate_selected", "bool"), Col("candidate_age_s", "float"), Col("candidate_ttc_s", "float"),
     )), ("broadcast", (
-        Col("broadcast_cav", "uint32"), Col("broadcast_source", "uint32", "CAV whose broadcast is a candidate"),
+        Col("broadcast_cav", "fixed32"), Col("broadcast_source", "fixed32", "CAV whose broadcast is a candidate"),
         Col("broadcast_rank", "uint32"), Col("broadcast_voi_bits", "float", "long-term VoI, NaN if none"),
     ))))
 
 ACTIONS = MessageSpec(
     "Actions", "Long-term decisions of the policy: CAV controls and V2X subscriptions.",
     _slot_scalars(False),
-    (("cav", (Col("cav", "uint32"), Col("u_mps2", "float", "acceleration command"),
+    (("cav", (Col("cav", "fixed32"), Col("u_mps2", "float", "acceleration command"),
               Col("alpha_rad", "float", "steering command"))),
-     ("subscribe", (Col("subscribe_cav", "uint32"),
-                    Col("subscribe_source", "uint32", "CAV whose broadcast it receives")))))
+     ("subscribe", (Col("subscribe_cav", "fixed32"),
+                    Col("subscribe_source", "fixed32", "CAV whose broadcast it receives")))))
 
 REQUESTS = MessageSpec(
     "Requests", "Short-term decisions and their outcome: sensing requests β and per-CAV deliveries.",
     _slot_scalars(True),
-    (("request", (Col("request_cav", "uint32"), Col("request_target", "uint32"))),
-     ("delivered", (Col("delivered_cav", "uint32"),)),
-     ("failed", (Col("failed_cav", "uint32"),))))
+    (("request", (Col("request_cav", "fixed32"), Col("request_target", "fixed32"))),
+     ("delivered", (Col("delivered_cav", "fixed32"),)),
+     ("failed", (Col("failed_cav", "fixed32"),))))
 
 ALLOCATION = MessageSpec(
     "Allocation", "Serving clusters and OFDMA RU assignment of one short-term slot (MODEL 5).",
     _slot_scalars(True) + (Col("n_ru", "uint32", "K"), Col("cluster_size", "uint32")),
-    (("vehicle", (Col("vehicle", "uint32", "vehicles with RUs"), Col("vehicle_n_ru", "uint32"))),
-     ("cluster", (Col("cluster_vehicle", "uint32"), Col("cluster_rsu", "sint32", "nearest first, −1 pads"))),
-     ("entry", (Col("entry_vehicle", "uint32"), Col("entry_ru", "uint32")))))
+    (("vehicle", (Col("vehicle", "fixed32", "vehicles with RUs"), Col("vehicle_n_ru", "uint32"))),
+     ("cluster", (Col("cluster_vehicle", "fixed32"), Col("cluster_rsu", "sint32", "nearest first, −1 pads"))),
+     ("entry", (Col("entry_vehicle", "fixed32"), Col("entry_ru", "fixed32")))))
 
 RADIO = MessageSpec(
     "RadioSlot", "Radio outcome of one short-term slot (MODEL 2–6): rates, SINR per RU entry, sensing per pair.",
     _slot_scalars(True) + (Col("coherent", "bool"),),
     (("vehicle", (
-        Col("vehicle", "uint32"), Col("rate_bps", "float", "0 for HDVs"),
+        Col("vehicle", "fixed32"), Col("rate_bps", "float", "0 for HDVs"),
         Col("est_valid", "bool", "fused ISAC position estimate available"),
         Col("est_x_m", "float"), Col("est_y_m", "float"), Col("est_var_x_m2", "float"),
         Col("est_cov_xy_m2", "float"), Col("est_var_y_m2", "float"),
     )), ("entry", (
-        Col("entry_vehicle", "uint32"), Col("entry_ru", "uint32"), Col("entry_sinr_db", "float"),
+        Col("entry_vehicle", "fixed32"), Col("entry_ru", "fixed32"), Col("entry_sinr_db", "float"),
     )), ("pair", (
-        Col("pair_rsu", "uint32"), Col("pair_vehicle", "uint32"), Col("pair_n_ru", "uint32"),
+        Col("pair_rsu", "uint32"), Col("pair_vehicle", "fixed32"), Col("pair_n_ru", "uint32"),
         Col("pair_snr_echo_db", "float"), Col("pair_crb_theta_rad2", "float"), Col("pair_crb_d_m2", "float"),
         Col("pair_crb_vr_m2ps2", "float"), Col("pair_detected", "bool"), Col("pair_d_hat_m", "float"),
         Col("pair_theta_hat_rad", "float"), Col("pair_vr_hat_mps", "float"),
     )), ("geom", (
-        Col("geom_rsu", "uint32"), Col("geom_vehicle", "uint32"), Col("geom_d_m", "float"), Col("geom_u", "float"),
+        Col("geom_rsu", "uint32"), Col("geom_vehicle", "fixed32"), Col("geom_d_m", "float"), Col("geom_u", "float"),
         Col("geom_vr_mps", "float", "radial speed"),
     ))))
 """``geom`` (every RSU × active vehicle) is written with ``recording.radio: all`` only."""
@@ -243,7 +246,7 @@ def _stats_spec() -> MessageSpec:
 
 STATS = _stats_spec()
 
-_SAFETY_COLS = (("cav", "uint32", "vehicle index"), ("ttc_s", "float", "+inf when not closing"),
+_SAFETY_COLS = (("cav", "fixed32", "vehicle index"), ("ttc_s", "float", "+inf when not closing"),
                 ("threshold_s", "float", ""), ("risky", "bool", ""),
                 ("spacing_error_m", "double", ""), ("velocity_error_mps", "double", ""))
 SAFETY = MessageSpec(

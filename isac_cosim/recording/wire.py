@@ -4,7 +4,9 @@ The log's heavy messages hold only scalars and *packed* repeated numeric fields,
 wire format is simple: a packed field is ``tag, varint(byte length), payload``, and the payload of a fixed-width
 field (``double``, ``float``) is the array's little-endian bytes. Encoding it with ``ndarray.tobytes()`` costs
 about a microsecond per column, where building a upb message from ``arr.tolist()`` costs ~60 ns per element.
-Varint columns (``uint32``, ``sint32``, ``bool``) are encoded vectorised (:func:`varints`). The output parses
+Varint columns (``uint32``, ``sint32``, ``bool``) take one byte per value below 128 (a single ``astype``) and
+are encoded vectorised otherwise (:func:`varints`, ~10 µs a column); columns that hold vehicle indices or RU
+numbers are therefore ``fixed32``. The output parses
 with any protobuf library against the descriptors of :mod:`isac_cosim.recording.schemas` (tested).
 
 Wire types: 0 varint, 1 64-bit, 2 length-delimited, 5 32-bit.
@@ -67,13 +69,6 @@ def varints(values: np.ndarray) -> bytes:
     return groups.astype(_U8)[col < n_bytes[:, None]].tobytes()
 
 
-def packed(field_tag: bytes, payload: bytes) -> bytes:
-    """A packed repeated field (tag already with wire type 2); empty arrays are omitted, as protobuf does."""
-    if not payload:
-        return b""
-    return field_tag + varint(len(payload)) + payload
-
-
 _D = struct.Struct("<d")
 _F = struct.Struct("<f")
 
@@ -102,19 +97,58 @@ def scalar_string(field_tag: bytes, value: str) -> bytes:
     return field_tag + varint(len(data)) + data
 
 
+_FIXED = {"double": "<f8", "float": "<f4", "fixed32": "<u4", "sfixed32": "<i4", "fixed64": "<u8",
+          "sfixed64": "<i8"}
+"""Fixed-width column types and their little-endian dtypes: the packed payload is the array's bytes."""
+
+
+def small_or_varints(values) -> bytes:  # noqa: ANN001
+    """Varint payload of a non-negative integer column; one byte per value when all are < 128 (the fast path)."""
+    arr = np.asarray(values)
+    if arr.size == 0:
+        return b""
+    if arr.dtype.kind == "b":
+        return arr.tobytes()
+    if arr.dtype.kind == "i" and int(arr.min()) < 0:
+        raise ValueError(f"negative value {int(arr.min())} in an unsigned varint column")
+    if int(arr.max()) < 0x80:
+        return arr.astype(_U8).tobytes()
+    return varints(arr)
+
+
 def array_payload(kind: str, values) -> bytes:  # noqa: ANN001
     """The packed payload of a column of protobuf scalar type ``kind``."""
-    if kind == "double":
-        return np.asarray(values, dtype="<f8").tobytes()
-    if kind == "float":
-        return np.asarray(values, dtype="<f4").tobytes()
+    dtype = _FIXED.get(kind)
+    if dtype is not None:
+        return np.asarray(values, dtype=dtype).tobytes()
     if kind == "bool":
-        return np.asarray(values, dtype=bool).view(_U8).tobytes()
+        return np.asarray(values, dtype=bool).tobytes()
     if kind in ("uint32", "uint64"):
-        arr = np.asarray(values)
-        if arr.size and arr.dtype.kind == "i" and int(arr.min()) < 0:
-            raise ValueError(f"negative value in an unsigned column: {int(arr.min())}")
-        return varints(arr)
+        return small_or_varints(values)
     if kind in ("sint32", "sint64"):
-        return varints(zigzag(values))
+        return small_or_varints(zigzag(values))
     raise ValueError(f"unsupported packed column type {kind!r}")
+
+
+def packed_encoder(field_number: int, kind: str):  # noqa: ANN201
+    """A function column → encoded packed field (b"" for an empty column), as lean as possible per call."""
+    t = tag(field_number, WIRE_LEN)
+    dtype = _FIXED.get(kind)
+    if dtype is not None:
+        def enc_fixed(values) -> bytes:  # noqa: ANN001
+            b = np.asarray(values, dtype=dtype).tobytes()
+            return t + varint(len(b)) + b if b else b""
+
+        return enc_fixed
+    if kind == "bool":
+        def enc_bool(values) -> bytes:  # noqa: ANN001
+            b = np.asarray(values, dtype=bool).tobytes()
+            return t + varint(len(b)) + b if b else b""
+
+        return enc_bool
+
+    def enc_varint(values) -> bytes:  # noqa: ANN001
+        b = array_payload(kind, values)
+        return t + varint(len(b)) + b if b else b""
+
+    return enc_varint

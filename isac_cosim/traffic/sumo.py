@@ -29,6 +29,11 @@ TraCI's sublane requests are executed while avoiding immediate collisions (SUMO 
 _ACTIVE: list["SumoBackend"] = []
 
 
+def simulation_active() -> bool:
+    """Whether this process already runs a libsumo simulation (libsumo supports one per process)."""
+    return bool(_ACTIVE)
+
+
 def _libsumo():
     import libsumo
 

@@ -155,8 +155,12 @@ class VoITracker:
         return len(rows)
 
     # ------------------------------------------------------------------------------------------ queries
-    def scores(self, cav_ids: Sequence[str], cand_ids: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def scores(self, cav_ids: Sequence[str], cand_ids: Sequence[str], *, refresh: bool = True
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """VoI(c → v) of P pairs on their stored windows (MODEL 8).
+
+        With ``refresh=False`` nothing is re-estimated: each pair gets its last estimate (NaN if it never had one),
+        which lets a caller add samples every slot but re-estimate less often.
 
         Returns
         -------
@@ -172,7 +176,11 @@ class VoITracker:
         n_samples = np.where(known, np.minimum(self._count[safe_rows], self.window), 0)
         ready = known & (n_samples >= self.min_samples_effective)
         ready_rows = rows[ready]
-        todo = np.unique(ready_rows[self._count[ready_rows] != self._cached_version[ready_rows]])
+        if not refresh:
+            ready = known & (self._cached_version[safe_rows] > 0)
+            todo = ready_rows[:0]
+        else:
+            todo = np.unique(ready_rows[self._count[ready_rows] != self._cached_version[ready_rows]])
         if todo.size:
             bits, stderr = self._estimate(todo)
             self._cached_bits[todo] = bits

@@ -1,0 +1,502 @@
+"""The array core of the RL environments: observations, actions, rewards and the agent pool (paper eq. U-v).
+
+Both the PettingZoo ``ParallelEnv`` (``env/pettingzoo.py``) and the TorchRL ``EnvBase`` (``env/torchrl.py``) are thin
+adapters over :class:`EnvCore`, which drives one :class:`isac_cosim.cosim.CoSimulation` phase by phase.
+
+Time. One ``step`` is one short-term slot δ. On the first short-term slot of a long-term slot (phase ``long``)
+the CAVs' (u, α) part of the action is applied for the whole slot Δ; on the others (phase ``short``) it is
+ignored. The phase is in every observation (entries ``phase_long`` and ``slot_fraction``) and in the info of
+every agent (``info["phase"]``), so a trainer can keep separate long- and short-term buffers.
+
+Agents. ``cav_0 … cav_{N−1}`` are slots bound to SUMO ids when CAVs depart (in order of departure) and released
+for good when they arrive; ``rsu_0 … rsu_{R−1}`` are always present. N is ``agents.n_cav_slots`` or, if null,
+an upper estimate of the CAVs departing before the episode ends (:func:`estimate_cav_slots`). CAVs that find no
+free slot are driven by the heuristic CTH controller and make no requests (``info["unbound_cavs"]``).
+
+Actions (float32 ``Box(−1, 1)``, rescaled inside; values outside are clipped and counted in
+``info["clipped"]``):
+
+* CAV, 2 + C: u ∈ [accel_min, accel_max] (affine map of a₀), α = a₁·α_max, then one score per candidate slot;
+  candidate c is requested iff its score > 0, and if the requests exceed the slot's RU-streams the highest
+  scores win (``planning.budgeted``). CAVs subscribe to their leader's broadcast when the leader is a CAV.
+* RSU, 2·S: for each of its S observed vehicles a steering offset a·(1/M) in direction cosine around the
+  predicted direction (angle-MRT, ±half the main-lobe half-width) and a per-RU power share (a + 1)/2 of P_r/K.
+  The S vehicles are those the RSU served in the previous short-term slot (most RUs first); a vehicle it serves
+  now without having listed it gets the default beam (no offset, full power).
+
+Observations (float32; all features scaled to O(1); see :data:`CAV_FEATURES`, :data:`RSU_FEATURES`):
+
+* CAV: own state and its spacing/velocity errors from its own view; its leader estimate with uncertainty and
+  source; the compact augmented state (MODEL 8: the VoI-selected candidates, ordered by VoI, from what the CAV
+  knows of them, masked when empty); the candidate set (validity, distance, ahead, age of information, VoI).
+* RSU: for each of its S observed vehicles the predicted direction cosine, distance, role, last SINR and RUs.
+
+Rewards (weights ``agents.reward``):
+
+* CAV: w_ttc·min(Ξ, Ξ_cap)/Ξ_cap − w_risk·1[Ξ < Ξ_th] − w_spacing·|e|/d − w_velocity·|ẽ|/10
+  − collision_penalty·1[collision]; from the ground truth of the slot. Without a leader: w_ttc.
+* RSU: −w_crb·mean over its sensed pairs of [log₁₀(1 + CRB_θ/σ_θ,floor²) + log₁₀(1 + CRB_d/σ_d,floor²)]
+  − w_rate·(deliveries to CAVs in its clusters that failed the rate constraint in the slot).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from isac_cosim import runner
+from isac_cosim.config import Config
+from isac_cosim.control import cth_acceleration, lane_keeping_steer
+from isac_cosim.cosim import CoSimulation
+from isac_cosim.decisions import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, Controls, LongTermView
+from isac_cosim.errors import UserError
+from isac_cosim.planning import budgeted, default_radio_plan
+from isac_cosim.traffic.scenario import Scenario
+
+SERVED_SLOTS = 8
+"""S, vehicles per RSU observation/action."""
+
+OWN_FEATURES = ("speed", "accel", "lateral_offset", "heading_rel", "free_speed", "spacing_error",
+                "velocity_error", "last_rate", "pending_items", "phase_long", "slot_fraction")
+LEADER_FEATURES = ("known", "gap", "gap_std", "speed", "speed_std", "accel_known", "accel", "age")
+COMPACT_FEATURES = ("mask", "along", "lateral", "speed", "age", "voi")
+CANDIDATE_FEATURES = ("valid", "distance", "ahead", "age", "voi")
+RSU_SLOT_FEATURES = ("mask", "u_pred", "distance", "is_cav", "last_sinr", "rus")
+
+
+def cav_feature_names(n_slots: int, n_candidates: int) -> list[str]:
+    return (list(OWN_FEATURES) + [f"leader_{f}" for f in LEADER_FEATURES]
+            + [f"compact{i}_{f}" for i in range(n_slots) for f in COMPACT_FEATURES]
+            + [f"cand{i}_{f}" for i in range(n_candidates) for f in CANDIDATE_FEATURES])
+
+
+def rsu_feature_names() -> list[str]:
+    return [f"served{i}_{f}" for i in range(SERVED_SLOTS) for f in RSU_SLOT_FEATURES] + ["phase_long",
+                                                                                         "slot_fraction"]
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Sizes of the agent groups and of their vectors."""
+
+    n_cav: int
+    n_rsu: int
+    n_candidates: int
+    n_slots: int
+    cav_obs_dim: int
+    cav_act_dim: int
+    rsu_obs_dim: int
+    rsu_act_dim: int
+
+
+@dataclass
+class StepResult:
+    cav_reward: np.ndarray
+    rsu_reward: np.ndarray
+    cav_terminated: np.ndarray
+    truncated: bool
+    phase_long: bool
+    clipped: int
+
+
+def estimate_cav_slots(run: runner.PreparedRun) -> int:
+    """An upper estimate of the CAVs that depart before the episode ends (warm-up included), from the demand."""
+    scenario: Scenario = run.scenario
+    cfg = run.config
+    horizon = scenario.begin_s + cfg.time.warmup_s + (run.duration_s or 3600.0)
+    from isac_cosim.traffic.roles import make_role_marker
+    from isac_cosim.traffic.rsus import _flow_count
+
+    marker, _ = make_role_marker(cfg.traffic, cfg.seed, scenario.vtype_params())
+    dists: dict[str, list[tuple[str, float]]] = {}
+    for path in scenario.route_files:
+        from isac_cosim.traffic.scenario import parse_xml
+
+        for d in parse_xml(path, "route file").iter("vTypeDistribution"):
+            members = d.attrib.get("vTypes", "").split()
+            probs = [float(p) for p in d.attrib.get("probabilities", "").split()] or [1.0] * len(members)
+            total = sum(probs) or 1.0
+            dists[d.attrib.get("id", "")] = [(m, p / total) for m, p in zip(members, probs)]
+
+    def cav_share(vtype: str, vid: str) -> float:
+        if marker.mode == "random":
+            return cfg.traffic.cav_share
+        if vtype in dists:
+            return sum(p for m, p in dists[vtype] if marker.is_cav(vid, m))
+        return 1.0 if marker.is_cav(vid, vtype) else 0.0
+
+    expected = 0.0
+    for _, _, el in scenario.demand_elements():
+        a = el.attrib
+        vtype = a.get("type", "DEFAULT_VEHTYPE")
+        if el.tag == "flow":
+            begin = float(a.get("begin", 0.0))
+            end = min(float(a.get("end", horizon)), horizon)
+            if end <= begin:
+                continue
+            count = _flow_count(el.__class__(el.tag, {**a, "begin": str(begin), "end": str(end)}), horizon)
+            expected += count * cav_share(vtype, a.get("id", ""))
+        elif float(a.get("depart", "0").replace("triggered", "0") or 0.0) <= horizon:
+            expected += cav_share(vtype, a.get("id", ""))
+    return max(1, int(math.ceil(1.1 * expected)) + 4)
+
+
+class EnvCore:
+    """See the module docstring. Arrays only; no RL library types."""
+
+    def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
+                 duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None):
+        self.config = config or Config()
+        self.run = runner.prepare(scenario, self.config, route_files, policy="env", duration_s=duration_s)
+        if self.run.duration_s is None:
+            raise UserError(f"{self.run.scenario.sumocfg}: the environment needs an episode length: set "
+                            "time.duration_s or an <end> in the .sumocfg")
+        self.isolate = isolate
+        cfg = self.config
+        self.n_short = cfg.time.short_slots
+        n_cav = n_cav_slots or cfg.agents.n_cav_slots or estimate_cav_slots(self.run)
+        c, k = cfg.agents.n_candidates, cfg.voi.n_slots
+        self.layout = Layout(n_cav=n_cav, n_rsu=len(self.run.rsus), n_candidates=c, n_slots=k,
+                             cav_obs_dim=len(cav_feature_names(k, c)), cav_act_dim=2 + c,
+                             rsu_obs_dim=len(rsu_feature_names()), rsu_act_dim=2 * SERVED_SLOTS)
+        self.sim: CoSimulation | None = None
+        self._episode = 0
+        self._seed = cfg.seed
+        self.cav_obs = np.zeros((n_cav, self.layout.cav_obs_dim), np.float32)
+        self.rsu_obs = np.zeros((self.layout.n_rsu, self.layout.rsu_obs_dim), np.float32)
+        self.cav_alive = np.zeros(n_cav, bool)
+        self.cav_done = np.zeros(n_cav, bool)
+        self.slot_vehicle: list[str | None] = [None] * n_cav
+        self.clipped_total = 0
+
+    # ------------------------------------------------------------------------------------------ lifecycle
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode (SUMO warm-up included). ``seed`` None: the config seed, then +1 per episode."""
+        self.close()
+        if seed is None:
+            seed = self.config.seed + self._episode
+        self._seed = int(seed)
+        self._episode += 1
+        cfg = self.config
+        from dataclasses import replace
+
+        run = replace(self.run, config=replace(cfg, seed=self._seed))
+        backend = runner.make_backend(run, isolate=self.isolate)
+        self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven())
+        self.sim.start()
+        n = self.layout.n_cav
+        self.slot_vehicle = [None] * n
+        self.slot_of: dict[str, int] = {}
+        self._next_slot = 0
+        self.cav_alive[:] = False
+        self.cav_done[:] = False
+        self.cav_obs[:] = 0.0
+        self.rsu_obs[:] = 0.0
+        self.t = 0
+        self.unbound = 0
+        self._served: list[np.ndarray] = [np.zeros(0, np.int64)] * self.layout.n_rsu
+        self._n_steps_total = int(round(self.run.duration_s / self.sim.long_slot_s)) * self.n_short
+        self._steps = 0
+        self.view = self.sim.prepare_long()
+        self.finished = self.view is None
+        if not self.finished:
+            self._bind(self.view)
+            self._long_features(self.view)
+        self._short_features()
+
+    def close(self) -> None:
+        if self.sim is not None:
+            self.sim.backend.close()
+            self.sim = None
+
+    # ------------------------------------------------------------------------------------------ slots
+    def _bind(self, view: LongTermView) -> np.ndarray:
+        """Bind newly seen CAVs to free slots (never reused within an episode); returns the new slots."""
+        new = []
+        for vid in view.cav_ids:
+            if vid not in self.slot_of and self._next_slot < self.layout.n_cav:
+                slot = self._next_slot
+                self._next_slot += 1
+                self.slot_of[vid] = slot
+                self.slot_vehicle[slot] = vid
+                self.cav_alive[slot] = True
+                new.append(slot)
+        self._cav_slot = np.array([self.slot_of.get(v, -1) for v in view.cav_ids], np.int64)
+        self.unbound = int(np.count_nonzero(self._cav_slot < 0))
+        return np.asarray(new, np.int64)
+
+    def _release(self, arrived: Sequence[str]) -> np.ndarray:
+        gone = [self.slot_of[v] for v in arrived if v in self.slot_of and self.cav_alive[self.slot_of[v]]]
+        slots = np.asarray(gone, np.int64)
+        self.cav_alive[slots] = False
+        self.cav_done[slots] = True
+        return slots
+
+    # ------------------------------------------------------------------------------------------ step
+    def step(self, cav_action: np.ndarray, rsu_action: np.ndarray) -> StepResult:
+        """Advance one short-term slot. Actions: (N, 2 + C) and (R, 2·S), float, nominally in [−1, 1]."""
+        lay = self.layout
+        cav_action = _as_actions("cav", cav_action, (lay.n_cav, lay.cav_act_dim))
+        rsu_action = _as_actions("rsu", rsu_action, (lay.n_rsu, lay.rsu_act_dim))
+        clipped = int(np.count_nonzero(np.abs(cav_action[self.cav_alive]) > 1.0)
+                      + np.count_nonzero(np.abs(rsu_action) > 1.0))
+        cav_action = np.clip(cav_action, -1.0, 1.0)
+        rsu_action = np.clip(rsu_action, -1.0, 1.0)
+        self.clipped_total += clipped
+        sim = self.sim
+        cav_reward = np.zeros(lay.n_cav, np.float32)
+        rsu_reward = np.zeros(lay.n_rsu, np.float32)
+        terminated = np.zeros(lay.n_cav, bool)
+        if self.finished or sim is None:
+            return StepResult(cav_reward, rsu_reward, terminated, True, False, clipped)
+        view = self.view
+        phase_long = self.t == 0
+        if phase_long:
+            sim.commit_long(self._controls(view, cav_action))
+        short = sim.prepare_short(self.t)
+        scores = np.full(view.candidates.rows.shape, -np.inf)
+        bound = self._cav_slot >= 0
+        if bound.any():
+            s = cav_action[self._cav_slot[bound], 2:]
+            scores[bound] = np.where(s > 0, s, -np.inf)
+        requests = budgeted(scores, short)
+        plan = default_radio_plan(short, requests)
+        plan = self._beams(plan, short, rsu_action)
+        sim.commit_short(requests, plan)
+        cav_reward[:], rsu_reward[:] = self._rewards(short)
+        self._steps += 1
+        self.t += 1
+        if self.t == self.n_short:
+            self.t = 0
+            sim.finish_long()
+            snap = sim.snapshot
+            gone = self._release(snap.events.arrived)
+            terminated[gone] = True
+            self._collisions = {v for c in snap.events.collisions for v in c[:2]}
+            self.view = sim.prepare_long() if self._steps < self._n_steps_total else None
+            if self.view is None:
+                self.finished = True
+            else:
+                self._bind(self.view)
+                self._long_features(self.view)
+        truncated = self.finished or self._steps >= self._n_steps_total
+        if truncated:
+            self.finished = True
+        self._short_features()
+        return StepResult(cav_reward, rsu_reward, terminated, truncated, phase_long, clipped)
+
+    def _controls(self, view: LongTermView, action: np.ndarray) -> Controls:
+        cfg = self.config
+        dyn = cfg.traffic.dynamics
+        snap, rows = view.snapshot, view.cav_rows
+        u = cth_acceleration(view.leader.gap_m, snap.speed_mps[rows], view.leader.speed_mps, view.leader.accel_mps2,
+                             snap.allowed_speed_mps[rows], cfg.safety, dyn)
+        alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
+                                   cfg.safety, dyn)
+        bound = self._cav_slot >= 0
+        a = action[self._cav_slot[bound]]
+        u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
+        alpha[bound] = a[:, 1] * dyn.steer_max_rad
+        bc = view.cav_broadcast_rows
+        sub = np.zeros(bc.shape, bool)
+        if bc.shape[1]:
+            sub[:, 0] = (bc[:, 0] >= 0) & (bc[:, 0] == snap.leader_index[rows])
+        return Controls(u, alpha, sub)
+
+    def _beams(self, plan, short, rsu_action: np.ndarray):  # noqa: ANN001, ANN202 - RadioPlan
+        from dataclasses import replace
+
+        n_veh = short.snapshot.n_vehicles
+        offset = np.zeros((self.layout.n_rsu, n_veh))
+        power = np.ones((self.layout.n_rsu, n_veh))
+        m = self.config.radio.n_antennas
+        for r, served in enumerate(self._served):
+            k = served.size
+            if k:
+                a = rsu_action[r].reshape(SERVED_SLOTS, 2)[:k]
+                offset[r, served] = a[:, 0] / m
+                power[r, served] = 0.5 * (a[:, 1] + 1.0)
+        return replace(plan, steer_offset_u=offset, power_scale=power)
+
+    # ------------------------------------------------------------------------------------------ rewards
+    def _rewards(self, short) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        cfg = self.config
+        w = cfg.agents.reward
+        lay = self.layout
+        outcome, active, alloc, truth, truth_rows, delivered, failed = self.sim._slot.last
+        snap = short.snapshot
+        cav_r = np.zeros(lay.n_cav, np.float32)
+        slots = self._cav_slot
+        bound = slots >= 0
+        cav_r[slots[bound]] = w.w_ttc
+        if truth_rows.size:
+            pos = np.searchsorted(short.cav_rows, truth_rows)
+            s = slots[pos]
+            ok = s >= 0
+            ttc = np.minimum(truth.ttc_s, w.ttc_cap_s) / w.ttc_cap_s
+            d_des = cfg.safety.standstill_gap_m + cfg.safety.time_headway_s * snap.speed_mps[truth_rows]
+            r = (w.w_ttc * ttc - w.w_risk * truth.risky - w.w_spacing * np.abs(truth.spacing_error_m) / d_des
+                 - w.w_velocity * np.abs(truth.velocity_error_mps) / 10.0)
+            cav_r[s[ok]] = r[ok]
+        if short.slot_index == 0 and getattr(self, "_collisions", None):
+            hit = [self.slot_of[v] for v in self._collisions if v in self.slot_of]
+            cav_r[hit] -= w.collision_penalty
+            self._collisions = set()
+        rsu_r = np.zeros(lay.n_rsu, np.float32)
+        if outcome.pair_rsu.size:
+            rc = cfg.radio
+            th_floor = math.radians(rc.floor_angle_deg) ** 2
+            cost = (np.log10(1.0 + outcome.crb_theta_rad2 / max(th_floor, 1e-30))
+                    + np.log10(1.0 + outcome.crb_d_m2 / max(rc.floor_range_m**2, 1e-30)))
+            total = np.bincount(outcome.pair_rsu, weights=np.minimum(cost, 1e3), minlength=lay.n_rsu)
+            count = np.bincount(outcome.pair_rsu, minlength=lay.n_rsu)
+            rsu_r -= (w.w_crb * total / np.maximum(count, 1)).astype(np.float32)
+        if failed.size:
+            cl = self.sim._slot.clusters[short.cav_rows[failed]]
+            viol = np.bincount(cl[cl >= 0].ravel(), minlength=lay.n_rsu)
+            rsu_r -= (w.w_rate * viol).astype(np.float32)
+        # remember what each RSU served, for its next observation/action
+        served = []
+        rho = alloc.rho
+        n_ru = rho.sum(axis=1)
+        for r in range(lay.n_rsu):
+            mine = np.flatnonzero((alloc.clusters == r).any(axis=1) & (n_ru > 0))
+            order = np.argsort(-n_ru[mine], kind="stable")[:SERVED_SLOTS]
+            served.append(active[mine[order]])
+        self._served = served
+        self._sinr_db = {}
+        if active.size:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean_sinr = np.nanmean(np.where(rho, outcome.sinr, np.nan), axis=1)
+            self._sinr_db = dict(zip(active.tolist(), (10 * np.log10(np.maximum(mean_sinr, 1e-12))).tolist()))
+            self._n_ru = dict(zip(active.tolist(), n_ru.tolist()))
+        return cav_r, rsu_r
+
+    # ------------------------------------------------------------------------------------------ observations
+    def _long_features(self, view: LongTermView) -> None:
+        """The parts of the CAV observation that are fixed for the long-term slot."""
+        cfg = self.config
+        snap, rows = view.snapshot, view.cav_rows
+        lead = view.leader
+        known = np.isfinite(lead.gap_m)
+        own_speed = snap.speed_mps[rows]
+        e = np.where(known, lead.gap_m - cfg.safety.standstill_gap_m - cfg.safety.time_headway_s * own_speed, 0.0)
+        ev = np.where(np.isfinite(lead.speed_mps), own_speed - lead.speed_mps, 0.0)
+        free = np.nan_to_num(snap.allowed_speed_mps[rows], nan=own_speed)
+        own = np.stack([own_speed / 40.0, snap.accel_mps2[rows] / 5.0, snap.lateral_offset_m[rows] / 2.0,
+                        view.heading_rel_rad * 10.0, free / 40.0, np.clip(e / 20.0, -5, 5), np.clip(ev / 10.0, -5, 5)],
+                       axis=1)
+        accel_known = np.isfinite(lead.accel_mps2)
+        leader = np.stack([known, np.nan_to_num(lead.gap_m / 100.0), np.nan_to_num(np.sqrt(lead.gap_var_m2) / 10.0,
+                                                                                 posinf=10.0),
+                           np.nan_to_num(lead.speed_mps / 40.0), np.nan_to_num(np.sqrt(lead.speed_var_m2ps2) / 5.0,
+                                                                             posinf=10.0),
+                           accel_known, np.nan_to_num(lead.accel_mps2 / 5.0), np.minimum(lead.age_s, 1.0)], axis=1)
+        leader = np.clip(leader, -10.0, 10.0)
+        cand = view.candidates
+        c_valid = cand.rows >= 0
+        c_feat = np.stack([c_valid, np.where(c_valid, cand.distance_m / 100.0, 0.0), cand.ahead,
+                           np.minimum(cand.age_s, 1.0), np.nan_to_num(cand.voi_bits / 20.0)], axis=2)
+        compact = self._compact(view)
+        self._cav_long = (own.astype(np.float32), leader.astype(np.float32), compact.astype(np.float32),
+                          c_feat.reshape(rows.size, self.layout.n_candidates * len(CANDIDATE_FEATURES)).astype(np.float32))
+
+    def _compact(self, view: LongTermView) -> np.ndarray:
+        """MODEL 8 compact augmented state: selected candidates by VoI, from the CAV's own knowledge (n_cav, K·6)."""
+        from isac_cosim.voi import compact_state
+
+        sim = self.sim
+        cand = view.candidates
+        snap, rows = view.snapshot, view.cav_rows
+        n, c = cand.rows.shape
+        k = self.layout.n_slots
+        vidx = sim._vidx
+        cav_idx = np.repeat(vidx[rows], c)
+        tgt_idx = vidx[np.maximum(cand.rows, 0)].ravel()
+        found, est = sim.perception.knowledge(cav_idx, tgt_idx)
+        h = np.stack([np.cos(snap.heading_rad[rows]), np.sin(snap.heading_rad[rows])], axis=1)
+        rel = est.xy_m.reshape(n, c, 2) - snap.pos_m[rows, None, :2]
+        along = np.einsum("ncj,nj->nc", rel, h)
+        lateral = np.einsum("ncj,nj->nc", rel, np.stack([-h[:, 1], h[:, 0]], axis=1))
+        age = np.minimum(snap.time_s - est.time_s.reshape(n, c), 1.0)
+        feat = np.stack([found.reshape(n, c), along / 100.0, lateral / 10.0, est.speed_mps.reshape(n, c) / 40.0, age,
+                         np.nan_to_num(cand.voi_bits / 20.0)], axis=2)
+        feat = np.nan_to_num(feat, nan=0.0, posinf=1.0, neginf=-1.0)
+        score = np.where(cand.selected, np.nan_to_num(cand.voi_bits, nan=-np.inf), -np.inf)
+        state, mask, _ = compact_state(score, feat[..., 1:], cand.selected & (cand.rows >= 0), k)
+        out = np.concatenate([mask[..., None].astype(float), state], axis=2)
+        return out.reshape(n, k * len(COMPACT_FEATURES))
+
+    def _short_features(self) -> None:
+        """Assemble the observations of the next step (per-slot entries: phase, rate, pending items)."""
+        self.cav_obs[~self.cav_alive] = 0.0
+        phase = np.array([self.t == 0, self.t / self.n_short], np.float32)
+        if self.view is not None and self.sim is not None:
+            view = self.view
+            slots = self._cav_slot
+            bound = slots >= 0
+            own, leader, compact, cands = self._cav_long
+            sim = self.sim
+            rate = sim._rate_rows[view.cav_rows] if sim._rate_rows.size == view.snapshot.n_vehicles else 0.0
+            pending = sim._slot.pending["count"] if sim._slot.pending is not None else np.zeros(len(view.cav_ids))
+            extra = np.stack([np.log10(1.0 + np.broadcast_to(rate, (len(view.cav_ids),))) / 9.0,
+                              np.asarray(pending) / 4.0], axis=1).astype(np.float32)
+            ph = np.broadcast_to(phase, (len(view.cav_ids), 2))
+            full = np.concatenate([own, extra, ph, leader, compact, cands], axis=1)
+            self.cav_obs[slots[bound]] = full[bound]
+            self._rsu_features(view, phase)
+        else:
+            self.rsu_obs[:] = 0.0
+            self.rsu_obs[:, -2:] = phase
+
+    def _rsu_features(self, view: LongTermView, phase: np.ndarray) -> None:
+        sim = self.sim
+        snap = view.snapshot
+        out = np.zeros((self.layout.n_rsu, SERVED_SLOTS, len(RSU_SLOT_FEATURES)), np.float32)
+        k_total = self.config.radio.n_resource_units
+        sinr = getattr(self, "_sinr_db", {})
+        n_ru = getattr(self, "_n_ru", {})
+        elapsed = self.t * sim.short_slot_s
+        pos = sim._slot.antenna + sim._slot.vel * elapsed
+        for r, served in enumerate(self._served):
+            if served.size == 0:
+                continue
+            u = sim._predicted_u(snap, pos, served, elapsed)[r]
+            d = np.linalg.norm(pos[served] - sim.rsu_pos_m[r], axis=1)
+            rows = served.tolist()
+            out[r, :served.size] = np.stack([np.ones(served.size), u, d / 500.0, snap.is_cav[served],
+                                             np.array([sinr.get(i, 0.0) for i in rows]) / 40.0,
+                                             np.array([n_ru.get(i, 0) for i in rows]) / k_total], axis=1)
+        self.rsu_obs[:] = np.concatenate([out.reshape(self.layout.n_rsu, -1),
+                                          np.broadcast_to(phase, (self.layout.n_rsu, 2))], axis=1)
+
+
+class _EnvDriven:
+    """Placeholder policy: the environment drives the co-simulation phase by phase (CoSimulation.step unused)."""
+
+    name = "env"
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def long_term(self, view):  # noqa: ANN001, ANN201
+        raise RuntimeError("the environment supplies the decisions")
+
+    requests = radio_plan = long_term
+
+
+def _as_actions(group: str, action: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"{group} actions: expected shape {shape}, got {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{group} actions: non-finite values")
+    return a
+
+
+__all__ = ["EnvCore", "Layout", "StepResult", "SERVED_SLOTS", "cav_feature_names", "rsu_feature_names",
+           "estimate_cav_slots", "SOURCE_ISAC", "SOURCE_ONBOARD", "SOURCE_V2X"]

@@ -1,0 +1,24 @@
+"""MCAP logging of a run (issue 5): the recorder, the reader and replay, log tools and the Foxglove view.
+
+* :func:`open_recorder` / :class:`Recorder` (``recorder.py``): an observer of ``CoSimulation`` writing
+  ``RUN_DIR/run.mcap`` (or ``run-0001.mcap``, … with ``recording.segment_s``), crash-safe;
+* :class:`RunLog` (``reader.py``): NumPy columns per channel and time window, also from truncated files;
+* ``replay.py``: the run summary recomputed from the log alone; ``tools.py``: ``log info`` and ``log recover``;
+* ``foxglove.py``: a Foxglove/Lichtblick view (scene messages) built offline from a log;
+* ``schemas.py``: the channels and their protobuf / JSON schemas.
+"""
+
+from __future__ import annotations
+
+from isac_cosim.recording.recorder import Recorder, open_recorder
+
+
+def __getattr__(name: str):  # noqa: ANN202  (lazy: the reader is not needed while recording)
+    if name in ("RunLog", "LogError"):
+        from isac_cosim.recording import reader
+
+        return getattr(reader, name)
+    raise AttributeError(name)
+
+
+__all__ = ["LogError", "Recorder", "RunLog", "open_recorder"]

@@ -1,0 +1,344 @@
+"""A Foxglove / Lichtblick view of a run, built offline from its log (``isac-cosim log foxglove``; issue 5).
+
+The analysis log stays lean (columnar messages); this converter writes a separate *view* file with the official
+Foxglove schemas (``foxglove_schemas_protobuf``), which the 3D, Plot and Raw Messages panels understand:
+
+* ``/tf`` (foxglove.FrameTransform): a static ``world`` → ``map`` transform (identity; map = SUMO network
+  coordinates, in metres), published once;
+* ``/scene/rsus`` (foxglove.SceneUpdate): every RSU as a mast (cylinder) with a label, published once and kept;
+* ``/scene/vehicles`` (foxglove.SceneUpdate): every vehicle as a box, blue for CAVs and grey for HDVs, turned
+  to its heading, with an arrow on the roof; hovering shows its SUMO id, role, speed and lane;
+* ``/scene/beams`` (foxglove.SceneUpdate): per RSU, a line to every vehicle it beams toward, coloured by the
+  vehicle's mean SINR (red −10 dB → yellow → green ≥ 30 dB; grey: sensing-only, no SINR) — needs a log
+  recorded with ``--record-radio served`` or ``all``;
+* ``/metrics`` (JSON): flat numbers per long-term slot for the Plot panel (TTC, risk, errors, deliveries,
+  rates, SINR, sensing).
+
+``rate_hz`` decimates the scene topics (default 10 Hz, i.e. every long-term slot at Δ = 0.1 s); ``/metrics``
+keeps every long-term slot. Each vehicle frame starts with a ``SceneEntityDeletion(ALL)`` so vehicles that left
+disappear.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
+from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.KeyValuePair_pb2 import KeyValuePair
+from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+from foxglove_schemas_protobuf.Point3_pb2 import Point3
+from foxglove_schemas_protobuf.Pose_pb2 import Pose
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletion
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf.timestamp_pb2 import Timestamp
+from mcap_protobuf.schema import build_file_descriptor_set
+
+from isac_cosim.recording.mcapfile import McapFile, json_text, json_values
+from isac_cosim.recording.reader import LogError, RunLog
+
+WORLD_FRAME = "world"
+MAP_FRAME = "map"
+VEHICLE_WIDTH_M = 1.8
+VEHICLE_HEIGHT_M = 1.5
+MAST_DIAMETER_M = 0.6
+BEAM_THICKNESS_M = 0.25
+SINR_RED_DB = -10.0
+SINR_GREEN_DB = 30.0
+CAV_RGBA = (0.12, 0.47, 0.91, 1.0)
+HDV_RGBA = (0.62, 0.62, 0.62, 1.0)
+RSU_RGBA = (0.95, 0.55, 0.1, 1.0)
+NO_SINR_RGBA = (0.7, 0.7, 0.7, 0.6)
+SCENE_TOPICS = ("/tf", "/scene/rsus", "/scene/vehicles", "/scene/beams")
+
+
+def _stamp(t_ns: int) -> Timestamp:
+    return Timestamp(seconds=t_ns // 1_000_000_000, nanos=t_ns % 1_000_000_000)
+
+
+def _color(rgba: tuple[float, float, float, float]) -> Color:
+    return Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def _yaw(psi: float) -> Quaternion:
+    return Quaternion(x=0.0, y=0.0, z=math.sin(psi / 2.0), w=math.cos(psi / 2.0))
+
+
+def sinr_rgba(sinr_db: float) -> tuple[float, float, float, float]:
+    """Red at SINR_RED_DB, yellow half-way, green at SINR_GREEN_DB; grey where unknown (NaN)."""
+    if not math.isfinite(sinr_db):
+        return NO_SINR_RGBA
+    f = min(max((sinr_db - SINR_RED_DB) / (SINR_GREEN_DB - SINR_RED_DB), 0.0), 1.0)
+    return (min(1.0, 2.0 * (1.0 - f)), min(1.0, 2.0 * f), 0.1, 1.0)
+
+
+def to_foxglove(source: str | Path, output: str | Path, rate_hz: float = 10.0) -> dict:
+    """Write the view of the log at ``source`` to ``output`` (see the module docstring); returns counts."""
+    if not rate_hz > 0:
+        raise LogError(f"--rate: expected a positive number of frames per second, got {rate_hz}")
+    log = RunLog(source)
+    if "/traffic/vehicles" not in log.channels:
+        raise LogError(f"{log.path}: the log has no /traffic/vehicles channel")
+    registry = _registry(log)
+    lanes = _lanes(log)
+    manifest = log.metadata.get("manifest", {})
+    rsus = [(str(r.get("id", f"rsu_{i}")), np.asarray(r.get("pos_m", (0, 0, 0)), float))
+            for i, r in enumerate(manifest.get("rsus", []))]
+    metrics = _slot_metrics(log, [r[0] for r in rsus])
+    out = Path(output)
+    w = McapFile(out, part_path=out.with_name(f".{out.name}.writing"))
+    counts = {t: 0 for t in (*SCENE_TOPICS, "/metrics")}
+    try:
+        scene_sid = w.schema("foxglove.SceneUpdate", "protobuf",
+                             build_file_descriptor_set(SceneUpdate).SerializeToString())
+        tf_sid = w.schema("foxglove.FrameTransform", "protobuf",
+                          build_file_descriptor_set(FrameTransform).SerializeToString())
+        keys = sorted({k for m in metrics.values() for k in m})
+        metric_schema = {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "isac_cosim.view.Metrics",
+                         "description": "Flat per-long-term-slot metrics for the Plot panel (null = undefined).",
+                         "type": "object",
+                         "properties": {k: {"type": ["number", "null"]} for k in keys}}
+        met_sid = w.schema("isac_cosim.view.Metrics", "jsonschema", json.dumps(metric_schema).encode())
+        ch = {"/tf": w.channel("/tf", "protobuf", tf_sid),
+              "/scene/rsus": w.channel("/scene/rsus", "protobuf", scene_sid),
+              "/scene/vehicles": w.channel("/scene/vehicles", "protobuf", scene_sid),
+              "/scene/beams": w.channel("/scene/beams", "protobuf", scene_sid),
+              "/metrics": w.channel("/metrics", "json", met_sid)}
+        w.metadata("view", {"source": str(log.path), "rate_hz": repr(rate_hz), "fixed_frame": WORLD_FRAME,
+                            "display_frame": MAP_FRAME})
+        if "manifest" in log.metadata:
+            w.metadata("manifest", json_values(log.metadata["manifest"]))
+
+        def put(topic: str, t_ns: int, data: bytes) -> None:
+            w.write(ch[topic], t_ns, data, counts[topic])
+            counts[topic] += 1
+
+        radio = _RadioFrames(log)
+        period_ns = int(round(1e9 / rate_hz))
+        next_frame: int | None = None
+        first = True
+        for t_s, m in log.messages("/traffic/vehicles"):
+            t_ns = int(round(t_s * 1e9))
+            if first:
+                first = False
+                tf = FrameTransform(timestamp=_stamp(t_ns), parent_frame_id=WORLD_FRAME, child_frame_id=MAP_FRAME,
+                                    translation=Vector3(x=0.0, y=0.0, z=0.0), rotation=_yaw(0.0))
+                put("/tf", t_ns, tf.SerializeToString())
+                put("/scene/rsus", t_ns, _rsu_scene(rsus, t_ns).SerializeToString())
+            row = metrics.get(int(m.long_slot))
+            if row is not None:
+                put("/metrics", t_ns, json_text({"time_s": t_s, "long_slot": int(m.long_slot),
+                                                 **row}).encode())
+            if next_frame is not None and t_ns < next_frame - 1000:
+                continue
+            next_frame = t_ns + period_ns
+            veh = _vehicle_arrays(m)
+            put("/scene/vehicles", t_ns, _vehicle_scene(veh, registry, lanes, t_ns).SerializeToString())
+            beams = radio.at(int(m.long_slot), t_ns)
+            if beams is not None:
+                put("/scene/beams", t_ns, _beam_scene(beams, veh, rsus, t_ns).SerializeToString())
+        w.close()
+    except BaseException:
+        w.abort()
+        raise
+    return counts
+
+
+# ---------------------------------------------------------------------------------------------- inputs
+def _registry(log: RunLog) -> dict[int, tuple[str, str]]:
+    out: dict[int, tuple[str, str]] = {}
+    for _, reg in log.messages("/vehicles/registry"):
+        for i, vid, role in zip(reg["index"], reg["sumo_id"], reg["role"]):
+            out[int(i)] = (vid, role)
+    return out
+
+
+def _lanes(log: RunLog) -> dict[int, str]:
+    out: dict[int, str] = {}
+    if "/traffic/lanes" in log.channels:
+        for _, reg in log.messages("/traffic/lanes"):
+            out.update(zip((int(i) for i in reg["index"]), reg["lane_id"]))
+    return out
+
+
+def _vehicle_arrays(m) -> dict[str, np.ndarray]:  # noqa: ANN001
+    return {"index": np.array(m.index, np.int64), "x": np.array(m.x_m), "y": np.array(m.y_m),
+            "z": np.array(m.z_m, float), "heading": np.array(m.heading_rad, float),
+            "speed": np.array(m.speed_mps, float), "cav": np.array(m.is_cav, bool), "lane": np.array(m.lane)}
+
+
+class _RadioFrames:
+    """The first recorded /radio/slot of each long-term slot, read lazily in time order."""
+
+    def __init__(self, log: RunLog) -> None:
+        self._it = iter(log.messages("/radio/slot")) if "/radio/slot" in log.channels else iter(())
+        self._pending = None
+
+    def at(self, long_slot: int, t_ns: int):  # noqa: ANN201
+        best = None
+        while True:
+            if self._pending is None:
+                nxt = next(self._it, None)
+                if nxt is None:
+                    return best
+                self._pending = nxt
+            _, m = self._pending
+            if m.long_slot < long_slot:
+                self._pending = None
+                continue
+            if m.long_slot == long_slot and best is None:
+                best = m
+                self._pending = None
+                continue
+            return best
+
+
+def _slot_metrics(log: RunLog, rsu_ids: list[str]) -> dict[int, dict[str, float | None]]:
+    """Per long-term slot: safety over its T short-term slots, deliveries, radio (where recorded)."""
+    acc: dict[int, dict[str, float]] = {}
+    for _, m in log.messages("/safety/metrics"):
+        a = acc.setdefault(int(m.long_slot), {})
+        for view in ("truth", "own"):
+            ttc = np.array(getattr(m, f"{view}_ttc_s"), float)
+            finite = ttc[np.isfinite(ttc)]
+            a[f"{view}_n"] = a.get(f"{view}_n", 0) + ttc.size
+            a[f"{view}_risky"] = a.get(f"{view}_risky", 0) + int(np.count_nonzero(getattr(m, f"{view}_risky")))
+            a[f"{view}_abs_e"] = a.get(f"{view}_abs_e", 0.0) + float(np.abs(getattr(m, f"{view}_spacing_error_m")).sum())
+            if finite.size:
+                a[f"{view}_min_ttc"] = min(a.get(f"{view}_min_ttc", math.inf), float(finite.min()))
+        a["cavs"] = m.n_cavs
+    for _, m in log.messages("/agents/requests") if "/agents/requests" in log.channels else ():
+        a = acc.setdefault(int(m.long_slot), {})
+        a["requests"] = a.get("requests", 0) + len(m.request_cav)
+        a["delivered"] = a.get("delivered", 0) + len(m.delivered_cav)
+        a["failed"] = a.get("failed", 0) + len(m.failed_cav)
+    radio: dict[int, dict[str, float]] = {}
+    for _, m in log.messages("/radio/slot") if "/radio/slot" in log.channels else ():
+        r = radio.setdefault(int(m.long_slot), {"slots": 0, "rate": 0.0, "sinr_sum": 0.0, "sinr_n": 0,
+                                                "pairs": 0, "detected": 0, **{f"{i}_pairs": 0 for i in rsu_ids}})
+        r["slots"] += 1
+        r["rate"] += float(np.sum(m.rate_bps))
+        sinr = np.array(m.entry_sinr_db, float)
+        sinr = sinr[np.isfinite(sinr)]
+        r["sinr_sum"] += float(sinr.sum())
+        r["sinr_n"] += sinr.size
+        r["pairs"] += len(m.pair_rsu)
+        r["detected"] += int(np.count_nonzero(m.pair_detected))
+        if rsu_ids:
+            per = np.bincount(np.array(m.pair_rsu, np.int64), minlength=len(rsu_ids))
+            for i, rid in enumerate(rsu_ids):
+                r[f"{rid}_pairs"] += int(per[i]) if i < per.size else 0
+    out: dict[int, dict[str, float | None]] = {}
+    for slot, a in acc.items():
+        row: dict[str, float | None] = {"cavs": a.get("cavs")}
+        for view, name in (("truth", ""), ("own", "view_")):
+            n = a.get(f"{view}_n", 0)
+            row[f"{name}instances"] = n
+            row[f"{name}risky"] = a.get(f"{view}_risky", 0)
+            row[f"{name}cr_ratio"] = a[f"{view}_risky"] / n if n else None
+            mt = a.get(f"{view}_min_ttc")
+            row[f"{name}ttc_min_s"] = mt if mt is not None and math.isfinite(mt) else None
+            row[f"{name}spacing_error_mean_m"] = a[f"{view}_abs_e"] / n if n else None
+        row.update(requests=a.get("requests", 0), delivered=a.get("delivered", 0), failed=a.get("failed", 0))
+        r = radio.get(slot)
+        if r is not None:
+            row["sum_rate_mbps"] = r["rate"] / r["slots"] / 1e6
+            row["sinr_mean_db"] = r["sinr_sum"] / r["sinr_n"] if r["sinr_n"] else None
+            row["sensed_pairs"] = r["pairs"] / r["slots"]
+            row["detection_ratio"] = r["detected"] / r["pairs"] if r["pairs"] else None
+            for rid in rsu_ids:
+                row[f"{rid}_pairs"] = r[f"{rid}_pairs"] / r["slots"]
+        out[slot] = row
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- scenes
+def _rsu_scene(rsus: list[tuple[str, np.ndarray]], t_ns: int) -> SceneUpdate:
+    entities = []
+    for rid, pos in rsus:
+        h = max(float(pos[2]), 1.0)
+        entities.append(SceneEntity(
+            timestamp=_stamp(t_ns), frame_id=MAP_FRAME, id=f"rsu/{rid}", frame_locked=True,
+            metadata=[KeyValuePair(key="rsu", value=rid), KeyValuePair(key="height_m", value=f"{h:.1f}")],
+            cylinders=[CylinderPrimitive(
+                pose=Pose(position=Vector3(x=float(pos[0]), y=float(pos[1]), z=h / 2.0), orientation=_yaw(0.0)),
+                size=Vector3(x=MAST_DIAMETER_M, y=MAST_DIAMETER_M, z=h), bottom_scale=1.0, top_scale=0.6,
+                color=_color(RSU_RGBA))],
+            texts=[TextPrimitive(
+                pose=Pose(position=Vector3(x=float(pos[0]), y=float(pos[1]), z=h + 2.0), orientation=_yaw(0.0)),
+                billboard=True, font_size=14.0, scale_invariant=True, color=_color((1.0, 1.0, 1.0, 1.0)),
+                text=rid)]))
+    return SceneUpdate(entities=entities)
+
+
+def _vehicle_scene(v: dict, registry: dict, lanes: dict, t_ns: int) -> SceneUpdate:
+    stamp = _stamp(t_ns)
+    cav_c, hdv_c = _color(CAV_RGBA), _color(HDV_RGBA)
+    arrow_c = _color((1.0, 1.0, 1.0, 1.0))
+    entities = []
+    for i in range(v["index"].size):
+        idx = int(v["index"][i])
+        vid, role = registry.get(idx, (f"#{idx}", "?"))
+        psi = float(v["heading"][i])
+        x, y, z = float(v["x"][i]), float(v["y"][i]), float(v["z"][i])
+        q = _yaw(psi)
+        cav = bool(v["cav"][i])
+        entities.append(SceneEntity(
+            timestamp=stamp, frame_id=MAP_FRAME, id=f"veh/{vid}",
+            metadata=[KeyValuePair(key="sumo_id", value=vid), KeyValuePair(key="role", value="CAV" if cav else "HDV"),
+                      KeyValuePair(key="index", value=str(idx)),
+                      KeyValuePair(key="speed_mps", value=f"{float(v['speed'][i]):.2f}"),
+                      KeyValuePair(key="lane", value=lanes.get(int(v["lane"][i]), str(int(v["lane"][i]))))],
+            cubes=[CubePrimitive(pose=Pose(position=Vector3(x=x, y=y, z=z + VEHICLE_HEIGHT_M / 2.0), orientation=q),
+                                 size=Vector3(x=4.5, y=VEHICLE_WIDTH_M, z=VEHICLE_HEIGHT_M),
+                                 color=cav_c if cav else hdv_c)],
+            arrows=[ArrowPrimitive(pose=Pose(position=Vector3(x=x - 1.2 * math.cos(psi), y=y - 1.2 * math.sin(psi),
+                                                              z=z + VEHICLE_HEIGHT_M + 0.2), orientation=q),
+                                   shaft_length=2.0, shaft_diameter=0.25, head_length=0.8, head_diameter=0.6,
+                                   color=arrow_c)]))
+    return SceneUpdate(deletions=[SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletion.ALL)],
+                       entities=entities)
+
+
+def _beam_scene(m, v: dict, rsus: list[tuple[str, np.ndarray]], t_ns: int) -> SceneUpdate:  # noqa: ANN001
+    stamp = _stamp(t_ns)
+    pos = {int(i): (float(x), float(y), float(z) + 1.5) for i, x, y, z in zip(v["index"], v["x"], v["y"], v["z"])}
+    ev = np.array(m.entry_vehicle, np.int64)
+    sinr = np.array(m.entry_sinr_db, float)
+    mean_sinr: dict[int, float] = {}
+    if ev.size:
+        order = np.argsort(ev, kind="stable")
+        uniq, start = np.unique(ev[order], return_index=True)
+        sums = np.add.reduceat(np.where(np.isfinite(sinr[order]), sinr[order], 0.0), start)
+        cnt = np.add.reduceat(np.isfinite(sinr[order]).astype(float), start)
+        mean_sinr = {int(u): (s / c if c else math.nan) for u, s, c in zip(uniq, sums, cnt)}
+    pr = np.array(m.pair_rsu, np.int64)
+    pv = np.array(m.pair_vehicle, np.int64)
+    entities = []
+    for r, (rid, rpos) in enumerate(rsus):
+        points, colors = [], []
+        for k in np.flatnonzero(pr == r).tolist():
+            target = pos.get(int(pv[k]))
+            if target is None:
+                continue
+            c = _color(sinr_rgba(mean_sinr.get(int(pv[k]), math.nan)))
+            points += [Point3(x=float(rpos[0]), y=float(rpos[1]), z=float(rpos[2])),
+                       Point3(x=target[0], y=target[1], z=target[2])]
+            colors += [c, c]
+        entities.append(SceneEntity(
+            timestamp=stamp, frame_id=MAP_FRAME, id=f"beams/{rid}",
+            metadata=[KeyValuePair(key="rsu", value=rid), KeyValuePair(key="beams", value=str(len(points) // 2))],
+            lines=[LinePrimitive(type=LinePrimitive.LINE_LIST, pose=Pose(position=Vector3(), orientation=_yaw(0.0)),
+                                 thickness=BEAM_THICKNESS_M, scale_invariant=False, points=points,
+                                 color=_color(NO_SINR_RGBA), colors=colors)] if points else []))
+    return SceneUpdate(entities=entities)

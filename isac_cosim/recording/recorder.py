@@ -1,0 +1,370 @@
+"""The MCAP recorder: an observer of :class:`isac_cosim.cosim.CoSimulation` (issue 5).
+
+Per long-term slot it writes ``/traffic/vehicles``, ``/perception/estimates``, ``/voi/scores``, ``/agents/actions``
+and, when something changed, ``/vehicles/registry``, ``/traffic/lanes`` and ``/events``; per short-term slot
+``/safety/metrics`` and ``/agents/requests``, and, unless ``recording.radio`` is ``none``, every
+``radio_decimation``-th slot ``/radio/slot`` and ``/radio/allocation``. Log time = simulated time in ns.
+
+Crash safety: files are written as ``*.part`` and renamed when closed; the open chunk is flushed every
+``recording.flush_every_s`` simulated seconds, so a SIGKILL loses at most that much; :meth:`Recorder.close`
+is idempotent, also runs at interpreter exit (atexit) and, used as a context manager, SIGTERM is turned into
+KeyboardInterrupt (a clean shutdown) while the block runs. With ``recording.segment_s`` the log is split into
+``run-0001.mcap``, ``run-0002.mcap``, … each a complete, self-describing file (metadata, ``/config`` and the
+full vehicle and lane registries are repeated at its start).
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import signal
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from isac_cosim.config import Config, RecordingConfig, to_dict
+from isac_cosim.recording import schemas
+from isac_cosim.recording.mcapfile import (PART_SUFFIX, RUN_STEM, McapFile, flatten, json_text, json_values,
+                                           segment_name)
+
+NS = 1_000_000_000
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Deferred:
+    """Hold SIGINT/SIGTERM while a message is half-written (delivered right after the block; POSIX, any thread).
+
+    Python raises KeyboardInterrupt at an arbitrary bytecode; inside the mcap Writer that could leave a torn
+    record in the open chunk. Blocking the signals around each observer call costs two syscalls (~2 µs).
+    """
+
+    __slots__ = ("_old",)
+    enabled = hasattr(signal, "pthread_sigmask")
+
+    def __enter__(self) -> None:
+        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED) if self.enabled else None
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
+
+
+def _ns(time_s: float) -> int:
+    return int(round(time_s * NS))
+
+
+def _json(obj: Any) -> bytes:
+    return json_text(obj).encode()
+
+
+def _db(x: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 10.0 * np.log10(x)
+
+
+class Recorder:
+    """Writes one run's log into ``out_dir``; see the module docstring.
+
+    ``config`` is the run's resolved configuration (its ``recording`` section applies), ``manifest`` the run
+    manifest (stored as metadata; its ``rsus`` feed the Foxglove view), ``long_slot_s`` Δ.
+    """
+
+    def __init__(self, out_dir: Path, config: Config, manifest: dict, long_slot_s: float) -> None:
+        self.out_dir = Path(out_dir)
+        self.config = config
+        self.settings: RecordingConfig = config.recording
+        self.manifest = manifest
+        self.long_slot_s = float(long_slot_s)
+        self.n_short = config.time.short_slots
+        self.radio_mode = self.settings.radio
+        self.decimation = self.settings.radio_decimation
+        self._flush_ns = _ns(self.settings.flush_every_s)
+        self._segment_ns = None if self.settings.segment_s is None else _ns(self.settings.segment_s)
+        self._encoders = {topic: spec.encoder() for topic, spec in schemas.PROTOBUF_CHANNELS.items()}
+        self._topics = [t for t in (*schemas.PROTOBUF_CHANNELS, *schemas.JSON_CHANNELS)
+                        if self.radio_mode != "none" or t not in schemas.RADIO_TOPICS]
+        self._seq: dict[str, int] = {t: 0 for t in self._topics}
+        self._registry: dict[str, int] = {}
+        self._registry_rows: list[tuple[int, str, str, str, float | None]] = []
+        self._lanes: dict[str, int] = {}
+        self._index = np.zeros(0, np.int64)
+        self._long = -1
+        self._short = -1
+        self._last_flush_ns: int | None = None
+        self._segment = 0
+        self._segment_start_ns: int | None = None
+        self._file: McapFile | None = None
+        self._needs_preamble = True
+        self.paths: list[Path] = []
+        self.closed = False
+        self._old_sigterm: Any = None
+        self._remove_stale()
+        self._open_file()
+        atexit.register(self._close_at_exit)
+
+    # ------------------------------------------------------------------------------------------ files
+    def _remove_stale(self) -> None:
+        """Remove an earlier run's log files from the run directory (they would mix with this run's segments)."""
+        for p in self.out_dir.glob(f"{RUN_STEM}*.mcap*"):
+            name = p.name.removesuffix(PART_SUFFIX)
+            if name == segment_name(None) or (name.startswith(f"{RUN_STEM}-") and name[4:-5].isdigit()):
+                p.unlink()
+
+    def _open_file(self) -> None:
+        self._segment += 1
+        name = segment_name(self._segment if self._segment_ns is not None else None)
+        f = McapFile(self.out_dir / name)
+        self._file = f
+        f.metadata("recording", {
+            "format": schemas.FORMAT_VERSION, "radio": self.radio_mode, "radio_decimation": str(self.decimation),
+            "flush_every_s": repr(self.settings.flush_every_s), "segment": str(self._segment),
+            "segment_s": "" if self.settings.segment_s is None else repr(self.settings.segment_s),
+            "long_slot_s": repr(self.long_slot_s), "short_slots": str(self.n_short),
+            "time": "log time = simulated time in ns (SUMO clock)"})
+        f.metadata("config", flatten("", to_dict(self.config), {}))
+        f.metadata("manifest", json_values(self.manifest))
+        self._ids = {t: f.log_channel(t) for t in self._topics}
+        self._needs_preamble = True
+        self.paths.append(f.path)
+
+    def _preamble(self, t_ns: int, time_s: float) -> None:
+        """Messages that make a file self-describing: the config and the full registries so far."""
+        self._needs_preamble = False
+        rec = {"mode": self.radio_mode, "radio_decimation": self.decimation, "segment": self._segment,
+               "long_slot_s": self.long_slot_s, "short_slots": self.n_short}
+        self._write_json("/config", t_ns, {"config": to_dict(self.config), "manifest": self.manifest,
+                                           "recording": rec})
+        if self._registry_rows:
+            self._write_registry(t_ns, time_s, self._registry_rows, full=True)
+        if self._lanes:
+            self._write_json("/traffic/lanes", t_ns, {"time_s": time_s, "full": True,
+                                                      "index": list(self._lanes.values()),
+                                                      "lane_id": list(self._lanes)})
+
+    def _write(self, topic: str, t_ns: int, data: bytes) -> None:
+        seq = self._seq[topic]
+        self._seq[topic] = seq + 1
+        assert self._file is not None
+        self._file.write(self._ids[topic], t_ns, data, seq)
+
+    def _write_json(self, topic: str, t_ns: int, obj: Any) -> None:
+        self._write(topic, t_ns, _json(obj))
+
+    def _write_proto(self, topic: str, t_ns: int, values: dict) -> None:
+        self._write(topic, t_ns, self._encoders[topic](values))
+
+    def _write_registry(self, t_ns: int, time_s: float, rows: list, full: bool) -> None:
+        self._write_json("/vehicles/registry", t_ns, {
+            "time_s": time_s, "full": full, "index": [r[0] for r in rows], "sumo_id": [r[1] for r in rows],
+            "role": [r[2] for r in rows], "vtype": [r[3] for r in rows], "length_m": [r[4] for r in rows]})
+
+    # ------------------------------------------------------------------------------------------ observer
+    def on_long_slot(self, record) -> None:  # noqa: ANN001  (cosim.LongSlotRecord)
+        if self.closed:
+            return
+        with _Deferred():
+            self._long_slot(record)
+
+    def on_short_slot(self, record) -> None:  # noqa: ANN001  (cosim.ShortSlotRecord)
+        if self.closed:
+            return
+        with _Deferred():
+            self._short_slot(record)
+
+    def _long_slot(self, record) -> None:  # noqa: ANN001
+        t_ns = _ns(record.time_s)
+        self._maybe_flush_or_rotate(t_ns)
+        if self._needs_preamble:
+            self._preamble(t_ns, record.time_s)
+        self._long += 1
+        snap = record.snapshot
+        idx = np.asarray(record.vehicle_index, np.int64)
+        self._index = idx
+        if record.new_vehicles:
+            self._register(record, idx, t_ns)
+        lane = self._lane_indices(snap.lane_id, t_ns, record.time_s)
+        base = {"long_slot": self._long, "time_s": record.time_s}
+        lead = snap.leader_index
+        self._write_proto("/traffic/vehicles", t_ns, {
+            **base, "index": idx, "x_m": snap.pos_m[:, 0], "y_m": snap.pos_m[:, 1], "z_m": snap.pos_m[:, 2],
+            "speed_mps": snap.speed_mps, "accel_mps2": snap.accel_mps2, "heading_rad": snap.heading_rad,
+            "lane": lane, "lane_index": snap.lane_index, "lateral_offset_m": snap.lateral_offset_m,
+            "is_cav": snap.is_cav, "leader": np.where(lead >= 0, idx[np.maximum(lead, 0)], -1) if idx.size else lead,
+            "gap_m": snap.gap_m, "allowed_speed_mps": snap.allowed_speed_mps})
+        cav = idx[record.cav_rows]
+        lv = record.leader
+        self._write_proto("/perception/estimates", t_ns, {
+            **base, "cav": cav, "gap_m": lv.gap_m, "gap_var_m2": lv.gap_var_m2, "speed_mps": lv.speed_mps,
+            "speed_var_m2ps2": lv.speed_var_m2ps2, "accel_mps2": lv.accel_mps2, "age_s": lv.age_s,
+            "source": lv.source})
+        cand = record.candidates
+        ci, ck = np.nonzero(cand.rows >= 0)
+        bc_rows = np.asarray(record.bc_rows)
+        bi, bk = np.nonzero(bc_rows >= 0)
+        self._write_proto("/voi/scores", t_ns, {
+            **base, "candidate_cav": cav[ci], "candidate_target": idx[cand.rows[ci, ck]], "candidate_rank": ck,
+            "candidate_distance_m": cand.distance_m[ci, ck], "candidate_ahead": cand.ahead[ci, ck],
+            "candidate_voi_bits": cand.voi_bits[ci, ck], "candidate_selected": cand.selected[ci, ck],
+            "candidate_age_s": cand.age_s[ci, ck], "candidate_ttc_s": cand.ttc_s[ci, ck],
+            "broadcast_cav": cav[bi], "broadcast_source": idx[bc_rows[bi, bk]], "broadcast_rank": bk,
+            "broadcast_voi_bits": np.asarray(record.bc_voi)[bi, bk]})
+        ctl = record.controls
+        values = {**base, "cav": cav, "u_mps2": ctl.u_mps2, "alpha_rad": ctl.alpha_rad}
+        if ctl.subscribe is not None and bc_rows.size:
+            si, sk = np.nonzero(np.asarray(ctl.subscribe, bool) & (bc_rows >= 0))
+            values.update(subscribe_cav=cav[si], subscribe_source=idx[bc_rows[si, sk]])
+        self._write_proto("/agents/actions", t_ns, values)
+        ev = snap.events
+        if ev.departed or ev.arrived or ev.teleport_start or ev.teleport_end or ev.collisions:
+            obj: dict[str, Any] = {"time_s": record.time_s}
+            for key in ("departed", "arrived", "teleport_start", "teleport_end"):
+                ids = list(getattr(ev, key))
+                obj[key] = ids
+                obj[f"{key}_index"] = [self._registry.get(v, -1) for v in ids]
+            obj["collisions"] = [{"collider": a, "victim": b, "type": c} for a, b, c in ev.collisions]
+            self._write_json("/events", t_ns, obj)
+
+    def _short_slot(self, record) -> None:  # noqa: ANN001
+        self._short += 1
+        t_ns = _ns(record.time_s)
+        idx = self._index
+        base = {"long_slot": self._long, "slot": self._short, "sub_slot": record.slot_index, "time_s": record.time_s}
+        tr, ow = record.truth, record.own
+        self._write_proto("/safety/metrics", t_ns, {
+            **base, "n_cavs": record.n_cavs, "stats": record.stats_delta,
+            "truth_cav": idx[record.truth_cav_rows], "truth_ttc_s": tr.ttc_s, "truth_threshold_s": tr.threshold_s,
+            "truth_risky": tr.risky, "truth_spacing_error_m": tr.spacing_error_m,
+            "truth_velocity_error_mps": tr.velocity_error_mps,
+            "own_cav": idx[record.own_cav_rows], "own_ttc_s": ow.ttc_s, "own_threshold_s": ow.threshold_s,
+            "own_risky": ow.risky, "own_spacing_error_m": ow.spacing_error_m,
+            "own_velocity_error_mps": ow.velocity_error_mps})
+        self._write_proto("/agents/requests", t_ns, {
+            **base, "request_cav": idx[record.request_cav_rows], "request_target": idx[record.request_target_rows],
+            "delivered_cav": idx[record.delivered_cav_rows], "failed_cav": idx[record.failed_cav_rows]})
+        if self.radio_mode != "none" and self._short % self.decimation == 0:
+            self._radio(record, idx, t_ns, base)
+
+    def _radio(self, record, idx: np.ndarray, t_ns: int, base: dict) -> None:  # noqa: ANN001
+        o = record.outcome
+        alloc = record.allocation
+        va = idx[record.veh_rows]
+        ru, ev = alloc.entries
+        entry_vehicle = va[ev]
+        clusters = alloc.clusters
+        self._write_proto("/radio/allocation", t_ns, {
+            **base, "n_ru": alloc.rho.shape[1], "cluster_size": clusters.shape[1], "vehicle": va,
+            "vehicle_n_ru": np.count_nonzero(alloc.rho, axis=1), "cluster_vehicle": np.repeat(va, clusters.shape[1]),
+            "cluster_rsu": clusters, "entry_vehicle": entry_vehicle, "entry_ru": ru})
+        est = o.est_xy_m
+        cov = o.est_cov_xy_m2
+        values = {
+            **base, "coherent": o.coherent, "vehicle": va, "rate_bps": o.rate_bps, "est_valid": o.est_valid,
+            "est_x_m": est[:, 0], "est_y_m": est[:, 1], "est_var_x_m2": cov[:, 0, 0], "est_cov_xy_m2": cov[:, 0, 1],
+            "est_var_y_m2": cov[:, 1, 1], "entry_vehicle": entry_vehicle, "entry_ru": ru,
+            "entry_sinr_db": _db(o.sinr[ev, ru]), "pair_rsu": o.pair_rsu, "pair_vehicle": va[o.pair_veh],
+            "pair_n_ru": o.n_ru, "pair_snr_echo_db": _db(o.snr_echo_tot), "pair_crb_theta_rad2": o.crb_theta_rad2,
+            "pair_crb_d_m2": o.crb_d_m2, "pair_crb_vr_m2ps2": o.crb_vr_m2ps2, "pair_detected": o.detected,
+            "pair_d_hat_m": o.d_hat_m, "pair_theta_hat_rad": o.theta_hat_rad, "pair_vr_hat_mps": o.vr_hat_mps}
+        if self.radio_mode == "all":
+            n_rsu, n_veh = o.d_m.shape
+            values.update(geom_rsu=np.repeat(np.arange(n_rsu), n_veh), geom_vehicle=np.tile(va, n_rsu),
+                          geom_d_m=o.d_m, geom_u=o.u, geom_vr_mps=o.v_r_mps)
+        self._write_proto("/radio/slot", t_ns, values)
+
+    # ------------------------------------------------------------------------------------------ registries
+    def _register(self, record, idx: np.ndarray, t_ns: int) -> None:  # noqa: ANN001
+        snap = record.snapshot
+        row_of = {int(i): r for r, i in enumerate(idx.tolist())}
+        rows = []
+        for index, vid in record.new_vehicles:
+            r = row_of.get(int(index))
+            if r is None:
+                rows.append((int(index), vid, "?", "", None))
+            else:
+                length = float(snap.length_m[r])
+                rows.append((int(index), vid, "CAV" if snap.is_cav[r] else "HDV", str(snap.vtype[r]),
+                             length if math.isfinite(length) else None))
+            self._registry[vid] = int(index)
+        self._registry_rows.extend(rows)
+        self._write_registry(t_ns, record.time_s, rows, full=False)
+
+    def _lane_indices(self, lane_id: np.ndarray, t_ns: int, time_s: float) -> np.ndarray:
+        lanes = self._lanes
+        ids = lane_id.tolist()
+        try:
+            return np.fromiter((lanes[x] for x in ids), np.int64, len(ids))
+        except KeyError:
+            new = [x for x in dict.fromkeys(ids) if x not in lanes]
+            start = len(lanes)
+            lanes.update((x, start + i) for i, x in enumerate(new))
+            self._write_json("/traffic/lanes", t_ns, {"time_s": time_s, "full": False,
+                                                      "index": list(range(start, start + len(new))),
+                                                      "lane_id": new})
+            return np.fromiter((lanes[x] for x in ids), np.int64, len(ids))
+
+    # ------------------------------------------------------------------------------------------ flush, segments
+    def _maybe_flush_or_rotate(self, t_ns: int) -> None:
+        if self._segment_start_ns is None:
+            self._segment_start_ns = t_ns
+        elif self._segment_ns is not None and t_ns - self._segment_start_ns >= self._segment_ns - 1000:
+            assert self._file is not None
+            self._file.close()
+            self._open_file()
+            self._segment_start_ns = t_ns
+            self._last_flush_ns = None
+        if self._last_flush_ns is None or t_ns - self._last_flush_ns >= self._flush_ns - 1000:
+            assert self._file is not None
+            self._file.flush()
+            self._last_flush_ns = t_ns
+
+    def flush(self) -> None:
+        if self._file is not None and not self.closed:
+            self._file.flush()
+
+    # ------------------------------------------------------------------------------------------ closing
+    def close(self, metrics: dict | None = None) -> list[Path]:
+        """Finish the current file (with ``metrics`` stored as metadata ``metrics``), rename it; idempotent."""
+        if self.closed:
+            return self.paths
+        with _Deferred():
+            self.closed = True
+            atexit.unregister(self._close_at_exit)
+            if self._file is not None:
+                if metrics:
+                    self._file.metadata("metrics", json_values(metrics))
+                self._file.close()
+        return self.paths
+
+    def _close_at_exit(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001  (last resort at interpreter exit; nothing left to report to)
+            pass
+
+    def __enter__(self) -> Recorder:
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            self._old_sigterm = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self.close()
+        finally:
+            if self._old_sigterm is not None:
+                signal.signal(signal.SIGTERM, self._old_sigterm)
+                self._old_sigterm = None
+
+
+def _sigterm_as_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def open_recorder(out_dir: Path, run, manifest: dict) -> Recorder:  # noqa: ANN001  (runner.PreparedRun)
+    """The recorder of a prepared run (``runner.execute`` calls this, then ``close(metrics)``)."""
+    return Recorder(Path(out_dir), run.config, manifest, run.long_slot_s)
+
+
+__all__ = ["Recorder", "open_recorder"]

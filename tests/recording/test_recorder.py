@@ -1,0 +1,187 @@
+"""The recorder on the SUMO-free backend: replay equality, radio modes, decimation, segments, shutdown paths."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from conftest import ENV, REPO, fake_config, fake_run, same_metrics
+from mcap.reader import make_reader
+
+from isac_cosim.recording import Recorder, RunLog
+from isac_cosim.recording.replay import summarize
+
+
+@pytest.mark.parametrize("policy", ["none", "nearest"])
+@pytest.mark.parametrize("radio", ["served", "none", "all"])
+def test_replay_equals_the_run_summary(tmp_path, policy: str, radio: str) -> None:
+    summary, paths = fake_run(tmp_path, policy, duration_s=4.0, overrides=(f"recording.radio={radio}",))
+    assert paths == [tmp_path / "run.mcap"] and not list(tmp_path.glob("*.part"))
+    log = RunLog(tmp_path)
+    assert log.complete and not log.recovered_by_scan
+    replayed = summarize(log)
+    assert summary["instances"] > 0 and summary["closing_instances"] > 0
+    assert same_metrics(replayed, summary) == []
+    assert replayed["interrupted"] is False
+    radio_topics = {"/radio/slot", "/radio/allocation"}
+    assert radio_topics.isdisjoint(log.channels) == (radio == "none")
+
+
+def test_radio_modes_and_decimation_control_what_is_written(tmp_path) -> None:
+    counts = {}
+    for radio, dec in (("served", 1), ("served", 4), ("all", 1)):
+        out = tmp_path / f"{radio}{dec}"
+        fake_run(out, "nearest", duration_s=2.0,
+                 overrides=(f"recording.radio={radio}", f"recording.radio_decimation={dec}"))
+        log = RunLog(out)
+        counts[(radio, dec)] = log.channels["/radio/slot"].message_count
+        cols = log.columns("/radio/slot")
+        assert (cols["geom_d_m"].size > 0) == (radio == "all")
+        if radio == "all":
+            n_rsu = 2
+            assert cols["geom_d_m"].size == n_rsu * cols["vehicle"].size
+        assert log.channels["/safety/metrics"].message_count == 200
+    assert counts[("served", 1)] == counts[("all", 1)] == 200
+    assert counts[("served", 4)] == 50
+
+
+def test_columns_concatenate_groups_and_index_their_messages(fake_log) -> None:
+    summary, path = fake_log
+    log = RunLog(path)
+    veh = log.columns("/traffic/vehicles")
+    m = veh["log_time_s"].size
+    assert m == log.channels["/traffic/vehicles"].message_count == 60
+    assert veh["index"].size == veh["x_m"].size == veh["vehicle_msg"].size
+    np.testing.assert_array_equal(veh["vehicle_time_s"], veh["log_time_s"][veh["vehicle_msg"]])
+    reg = log.columns("/vehicles/registry")
+    assert sorted(reg["index"].tolist()) == list(range(summary["vehicles_seen"]))
+    assert set(np.unique(veh["index"]).tolist()) <= set(reg["index"].tolist())
+    cav_of = dict(zip(reg["index"].tolist(), (reg["role"] == "CAV").tolist()))
+    assert all(cav_of[i] == c for i, c in zip(veh["index"].tolist(), veh["is_cav"].tolist()))
+    window = log.columns("/safety/metrics", start_s=1.0, end_s=2.0)
+    assert window["log_time_s"].size == 100 and window["log_time_s"].min() >= 1.0 > window["log_time_s"].max() - 1
+    safety = log.columns("/safety/metrics")
+    assert safety["truth_ttc_s"].size == summary["instances"]
+    assert safety["truth_ttc_s"].dtype == np.float32 and safety["truth_spacing_error_m"].dtype == np.float64
+    assert int(safety["stats.short_slots"].sum()) == 600
+
+
+def test_official_reader_opens_the_log_and_counts_match(fake_log) -> None:
+    from mcap_protobuf.decoder import DecoderFactory
+
+    _, path = fake_log
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert reader.get_header().library.startswith("isac-cosim/") and reader.get_header().profile == ""
+        counted: dict[int, int] = {}
+        for schema, channel, message, decoded in reader.iter_decoded_messages(
+                topics=[c.topic for c in summary.channels.values() if c.message_encoding == "protobuf"]):
+            counted[channel.id] = counted.get(channel.id, 0) + 1
+            assert decoded.ListFields() is not None
+        names = {m.name for m in reader.iter_metadata()}
+    protobuf_ids = {i for i, c in summary.channels.items() if c.message_encoding == "protobuf"}
+    assert counted == {i: n for i, n in summary.statistics.channel_message_counts.items() if i in protobuf_ids}
+    assert {"config", "manifest", "metrics", "recording"} <= names
+
+
+def test_json_channels_validate_against_their_embedded_schemas(fake_log) -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    _, path = fake_log
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        n = 0
+        for schema, channel, message in reader.iter_messages():
+            if channel.message_encoding == "json":
+                assert schema.encoding == "jsonschema"
+                jsonschema.validate(json.loads(message.data), json.loads(schema.data))
+                n += 1
+    assert n > 0
+
+
+def test_segments_are_complete_files_that_replay_together(tmp_path) -> None:
+    summary, paths = fake_run(tmp_path, "nearest", duration_s=5.0, overrides=("recording.segment_s=2.0",))
+    assert [p.name for p in paths] == ["run-0001.mcap", "run-0002.mcap", "run-0003.mcap"]
+    for p in paths:
+        with open(p, "rb") as f:
+            s = make_reader(f).get_summary()
+            topics = {c.topic for c in s.channels.values()}
+            counts = {s.channels[i].topic: n for i, n in s.statistics.channel_message_counts.items()}
+        assert {"/config", "/vehicles/registry", "/safety/metrics"} <= topics
+        assert counts["/config"] == 1
+        one = RunLog(p) if p != paths[0] else None
+        if one is not None:
+            reg = one.columns("/vehicles/registry")
+            assert bool(reg["full"][0]) and reg["index"].size > 0, "each segment starts with the full registry"
+    for where in (tmp_path, paths[0]):
+        log = RunLog(where)
+        assert [f.path for f in log.files] == paths
+        assert same_metrics(summarize(log), summary) == []
+    assert "metrics" in RunLog(paths[-1]).metadata
+
+
+def test_an_exception_inside_the_context_manager_leaves_a_complete_file(tmp_path) -> None:
+    from agents.policy import make_policy
+    from conftest import fake_rsus, fake_vehicles
+
+    from isac_cosim.cosim import CoSimulation
+    from isac_cosim.traffic.fake import FakeBackend
+
+    config = fake_config()
+
+    class Boom(RuntimeError):
+        pass
+
+    class Stop:
+        def on_long_slot(self, record) -> None:  # noqa: ANN001
+            if record.time_s >= 1.5:
+                raise Boom
+
+        def on_short_slot(self, record) -> None:  # noqa: ANN001
+            pass
+
+    with pytest.raises(Boom):
+        with Recorder(tmp_path, config, {"rsus": []}, 0.1) as rec:
+            sim = CoSimulation(FakeBackend(fake_vehicles(8)), fake_rsus(), config, make_policy("none", config),
+                               [rec, Stop()])
+            sim.run(5.0)
+    assert rec.closed and (tmp_path / "run.mcap").is_file() and not (tmp_path / "run.mcap.part").exists()
+    log = RunLog(tmp_path)
+    assert log.complete and log.channels["/safety/metrics"].message_count == 150
+    rec.close()  # idempotent
+
+
+def test_atexit_finishes_a_log_that_nobody_closed(tmp_path) -> None:
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(REPO / 'tests' / 'recording')!r})
+        from pathlib import Path
+        from conftest import fake_config, fake_rsus, fake_vehicles
+        from agents.policy import make_policy
+        from isac_cosim.cosim import CoSimulation
+        from isac_cosim.recording import Recorder
+        from isac_cosim.traffic.fake import FakeBackend
+        config = fake_config()
+        rec = Recorder(Path({str(tmp_path)!r}), config, {{"rsus": []}}, 0.1)
+        sim = CoSimulation(FakeBackend(fake_vehicles(6)), fake_rsus(), config, make_policy("none", config), [rec])
+        sim.run(1.0)
+        sys.exit(3)
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], env=ENV, cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 3, proc.stderr
+    log = RunLog(tmp_path)
+    assert log.complete and log.channels["/safety/metrics"].message_count == 100
+    assert summarize(log)["interrupted"] is True, "no metrics were stored: the run did not end normally"
+
+
+def test_a_new_run_in_the_same_directory_replaces_the_old_log_files(tmp_path) -> None:
+    fake_run(tmp_path, "none", duration_s=3.0, overrides=("recording.segment_s=1.0",))
+    assert len(list(tmp_path.glob("run-*.mcap"))) == 3
+    (tmp_path / "run-0009.mcap.part").write_bytes(b"stale")
+    fake_run(tmp_path, "none", duration_s=1.0)
+    assert sorted(p.name for p in tmp_path.glob("run*")) == ["run.mcap"]
