@@ -30,9 +30,15 @@ def make_policy(name: str, config: Config) -> Policy:
     from agents.baselines import BASELINES
 
     if name.startswith("ckpt:"):
-        from agents.checkpoint import load_policy
+        from agents.checkpoint import CheckpointPolicy, load_checkpoint
 
-        return load_policy(name[len("ckpt:"):], config)
+        from types import SimpleNamespace
+
+        from isac_cosim.env.core import layout_dims
+
+        checkpoint = load_checkpoint(name[len("ckpt:"):])
+        checkpoint.check_layout(SimpleNamespace(**layout_dims(config)))
+        return CheckpointPolicy(checkpoint)
     try:
         cls = BASELINES[name]
     except KeyError:

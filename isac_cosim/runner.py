@@ -160,6 +160,8 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
     man = manifest(run, argv or sys.argv)
     (out_dir / "manifest.json").write_text(json.dumps(man, indent=2))
     policy = make_policy(run.policy_name, run.config)
+    if getattr(policy, "env_driven", False):
+        return _execute_env_driven(run, out_dir, man, policy, record, on_progress, observers)
     backend = make_backend(run, log_file=out_dir / "sumo.log")
     recorder = None
     record = run.config.recording.enabled if record is None else record
@@ -187,6 +189,51 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
         metrics["interrupted"] = interrupted
         metrics["policy"] = run.policy_name
         metrics["seed"] = run.config.seed
+        (out_dir / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
+        if recorder is not None:
+            recorder.close(metrics)
+    if interrupted:
+        raise KeyboardInterrupt
+    return metrics
+
+
+def _execute_env_driven(run: PreparedRun, out_dir: Path, man: dict, policy, record: bool | None,  # noqa: ANN001
+                        on_progress: Callable[[float], None] | None, observers: Sequence) -> dict:
+    """Run a trained policy through the environment core, so it sees the observations it was trained on."""
+    from isac_cosim.env.core import EnvCore
+
+    obs = list(observers)
+    recorder = None
+    if run.config.recording.enabled if record is None else record:
+        from isac_cosim.recording import open_recorder
+
+        recorder = open_recorder(out_dir, run, man)
+        obs.append(recorder)
+    core = EnvCore(run.scenario.sumocfg, run.config, route_files=[str(p) for p in run.scenario.route_files],
+                   duration_s=run.duration_s, observers=obs)
+    policy.checkpoint.check_layout(core.layout)
+    t0 = time.perf_counter()
+    interrupted = False
+    metrics: dict = {}
+    try:
+        with _SigtermAsInterrupt():
+            try:
+                core.reset(run.config.seed)
+                while not core.finished:
+                    core.step(*policy.act(core.cav_obs, core.rsu_obs))
+                    if on_progress is not None and core.t == 0:
+                        on_progress(core.sim.sim_seconds)
+                metrics = core.sim.summary()
+            except KeyboardInterrupt:
+                interrupted = True
+                metrics = core.sim.summary() if core.sim is not None else {}
+    finally:
+        core.close()
+        metrics["wall_seconds"] = round(time.perf_counter() - t0, 3)
+        metrics["interrupted"] = interrupted
+        metrics["policy"] = run.policy_name
+        metrics["seed"] = run.config.seed
+        metrics["clipped_actions"] = core.clipped_total
         (out_dir / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
         if recorder is not None:
             recorder.close(metrics)

@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="write the results as JSON to this file")
     parser.add_argument("--ks", default="64,256,1024", help="comma-separated K values (default 64,256,1024)")
     args = parser.parse_args(argv)
-    repeats, ref_repeats = (5, 1) if args.quick else (300, 7)
+    repeats, ref_repeats = (5, 1) if args.quick else (1000, 9)
     cases = [run_case(int(k), repeats, ref_repeats) for k in args.ks.split(",")]
     header = (f"{'K':>5} {'slot ms':>9} {'alloc ms':>9} {'ref ms':>9} {'speedup':>8} {'max rel diff':>13} "
               f"{'entries':>8} {'pairs':>6} {'kFLOP':>7} {'GFLOP/s':>8}")

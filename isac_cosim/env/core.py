@@ -79,6 +79,14 @@ def rsu_feature_names() -> list[str]:
                                                                                          "slot_fraction"]
 
 
+def layout_dims(config: Config) -> dict[str, int]:
+    """The observation/action sizes a configuration gives (what a checkpoint must match)."""
+    c, k = config.agents.n_candidates, config.voi.n_slots
+    return {"cav_obs_dim": len(cav_feature_names(k, c)), "cav_act_dim": 2 + c,
+            "rsu_obs_dim": len(rsu_feature_names()), "rsu_act_dim": 2 * SERVED_SLOTS, "n_candidates": c,
+            "n_slots": k}
+
+
 @dataclass(frozen=True)
 class Layout:
     """Sizes of the agent groups and of their vectors."""
@@ -149,8 +157,10 @@ class EnvCore:
     """See the module docstring. Arrays only; no RL library types."""
 
     def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
-                 duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None):
+                 duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None,
+                 observers: Sequence = ()):
         self.config = config or Config()
+        self.observers = list(observers)
         self.run = runner.prepare(scenario, self.config, route_files, policy="env", duration_s=duration_s)
         if self.run.duration_s is None:
             raise UserError(f"{self.run.scenario.sumocfg}: the environment needs an episode length: set "
@@ -159,10 +169,7 @@ class EnvCore:
         cfg = self.config
         self.n_short = cfg.time.short_slots
         n_cav = n_cav_slots or cfg.agents.n_cav_slots or estimate_cav_slots(self.run)
-        c, k = cfg.agents.n_candidates, cfg.voi.n_slots
-        self.layout = Layout(n_cav=n_cav, n_rsu=len(self.run.rsus), n_candidates=c, n_slots=k,
-                             cav_obs_dim=len(cav_feature_names(k, c)), cav_act_dim=2 + c,
-                             rsu_obs_dim=len(rsu_feature_names()), rsu_act_dim=2 * SERVED_SLOTS)
+        self.layout = Layout(n_cav=n_cav, n_rsu=len(self.run.rsus), **layout_dims(cfg))
         self.sim: CoSimulation | None = None
         self._episode = 0
         self._seed = cfg.seed
@@ -186,7 +193,7 @@ class EnvCore:
 
         run = replace(self.run, config=replace(cfg, seed=self._seed))
         backend = runner.make_backend(run, isolate=self.isolate)
-        self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven())
+        self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers)
         self.sim.start()
         n = self.layout.n_cav
         self.slot_vehicle = [None] * n

@@ -134,7 +134,7 @@ def stream_table(alloc: Allocation, n_rsus: int) -> StreamTable:
     ru, veh = alloc.entries
     n_entries = ru.size
     rsu = clusters.take(veh, axis=0).ravel()
-    entry = np.repeat(np.arange(n_entries), n_col)
+    entry = np.arange(n_entries).repeat(n_col)
     if lowest < 0:
         ok = rsu >= 0
         orphan = ~ok.reshape(n_entries, n_col).any(axis=1)
@@ -143,7 +143,7 @@ def stream_table(alloc: Allocation, n_rsus: int) -> StreamTable:
         entry, rsu = entry[ok], rsu[ok]
     counts = np.bincount(ru, minlength=n_ru)
     n_slots = int(counts.max(initial=0))
-    slot = np.arange(n_entries) - (np.cumsum(counts) - counts).take(ru)
+    slot = np.arange(n_entries) - (counts.cumsum() - counts).take(ru)
     cell = ru.take(entry) * n_rsus + rsu
     load = np.bincount(cell, minlength=n_ru * n_rsus)
     if load.max(initial=0) > 1:
@@ -271,7 +271,7 @@ class _GroupScheduler:
         demand = np.minimum(np.asarray(demand_ru, dtype=np.int64), n_ru)
         demand = np.where(valid.any(axis=1), np.maximum(demand, 0), 0)
         last = self._last_served(keys)
-        act = np.flatnonzero(demand > 0)
+        act = (demand > 0).nonzero()[0]
         veh = ru = act[:0]
         if act.size:
             rank = np.empty(n_veh, dtype=np.int64)
@@ -280,7 +280,7 @@ class _GroupScheduler:
         new_last = last.copy()
         if act.size:
             new_last[veh] = ((2 * self._now + 1) << _RANK_BITS) + rank[veh]
-        order = np.argsort(keys, kind="stable")
+        order = keys.argsort(kind="stable")
         self._keys, self._last = keys[order], new_last[order]
         self._now += 1
         return Allocation.from_entries(clusters, veh, ru, n_ru)
@@ -299,24 +299,24 @@ class _GroupScheduler:
         lists = self._group_rus(quota, g_demand, groups, n_rsus, n_ru)
         sizes = np.array([x.size for x in lists], dtype=np.int64)
         pool = np.concatenate(lists)
-        pool_start = np.cumsum(sizes) - sizes
+        pool_start = sizes.cumsum() - sizes
 
-        order = np.argsort(group * rank.size + rank[act], kind="stable")
+        order = (group * rank.size + rank[act]).argsort(kind="stable")
         veh, g, n = act[order], group[order], dem[order]
-        before = np.cumsum(n) - n
+        before = n.cumsum() - n
         before -= before[np.searchsorted(g, np.arange(n_groups))][g]
-        units = np.clip(sizes[g] - before, 0, n)
+        units = np.minimum(np.maximum(sizes[g] - before, 0), n)
         total = int(units.sum())
         if total == 0:
             return veh[:0], veh[:0]
-        tok = np.repeat(np.arange(veh.size), units)
-        unit = np.arange(total) - np.repeat(np.cumsum(units) - units, units)
+        tok = np.arange(veh.size).repeat(units)
+        unit = np.arange(total) - (units.cumsum() - units).repeat(units)
         tg = g[tok]
         if self.ru_pattern == "comb":
             srt = np.lexsort((tok, unit, tg))
             counts = np.bincount(tg, minlength=n_groups)
             pos = np.empty(total, dtype=np.int64)
-            pos[srt] = np.arange(total) - (np.cumsum(counts) - counts)[tg[srt]]
+            pos[srt] = np.arange(total) - (counts.cumsum() - counts)[tg[srt]]
         else:
             pos = before[tok] + unit
         return veh[tok], pool[pool_start[tg] + pos]
@@ -332,7 +332,7 @@ class _GroupScheduler:
             both = free[rsus[0]]
             for r in rsus[1:]:
                 both = both & free[r]
-            return np.flatnonzero(both)
+            return both.nonzero()[0]
 
         def grant(g: int, want: int) -> None:
             spare = common(groups[g])

@@ -24,15 +24,15 @@ def entry_sinr(table: StreamTable, amplitude: np.ndarray | None, power: np.ndarr
     """
     mine = table.entry_owner == table.slot[:, None]
     if amplitude is None:
-        signal = np.sum(power * mine, axis=1)
-        interference = np.sum(power * ~mine, axis=1)
+        signal = (power * mine).sum(axis=1)
+        interference = (power * ~mine).sum(axis=1)
     else:
         onehot = table.entry_owner[:, :, None] == np.arange(table.n_slots)
         per_stream = np.einsum("ar,arj->aj", amplitude, onehot)
         p = per_stream.real**2 + per_stream.imag**2
         own_col = np.arange(table.n_slots) == table.slot[:, None]
-        signal = np.sum(p * own_col, axis=1)
-        interference = np.sum(p * ~own_col, axis=1)
+        signal = (p * own_col).sum(axis=1)
+        interference = (p * ~own_col).sum(axis=1)
     return signal / (interference + noise_ru_w)
 
 

@@ -21,9 +21,12 @@ import numpy as np
 from isac_cosim.errors import NumericalError
 
 _AXIS_TOL = 1e-9
+_NORMAL_SIGN = np.array([-1.0, 1.0])
+"""n_r = ẑ × e_r = (−e_y, e_x): the normal's xy is the axis' xy reversed times this."""
 
 
 def _as_array(name: str, value: object, shape: tuple[int | None, ...], dtype: type = np.float64) -> np.ndarray:
+    """``value`` as an array of ``dtype`` with the given shape (None: any length), else ValueError naming it."""
     arr = np.asarray(value, dtype=dtype)
     if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
         want = "×".join("n" if s is None else str(s) for s in shape)
@@ -32,12 +35,12 @@ def _as_array(name: str, value: object, shape: tuple[int | None, ...], dtype: ty
 
 
 def first_bad_row(arr: np.ndarray) -> int:
-    """Index of the first row of a (V, ...) or (..., V) float array with a non-finite value, or −1."""
+    """Index of the first row of a (V, ...) float array holding a non-finite value, or −1."""
     ok = np.isfinite(arr)
     if ok.all():
         return -1
     rows = ~ok.reshape(ok.shape[0], -1).all(axis=1)
-    return int(np.flatnonzero(rows)[0])
+    return int(rows.nonzero()[0][0])
 
 
 def check_vehicle_finite(name: str, arr: np.ndarray, vehicle_axis: int = 0) -> None:
@@ -138,9 +141,6 @@ def position_xy(d_m: np.ndarray, u: np.ndarray, dz_m: np.ndarray, side: np.ndarr
     """
     q = side * perpendicular_offset(d_m, u, dz_m)
     return rsu_xy_m + (d_m * u)[:, None] * axis_xy + q[:, None] * (axis_xy[:, ::-1] * _NORMAL_SIGN)
-
-
-_NORMAL_SIGN = np.array([-1.0, 1.0])
 
 
 def position_jacobian(d_m: np.ndarray, u: np.ndarray, q_m: np.ndarray) -> np.ndarray:

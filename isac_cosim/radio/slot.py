@@ -136,9 +136,9 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: n
     key = table.stream_rsu * n_veh + table.veh[table.stream_entry]
     is_pair = np.zeros(geometry.n_rsus * n_veh, dtype=bool)
     is_pair[key] = True
-    pairs = np.flatnonzero(is_pair)
+    pairs = is_pair.nonzero()[0]
     n_pairs = pairs.size
-    inv = (np.cumsum(is_pair) - 1).take(key)
+    inv = (is_pair.cumsum() - 1).take(key)
     pr, pv = np.divmod(pairs, n_veh)
 
     f = ru_offsets_hz(config).take(table.ru.take(table.stream_entry))
@@ -149,7 +149,7 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: n
     between = np.where(n_ru > 1, np.bincount(inv, weights=w * dev * dev, minlength=n_pairs) / wsum, 0.0)
     brms2 = between + sensing.ru_bandwidth_rms2_hz2(config)
 
-    truth = np.stack([pg.d_m.take(pairs), pg.u.take(pairs), pg.v_r_mps.take(pairs)])
+    truth = np.array([pg.d_m.take(pairs), pg.u.take(pairs), pg.v_r_mps.take(pairs)])
     d, u, vr = truth
     beta2 = sensing.echo_beta2(d, config.wavelength_m, config.rcs_m2)
     snr = sensing.echo_snr_tot(beta2, np.bincount(inv, weights=gain, minlength=n_pairs), config)
@@ -158,8 +158,8 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: n
     var_u, var_th, var_d, var_v = sensing.estimate_variances(crb_u, crb_th, crb_d, crb_v, u, config)
     detected = snr >= sensing.detection_threshold(config)
 
-    est = truth + np.sqrt(np.stack([var_d, var_u, var_v])) * rng.standard_normal((3, n_pairs))
-    np.clip(est[1], -1.0, 1.0, out=est[1])
+    est = truth + np.sqrt(np.array([var_d, var_u, var_v])) * rng.standard_normal((3, n_pairs))
+    np.minimum(np.maximum(est[1], -1.0, out=est[1]), 1.0, out=est[1])
     est[:, ~detected] = np.nan
     ranged = detected & (var_d < np.inf)
     est[0, ~ranged] = np.nan

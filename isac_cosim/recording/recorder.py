@@ -26,29 +26,10 @@ import numpy as np
 
 from isac_cosim.config import Config, RecordingConfig, to_dict
 from isac_cosim.recording import schemas
-from isac_cosim.recording.mcapfile import (PART_SUFFIX, RUN_STEM, McapFile, flatten, json_text, json_values,
-                                           segment_name)
+from isac_cosim.recording.mcapfile import (PART_SUFFIX, RUN_STEM, BackgroundWriter, McapFile, flatten, json_text,
+                                           json_values, segment_name)
 
 NS = 1_000_000_000
-_DEFERRED = (signal.SIGINT, signal.SIGTERM)
-
-
-class _Deferred:
-    """Hold SIGINT/SIGTERM while a message is half-written (delivered right after the block; POSIX, any thread).
-
-    Python raises KeyboardInterrupt at an arbitrary bytecode; inside the mcap Writer that could leave a torn
-    record in the open chunk. Blocking the signals around each observer call costs two syscalls (~2 µs).
-    """
-
-    __slots__ = ("_old",)
-    enabled = hasattr(signal, "pthread_sigmask")
-
-    def __enter__(self) -> None:
-        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED) if self.enabled else None
-
-    def __exit__(self, *exc: object) -> None:
-        if self._old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
 
 
 def _ns(time_s: float) -> int:
@@ -95,7 +76,7 @@ class Recorder:
         self._last_flush_ns: int | None = None
         self._segment = 0
         self._segment_start_ns: int | None = None
-        self._file: McapFile | None = None
+        self._file: BackgroundWriter | None = None
         self._needs_preamble = True
         self.paths: list[Path] = []
         self.closed = False
@@ -116,7 +97,6 @@ class Recorder:
         self._segment += 1
         name = segment_name(self._segment if self._segment_ns is not None else None)
         f = McapFile(self.out_dir / name)
-        self._file = f
         f.metadata("recording", {
             "format": schemas.FORMAT_VERSION, "radio": self.radio_mode, "radio_decimation": str(self.decimation),
             "flush_every_s": repr(self.settings.flush_every_s), "segment": str(self._segment),
@@ -126,6 +106,7 @@ class Recorder:
         f.metadata("config", flatten("", to_dict(self.config), {}))
         f.metadata("manifest", json_values(self.manifest))
         self._ids = {t: f.log_channel(t) for t in self._topics}
+        self._file = BackgroundWriter(f)
         self._needs_preamble = True
         self.paths.append(f.path)
 
@@ -164,13 +145,13 @@ class Recorder:
     def on_long_slot(self, record) -> None:  # noqa: ANN001  (cosim.LongSlotRecord)
         if self.closed:
             return
-        with _Deferred():
+        with np.errstate(all="ignore"):
             self._long_slot(record)
 
     def on_short_slot(self, record) -> None:  # noqa: ANN001  (cosim.ShortSlotRecord)
         if self.closed:
             return
-        with _Deferred():
+        with np.errstate(all="ignore"):
             self._short_slot(record)
 
     def _long_slot(self, record) -> None:  # noqa: ANN001
@@ -325,16 +306,17 @@ class Recorder:
 
     # ------------------------------------------------------------------------------------------ closing
     def close(self, metrics: dict | None = None) -> list[Path]:
-        """Finish the current file (with ``metrics`` stored as metadata ``metrics``), rename it; idempotent."""
-        if self.closed:
-            return self.paths
-        with _Deferred():
+        """Finish the current file (with ``metrics`` stored as metadata ``metrics``), rename it; idempotent.
+
+        A close interrupted while it waits for the writer thread is completed by the next call (or at exit).
+        """
+        if not self.closed:
             self.closed = True
-            atexit.unregister(self._close_at_exit)
-            if self._file is not None:
-                if metrics:
-                    self._file.metadata("metrics", json_values(metrics))
-                self._file.close()
+            if self._file is not None and metrics:
+                self._file.metadata("metrics", json_values(metrics))
+        if self._file is not None:
+            self._file.close()
+        atexit.unregister(self._close_at_exit)
         return self.paths
 
     def _close_at_exit(self) -> None:

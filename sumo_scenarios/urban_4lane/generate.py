@@ -2,7 +2,9 @@
 
 Run from anywhere: ``python sumo_scenarios/urban_4lane/generate.py``. It writes the plain node/edge files,
 builds ``urban_4lane.net.xml`` with netconvert (found through ``sumolib.checkBinary``), and writes the demand
-files: ``demand_{low,medium,high}.rou.xml`` (HDV share 0.5) and ``demand_high_hdv{0.2,0.5,0.8}.rou.xml``.
+files: ``demand_{low,medium,high}.rou.xml`` (HDV share 0.5; about 60, 160 and 310 vehicles in the network at
+steady state), ``demand_high_hdv{0.2,0.5,0.8}.rou.xml``, and for the scaling benchmark ``demand_v100.rou.xml``
+(about 100 vehicles) and ``demand_v1000.rou.xml`` (about 1000, dense crawling traffic).
 Every demand uses flows with a vTypeDistribution of the vTypes ``cav`` and ``hdv``, which carry the vType
 parameter ``isac.role`` (CAV / HDV), so the scenario needs no configured CAV share.
 
@@ -30,8 +32,11 @@ SIDE_LEN_M = 150.0
 SIM_END_S = 900.0
 
 # total vehicles per hour entering per arterial direction, by density
-DENSITY_VEH_PER_H = {"low": 1500, "medium": 3800, "high": 7000}
-SIDE_VEH_PER_H = {"low": 60, "medium": 120, "high": 180}
+DENSITY_VEH_PER_H = {"low": 1500, "medium": 3800, "high": 7000, "v100": 2400, "v1000": 16000}
+SIDE_VEH_PER_H = {"low": 60, "medium": 120, "high": 180, "v100": 90, "v1000": 180}
+V1000_MAX_SPEED_MPS = 1.0
+"""The ~1000-vehicle benchmark demand crawls at this speed; its flows enter on every arterial edge at random
+positions, so the network fills within a minute (dense, slow traffic packs the arterial)."""
 
 
 def write_network() -> None:
@@ -73,18 +78,23 @@ VTYPES = """    <vType id="cav" vClass="passenger" length="4.0" width="1.8" acce
 """
 
 
-def write_demand(name: str, density: str, hdv_share: float) -> None:
+def write_demand(name: str, density: str, hdv_share: float, max_speed_mps: float | None = None) -> None:
     main = DENSITY_VEH_PER_H[density]
     side = SIDE_VEH_PER_H[density]
-    lines = ['<routes>', VTYPES.rstrip("\n"),
+    vtypes = VTYPES if max_speed_mps is None else VTYPES.replace('maxSpeed="40"', f'maxSpeed="{max_speed_mps:g}"')
+    lines = ['<routes>', vtypes.rstrip("\n"),
              f'    <vTypeDistribution id="mix" vTypes="cav hdv" probabilities="{1 - hdv_share:.2f} {hdv_share:.2f}"/>']
     flows = [("WJ1", "J3E", 0.85 * main), ("EJ3", "J1W", 0.85 * main)]
     for i in range(1, 4):
         flows += [("WJ1", f"J{i}S{i}", 0.05 * main), ("EJ3", f"J{i}N{i}", 0.05 * main),
                   ] + ([(f"N{i}J{i}", "J1W", side), (f"S{i}J{i}", "J3E", side)] if i == 2 else [])
+    if density == "v1000":
+        east, west = ["WJ1", "J1J2", "J2J3", "J3E"], ["EJ3", "J3J2", "J2J1", "J1W"]
+        flows = [(e, "J3E", main / 4) for e in east] + [(e, "J1W", main / 4) for e in west]
     for k, (a, b, vph) in enumerate(flows):
         lines.append(f'    <flow id="f{k}_{a}_{b}" type="mix" begin="0" end="{SIM_END_S:.0f}" from="{a}" to="{b}" '
-                     f'vehsPerHour="{vph:.0f}" departLane="best" departSpeed="max" departPos="base"/>')
+                     f'vehsPerHour="{vph:.0f}" departLane="{"random" if density == "v1000" else "best"}" departSpeed="max" '
+                     f'departPos="{"random_free" if density == "v1000" else "base"}"/>')
     lines.append('</routes>')
     (HERE / name).write_text("\n".join(lines) + "\n")
 
@@ -124,6 +134,8 @@ def main() -> None:
         write_demand(f"demand_{density}.rou.xml", density, 0.5)
     for share in (0.2, 0.5, 0.8):
         write_demand(f"demand_high_hdv{share:.1f}.rou.xml", "high", share)
+    write_demand("demand_v100.rou.xml", "v100", 0.5)
+    write_demand("demand_v1000.rou.xml", "v1000", 0.5, max_speed_mps=V1000_MAX_SPEED_MPS)
     write_rsus()
     write_config()
 

@@ -11,7 +11,7 @@ import pytest
 
 from isac_cosim.cli import main
 
-from conftest import REPO, TINY, URBAN
+from scenario_paths import REPO, TINY, URBAN
 
 pytestmark = pytest.mark.sumo
 

@@ -10,7 +10,7 @@ from isac_cosim import runner
 from isac_cosim.config import load_config
 from isac_cosim.cosim import CoSimulation
 
-from conftest import TINY
+from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo
 

@@ -13,7 +13,7 @@ from isac_cosim.traffic.roles import make_role_marker
 from isac_cosim.traffic.scenario import load_scenario
 from isac_cosim.traffic.sumo import SumoBackend
 
-from conftest import TINY
+from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo
 

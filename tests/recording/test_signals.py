@@ -123,10 +123,12 @@ def test_sigkill_loses_at_most_the_last_simulated_second(tmp_path) -> None:
     assert replayed["interrupted"] is True and replayed["sim_seconds"] >= reached_s - times[0] - 1.0 - dt
 
 
-def test_the_tiny_run_replays_to_its_metrics_through_the_cli(tmp_path) -> None:
+@pytest.mark.parametrize("policy,radio", [("nearest", "served"), ("none", "served"), ("nearest", "none")])
+def test_the_tiny_run_replays_to_its_metrics_through_the_cli(tmp_path, policy: str, radio: str) -> None:
     out = tmp_path / "tiny"
     cli("run", str(REPO / "sumo_scenarios" / "tiny" / "tiny.sumocfg"), "--out", str(out), "--quiet",
-        "--policy", "nearest")
+        "--policy", policy, "--record-radio", radio)
+    assert ("/radio/slot" in RunLog(out).channels) == (radio != "none")
     replayed = json.loads(cli("replay", str(out), "--json").stdout)
     metrics = json.loads((out / "metrics.json").read_text())
     assert same_metrics(replayed, metrics) == [] and metrics["interrupted"] is False

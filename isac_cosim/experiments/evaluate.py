@@ -1,0 +1,184 @@
+"""``isac-cosim evaluate``: every policy on the same seeds, in parallel processes, with 95 % confidence intervals.
+
+Each (policy, seed) job is a normal run (``runner.prepare`` + ``runner.execute``) in its own process (libsumo
+holds one simulation per process), writing ``OUT/runs/<policy>-seed<k>/``. The results are aggregated per
+policy into ``results.csv`` and ``results.json`` (mean and 95 % CI half-width across seeds of every metric in
+:data:`METRICS`), printed as a table, and drawn as a bar chart with error bars (``results.png``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Callable, Sequence
+
+from isac_cosim.config import Config
+from isac_cosim.experiments.stats import mean_ci95
+
+METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "crb_theta_mean_rad2",
+           "crb_d_mean_m2", "delivery_ratio", "sum_rate_mbps", "rate_outage")
+"""Per-policy statistics of ``results.*`` (issue: CR ratio, mean and 5th-percentile TTC, TET, collisions, mean CRB θ
+and d, delivery ratio, sum rate and rate-constraint outage). ``results.json`` also holds the per-seed runs and the
+paired differences to the reference policy (``none`` when evaluated, else the first)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario: str
+    route_files: tuple[str, ...] | None
+    config: Config
+    policy: str
+    seed: int
+    duration_s: float | None
+    out_dir: str
+    record: bool
+
+
+def run_job(job: Job) -> dict:
+    """One (policy, seed) run in this process; returns its metrics."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import dataclasses
+
+    import torch
+
+    torch.set_num_threads(1)
+    from isac_cosim import runner
+
+    cfg = dataclasses.replace(job.config, seed=job.seed)
+    run = runner.prepare(job.scenario, cfg, list(job.route_files) if job.route_files else None, job.policy,
+                         job.duration_s)
+    metrics = runner.execute(run, Path(job.out_dir), argv=["evaluate", job.policy, str(job.seed)], record=job.record)
+    return metrics
+
+
+def aggregate(results: dict[str, list[dict]]) -> dict[str, dict[str, dict[str, float]]]:
+    """{policy: {metric: {mean, ci95, n}}} over the seeds of each policy."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for policy, runs in results.items():
+        out[policy] = {}
+        for m in METRICS:
+            mean, ci, n = mean_ci95(r.get(m) for r in runs)
+            out[policy][m] = {"mean": mean, "ci95": ci, "n": n}
+    return out
+
+
+def paired_differences(results: dict[str, list[dict]], reference: str) -> dict[str, dict[str, dict[str, float]]]:
+    """{policy: {metric: {mean, ci95, n}}} of (policy − reference) on the same seeds (common random numbers).
+
+    All policies share SUMO's seed, demand and radio noise streams, so the per-seed difference removes most of the
+    traffic variability that dominates the unpaired intervals.
+    """
+    ref = {r.get("seed"): r for r in results[reference]}
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for policy, runs in results.items():
+        if policy == reference:
+            continue
+        out[policy] = {}
+        for m in METRICS:
+            diffs = [r[m] - ref[r["seed"]][m] for r in runs
+                     if r.get("seed") in ref and _finite(r.get(m)) and _finite(ref[r["seed"]].get(m))]
+            mean, ci, n = mean_ci95(diffs)
+            out[policy][m] = {"mean": mean, "ci95": ci, "n": n}
+    return out
+
+
+def _finite(v) -> bool:  # noqa: ANN001
+    return isinstance(v, (int, float)) and math.isfinite(v)
+
+
+def write_results(out: Path, summary: dict, per_run: dict[str, list[dict]], paired: dict | None = None,
+                  reference: str | None = None) -> None:
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["policy"] + [f"{m}_{k}" for m in METRICS for k in ("mean", "ci95")] + ["seeds"])
+        for policy, stats in summary.items():
+            w.writerow([policy] + [_fmt(stats[m][k]) for m in METRICS for k in ("mean", "ci95")]
+                       + [len(per_run[policy])])
+
+    def clean(v):  # noqa: ANN001, ANN202
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    payload = {"metrics": list(METRICS),
+               "policies": {p: {m: {k: clean(v) for k, v in d.items()} for m, d in s.items()}
+                            for p, s in summary.items()},
+               "paired_reference": reference,
+               "paired_differences": {p: {m: {k: clean(v) for k, v in d.items()} for m, d in s.items()}
+                                      for p, s in (paired or {}).items()},
+               "runs": {p: [{k: clean(v) for k, v in r.items()} for r in runs] for p, runs in per_run.items()}}
+    (out / "results.json").write_text(json.dumps(payload, indent=2))
+
+
+def _fmt(v: float) -> str:
+    return "" if not math.isfinite(v) else f"{v:.6g}"
+
+
+def plot_results(out: Path, summary: dict) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "delivery_ratio", "sum_rate_mbps")
+    policies = list(summary)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), constrained_layout=True)
+    for ax, m in zip(axes.ravel(), shown):
+        means = [summary[p][m]["mean"] for p in policies]
+        cis = [summary[p][m]["ci95"] for p in policies]
+        ax.bar(range(len(policies)), [0 if not math.isfinite(v) else v for v in means],
+               yerr=[0 if not math.isfinite(c) else c for c in cis], capsize=4, color="#4C72B0")
+        ax.set_xticks(range(len(policies)), [_label(p) for p in policies], rotation=35, ha="right")
+        ax.set_title(m)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle("policy comparison (mean ± 95 % CI across seeds)")
+    path = out / "results.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def evaluate(scenario: str, policies: Sequence[str], seeds: Sequence[int], config: Config, out: Path, *,
+             route_files: Sequence[str] | None = None, duration_s: float | None = None, jobs: int | None = None,
+             record: bool = False, on_done: Callable[[Job, dict], None] | None = None) -> dict:
+    """Run every policy on every seed (processes in parallel) and write the results; returns the summary."""
+    out.mkdir(parents=True, exist_ok=True)
+    work = [Job(str(scenario), tuple(route_files) if route_files else None, config, p, s, duration_s,
+                str(out / "runs" / f"{_safe(p)}-seed{s}"), record) for s in seeds for p in policies]
+    per_run: dict[str, list[dict]] = {p: [] for p in policies}
+    n_jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
+    if n_jobs == 1:
+        for job in work:
+            m = run_job(job)
+            per_run[job.policy].append(m)
+            if on_done:
+                on_done(job, m)
+    else:
+        with ProcessPoolExecutor(max_workers=n_jobs, mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(run_job, job): job for job in work}
+            for fut in as_completed(futures):
+                job = futures[fut]
+                m = fut.result()
+                per_run[job.policy].append(m)
+                if on_done:
+                    on_done(job, m)
+    for p in per_run:
+        per_run[p].sort(key=lambda m: m.get("seed", 0))
+    summary = aggregate(per_run)
+    reference = "none" if "none" in per_run else policies[0]
+    paired = paired_differences(per_run, reference) if len(per_run) > 1 else {}
+    write_results(out, summary, per_run, paired, reference)
+    plot_results(out, summary)
+    return {"summary": summary, "paired": paired, "reference": reference}
+
+
+def _label(policy: str) -> str:
+    return "ckpt:" + Path(policy[5:]).stem if policy.startswith("ckpt:") else policy
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
