@@ -359,8 +359,9 @@ class CoSimulation:
         own_speed = snap.speed_mps[cav_rows]
         cand_speed = snap.speed_mps[np.maximum(cand_rows, 0)]
         closing = own_speed[:, None] - cand_speed
+        bumper_gap = along - 0.5 * (snap.length_m[cav_rows][:, None] + snap.length_m[np.maximum(cand_rows, 0)])
         with np.errstate(divide="ignore", invalid="ignore"):
-            ttc = np.where(valid & (along > 0) & (closing > 0), along / closing, np.inf)
+            ttc = np.where(valid & (along > 0) & (closing > 0), np.maximum(bumper_gap, 0.0) / closing, np.inf)
         gap = snap.gap_m[cav_rows]
         lead = snap.leader_index[cav_rows]
         lead_speed = np.where(lead >= 0, snap.speed_mps[np.maximum(lead, 0)], own_speed)
@@ -502,8 +503,9 @@ class CoSimulation:
                                                           self._vidx[cand[pc, pk]])
         return age
 
-    def _predicted_u(self, snap: TrafficSnapshot, pos: np.ndarray, rows: np.ndarray, elapsed: float) -> np.ndarray:
-        """Direction cosines (R, n) the RSUs steer at for snapshot ``rows``: CAVs from their broadcasts (exact at τ,
+    def predicted_position(self, snap: TrafficSnapshot, pos: np.ndarray, rows: np.ndarray, elapsed: float
+                           ) -> np.ndarray:
+        """Positions (n, 3) the RSUs' trackers predict for snapshot ``rows``: CAVs from their broadcasts (exact at τ,
         extrapolated), HDVs from the network's track when it is fresh, else the extrapolated position (initial
         acquisition is not modelled)."""
         target = pos[rows].copy()
@@ -516,6 +518,11 @@ class CoSimulation:
                 heading = snap.heading_rad[rows[hdv[fresh]]]
                 h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
                 target[hdv[fresh], :2] = est.xy_m[fresh] + (est.speed_mps[fresh] * age[fresh])[:, None] * h
+        return target
+
+    def _predicted_u(self, snap: TrafficSnapshot, pos: np.ndarray, rows: np.ndarray, elapsed: float) -> np.ndarray:
+        """Direction cosines (R, n) toward :meth:`predicted_position` of snapshot ``rows``."""
+        target = self.predicted_position(snap, pos, rows, elapsed)
         diff = target[None, :, :] - self.rsu_pos_m[:, None, :]
         d = np.sqrt(np.einsum("rvi,rvi->rv", diff, diff))
         return np.clip(np.einsum("rvi,ri->rv", diff, self.rsu_axis) / np.maximum(d, 1e-9), -1.0, 1.0)

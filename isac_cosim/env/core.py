@@ -59,6 +59,8 @@ from isac_cosim.traffic.scenario import Scenario
 
 SERVED_SLOTS = 8
 """S, vehicles per RSU observation/action."""
+_PER_SLOT = slice(7, 11)
+"""CAV observation columns that change every short-term slot: last rate, pending items, phase, slot fraction."""
 
 OWN_FEATURES = ("speed", "accel", "lateral_offset", "heading_rel", "free_speed", "spacing_error",
                 "velocity_error", "last_rate", "pending_items", "phase_long", "slot_fraction")
@@ -206,6 +208,8 @@ class EnvCore:
         self.t = 0
         self.unbound = 0
         self._served: list[np.ndarray] = [np.zeros(0, np.int64)] * self.layout.n_rsu
+        self._served_sinr_db = {r: np.zeros(0) for r in range(self.layout.n_rsu)}
+        self._served_rus = {r: np.zeros(0) for r in range(self.layout.n_rsu)}
         self._n_steps_total = int(round(self.run.duration_s / self.sim.long_slot_s)) * self.n_short
         self._steps = 0
         self.view = self.sim.prepare_long()
@@ -241,6 +245,7 @@ class EnvCore:
         slots = np.asarray(gone, np.int64)
         self.cav_alive[slots] = False
         self.cav_done[slots] = True
+        self.cav_obs[slots] = 0.0
         return slots
 
     # ------------------------------------------------------------------------------------------ step
@@ -366,22 +371,29 @@ class EnvCore:
             cl = self.sim._slot.clusters[short.cav_rows[failed]]
             viol = np.bincount(cl[cl >= 0].ravel(), minlength=lay.n_rsu)
             rsu_r -= (w.w_rate * viol).astype(np.float32)
-        # remember what each RSU served, for its next observation/action
-        served = []
+        self._remember_service(alloc, active, outcome)
+        return cav_r, rsu_r
+
+    def _remember_service(self, alloc, active: np.ndarray, outcome) -> None:  # noqa: ANN001
+        """What each RSU served in this slot (most RUs first): its next observation and action slots."""
+        lay = self.layout
         rho = alloc.rho
         n_ru = rho.sum(axis=1)
+        served_rows = n_ru > 0
+        member = (alloc.clusters[:, :, None] == np.arange(lay.n_rsu)).any(axis=1) & served_rows[:, None]
+        served = []
         for r in range(lay.n_rsu):
-            mine = np.flatnonzero((alloc.clusters == r).any(axis=1) & (n_ru > 0))
+            mine = np.flatnonzero(member[:, r])
             order = np.argsort(-n_ru[mine], kind="stable")[:SERVED_SLOTS]
             served.append(active[mine[order]])
         self._served = served
-        self._sinr_db = {}
         if active.size:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                mean_sinr = np.nanmean(np.where(rho, outcome.sinr, np.nan), axis=1)
-            self._sinr_db = dict(zip(active.tolist(), (10 * np.log10(np.maximum(mean_sinr, 1e-12))).tolist()))
-            self._n_ru = dict(zip(active.tolist(), n_ru.tolist()))
-        return cav_r, rsu_r
+            sinr_sum = np.nansum(outcome.sinr, axis=1)
+            sinr_db = 10 * np.log10(np.maximum(sinr_sum / np.maximum(n_ru, 1), 1e-12))
+        else:
+            sinr_db = np.zeros(0)
+        self._served_sinr_db = {r: sinr_db[np.searchsorted(active, s)] if s.size else s for r, s in enumerate(served)}
+        self._served_rus = {r: n_ru[np.searchsorted(active, s)] if s.size else s for r, s in enumerate(served)}
 
     # ------------------------------------------------------------------------------------------ observations
     def _long_features(self, view: LongTermView) -> None:
@@ -409,8 +421,11 @@ class EnvCore:
         c_feat = np.stack([c_valid, np.where(c_valid, cand.distance_m / 100.0, 0.0), cand.ahead,
                            np.minimum(cand.age_s, 1.0), np.nan_to_num(cand.voi_bits / 20.0)], axis=2)
         compact = self._compact(view)
-        self._cav_long = (own.astype(np.float32), leader.astype(np.float32), compact.astype(np.float32),
-                          c_feat.reshape(rows.size, self.layout.n_candidates * len(CANDIDATE_FEATURES)).astype(np.float32))
+        per_slot = np.zeros((rows.size, 4))
+        full = np.concatenate([own, per_slot, leader, compact,
+                               c_feat.reshape(rows.size, self.layout.n_candidates * len(CANDIDATE_FEATURES))], axis=1)
+        bound = self._cav_slot >= 0
+        self.cav_obs[self._cav_slot[bound]] = full[bound]
 
     def _compact(self, view: LongTermView) -> np.ndarray:
         """MODEL 8 compact augmented state: selected candidates by VoI, from the CAV's own knowledge (n_cav, K·6)."""
@@ -439,22 +454,22 @@ class EnvCore:
         return out.reshape(n, k * len(COMPACT_FEATURES))
 
     def _short_features(self) -> None:
-        """Assemble the observations of the next step (per-slot entries: phase, rate, pending items)."""
-        self.cav_obs[~self.cav_alive] = 0.0
+        """Update the per-slot entries of the observations (last rate, pending items, phase); the rest was written
+        at the start of the long-term slot by :meth:`_long_features`."""
         phase = np.array([self.t == 0, self.t / self.n_short], np.float32)
         if self.view is not None and self.sim is not None:
             view = self.view
             slots = self._cav_slot
             bound = slots >= 0
-            own, leader, compact, cands = self._cav_long
             sim = self.sim
-            rate = sim._rate_rows[view.cav_rows] if sim._rate_rows.size == view.snapshot.n_vehicles else 0.0
-            pending = sim._slot.pending["count"] if sim._slot.pending is not None else np.zeros(len(view.cav_ids))
-            extra = np.stack([np.log10(1.0 + np.broadcast_to(rate, (len(view.cav_ids),))) / 9.0,
-                              np.asarray(pending) / 4.0], axis=1).astype(np.float32)
-            ph = np.broadcast_to(phase, (len(view.cav_ids), 2))
-            full = np.concatenate([own, extra, ph, leader, compact, cands], axis=1)
-            self.cav_obs[slots[bound]] = full[bound]
+            n = len(view.cav_ids)
+            rate = sim._rate_rows[view.cav_rows] if sim._rate_rows.size == view.snapshot.n_vehicles else np.zeros(n)
+            pending = sim._slot.pending["count"] if sim._slot.pending is not None else np.zeros(n)
+            cols = self.cav_obs[:, _PER_SLOT]
+            b = slots[bound]
+            cols[b, 0] = np.log10(1.0 + rate[bound]) / 9.0
+            cols[b, 1] = np.asarray(pending)[bound] / 4.0
+            cols[b, 2:] = phase
             self._rsu_features(view, phase)
         else:
             self.rsu_obs[:] = 0.0
@@ -463,23 +478,23 @@ class EnvCore:
     def _rsu_features(self, view: LongTermView, phase: np.ndarray) -> None:
         sim = self.sim
         snap = view.snapshot
-        out = np.zeros((self.layout.n_rsu, SERVED_SLOTS, len(RSU_SLOT_FEATURES)), np.float32)
-        k_total = self.config.radio.n_resource_units
-        sinr = getattr(self, "_sinr_db", {})
-        n_ru = getattr(self, "_n_ru", {})
-        elapsed = self.t * sim.short_slot_s
-        pos = sim._slot.antenna + sim._slot.vel * elapsed
-        for r, served in enumerate(self._served):
-            if served.size == 0:
-                continue
-            u = sim._predicted_u(snap, pos, served, elapsed)[r]
-            d = np.linalg.norm(pos[served] - sim.rsu_pos_m[r], axis=1)
-            rows = served.tolist()
-            out[r, :served.size] = np.stack([np.ones(served.size), u, d / 500.0, snap.is_cav[served],
-                                             np.array([sinr.get(i, 0.0) for i in rows]) / 40.0,
-                                             np.array([n_ru.get(i, 0) for i in rows]) / k_total], axis=1)
-        self.rsu_obs[:] = np.concatenate([out.reshape(self.layout.n_rsu, -1),
-                                          np.broadcast_to(phase, (self.layout.n_rsu, 2))], axis=1)
+        n_rsu = self.layout.n_rsu
+        out = np.zeros((n_rsu, SERVED_SLOTS, len(RSU_SLOT_FEATURES)), np.float32)
+        counts = [s.size for s in self._served]
+        if sum(counts):
+            rows = np.concatenate(self._served)
+            owner = np.repeat(np.arange(n_rsu), counts)
+            slot = np.concatenate([np.arange(c) for c in counts])
+            elapsed = self.t * sim.short_slot_s
+            pos = sim._slot.antenna + sim._slot.vel * elapsed
+            diff = sim.predicted_position(snap, pos, rows, elapsed) - sim.rsu_pos_m[owner]
+            d = np.linalg.norm(diff, axis=1)
+            u = np.clip(np.einsum("ni,ni->n", diff, sim.rsu_axis[owner]) / np.maximum(d, 1e-9), -1.0, 1.0)
+            sinr = np.concatenate([self._served_sinr_db[r] for r in range(n_rsu)])
+            rus = np.concatenate([self._served_rus[r] for r in range(n_rsu)])
+            out[owner, slot] = np.stack([np.ones(rows.size), u, d / 500.0, snap.is_cav[rows], sinr / 40.0,
+                                         rus / self.config.radio.n_resource_units], axis=1)
+        self.rsu_obs[:] = np.concatenate([out.reshape(n_rsu, -1), np.broadcast_to(phase, (n_rsu, 2))], axis=1)
 
 
 class _EnvDriven:

@@ -28,6 +28,7 @@ class IsacParallelEnv(ParallelEnv):
         self.cav_names = [f"cav_{i}" for i in range(lay.n_cav)]
         self.rsu_names = [f"rsu_{r}" for r in range(lay.n_rsu)]
         self.possible_agents = self.cav_names + self.rsu_names
+        self._cav_names_arr = np.array(self.cav_names, dtype=object)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.cav_names)} | {a: i for i, a in enumerate(self.rsu_names)}
         self._spaces = {
@@ -53,8 +54,9 @@ class IsacParallelEnv(ParallelEnv):
 
     def _obs(self, names: Sequence[str]) -> dict[str, np.ndarray]:
         core = self.core
+        cav, rsu = core.cav_obs.copy(), core.rsu_obs.copy()
         idx = self._index
-        return {a: (core.cav_obs[idx[a]] if a[0] == "c" else core.rsu_obs[idx[a]]).copy() for a in names}
+        return {a: (cav[idx[a]] if a[0] == "c" else rsu[idx[a]]) for a in names}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self.core.reset(seed)
@@ -66,28 +68,43 @@ class IsacParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         core = self.core
         lay = core.layout
-        before = list(self.agents)
+        before = bool(self.agents)
         cav_act = np.zeros((lay.n_cav, lay.cav_act_dim))
         rsu_act = np.zeros((lay.n_rsu, lay.rsu_act_dim))
-        for name, a in actions.items():
-            if name not in self._index:
-                raise KeyError(f"unknown agent {name!r}")
-            target = cav_act if name[0] == "c" else rsu_act
-            arr = np.asarray(a, dtype=np.float64)
-            if arr.shape != target.shape[1:]:
-                raise ValueError(f"action of {name}: expected shape {target.shape[1:]}, got {arr.shape}")
-            target[self._index[name]] = arr
+        idx = self._index
+        for group, target in (("c", cav_act), ("r", rsu_act)):
+            names = [a for a in actions if a[0] == group]
+            if not names:
+                continue
+            unknown = [a for a in names if a not in idx]
+            if unknown:
+                raise KeyError(f"unknown agent {unknown[0]!r}")
+            try:
+                values = np.asarray([actions[a] for a in names], dtype=np.float64)
+            except ValueError:
+                values = None
+            if values is None or values.shape != (len(names),) + target.shape[1:]:
+                bad = next(a for a in names if np.shape(actions[a]) != target.shape[1:])
+                raise ValueError(f"action of {bad}: expected shape {target.shape[1:]}, got {np.shape(actions[bad])}")
+            target[[idx[a] for a in names]] = values
+        unknown = [a for a in actions if a[0] not in "cr"]
+        if unknown:
+            raise KeyError(f"unknown agent {unknown[0]!r}")
+        alive_before = np.flatnonzero(core.cav_alive)
         res = core.step(cav_act, rsu_act)
-        after = self._live()
-        names = list(dict.fromkeys(before + after))
-        obs = self._obs(names)
-        rewards = {a: float(res.cav_reward[self._index[a]] if a[0] == "c" else res.rsu_reward[self._index[a]])
-                   for a in names}
-        term = {a: bool(a[0] == "c" and res.cav_terminated[self._index[a]]) for a in names}
-        trunc = {a: bool(res.truncated) for a in names}
-        phase = "long" if core.t == 0 else "short"
-        infos = {a: {"phase": phase, "clipped": res.clipped, "unbound_cavs": core.unbound} for a in names}
-        self.agents = [] if res.truncated else after
+        alive_after = np.flatnonzero(core.cav_alive) if not core.finished else np.zeros(0, np.int64)
+        cav_idx = np.union1d(alive_before, alive_after) if before else alive_after
+        cav_names = self._cav_names_arr[cav_idx].tolist()
+        rsu_names = self.rsu_names if (before or not res.truncated) else []
+        obs = dict(zip(cav_names, core.cav_obs[cav_idx].copy())) | dict(zip(rsu_names, core.rsu_obs.copy()))
+        rewards = dict(zip(cav_names, res.cav_reward[cav_idx].tolist())) | dict(zip(rsu_names,
+                                                                                      res.rsu_reward.tolist()))
+        term = dict(zip(cav_names, res.cav_terminated[cav_idx].tolist())) | dict.fromkeys(rsu_names, False)
+        names = cav_names + list(rsu_names)
+        trunc = dict.fromkeys(names, bool(res.truncated))
+        info = {"phase": "long" if core.t == 0 else "short", "clipped": res.clipped, "unbound_cavs": core.unbound}
+        infos = dict.fromkeys(names, info)
+        self.agents = [] if res.truncated else self._cav_names_arr[alive_after].tolist() + list(self.rsu_names)
         return obs, rewards, term, trunc, infos
 
     def close(self) -> None:

@@ -3,6 +3,9 @@
 * Serving cluster 𝓡_v: the RSUs with the largest large-scale gain, i.e. the nearest, nearest first.
 * RU assignment ρ_vᵏ ∈ {0, 1}. OFDMA rule: an RSU carries at most one stream per RU; a vehicle with ρ_vᵏ = 1 is
   served on RU k by every RSU of its cluster. HDVs may be given RUs: a sensing-only beam.
+* The one exception (MODEL 12 dou_lite): a declared NOMA pair (:class:`~isac_cosim.radio.noma.NomaPairs`) shares
+  one beam, so its two vehicles may sit on the same RSU and RU, provided they have the same cluster and exactly
+  the same RUs. Everything else still obeys the rule.
 
 Schedulers are objects chosen by name (:func:`make_scheduler`) that turn per-vehicle RU demand into an
 :class:`Allocation`. They work on *cluster groups*: vehicles with the same RSU set compete for the same
@@ -16,11 +19,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import NamedTuple, Protocol, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
 from isac_cosim.errors import UserError
+
+if TYPE_CHECKING:
+    from isac_cosim.radio.noma import NomaPairs
 
 
 class OfdmaError(UserError):
@@ -74,12 +80,14 @@ class StreamTable(NamedTuple):
     ``slot[a]`` is its index among the ≤ J vehicles active on that RU (the victims of that RU).
 
     ru, veh, slot:  (A,) int64
-    n_slots:        J = the most vehicles active on one RU (≤ R)
-    server:         (K, R) int64, the vehicle RSU r serves on RU k, −1 where r is idle on k
+    n_slots:        J = the most vehicles active on one RU (≤ R; ≤ 2R with NOMA pairs)
+    server:         (K, R) int64, the vehicle RSU r serves on RU k, −1 where r is idle on k; for a NOMA pair the
+                    far user, whose beam carries both (MODEL 12)
     server_slot:    (K, R) int64, the slot of that vehicle on RU k, −1 where idle
     entry_server:   (A, R) int64, server[ru[a]]: whom each RSU serves on the entry's RU
     entry_owner:    (A, R) int64, server_slot[ru[a]]
-    stream_entry:   (S,) int64, the entry a of every stream (RSU r beams on RU ru[a] toward veh[a])
+    stream_entry:   (S,) int64, the entry a of every stream (RSU r beams on RU ru[a] toward veh[a]; a NOMA
+                    pair has one beam but two streams, one per vehicle, both sensed)
     stream_rsu:     (S,) int64, the RSU of every stream
     stream_cell:    (S,) int64, stream_entry·R + stream_rsu, the stream's cell in (A, R) arrays
     """
@@ -109,11 +117,14 @@ def serving_clusters(rsu_pos_m: np.ndarray, veh_pos_m: np.ndarray, cluster_size:
     return np.argsort(d2, axis=1, kind="stable")[:, :c].astype(np.int64)
 
 
-def stream_table(alloc: Allocation, n_rsus: int) -> StreamTable:
+def stream_table(alloc: Allocation, n_rsus: int, noma: NomaPairs | None = None) -> StreamTable:
     """Derive the stream structure of ``alloc`` and enforce the OFDMA rule (MODEL 5).
 
+    With ``noma``, exactly the declared pairs may share an RSU and RU (MODEL 12); their near users ride on the far
+    users' beams (``server`` names the far user).
+
     Raises OfdmaError naming the RSU, the RU and the vehicles in conflict, an out-of-range or repeated RSU in a
-    cluster, or a vehicle that has RUs but no RSU.
+    cluster, a vehicle that has RUs but no RSU, or a NOMA pair whose vehicles differ in cluster or RUs.
     """
     clusters = alloc.clusters
     n_ru = alloc.rho.shape[1]
@@ -145,26 +156,57 @@ def stream_table(alloc: Allocation, n_rsus: int) -> StreamTable:
     n_slots = int(counts.max(initial=0))
     slot = np.arange(n_entries) - (counts.cumsum() - counts).take(ru)
     cell = ru.take(entry) * n_rsus + rsu
-    load = np.bincount(cell, minlength=n_ru * n_rsus)
+    lead_cell, lead_entry, hint = cell, entry, ""
+    if noma is not None:
+        lead = ~check_pairs(alloc, noma).take(veh.take(entry))
+        lead_cell, lead_entry, hint = cell[lead], entry[lead], "; only declared NOMA pairs may share"
+    load = np.bincount(lead_cell, minlength=n_ru * n_rsus)
     if load.max(initial=0) > 1:
         k, r = divmod(int(np.argmax(load)), n_rsus)
-        clash = np.unique(veh[entry[cell == k * n_rsus + r]])
+        clash = np.unique(veh[lead_entry[lead_cell == k * n_rsus + r]])
         raise OfdmaError(f"OFDMA rule broken: RSU {r} would carry vehicles {clash[0]} and {clash[1]} on RU {k} "
-                         "(an RSU carries at most one stream per RU)")
+                         f"(an RSU carries at most one stream per RU{hint})")
     server = np.full((n_ru, n_rsus), -1, dtype=np.int64)
     server_slot = np.full((n_ru, n_rsus), -1, dtype=np.int64)
-    server.ravel()[cell] = veh.take(entry)
-    server_slot.ravel()[cell] = slot.take(entry)
+    server.ravel()[lead_cell] = veh.take(lead_entry)
+    server_slot.ravel()[lead_cell] = slot.take(lead_entry)
     return StreamTable(ru=ru, veh=veh, slot=slot, n_slots=n_slots, server=server, server_slot=server_slot,
                        entry_server=server.take(ru, axis=0), entry_owner=server_slot.take(ru, axis=0),
                        stream_entry=entry, stream_rsu=rsu, stream_cell=entry * n_rsus + rsu)
 
 
-def validate_allocation(alloc: Allocation, n_rsus: int, n_ru: int | None = None) -> None:
-    """Raise OfdmaError unless ``alloc`` obeys the OFDMA rule with R RSUs (and K RUs, if given) (MODEL 5)."""
+def validate_allocation(alloc: Allocation, n_rsus: int, n_ru: int | None = None, noma: NomaPairs | None = None
+                        ) -> None:
+    """Raise OfdmaError unless ``alloc`` obeys the OFDMA rule with R RSUs (and K RUs, if given) (MODEL 5), the
+    declared NOMA pairs ``noma`` excepted (MODEL 12)."""
     if n_ru is not None and alloc.rho.shape[1] != n_ru:
         raise OfdmaError(f"rho has {alloc.rho.shape[1]} RUs per vehicle, expected K = {n_ru}")
-    stream_table(alloc, n_rsus)
+    stream_table(alloc, n_rsus, noma)
+
+
+def check_pairs(alloc: Allocation, noma: NomaPairs) -> np.ndarray:
+    """Check that every NOMA pair has one cluster (as a set) and exactly the same RUs (MODEL 12).
+
+    Returns the riders, (V,) bool: True for the near users, whose data ride on their far partner's beam.
+    Raises OfdmaError naming the pair and its vehicles otherwise (or for vehicle indices outside 0..V−1).
+    """
+    n_veh = alloc.rho.shape[0]
+    noma.check(n_veh)
+    near, far = noma.near, noma.far
+    bad_cluster = (np.sort(alloc.clusters[near], axis=1) != np.sort(alloc.clusters[far], axis=1)).any(axis=1)
+    if bad_cluster.any():
+        q = int(np.flatnonzero(bad_cluster)[0])
+        raise OfdmaError(f"NOMA pair {q} (near {near[q]}, far {far[q]}): serving clusters "
+                         f"{alloc.clusters[near[q]].tolist()} and {alloc.clusters[far[q]].tolist()} differ "
+                         "(a pair is served by one cluster, MODEL 12)")
+    differ = alloc.rho[near] != alloc.rho[far]
+    if differ.any():
+        q, k = (int(x) for x in np.argwhere(differ)[0])
+        raise OfdmaError(f"NOMA pair {q} (near {near[q]}, far {far[q]}): RU {k} is given to only one of them "
+                         "(a pair shares all of its RUs, MODEL 12; see pair_allocation)")
+    rider = np.zeros(n_veh, dtype=bool)
+    rider[near] = True
+    return rider
 
 
 # --------------------------------------------------------------------------------------------- schedulers

@@ -19,6 +19,7 @@ with α = λ/(4πd)·e^{jφ}, φ = 2πf_k d/c (MODEL 4) and D_M the array factor
     ZF         h_rvᴴ f = |α_rv| e^{j(φ_rs − φ_rv)} √p ā_vᴴP⊥ā_s / ‖P⊥ā_s‖ (P⊥ from the victims' steering vectors),
 
 so the cost is O(A·R) for A active (vehicle, RU) entries; only ZF and raw beams need length-M vectors.
+:func:`beam_gain_toward` probes the same beams at any direction (a sensing target that is not a victim).
 """
 
 from __future__ import annotations
@@ -198,7 +199,15 @@ def _check_raw_power(weights: np.ndarray, table: StreamTable, config: RadioConfi
 
 def _zf_projection(table: StreamTable, pg: PairGeometry, m: int, u_rv: np.ndarray, t_rs: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """ā_vᴴ P⊥ ā_s (A, R) and ‖P⊥ā_s‖² (A, R) for local ZF (MODEL 12).
+    """ā_vᴴ P⊥ ā_s (A, R) and ‖P⊥ā_s‖² (A, R) for local ZF (MODEL 12); see :func:`_zf_residuals`."""
+    resid, resid2 = _zf_residuals(table, pg, m)
+    ka = table.ru
+    x = np.einsum("arm,arm->ar", np.conj(steering_vector(u_rv, m)), resid[ka])
+    return x, resid2[ka]
+
+
+def _zf_residuals(table: StreamTable, pg: PairGeometry, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """P⊥ā_s (K, R, M) complex and ‖P⊥ā_s‖² (K, R) of every RSU's ZF beam on every RU (MODEL 12).
 
     P⊥ = I − B B⁺ projects out B, the steering vectors seen from r of the other vehicles active on the
     stream's RU (length-M vectors, one pseudo-inverse per RSU and RU with cut-off ZF_RCOND; ZF is a baseline,
@@ -217,6 +226,36 @@ def _zf_projection(table: StreamTable, pg: PairGeometry, m: int, u_rv: np.ndarra
     coef = np.einsum("krjm,krm->krj", np.linalg.pinv(basis, ZF_RCOND), a_s)
     resid = a_s - np.einsum("krmj,krj->krm", basis, coef)
     resid2 = np.sum(resid.real**2 + resid.imag**2, axis=-1)
-    ka = table.ru
-    x = np.einsum("arm,arm->ar", np.conj(steering_vector(u_rv, m)), resid[ka])
-    return x, resid2[ka]
+    return resid, resid2
+
+
+def beam_gain_toward(beams: Beams, table: StreamTable, pg: PairGeometry, config: RadioConfig, rsu: np.ndarray,
+                     ru: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """|ā(u)ᴴ f_rk|² [W] of the stream beam RSU ``rsu`` forms on RU ``ru`` toward direction cosine ``u``, 0 where
+    the RSU is idle on that RU (MODEL 4, 12); rsu, ru, u (L,), returns (L,) float64.
+
+    The same beams as :func:`beam_responses`, probed at any direction (e.g. a sensing target that is not a
+    victim of the RU): p·D_M²/M for MRT (steered at û or at the served vehicle's true u), p·|ā(u)ᴴP⊥ā_s|²/‖P⊥ā_s‖²
+    for ZF, |ā(u)ᴴw|² for raw weights.
+    """
+    n_ru = table.server.shape[0]
+    m = config.n_antennas
+    served = table.server[ru, rsu]
+    has = served >= 0
+    s = np.maximum(served, 0)
+    if beams.kind == "raw":
+        f = beams.weights[rsu, ru]
+        x = np.einsum("lm,lm->l", np.conj(steering_vector(u, m)), f)
+        return (x.real**2 + x.imag**2) * has
+    p = config.rsu_power_w / n_ru * has
+    if beams.power_scale is not None:
+        p = p * beams.power_scale[rsu, s]
+    if beams.kind == "angle_mrt":
+        return p * dirichlet_gain(u - beams.steer_u[rsu, s], m)
+    if beams.kind == "csi_mrt":
+        return p * dirichlet_gain(u - pg.u[rsu, s], m)
+    resid, resid2 = _zf_residuals(table, pg, m)
+    x = np.einsum("lm,lm->l", np.conj(steering_vector(u, m)), resid[ru, rsu])
+    r2 = resid2[ru, rsu]
+    p = np.where(r2 >= ZF_MIN_RESIDUAL * m, p, 0.0)
+    return p / np.maximum(r2, ZF_MIN_RESIDUAL * m) * (x.real**2 + x.imag**2)

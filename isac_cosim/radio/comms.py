@@ -22,7 +22,20 @@ def entry_sinr(table: StreamTable, amplitude: np.ndarray | None, power: np.ndarr
 
     amplitude (A, R) complex h_rvᵏᴴ f_rk for coherent combining, or None for non-coherent; power (A, R) = |·|².
     """
-    mine = table.entry_owner == table.slot[:, None]
+    signal, interference = entry_signal_interference(table, amplitude, power)
+    return signal / (interference + noise_ru_w)
+
+
+def entry_signal_interference(table: StreamTable, amplitude: np.ndarray | None, power: np.ndarray,
+                              own_slot: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(signal, interference) received at every active entry, each (A,) float64 [W] (MODEL 5, 12).
+
+    own_slot (A,) int64: the slot of the stream that carries entry a's data, default ``table.slot`` (its own).
+    A NOMA near user's data rides on its far partner's beam (MODEL 12 dou_lite), so its own_slot is the far
+    user's slot; the signal is then the pair beam's power at the entry and everything else is interference.
+    """
+    own = table.slot if own_slot is None else own_slot
+    mine = table.entry_owner == own[:, None]
     if amplitude is None:
         signal = (power * mine).sum(axis=1)
         interference = (power * ~mine).sum(axis=1)
@@ -30,10 +43,10 @@ def entry_sinr(table: StreamTable, amplitude: np.ndarray | None, power: np.ndarr
         onehot = table.entry_owner[:, :, None] == np.arange(table.n_slots)
         per_stream = np.einsum("ar,arj->aj", amplitude, onehot)
         p = per_stream.real**2 + per_stream.imag**2
-        own_col = np.arange(table.n_slots) == table.slot[:, None]
+        own_col = np.arange(table.n_slots) == own[:, None]
         signal = (p * own_col).sum(axis=1)
         interference = (p * ~own_col).sum(axis=1)
-    return signal / (interference + noise_ru_w)
+    return signal, interference
 
 
 def rate_bps(veh: np.ndarray, sinr: np.ndarray, ru_bandwidth_hz: float, n_vehicles: int) -> np.ndarray:

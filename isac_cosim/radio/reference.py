@@ -1,10 +1,15 @@
-"""Plain-loop reference of one short-term slot, written for clarity, not speed (MODEL 2–6).
+"""Plain-loop reference of one short-term slot, written for clarity, not speed (MODEL 2–6, 12).
 
 Every quantity is computed the textbook way, one RSU, vehicle, RU and tone at a time: explicit length-M
 channel and beam vectors and their inner products ``np.vdot(h, f)``, an explicit list of tones for the echo SNR
 and B_rms², the MODEL 2 Jacobian J and 2×2 matrix inverses for the position covariance and the fusion. The tests and ``scripts/bench_radio.py`` check
 :func:`isac_cosim.radio.slot.evaluate_slot` against it; it consumes the generator exactly like
 ``evaluate_slot`` (one ``standard_normal((3, P))`` draw, pairs ordered by RSU, then vehicle).
+
+MODEL 12 extensions, written out the same way: a sensing overlay is an explicit vector w_s = √p_s ā(û)/√M next
+to the (1 − share)-scaled stream beam, its power added at every victim and to the illumination of every vehicle
+the RSU senses on that RU; a NOMA pair is one beam per RSU (the far user's), with the SIC SINRs evaluated from the
+pair beam's received power S and the other beams' interference I.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ from isac_cosim.radio.allocation import Allocation, OfdmaError
 from isac_cosim.radio.beams import ZF_MIN_RESIDUAL, ZF_RCOND, Beams
 from isac_cosim.radio.channel import los_phase_rad
 from isac_cosim.radio.geometry import SlotGeometry
+from isac_cosim.radio.noma import NomaPairs
+from isac_cosim.radio.overlay import SensingOverlay
 from isac_cosim.radio.slot import RadioOutcome, check_slot_inputs
 
 def steering(u: float, m: int) -> np.ndarray:
@@ -27,9 +34,10 @@ def steering(u: float, m: int) -> np.ndarray:
 
 
 def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig,
-                   rng: np.random.Generator) -> RadioOutcome:
+                   rng: np.random.Generator, overlay: SensingOverlay | None = None,
+                   noma: NomaPairs | None = None) -> RadioOutcome:
     """Same contract as :func:`isac_cosim.radio.slot.evaluate_slot`, by plain loops."""
-    check_slot_inputs(geometry, beams, allocation, config)
+    check_slot_inputs(geometry, beams, allocation, config, overlay, noma)
     n_rsu, n_veh, n_ru, m = geometry.n_rsus, geometry.n_vehicles, config.n_resource_units, config.n_antennas
     lam, c = config.wavelength_m, SPEED_OF_LIGHT_MPS
     q_tones = config.tones_per_ru
@@ -52,11 +60,19 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
             perp[r][v] = -ey * diff[0] + ex * diff[1]
             dz[r][v] = diff[2]
 
-    # MODEL 5: who each RSU serves on each RU, and the OFDMA rule.
+    # MODEL 5: who each RSU serves on each RU, and the OFDMA rule (a NOMA near user rides on its far user's beam).
     rho = allocation.rho.tolist()
     cluster = [[int(r) for r in row if r >= 0] for row in allocation.clusters.tolist()]
+    rides_on: dict[int, int] = {}
+    carries: dict[int, int] = {}
+    far_share: dict[int, float] = {}
+    if noma is not None:
+        for n, f, a in zip(noma.near.tolist(), noma.far.tolist(), noma.far_share.tolist()):
+            rides_on[n], carries[f], far_share[n], far_share[f] = f, n, a, a
     served: dict[tuple[int, int], int] = {}
     for v in range(n_veh):
+        if v in rides_on:
+            continue
         for k in range(n_ru):
             if rho[v][k]:
                 for r in cluster[v]:
@@ -64,6 +80,17 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
                         raise OfdmaError(f"OFDMA rule broken: RSU {r} would carry vehicles {served[(r, k)]} and {v} "
                                          f"on RU {k}")
                     served[(r, k)] = v
+    for v, f in rides_on.items():
+        for k in range(n_ru):
+            if rho[v][k]:
+                for r in cluster[v]:
+                    if served.get((r, k)) != f:
+                        raise OfdmaError(f"NOMA near user {v} on RU {k} at RSU {r} without its far user {f}")
+    sensing_beam: dict[tuple[int, int], tuple[int, float, float]] = {}
+    if overlay is not None:
+        for r, k, t, sh, su in zip(overlay.rsu.tolist(), overlay.ru.tolist(), overlay.target.tolist(),
+                                   overlay.share.tolist(), overlay.steer_u.tolist()):
+            sensing_beam[(r, k)] = (t, sh, su)
     active = {k: [v for v in range(n_veh) if rho[v][k]] for k in range(n_ru)}
     ru_freq = [config.carrier_hz + (k - (n_ru - 1) / 2) * config.ru_bandwidth_hz for k in range(n_ru)]
 
@@ -105,29 +132,58 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
             if total > config.rsu_power_w * (1.0 + 1e-9):
                 raise ValueError(f"raw beams: RSU {r} radiates {total:.4g} W > P_r")
 
+    # MODEL 12 liu_lite: the stream beam keeps (1 − share) of its power, the sensing beam w_s takes share·P_r/K.
+    w_s: dict[tuple[int, int], np.ndarray] = {}
+    for (r, k), (_, sh, su) in sensing_beam.items():
+        f[(r, k)] = math.sqrt(1.0 - sh) * f[(r, k)]
+        w_s[(r, k)] = math.sqrt(sh * config.rsu_power_w / n_ru / m) * steering(su, m)
+    if beams.kind == "raw" and w_s:
+        for r in range(n_rsu):
+            total = sum(np.linalg.norm(f[(r, k)]) ** 2 for k in range(n_ru) if (r, k) in served)
+            total += sum(np.linalg.norm(w) ** 2 for (rr, _), w in w_s.items() if rr == r)
+            if total > config.rsu_power_w * (1.0 + 1e-9):
+                raise ValueError(f"raw beams: RSU {r} radiates {total:.4g} W with its sensing beams > P_r")
+
     # MODEL 5: SINR of every (vehicle, RU) entry, coherent or non-coherent joint transmission; rates.
+    # MODEL 12: the beams on RU k are those of the vehicles that are not NOMA near users; a near user's data ride
+    # on its far user's beam. Sensing beams add their power to everyone's interference.
     sinr = np.full((n_veh, n_ru), np.nan)
     for k in range(n_ru):
+        beam_owners = [w for w in active[k] if w not in rides_on]
         for v in active[k]:
             h_v = {r: channel(r, v, k) for r in range(n_rsu)}
+            mine = rides_on.get(v, v)
 
             def received(sender: int) -> list[complex]:
                 return [complex(np.vdot(h_v[r], f[(r, k)])) for r in cluster[sender]]
 
             if beams.coherent:
-                signal = abs(sum(received(v))) ** 2
-                interference = sum(abs(sum(received(w))) ** 2 for w in active[k] if w != v)
+                signal = abs(sum(received(mine))) ** 2
+                interference = sum(abs(sum(received(w))) ** 2 for w in beam_owners if w != mine)
             else:
-                signal = sum(abs(x) ** 2 for x in received(v))
-                interference = sum(abs(x) ** 2 for w in active[k] if w != v for x in received(w))
-            sinr[v, k] = signal / (interference + config.noise_ru_w)
+                signal = sum(abs(x) ** 2 for x in received(mine))
+                interference = sum(abs(x) ** 2 for w in beam_owners if w != mine for x in received(w))
+            interference += sum(abs(complex(np.vdot(h_v[r], w))) ** 2 for (r, kk), w in w_s.items() if kk == k)
+            if v in carries:  # a far user: the near user's signal is noise to it
+                a = far_share[v]
+                sinr[v, k] = a * signal / ((1 - a) * signal + interference + config.noise_ru_w)
+            elif v in rides_on:  # a near user: it cancels the far user's signal (SIC)
+                sinr[v, k] = (1 - far_share[v]) * signal / (interference + config.noise_ru_w)
+            else:
+                sinr[v, k] = signal / (interference + config.noise_ru_w)
     rate = np.zeros(n_veh)
     for v in range(n_veh):
         if geometry.is_cav[v]:
             rate[v] = sum(config.ru_bandwidth_hz * math.log2(1.0 + sinr[v, k]) for k in range(n_ru) if rho[v][k])
 
-    # MODEL 6: echo SNR over the explicit tone list, CRBs, detection, estimates.
-    pairs = [(r, v) for r in range(n_rsu) for v in range(n_veh) if any(served.get((r, k)) == v for k in range(n_ru))]
+    # MODEL 6: echo SNR over the explicit tone list, CRBs, detection, estimates. RSU r senses v on RU k if it
+    # beams toward v there: v's (or v's pair's) stream, or a sensing beam aimed at v (MODEL 12).
+    def senses(r: int, v: int, k: int) -> bool:
+        owner = served.get((r, k))
+        aimed = (r, k) in sensing_beam and sensing_beam[(r, k)][0] == v
+        return owner is not None and (owner == v or carries.get(owner) == v) or aimed
+
+    pairs = [(r, v) for r in range(n_rsu) for v in range(n_veh) if any(senses(r, v, k) for k in range(n_ru))]
     n_pairs = len(pairs)
     z = rng.standard_normal((3, n_pairs)).tolist()
     floor_th = math.radians(config.floor_angle_deg)
@@ -138,9 +194,11 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         tones_hz, tone_gain = [], []
         n_rus = 0
         for k in range(n_ru):
-            if served.get((r, k)) == v:
+            if senses(r, v, k):
                 n_rus += 1
                 gain = abs(np.vdot(a, f[(r, k)] / math.sqrt(q_tones))) ** 2
+                if (r, k) in w_s:
+                    gain += abs(np.vdot(a, w_s[(r, k)] / math.sqrt(q_tones))) ** 2
                 for q in range(q_tones):
                     tones_hz.append(((k * q_tones + q) - (config.n_tones - 1) / 2) * config.tone_spacing_hz)
                     tone_gain.append(gain)

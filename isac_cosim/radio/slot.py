@@ -8,6 +8,15 @@ O(R·V) geometry plus O(K·R·victims per RU) radio, no V×V×K×M tensors.
 
 Noise draws: one ``rng.standard_normal((3, P))`` call per slot, rows (d, u, v_r), column p for pair p (pairs
 ordered by RSU, then vehicle); drawn for every pair, detected or not, so the stream of draws depends only on P.
+
+Two optional inputs serve the MODEL 12 benchmarks on the same radio layer (without them the result is
+bit-identical to the plain slot):
+
+* ``overlay`` (:class:`~isac_cosim.radio.overlay.SensingOverlay`, liu_lite): dedicated angle-MRT sensing beams on
+  chosen (RSU, RU) cells; extra interference in power at the RU's victims, extra illumination (and sensed pairs)
+  for the targets;
+* ``noma`` (:class:`~isac_cosim.radio.noma.NomaPairs`, dou_lite): declared pairs share one beam per RSU and RU,
+  with the SIC SINRs of MODEL 12 (far user a_f, near user 1 − a_f, the near user cancelling the far signal).
 """
 
 from __future__ import annotations
@@ -19,11 +28,13 @@ import numpy as np
 from isac_cosim.config import RadioConfig
 from isac_cosim.errors import UserError
 from isac_cosim.radio import sensing
-from isac_cosim.radio.allocation import Allocation, StreamTable, stream_table
+from isac_cosim.radio.allocation import Allocation, StreamTable, check_pairs, stream_table
 from isac_cosim.radio.beams import BeamResponse, Beams, beam_responses
 from isac_cosim.radio.channel import ru_offsets_hz
-from isac_cosim.radio.comms import entry_sinr, rate_bps
+from isac_cosim.radio.comms import entry_signal_interference, entry_sinr, rate_bps
 from isac_cosim.radio.geometry import PairGeometry, SlotGeometry, pair_geometry, position_gradients, position_xy
+from isac_cosim.radio.noma import NomaPairs, check_noma_beams, noma_entry_terms
+from isac_cosim.radio.overlay import SensingOverlay, check_overlay_power, overlay_effect
 
 _TINY_W = 1e-300
 """Added to the per-RU beam gains used as B_rms² weights: equal weights when a pair receives no power."""
@@ -40,9 +51,10 @@ class RadioOutcome:
       rate_bps: (V,) float64, R_v = Σ_k ρ_vᵏ w log₂(1 + Γ_vᵏ) for CAVs; 0 for HDVs (nobody decodes them)
       coherent: whether joint transmission was combined coherently
 
-    Sensing (MODEL 6), one row per (RSU, vehicle) pair the RSU beams toward, ordered by (RSU, vehicle):
+    Sensing (MODEL 6), one row per (RSU, vehicle) pair the RSU beams toward (a stream toward v, or an overlay
+    sensing beam aimed at v, MODEL 12), ordered by (RSU, vehicle):
       pair_rsu, pair_veh: (P,) int64
-      n_ru:               (P,) int64, RUs in 𝓣_rv
+      n_ru:               (P,) int64, RUs in 𝓣_rv (the RUs on which r streams to v or aims a sensing beam at v)
       G:                  (P,) int64, resource elements |𝓣_rv|·N_s = n_ru·Q·N_s
       snr_echo_tot:       (P,) float64, linear SNR_tot
       brms2_hz2:          (P,) float64, B_rms² of the pair's tones
@@ -90,8 +102,9 @@ class RadioOutcome:
     est_valid: np.ndarray
 
 
-def check_slot_inputs(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig) -> None:
-    """Shape and numerology checks shared by :func:`evaluate_slot` and the reference."""
+def check_slot_inputs(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig,
+                      overlay: SensingOverlay | None = None, noma: NomaPairs | None = None) -> None:
+    """Shape, numerology, overlay and NOMA-pair checks shared by :func:`evaluate_slot` and the reference."""
     n_rsu, n_veh, n_ru = geometry.n_rsus, geometry.n_vehicles, config.n_resource_units
     if config.n_tones % n_ru:
         raise UserError(f"radio.n_resource_units: {n_ru} does not divide n_tones = {config.n_tones} (MODEL 3)")
@@ -101,25 +114,80 @@ def check_slot_inputs(geometry: SlotGeometry, beams: Beams, allocation: Allocati
         arr = getattr(beams, name)
         if arr is not None and arr.shape != (n_rsu, n_veh):
             raise ValueError(f"beams.{name}: expected shape ({n_rsu}, {n_veh}), got {arr.shape}")
+    if overlay is not None:
+        overlay.check(n_rsu, n_ru, n_veh)
+    if noma is not None:
+        check_pairs(allocation, noma)
+        check_noma_beams(beams, noma)
 
 
 def evaluate_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig,
-                  rng: np.random.Generator) -> RadioOutcome:
-    """Evaluate one short-term slot (MODEL 2–6); see :class:`RadioOutcome` for the arrays returned.
+                  rng: np.random.Generator, overlay: SensingOverlay | None = None,
+                  noma: NomaPairs | None = None) -> RadioOutcome:
+    """Evaluate one short-term slot (MODEL 2–6, 12); see :class:`RadioOutcome` for the arrays returned.
 
-    Raises OfdmaError (a UserError) if the allocation breaks the OFDMA rule, NumericalError naming the vehicle
-    index for non-finite inputs or a vehicle at an RSU's position.
+    overlay: dedicated sensing beams (liu_lite, MODEL 12), see :mod:`isac_cosim.radio.overlay`;
+    noma:    declared NOMA pairs (dou_lite, MODEL 12), see :mod:`isac_cosim.radio.noma`; the allocation must give
+             both vehicles of a pair the same cluster and RUs (``pair_allocation``), and angle-MRT beams the same
+             steer_u columns (``noma_beams``).
+
+    Raises OfdmaError (a UserError) if the allocation breaks the OFDMA rule (declared pairs excepted) or a pair is
+    inconsistent, ValueError for a malformed overlay or pair beams, NumericalError naming the vehicle index for
+    non-finite inputs or a vehicle at an RSU's position.
     """
-    check_slot_inputs(geometry, beams, allocation, config)
+    check_slot_inputs(geometry, beams, allocation, config, overlay, noma)
     n_veh, n_ru = geometry.n_vehicles, config.n_resource_units
     pg = pair_geometry(geometry)
-    table = stream_table(allocation, geometry.n_rsus)
+    table = stream_table(allocation, geometry.n_rsus, noma)
     resp = _responses(beams, table, pg, config)
+    if overlay is not None or noma is not None:
+        return _evaluate_extended(geometry, beams, pg, table, resp, config, rng, overlay, noma)
     gamma = entry_sinr(table, resp.amplitude, resp.power, config.noise_ru_w)
     sinr = np.full((n_veh, n_ru), np.nan)
     sinr[table.veh, table.ru] = gamma
     rate = np.where(geometry.is_cav, rate_bps(table.veh, gamma, config.ru_bandwidth_hz, n_veh), 0.0)
-    return _sense(geometry, pg, table, resp.stream_gain, sinr, rate, bool(beams.coherent), config, rng)
+    return _sense(geometry, pg, table.stream_rsu, table.veh[table.stream_entry], table.ru.take(table.stream_entry),
+                  resp.stream_gain, sinr, rate, bool(beams.coherent), config, rng)
+
+
+def _evaluate_extended(geometry: SlotGeometry, beams: Beams, pg: PairGeometry, table: StreamTable,
+                       resp: BeamResponse, config: RadioConfig, rng: np.random.Generator,
+                       overlay: SensingOverlay | None, noma: NomaPairs | None) -> RadioOutcome:
+    """The slot with sensing overlays and/or NOMA pairs (MODEL 12); same contract as the plain path.
+
+    Overlays scale the stream beams of their cells by 1 − share (amplitudes by its square root), add the
+    sensing beams' power to the victims' interference and to the illumination of the vehicles r senses on the
+    cell, and add sensing rows for targets not served there. NOMA pairs replace Γ = S/(I + σ²) by the SIC SINRs.
+    """
+    n_veh, n_ru, n_rsu = geometry.n_vehicles, config.n_resource_units, geometry.n_rsus
+    amplitude, power, stream_gain = resp
+    noise = config.noise_ru_w
+    row_rsu, row_veh, row_ru = table.stream_rsu, table.veh.take(table.stream_entry), table.ru.take(table.stream_entry)
+    if overlay is not None:
+        check_overlay_power(beams, table, overlay, config)
+        effect = overlay_effect(overlay, beams, table, pg, config, None if noma is None else noma.partner(n_veh))
+        scale = effect.comm_scale.reshape(n_ru, n_rsu).take(table.ru, axis=0)
+        power = power * scale
+        if amplitude is not None:
+            amplitude = amplitude * np.sqrt(scale)
+        stream_gain = stream_gain * effect.comm_scale.take(row_ru * n_rsu + row_rsu) + effect.stream_gain
+        noise = noise + effect.interference_w
+        row_rsu = np.concatenate([row_rsu, effect.target_rsu])
+        row_veh = np.concatenate([row_veh, effect.target_veh])
+        row_ru = np.concatenate([row_ru, effect.target_ru])
+        stream_gain = np.concatenate([stream_gain, effect.target_gain])
+    if noma is not None:
+        beam_slot, signal_share, self_share = noma_entry_terms(table, noma, n_veh)
+        signal, interference = entry_signal_interference(table, amplitude, power, beam_slot)
+        gamma = signal_share * signal / (self_share * signal + interference + noise)
+    else:
+        signal, interference = entry_signal_interference(table, amplitude, power)
+        gamma = signal / (interference + noise)
+    sinr = np.full((n_veh, n_ru), np.nan)
+    sinr[table.veh, table.ru] = gamma
+    rate = np.where(geometry.is_cav, rate_bps(table.veh, gamma, config.ru_bandwidth_hz, n_veh), 0.0)
+    return _sense(geometry, pg, row_rsu, row_veh, row_ru, stream_gain, sinr, rate, bool(beams.coherent), config,
+                  rng)
 
 
 def _responses(beams: Beams, table: StreamTable, pg: PairGeometry, config: RadioConfig) -> BeamResponse:
@@ -129,11 +197,16 @@ def _responses(beams: Beams, table: StreamTable, pg: PairGeometry, config: Radio
     return beam_responses(beams, table, pg, config, bool(beams.coherent))
 
 
-def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: np.ndarray, sinr: np.ndarray,
-           rate: np.ndarray, coherent: bool, config: RadioConfig, rng: np.random.Generator) -> RadioOutcome:
-    """Sensing of every pair an RSU beams toward, from the per-stream beam gains ``gain`` (S,) (MODEL 6)."""
+def _sense(geometry: SlotGeometry, pg: PairGeometry, row_rsu: np.ndarray, row_veh: np.ndarray, row_ru: np.ndarray,
+           gain: np.ndarray, sinr: np.ndarray, rate: np.ndarray, coherent: bool, config: RadioConfig,
+           rng: np.random.Generator) -> RadioOutcome:
+    """Sensing of every pair an RSU beams toward (MODEL 6).
+
+    One row per (RSU, vehicle, RU) illumination, each (S,): row_rsu, row_veh, row_ru int64 and the per-RU beam
+    gain ``gain`` [W] (|ā(u_rv)ᴴ f_rk|², summed over the beams r transmits on the RU); no (RSU, vehicle, RU) twice.
+    """
     n_veh = geometry.n_vehicles
-    key = table.stream_rsu * n_veh + table.veh[table.stream_entry]
+    key = row_rsu * n_veh + row_veh
     is_pair = np.zeros(geometry.n_rsus * n_veh, dtype=bool)
     is_pair[key] = True
     pairs = is_pair.nonzero()[0]
@@ -141,7 +214,7 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, table: StreamTable, gain: n
     inv = (is_pair.cumsum() - 1).take(key)
     pr, pv = np.divmod(pairs, n_veh)
 
-    f = ru_offsets_hz(config).take(table.ru.take(table.stream_entry))
+    f = ru_offsets_hz(config).take(row_ru)
     w = gain + _TINY_W
     wsum = np.bincount(inv, weights=w, minlength=n_pairs)
     dev = f - (np.bincount(inv, weights=w * f, minlength=n_pairs) / wsum).take(inv)

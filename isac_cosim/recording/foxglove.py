@@ -8,8 +8,8 @@ Foxglove schemas (``foxglove_schemas_protobuf``), which the 3D, Plot and Raw Mes
 * ``/scene/rsus`` (foxglove.SceneUpdate): every RSU as a mast (cylinder) with a label, published once and kept;
 * ``/scene/vehicles`` (foxglove.SceneUpdate): every vehicle as a box, blue for CAVs and grey for HDVs, turned
   to its heading, with an arrow on the roof; hovering shows its SUMO id, role, speed and lane;
-* ``/scene/beams`` (foxglove.SceneUpdate): per RSU, a line to every vehicle it beams toward, coloured by the
-  vehicle's mean SINR (red −10 dB → yellow → green ≥ 30 dB; grey: sensing-only, no SINR) — needs a log
+* ``/scene/beams`` (foxglove.SceneUpdate): per RSU, a line to every vehicle it beams toward in the first
+  recorded short-term slot of the long-term slot, coloured by the vehicle's mean SINR (red −10 dB → yellow → green ≥ 30 dB; grey: sensing-only, no SINR) — needs a log
   recorded with ``--record-radio served`` or ``all``;
 * ``/metrics`` (JSON): flat numbers per long-term slot for the Plot panel (TTC, risk, errors, deliveries,
   rates, SINR, sensing).
@@ -144,7 +144,7 @@ def to_foxglove(source: str | Path, output: str | Path, rate_hz: float = 10.0) -
             next_frame = t_ns + period_ns
             veh = _vehicle_arrays(m)
             put("/scene/vehicles", t_ns, _vehicle_scene(veh, registry, lanes, t_ns).SerializeToString())
-            beams = radio.at(int(m.long_slot), t_ns)
+            beams = radio.at(int(m.long_slot))
             if beams is not None:
                 put("/scene/beams", t_ns, _beam_scene(beams, veh, rsus, t_ns).SerializeToString())
         w.close()
@@ -178,87 +178,65 @@ def _vehicle_arrays(m) -> dict[str, np.ndarray]:  # noqa: ANN001
 
 
 class _RadioFrames:
-    """The first recorded /radio/slot of each long-term slot, read lazily in time order."""
+    """The /radio/slot message of each long-term slot, read lazily in time order."""
 
     def __init__(self, log: RunLog) -> None:
         self._it = iter(log.messages("/radio/slot")) if "/radio/slot" in log.channels else iter(())
         self._pending = None
 
-    def at(self, long_slot: int, t_ns: int):  # noqa: ANN201
-        best = None
+    def at(self, long_slot: int):  # noqa: ANN201
         while True:
             if self._pending is None:
                 nxt = next(self._it, None)
                 if nxt is None:
-                    return best
-                self._pending = nxt
-            _, m = self._pending
+                    return None
+                self._pending = nxt[1]
+            m = self._pending
             if m.long_slot < long_slot:
                 self._pending = None
                 continue
-            if m.long_slot == long_slot and best is None:
-                best = m
+            if m.long_slot == long_slot:
                 self._pending = None
-                continue
-            return best
+                return m
+            return None
 
 
 def _slot_metrics(log: RunLog, rsu_ids: list[str]) -> dict[int, dict[str, float | None]]:
     """Per long-term slot: safety over its T short-term slots, deliveries, radio (where recorded)."""
-    acc: dict[int, dict[str, float]] = {}
-    for _, m in log.messages("/safety/metrics"):
-        a = acc.setdefault(int(m.long_slot), {})
-        for view in ("truth", "own"):
-            ttc = np.array(getattr(m, f"{view}_ttc_s"), float)
-            finite = ttc[np.isfinite(ttc)]
-            a[f"{view}_n"] = a.get(f"{view}_n", 0) + ttc.size
-            a[f"{view}_risky"] = a.get(f"{view}_risky", 0) + int(np.count_nonzero(getattr(m, f"{view}_risky")))
-            a[f"{view}_abs_e"] = a.get(f"{view}_abs_e", 0.0) + float(np.abs(getattr(m, f"{view}_spacing_error_m")).sum())
-            if finite.size:
-                a[f"{view}_min_ttc"] = min(a.get(f"{view}_min_ttc", math.inf), float(finite.min()))
-        a["cavs"] = m.n_cavs
-    for _, m in log.messages("/agents/requests") if "/agents/requests" in log.channels else ():
-        a = acc.setdefault(int(m.long_slot), {})
-        a["requests"] = a.get("requests", 0) + len(m.request_cav)
-        a["delivered"] = a.get("delivered", 0) + len(m.delivered_cav)
-        a["failed"] = a.get("failed", 0) + len(m.failed_cav)
-    radio: dict[int, dict[str, float]] = {}
-    for _, m in log.messages("/radio/slot") if "/radio/slot" in log.channels else ():
-        r = radio.setdefault(int(m.long_slot), {"slots": 0, "rate": 0.0, "sinr_sum": 0.0, "sinr_n": 0,
-                                                "pairs": 0, "detected": 0, **{f"{i}_pairs": 0 for i in rsu_ids}})
-        r["slots"] += 1
-        r["rate"] += float(np.sum(m.rate_bps))
-        sinr = np.array(m.entry_sinr_db, float)
-        sinr = sinr[np.isfinite(sinr)]
-        r["sinr_sum"] += float(sinr.sum())
-        r["sinr_n"] += sinr.size
-        r["pairs"] += len(m.pair_rsu)
-        r["detected"] += int(np.count_nonzero(m.pair_detected))
-        if rsu_ids:
-            per = np.bincount(np.array(m.pair_rsu, np.int64), minlength=len(rsu_ids))
-            for i, rid in enumerate(rsu_ids):
-                r[f"{rid}_pairs"] += int(per[i]) if i < per.size else 0
     out: dict[int, dict[str, float | None]] = {}
-    for slot, a in acc.items():
-        row: dict[str, float | None] = {"cavs": a.get("cavs")}
+    for _, m in log.messages("/safety/metrics"):
+        row: dict[str, float | None] = {"cavs": int(m.slot_n_cavs[0]) if len(m.slot_n_cavs) else 0}
         for view, name in (("truth", ""), ("own", "view_")):
-            n = a.get(f"{view}_n", 0)
+            ttc = np.array(getattr(m, f"{view}_ttc_s"), float)
+            n = ttc.size
+            finite = ttc[np.isfinite(ttc)]
+            risky = int(np.count_nonzero(getattr(m, f"{view}_risky")))
             row[f"{name}instances"] = n
-            row[f"{name}risky"] = a.get(f"{view}_risky", 0)
-            row[f"{name}cr_ratio"] = a[f"{view}_risky"] / n if n else None
-            mt = a.get(f"{view}_min_ttc")
-            row[f"{name}ttc_min_s"] = mt if mt is not None and math.isfinite(mt) else None
-            row[f"{name}spacing_error_mean_m"] = a[f"{view}_abs_e"] / n if n else None
-        row.update(requests=a.get("requests", 0), delivered=a.get("delivered", 0), failed=a.get("failed", 0))
-        r = radio.get(slot)
-        if r is not None:
-            row["sum_rate_mbps"] = r["rate"] / r["slots"] / 1e6
-            row["sinr_mean_db"] = r["sinr_sum"] / r["sinr_n"] if r["sinr_n"] else None
-            row["sensed_pairs"] = r["pairs"] / r["slots"]
-            row["detection_ratio"] = r["detected"] / r["pairs"] if r["pairs"] else None
-            for rid in rsu_ids:
-                row[f"{rid}_pairs"] = r[f"{rid}_pairs"] / r["slots"]
-        out[slot] = row
+            row[f"{name}risky"] = risky
+            row[f"{name}cr_ratio"] = risky / n if n else None
+            row[f"{name}ttc_min_s"] = float(finite.min()) if finite.size else None
+            row[f"{name}spacing_error_mean_m"] = (float(np.abs(getattr(m, f"{view}_spacing_error_m")).sum()) / n
+                                                  if n else None)
+        out[int(m.long_slot)] = row
+    if "/agents/requests" in log.channels:
+        for _, m in log.messages("/agents/requests"):
+            row = out.setdefault(int(m.long_slot), {})
+            row.update(requests=len(m.request_cav), delivered=len(m.delivered_cav), failed=len(m.failed_cav))
+    if "/radio/slot" in log.channels:
+        for _, m in log.messages("/radio/slot"):
+            row = out.setdefault(int(m.long_slot), {})
+            slots = max(len(m.slot_sub_slot), 1)
+            sinr = np.array(m.entry_sinr_db, float)
+            sinr = sinr[np.isfinite(sinr)]
+            pairs = len(m.pair_rsu)
+            row["sum_rate_mbps"] = float(np.sum(m.rate_bps)) / slots / 1e6
+            row["sinr_mean_db"] = float(sinr.mean()) if sinr.size else None
+            row["sensed_pairs"] = pairs / slots
+            row["detection_ratio"] = int(np.count_nonzero(m.pair_detected)) / pairs if pairs else None
+            if rsu_ids:
+                per = np.bincount(np.array(m.pair_rsu, np.int64), minlength=len(rsu_ids))
+                for i, rid in enumerate(rsu_ids):
+                    row[f"{rid}_pairs"] = int(per[i]) / slots
     return out
 
 
@@ -311,19 +289,24 @@ def _vehicle_scene(v: dict, registry: dict, lanes: dict, t_ns: int) -> SceneUpda
 
 
 def _beam_scene(m, v: dict, rsus: list[tuple[str, np.ndarray]], t_ns: int) -> SceneUpdate:  # noqa: ANN001
+    """Beams of the first recorded short-term slot of the long-term slot ``m`` (a /radio/slot message)."""
     stamp = _stamp(t_ns)
+    first = m.slot_sub_slot[0] if len(m.slot_sub_slot) else 0
     pos = {int(i): (float(x), float(y), float(z) + 1.5) for i, x, y, z in zip(v["index"], v["x"], v["y"], v["z"])}
-    ev = np.array(m.entry_vehicle, np.int64)
-    sinr = np.array(m.entry_sinr_db, float)
+    e_sel = np.array(m.entry_sub_slot, np.int64) == first
+    ev = np.array(m.entry_vehicle, np.int64)[e_sel]
+    sinr = np.array(m.entry_sinr_db, float)[e_sel]
     mean_sinr: dict[int, float] = {}
     if ev.size:
         order = np.argsort(ev, kind="stable")
         uniq, start = np.unique(ev[order], return_index=True)
-        sums = np.add.reduceat(np.where(np.isfinite(sinr[order]), sinr[order], 0.0), start)
-        cnt = np.add.reduceat(np.isfinite(sinr[order]).astype(float), start)
+        ok = np.isfinite(sinr[order])
+        sums = np.add.reduceat(np.where(ok, sinr[order], 0.0), start)
+        cnt = np.add.reduceat(ok.astype(float), start)
         mean_sinr = {int(u): (s / c if c else math.nan) for u, s, c in zip(uniq, sums, cnt)}
-    pr = np.array(m.pair_rsu, np.int64)
-    pv = np.array(m.pair_vehicle, np.int64)
+    p_sel = np.array(m.pair_sub_slot, np.int64) == first
+    pr = np.array(m.pair_rsu, np.int64)[p_sel]
+    pv = np.array(m.pair_vehicle, np.int64)[p_sel]
     entities = []
     for r, (rid, rpos) in enumerate(rsus):
         points, colors = [], []

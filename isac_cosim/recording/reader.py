@@ -9,7 +9,8 @@ stopped.
 
 ``columns(topic)`` returns NumPy columns: per-message scalars as (M,) arrays, the MCAP log time as
 ``log_time_s`` (M,), and each column group (see ``schemas.py``) concatenated over the messages, with
-``<group>_time_s`` and ``<group>_msg`` (the message each element belongs to).
+``<group>.msg`` (the message each row belongs to) and ``<group>.log_time_s``; rows of short-term slots (a
+``<group>_sub_slot`` column) also get their own time ``<group>.time_s`` = time_s + t·short_slot_s.
 """
 
 from __future__ import annotations
@@ -400,16 +401,20 @@ class RunLog:
         out: dict[str, np.ndarray] = {"log_time_s": t}
         for name, vals in scalars.items():
             out[name] = _stack_scalars(vals, n)
+        step = out.get("short_slot_s")
         for g, names in groups.items():
             ln = np.asarray(lengths.get(g, [0] * n), np.int64)
             msg_of = np.repeat(np.arange(n), ln)
-            out[f"{g}_time_s"] = t[msg_of]
-            out[f"{g}_msg"] = msg_of
+            out[f"{g}.msg"] = msg_of
+            out[f"{g}.log_time_s"] = t[msg_of]
             for name in names:
                 parts = [p for p in cols.get(name, []) if p.size]
                 if sum(p.size for p in parts) != ln.sum():
                     raise LogError(f"{self.path}: {topic}: column {name!r} does not match its group {g!r}")
                 out[name] = np.concatenate(parts) if parts else np.zeros(0, dtypes.get(name, np.float64))
+            sub = out.get(f"{g}_sub_slot")
+            if sub is not None and step is not None and "time_s" in out:
+                out[f"{g}.time_s"] = out["time_s"][msg_of] + sub * step[msg_of]
         return out
 
 

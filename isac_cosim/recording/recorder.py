@@ -1,9 +1,15 @@
 """The MCAP recorder: an observer of :class:`isac_cosim.cosim.CoSimulation` (issue 5).
 
 Per long-term slot it writes ``/traffic/vehicles``, ``/perception/estimates``, ``/voi/scores``, ``/agents/actions``
-and, when something changed, ``/vehicles/registry``, ``/traffic/lanes`` and ``/events``; per short-term slot
-``/safety/metrics`` and ``/agents/requests``, and, unless ``recording.radio`` is ``none``, every
-``radio_decimation``-th slot ``/radio/slot`` and ``/radio/allocation``. Log time = simulated time in ns.
+and, when something changed, ``/vehicles/registry``, ``/traffic/lanes`` and ``/events``. The T short-term slots
+of a long-term slot go into one message per stream, written when the long-term slot ends (rows of all T slots
+concatenated, each tagged with its slot t): ``/safety/metrics``, ``/agents/requests`` and, unless
+``recording.radio`` is ``none``, ``/radio/slot`` and ``/radio/allocation`` for every ``radio_decimation``-th
+short-term slot. Per-column costs are thus paid once per long-term slot, not T times (measured: the per-short-slot
+layout cost 3× more). Log time = simulated time in ns of the long-term slot's start.
+
+The recorder keeps references to the T :class:`~isac_cosim.cosim.ShortSlotRecord` of the current long-term slot
+until it ends, so the co-simulation must not modify arrays it has handed to observers.
 
 Crash safety: files are written as ``*.part`` and renamed when closed; the open chunk is flushed every
 ``recording.flush_every_s`` simulated seconds, so a SIGKILL loses at most that much; :meth:`Recorder.close`
@@ -17,6 +23,7 @@ from __future__ import annotations
 
 import atexit
 import math
+import operator
 import signal
 import threading
 from pathlib import Path
@@ -32,6 +39,10 @@ from isac_cosim.recording.mcapfile import (PART_SUFFIX, RUN_STEM, BackgroundWrit
 NS = 1_000_000_000
 
 
+_SAFETY_FIELDS = ("ttc_s", "threshold_s", "risky", "spacing_error_m", "velocity_error_mps")
+_SAFETY_FIELDS_OF = operator.attrgetter(*_SAFETY_FIELDS)
+
+
 def _ns(time_s: float) -> int:
     return int(round(time_s * NS))
 
@@ -45,12 +56,31 @@ def _db(x: np.ndarray) -> np.ndarray:
         return 10.0 * np.log10(x)
 
 
+class _Inline:
+    """The :class:`BackgroundWriter` interface, writing on the calling thread (``Recorder.background = False``)."""
+
+    def __init__(self, file: McapFile) -> None:
+        self.file = file
+        self.path = file.path
+        self.write = file.write
+        self.metadata = file.metadata
+
+    def flush(self, wait: bool = True) -> None:
+        self.file.flush()
+
+    def close(self, rename: bool = True) -> Path:
+        return self.file.close(rename)
+
+
 class Recorder:
     """Writes one run's log into ``out_dir``; see the module docstring.
 
     ``config`` is the run's resolved configuration (its ``recording`` section applies), ``manifest`` the run
     manifest (stored as metadata; its ``rsus`` feed the Foxglove view), ``long_slot_s`` Δ.
     """
+
+    background = True
+    """Write (add_message, compression) on a worker thread; False writes on the calling thread."""
 
     def __init__(self, out_dir: Path, config: Config, manifest: dict, long_slot_s: float) -> None:
         self.out_dir = Path(out_dir)
@@ -71,6 +101,10 @@ class Recorder:
         self._registry_rows: list[tuple[int, str, str, str, float | None]] = []
         self._lanes: dict[str, int] = {}
         self._index = np.zeros(0, np.int64)
+        self._pending: list[tuple[int, Any]] = []
+        self._long_t = (0, 0.0)
+        self._stats_keys = [c.name.removeprefix(schemas.STATS_PREFIX) for c in dict(schemas.SAFETY.groups)["slot"]
+                            if c.name.startswith(schemas.STATS_PREFIX)]
         self._long = -1
         self._short = -1
         self._last_flush_ns: int | None = None
@@ -106,7 +140,7 @@ class Recorder:
         f.metadata("config", flatten("", to_dict(self.config), {}))
         f.metadata("manifest", json_values(self.manifest))
         self._ids = {t: f.log_channel(t) for t in self._topics}
-        self._file = BackgroundWriter(f)
+        self._file = BackgroundWriter(f) if self.background else _Inline(f)
         self._needs_preamble = True
         self.paths.append(f.path)
 
@@ -146,13 +180,14 @@ class Recorder:
         if self.closed:
             return
         with np.errstate(all="ignore"):
+            self._write_short_slots()
             self._long_slot(record)
 
     def on_short_slot(self, record) -> None:  # noqa: ANN001  (cosim.ShortSlotRecord)
-        if self.closed:
-            return
-        with np.errstate(all="ignore"):
-            self._short_slot(record)
+        """Keep the record; the T short-term slots are written together when the long-term slot ends."""
+        if not self.closed:
+            self._short += 1
+            self._pending.append((self._short, record))
 
     def _long_slot(self, record) -> None:  # noqa: ANN001
         t_ns = _ns(record.time_s)
@@ -160,6 +195,7 @@ class Recorder:
         if self._needs_preamble:
             self._preamble(t_ns, record.time_s)
         self._long += 1
+        self._long_t = (t_ns, record.time_s)
         snap = record.snapshot
         idx = np.asarray(record.vehicle_index, np.int64)
         self._index = idx
@@ -168,34 +204,42 @@ class Recorder:
         lane = self._lane_indices(snap.lane_id, t_ns, record.time_s)
         base = {"long_slot": self._long, "time_s": record.time_s}
         lead = snap.leader_index
+        pos = snap.pos_m
         self._write_proto("/traffic/vehicles", t_ns, {
-            **base, "index": idx, "x_m": snap.pos_m[:, 0], "y_m": snap.pos_m[:, 1], "z_m": snap.pos_m[:, 2],
+            **base, "index": idx, "x_m": pos[:, 0], "y_m": pos[:, 1], "z_m": pos[:, 2],
             "speed_mps": snap.speed_mps, "accel_mps2": snap.accel_mps2, "heading_rad": snap.heading_rad,
             "lane": lane, "lane_index": snap.lane_index, "lateral_offset_m": snap.lateral_offset_m,
-            "is_cav": snap.is_cav, "leader": np.where(lead >= 0, idx[np.maximum(lead, 0)], -1) if idx.size else lead,
-            "gap_m": snap.gap_m, "allowed_speed_mps": snap.allowed_speed_mps})
-        cav = idx[record.cav_rows]
+            "is_cav": snap.is_cav, "leader": np.where(lead >= 0, idx.take(np.maximum(lead, 0)), -1) if idx.size
+            else lead, "gap_m": snap.gap_m, "allowed_speed_mps": snap.allowed_speed_mps})
+        cav = idx.take(record.cav_rows)
         lv = record.leader
         self._write_proto("/perception/estimates", t_ns, {
             **base, "cav": cav, "gap_m": lv.gap_m, "gap_var_m2": lv.gap_var_m2, "speed_mps": lv.speed_mps,
             "speed_var_m2ps2": lv.speed_var_m2ps2, "accel_mps2": lv.accel_mps2, "age_s": lv.age_s,
             "source": lv.source})
         cand = record.candidates
-        ci, ck = np.nonzero(cand.rows >= 0)
+        rows = np.asarray(cand.rows)
+        n_c = rows.shape[1] if rows.ndim == 2 else 0
+        flat = np.flatnonzero(rows.ravel() >= 0)
+        ci, ck = (flat // n_c, flat % n_c) if n_c else (flat, flat)
         bc_rows = np.asarray(record.bc_rows)
         bi, bk = np.nonzero(bc_rows >= 0)
+
+        def take(a):  # noqa: ANN001, ANN202
+            return np.asarray(a).ravel().take(flat)
+
         self._write_proto("/voi/scores", t_ns, {
-            **base, "candidate_cav": cav[ci], "candidate_target": idx[cand.rows[ci, ck]], "candidate_rank": ck,
-            "candidate_distance_m": cand.distance_m[ci, ck], "candidate_ahead": cand.ahead[ci, ck],
-            "candidate_voi_bits": cand.voi_bits[ci, ck], "candidate_selected": cand.selected[ci, ck],
-            "candidate_age_s": cand.age_s[ci, ck], "candidate_ttc_s": cand.ttc_s[ci, ck],
-            "broadcast_cav": cav[bi], "broadcast_source": idx[bc_rows[bi, bk]], "broadcast_rank": bk,
+            **base, "candidate_cav": cav.take(ci), "candidate_target": idx.take(rows.ravel().take(flat)),
+            "candidate_rank": ck, "candidate_distance_m": take(cand.distance_m), "candidate_ahead": take(cand.ahead),
+            "candidate_voi_bits": take(cand.voi_bits), "candidate_selected": take(cand.selected),
+            "candidate_age_s": take(cand.age_s), "candidate_ttc_s": take(cand.ttc_s),
+            "broadcast_cav": cav.take(bi), "broadcast_source": idx.take(bc_rows[bi, bk]), "broadcast_rank": bk,
             "broadcast_voi_bits": np.asarray(record.bc_voi)[bi, bk]})
         ctl = record.controls
         values = {**base, "cav": cav, "u_mps2": ctl.u_mps2, "alpha_rad": ctl.alpha_rad}
         if ctl.subscribe is not None and bc_rows.size:
             si, sk = np.nonzero(np.asarray(ctl.subscribe, bool) & (bc_rows >= 0))
-            values.update(subscribe_cav=cav[si], subscribe_source=idx[bc_rows[si, sk]])
+            values.update(subscribe_cav=cav.take(si), subscribe_source=idx.take(bc_rows[si, sk]))
         self._write_proto("/agents/actions", t_ns, values)
         ev = snap.events
         if ev.departed or ev.arrived or ev.teleport_start or ev.teleport_end or ev.collisions:
@@ -207,51 +251,106 @@ class Recorder:
             obj["collisions"] = [{"collider": a, "victim": b, "type": c} for a, b, c in ev.collisions]
             self._write_json("/events", t_ns, obj)
 
-    def _short_slot(self, record) -> None:  # noqa: ANN001
-        self._short += 1
-        t_ns = _ns(record.time_s)
-        idx = self._index
-        base = {"long_slot": self._long, "slot": self._short, "sub_slot": record.slot_index, "time_s": record.time_s}
-        tr, ow = record.truth, record.own
-        self._write_proto("/safety/metrics", t_ns, {
-            **base, "n_cavs": record.n_cavs, "stats": record.stats_delta,
-            "truth_cav": idx[record.truth_cav_rows], "truth_ttc_s": tr.ttc_s, "truth_threshold_s": tr.threshold_s,
-            "truth_risky": tr.risky, "truth_spacing_error_m": tr.spacing_error_m,
-            "truth_velocity_error_mps": tr.velocity_error_mps,
-            "own_cav": idx[record.own_cav_rows], "own_ttc_s": ow.ttc_s, "own_threshold_s": ow.threshold_s,
-            "own_risky": ow.risky, "own_spacing_error_m": ow.spacing_error_m,
-            "own_velocity_error_mps": ow.velocity_error_mps})
-        self._write_proto("/agents/requests", t_ns, {
-            **base, "request_cav": idx[record.request_cav_rows], "request_target": idx[record.request_target_rows],
-            "delivered_cav": idx[record.delivered_cav_rows], "failed_cav": idx[record.failed_cav_rows]})
-        if self.radio_mode != "none" and self._short % self.decimation == 0:
-            self._radio(record, idx, t_ns, base)
+    def _write_short_slots(self) -> None:
+        """Write the pending short-term slots of the current long-term slot as one message per stream.
 
-    def _radio(self, record, idx: np.ndarray, t_ns: int, base: dict) -> None:  # noqa: ANN001
-        o = record.outcome
-        alloc = record.allocation
-        va = idx[record.veh_rows]
-        ru, ev = alloc.entries
-        entry_vehicle = va[ev]
-        clusters = alloc.clusters
+        Rows of all slots are concatenated; the ``<group>_sub_slot`` column says which slot each row is from.
+        """
+        pending = self._pending
+        if not pending:
+            return
+        self._pending = []
+        t_ns, time_s = self._long_t
+        idx = self._index
+        recs = [r for _, r in pending]
+        sub = np.array([r.slot_index for r in recs], np.int64)
+        base = {"long_slot": self._long, "time_s": time_s, "short_slot_s": self.long_slot_s / self.n_short}
+        out: dict[str, Any] = dict(base)
+
+        def rows(group: str, arrays: list, sub_slots: np.ndarray = sub) -> None:
+            out[f"{group}_sub_slot"] = np.repeat(sub_slots, [len(a) for a in arrays])
+
+        def cat(arrays: list) -> np.ndarray:
+            return np.concatenate(arrays) if len(arrays) > 1 else np.asarray(arrays[0])
+
+        for view in ("truth", "own"):
+            cav_rows = [getattr(r, f"{view}_cav_rows") for r in recs]
+            rows(view, cav_rows)
+            out[f"{view}_cav"] = idx.take(cat(cav_rows))
+            columns = zip(*map(_SAFETY_FIELDS_OF, (getattr(r, view) for r in recs)))
+            out.update(zip((f"{view}_{n}" for n in _SAFETY_FIELDS), map(np.concatenate, columns)))
+        out["slot_sub_slot"] = sub
+        out["slot_n_cavs"] = np.array([r.n_cavs for r in recs], np.int64)
+        keys = self._stats_keys
+        table = np.array([[d.get(k, 0) for k in keys] for d in (r.stats_delta for r in recs)], np.float64)
+        for j, key in enumerate(keys):
+            out[schemas.STATS_PREFIX + key] = table[:, j]
+        self._write_proto("/safety/metrics", t_ns, out)
+
+        out = dict(base)
+        for group, attr in (("request", "request_cav_rows"), ("delivered", "delivered_cav_rows"),
+                            ("failed", "failed_cav_rows")):
+            arrays = [getattr(r, attr) for r in recs]
+            rows(group, arrays)
+            out[f"{group}_cav"] = idx.take(cat(arrays))
+        out["request_target"] = idx.take(cat([r.request_target_rows for r in recs]))
+        self._write_proto("/agents/requests", t_ns, out)
+
+        if self.radio_mode != "none":
+            radio = [r for k, r in pending if k % self.decimation == 0]
+            if radio:
+                self._write_radio(radio, idx, t_ns, base)
+
+    _PAIR_FIELDS = ("pair_rsu", "n_ru", "crb_theta_rad2", "crb_d_m2", "crb_vr_m2ps2", "detected", "d_hat_m",
+                    "theta_hat_rad", "vr_hat_mps", "snr_echo_tot", "pair_veh")
+    _VEHICLE_FIELDS = ("rate_bps", "est_valid", "est_xy_m", "est_cov_xy_m2", "sinr", "coherent")
+    _get_pair = operator.attrgetter(*_PAIR_FIELDS)
+    _get_vehicle = operator.attrgetter(*_VEHICLE_FIELDS)
+
+    def _write_radio(self, recs: list, idx: np.ndarray, t_ns: int, base: dict) -> None:
+        cat = np.concatenate
+        sub = np.array([r.slot_index for r in recs], np.int64)
+        va = [idx.take(r.veh_rows) for r in recs]
+        outs = [r.outcome for r in recs]
+        allocs = [r.allocation for r in recs]
+        entries = [a.entries for a in allocs]
+        pair = dict(zip(self._PAIR_FIELDS, zip(*map(self._get_pair, outs))))
+        veh = dict(zip(self._VEHICLE_FIELDS, zip(*map(self._get_vehicle, outs))))
+        n_veh = [v.size for v in va]
+        n_ru = allocs[0].rho.shape[1]
+        v_sub = np.repeat(sub, n_veh)
+        e_sub = np.repeat(sub, [e[0].size for e in entries])
+        entry_vehicle = cat([v.take(e[1]) for v, e in zip(va, entries)])
+        entry_ru = cat([e[0] for e in entries])
+        vehicles = cat(va)
+        clusters = [a.clusters for a in allocs]
         self._write_proto("/radio/allocation", t_ns, {
-            **base, "n_ru": alloc.rho.shape[1], "cluster_size": clusters.shape[1], "vehicle": va,
-            "vehicle_n_ru": np.count_nonzero(alloc.rho, axis=1), "cluster_vehicle": np.repeat(va, clusters.shape[1]),
-            "cluster_rsu": clusters, "entry_vehicle": entry_vehicle, "entry_ru": ru})
-        est = o.est_xy_m
-        cov = o.est_cov_xy_m2
+            **base, "n_ru": n_ru, "cluster_size": clusters[0].shape[1], "vehicle_sub_slot": v_sub,
+            "vehicle": vehicles, "vehicle_n_ru": cat([np.bincount(e[1], minlength=n) for e, n in zip(entries, n_veh)]),
+            "cluster_sub_slot": np.repeat(sub, [c.size for c in clusters]),
+            "cluster_vehicle": cat([np.repeat(v, c.shape[1]) for v, c in zip(va, clusters)]),
+            "cluster_rsu": cat([c.ravel() for c in clusters])})
+        est = cat(veh["est_xy_m"])
+        cov = cat(veh["est_cov_xy_m2"])
+        sinr = cat([s.ravel().take(e[1] * s.shape[1] + e[0]) for s, e in zip(veh["sinr"], entries)])
         values = {
-            **base, "coherent": o.coherent, "vehicle": va, "rate_bps": o.rate_bps, "est_valid": o.est_valid,
-            "est_x_m": est[:, 0], "est_y_m": est[:, 1], "est_var_x_m2": cov[:, 0, 0], "est_cov_xy_m2": cov[:, 0, 1],
-            "est_var_y_m2": cov[:, 1, 1], "entry_vehicle": entry_vehicle, "entry_ru": ru,
-            "entry_sinr_db": _db(o.sinr[ev, ru]), "pair_rsu": o.pair_rsu, "pair_vehicle": va[o.pair_veh],
-            "pair_n_ru": o.n_ru, "pair_snr_echo_db": _db(o.snr_echo_tot), "pair_crb_theta_rad2": o.crb_theta_rad2,
-            "pair_crb_d_m2": o.crb_d_m2, "pair_crb_vr_m2ps2": o.crb_vr_m2ps2, "pair_detected": o.detected,
-            "pair_d_hat_m": o.d_hat_m, "pair_theta_hat_rad": o.theta_hat_rad, "pair_vr_hat_mps": o.vr_hat_mps}
+            **base, "slot_sub_slot": sub, "slot_coherent": np.array(veh["coherent"], bool),
+            "vehicle_sub_slot": v_sub, "vehicle": vehicles, "rate_bps": cat(veh["rate_bps"]),
+            "est_valid": cat(veh["est_valid"]), "est_x_m": est[:, 0], "est_y_m": est[:, 1],
+            "est_var_x_m2": cov[:, 0, 0], "est_cov_xy_m2": cov[:, 0, 1], "est_var_y_m2": cov[:, 1, 1],
+            "entry_sub_slot": e_sub, "entry_vehicle": entry_vehicle, "entry_ru": entry_ru, "entry_sinr_db": _db(sinr),
+            "pair_sub_slot": np.repeat(sub, [p.size for p in pair["pair_rsu"]]),
+            "pair_vehicle": cat([v.take(p) for v, p in zip(va, pair["pair_veh"])]),
+            "pair_snr_echo_db": _db(cat(pair["snr_echo_tot"])), "pair_n_ru": cat(pair["n_ru"]),
+            **{f"pair_{k.removeprefix('pair_')}": cat(pair[k]) for k in self._PAIR_FIELDS[:-2] if k != "n_ru"}}
         if self.radio_mode == "all":
-            n_rsu, n_veh = o.d_m.shape
-            values.update(geom_rsu=np.repeat(np.arange(n_rsu), n_veh), geom_vehicle=np.tile(va, n_rsu),
-                          geom_d_m=o.d_m, geom_u=o.u, geom_vr_mps=o.v_r_mps)
+            shapes = [o.d_m.shape for o in outs]
+            values.update(
+                geom_sub_slot=np.repeat(sub, [a * b for a, b in shapes]),
+                geom_rsu=cat([np.repeat(np.arange(a), b) for a, b in shapes]),
+                geom_vehicle=cat([np.tile(v, a) for v, (a, _) in zip(va, shapes)]),
+                geom_d_m=cat([o.d_m.ravel() for o in outs]), geom_u=cat([o.u.ravel() for o in outs]),
+                geom_vr_mps=cat([o.v_r_mps.ravel() for o in outs]))
         self._write_proto("/radio/slot", t_ns, values)
 
     # ------------------------------------------------------------------------------------------ registries
@@ -275,7 +374,7 @@ class Recorder:
         lanes = self._lanes
         ids = lane_id.tolist()
         try:
-            return np.fromiter((lanes[x] for x in ids), np.int64, len(ids))
+            return np.array(list(map(lanes.__getitem__, ids)), np.int64)
         except KeyError:
             new = [x for x in dict.fromkeys(ids) if x not in lanes]
             start = len(lanes)
@@ -311,6 +410,9 @@ class Recorder:
         A close interrupted while it waits for the writer thread is completed by the next call (or at exit).
         """
         if not self.closed:
+            if self._file is not None:
+                with np.errstate(all="ignore"):
+                    self._write_short_slots()
             self.closed = True
             if self._file is not None and metrics:
                 self._file.metadata("metrics", json_values(metrics))

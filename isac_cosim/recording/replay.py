@@ -2,9 +2,10 @@
 
 The summary of :meth:`isac_cosim.cosim.CoSimulation.summary` is rebuilt from
 
-* ``/safety/metrics``: per short-term slot the ground-truth and own-view :class:`~isac_cosim.safety.SlotSafety`
-  arrays and the CAV count, fed to two :class:`~isac_cosim.safety.SafetyAccumulator` exactly as the run does,
-  and the :class:`~isac_cosim.cosim.RunStats` increments, summed into a fresh ``RunStats``;
+* ``/safety/metrics`` (one message per long-term slot): for each of its short-term slots, in order, the
+  ground-truth and own-view :class:`~isac_cosim.safety.SlotSafety` rows and the CAV count, fed to two
+  :class:`~isac_cosim.safety.SafetyAccumulator` exactly as the run does, and the
+  :class:`~isac_cosim.cosim.RunStats` increments, summed into a fresh ``RunStats``;
 * ``/vehicles/registry``: the vehicles seen and their roles;
 * the number of complete long-term slots (T safety messages each) × Δ, and the RSUs of the ``manifest``.
 
@@ -40,14 +41,15 @@ def summarize(log: RunLog) -> dict:
     known = {f.name: type(f.default) for f in dataclasses.fields(RunStats)}
     slots_per_long: dict[int, int] = {}
     for _, m in log.messages("/safety/metrics"):
-        truth.add(_slot(SlotSafety, m, "truth"), m.n_cavs)
-        own.add(_slot(SlotSafety, m, "own"), m.n_cavs)
-        delta = {}
-        for fd in m.stats.DESCRIPTOR.fields:
-            if fd.name in known:
-                delta[fd.name] = known[fd.name](getattr(m.stats, fd.name))
-        stats.add(delta)
-        slots_per_long[m.long_slot] = slots_per_long.get(m.long_slot, 0) + 1
+        subs = np.array(m.slot_sub_slot, np.int64)
+        views = {view: _rows(SlotSafety, m, view, subs) for view in ("truth", "own")}
+        counters = {name: np.array(getattr(m, f"stats_{name}")) for name in known
+                    if hasattr(m, f"stats_{name}") and len(getattr(m, f"stats_{name}")) == subs.size}
+        for k, n_cavs in enumerate(m.slot_n_cavs):
+            truth.add(views["truth"][k], n_cavs)
+            own.add(views["own"][k], n_cavs)
+            stats.add({name: known[name](col[k]) for name, col in counters.items()})
+        slots_per_long[m.long_slot] = slots_per_long.get(m.long_slot, 0) + subs.size
     roles: dict[int, bool] = {}
     for _, reg in log.messages("/vehicles/registry"):
         for index, role in zip(reg["index"], reg["role"]):
@@ -65,10 +67,16 @@ def summarize(log: RunLog) -> dict:
     return out
 
 
-def _slot(cls, m, view: str):  # noqa: ANN001, ANN202
-    """A SlotSafety from the columns of one /safety/metrics message (TTC float32 as logged, errors float64)."""
-    return cls(ttc_s=np.array(getattr(m, f"{view}_ttc_s"), np.float32),
-               threshold_s=np.array(getattr(m, f"{view}_threshold_s"), np.float32),
-               risky=np.array(getattr(m, f"{view}_risky"), bool),
-               spacing_error_m=np.array(getattr(m, f"{view}_spacing_error_m"), np.float64),
-               velocity_error_mps=np.array(getattr(m, f"{view}_velocity_error_mps"), np.float64))
+def _rows(cls, m, view: str, subs: np.ndarray) -> list:  # noqa: ANN001
+    """One SlotSafety per short-term slot of a /safety/metrics message (TTC float32 as logged, errors float64)."""
+    tag = np.array(getattr(m, f"{view}_sub_slot"), np.int64)
+    if tag.size and np.any(tag[1:] < tag[:-1]):
+        raise LogError(f"/safety/metrics: {view} rows of long-term slot {m.long_slot} are not in slot order")
+    cols = {"ttc_s": np.array(getattr(m, f"{view}_ttc_s"), np.float32),
+            "threshold_s": np.array(getattr(m, f"{view}_threshold_s"), np.float32),
+            "risky": np.array(getattr(m, f"{view}_risky"), bool),
+            "spacing_error_m": np.array(getattr(m, f"{view}_spacing_error_m"), np.float64),
+            "velocity_error_mps": np.array(getattr(m, f"{view}_velocity_error_mps"), np.float64)}
+    lo = np.searchsorted(tag, subs, side="left")
+    hi = np.searchsorted(tag, subs, side="right")
+    return [cls(**{k: v[a:b] for k, v in cols.items()}) for a, b in zip(lo.tolist(), hi.tolist())]

@@ -1,9 +1,11 @@
 """The log's channels and their schemas (issue 5).
 
-Heavy streams are *columnar* protobuf: one message per slot, each column a packed repeated field. Columns of
-equal length form a *group* (e.g. the sensed pairs of a slot); the channel metadata ``groups`` lists them, so
-a reader can tell which columns belong together without knowing this module. Low-rate streams are JSON with
-a JSON Schema. Vehicles are stable integer indices (``/vehicles/registry`` maps them to SUMO ids).
+Heavy streams are *columnar* protobuf: one message per long-term slot, each column a packed repeated field.
+Columns of equal length form a *group* (e.g. the sensed pairs); the channel metadata ``groups`` lists them, so
+a reader can tell which columns belong together without knowing this module. Streams of short-term slots hold
+the rows of all T slots of the long-term slot, and each of their groups has a ``<group>_sub_slot`` column
+(t = 0 … T−1; the row's time is ``time_s + t·short_slot_s``). Low-rate streams are JSON with a JSON Schema.
+Vehicles are stable integer indices (``/vehicles/registry`` maps them to SUMO ids).
 
 The protobuf descriptors are built here with ``descriptor_pb2`` (no protoc step). Every channel embeds its
 ``FileDescriptorSet``, so any protobuf reader (Python, protobufjs in Foxglove) decodes the messages.
@@ -31,15 +33,15 @@ _FD = descriptor_pb2.FieldDescriptorProto
 _PROTO_TYPES = {
     "double": _FD.TYPE_DOUBLE, "float": _FD.TYPE_FLOAT, "uint32": _FD.TYPE_UINT32, "uint64": _FD.TYPE_UINT64,
     "sint32": _FD.TYPE_SINT32, "sint64": _FD.TYPE_SINT64, "bool": _FD.TYPE_BOOL, "string": _FD.TYPE_STRING,
-    "fixed32": _FD.TYPE_FIXED32, "sfixed32": _FD.TYPE_SFIXED32, "message": _FD.TYPE_MESSAGE,
+    "fixed32": _FD.TYPE_FIXED32, "sfixed32": _FD.TYPE_SFIXED32, "sfixed64": _FD.TYPE_SFIXED64,
 }
 _WIRE_TYPES = {"double": wire.WIRE_I64, "float": wire.WIRE_I32, "uint32": wire.WIRE_VARINT,
                "uint64": wire.WIRE_VARINT, "sint32": wire.WIRE_VARINT, "sint64": wire.WIRE_VARINT,
-               "bool": wire.WIRE_VARINT, "string": wire.WIRE_LEN, "message": wire.WIRE_LEN,
-               "fixed32": wire.WIRE_I32, "sfixed32": wire.WIRE_I32}
+               "bool": wire.WIRE_VARINT, "string": wire.WIRE_LEN,
+               "fixed32": wire.WIRE_I32, "sfixed32": wire.WIRE_I32, "sfixed64": wire.WIRE_I64}
 NUMPY_DTYPES = {"double": np.float64, "float": np.float32, "uint32": np.int64, "uint64": np.int64,
                 "sint32": np.int64, "sint64": np.int64, "bool": np.bool_, "string": object, "fixed32": np.int64,
-                "sfixed32": np.int64}
+                "sfixed32": np.int64, "sfixed64": np.int64}
 """dtype of a decoded column (integers widen to int64 so that indices and −1 pads mix freely)."""
 
 
@@ -50,7 +52,6 @@ class Col:
     name: str
     kind: str
     doc: str = ""
-    message: "MessageSpec | None" = None
 
 
 @dataclass(frozen=True)
@@ -80,12 +81,8 @@ class MessageSpec:
     def descriptor(self) -> descriptor_pb2.DescriptorProto:
         msg = descriptor_pb2.DescriptorProto(name=self.name)
         for number, col, repeated in self.fields():
-            f = msg.field.add(name=col.name, number=number, type=_PROTO_TYPES[col.kind],
-                              label=_FD.LABEL_REPEATED if repeated else _FD.LABEL_OPTIONAL)
-            if col.kind == "message":
-                assert col.message is not None
-                f.type_name = f".{self.full_name}.{col.message.name}"
-                msg.nested_type.append(col.message.descriptor())
+            msg.field.add(name=col.name, number=number, type=_PROTO_TYPES[col.kind],
+                          label=_FD.LABEL_REPEATED if repeated else _FD.LABEL_OPTIONAL)
         return msg
 
     def file_descriptor(self) -> descriptor_pb2.FileDescriptorProto:
@@ -123,16 +120,6 @@ class MessageSpec:
 
 def _field_encoder(number: int, col: Col, repeated: bool) -> Callable[[Any], bytes]:
     kind = col.kind
-    if kind == "message":
-        t = wire.tag(number, wire.WIRE_LEN)
-        assert col.message is not None
-        inner = col.message.encoder()
-
-        def enc_msg(v: Mapping[str, Any]) -> bytes:
-            data = inner(v)
-            return t + wire.varint(len(data)) + data
-
-        return enc_msg
     if repeated:
         if kind == "string":
             t = wire.tag(number, wire.WIRE_LEN)
@@ -147,18 +134,23 @@ def _field_encoder(number: int, col: Col, repeated: bool) -> Callable[[Any], byt
 
 
 # ---------------------------------------------------------------------------------------------- messages
-def _slot_scalars(short: bool) -> tuple[Col, ...]:
-    cols = [Col("long_slot", "uint64", "long-term slot τ, counted from 0 at the first recorded slot")]
-    if short:
-        cols += [Col("slot", "uint64", "short-term slot, counted from 0 over the run"),
-                 Col("sub_slot", "uint32", "t = 0 … T−1 within the long-term slot")]
-    cols.append(Col("time_s", "double", "simulated time [s] (the MCAP log time, in ns, is the same instant)"))
-    return tuple(cols)
+LONG_SCALARS = (Col("long_slot", "uint64", "long-term slot τ, counted from 0 at the first recorded slot"),
+                Col("time_s", "double", "simulated time of the slot's start [s] (= the MCAP log time, in ns)"))
+SHORT_SCALARS = LONG_SCALARS + (Col("short_slot_s", "double", "δ: short-term slot t starts at time_s + t·δ"),)
+
+
+def _sub(group: str) -> Col:
+    return Col(f"{group}_sub_slot", "uint32", "short-term slot t (0 … T−1) of the row")
+
+
+def _short_group(name: str, cols: tuple[Col, ...]) -> tuple[str, tuple[Col, ...]]:
+    """A group of per-short-term-slot rows: the rows of all T slots, tagged with their slot t."""
+    return name, (_sub(name),) + cols
 
 
 VEHICLES = MessageSpec(
     "VehicleStates", "Traffic snapshot at the start of a long-term slot: one row per vehicle in the network.",
-    _slot_scalars(False),
+    LONG_SCALARS,
     (("vehicle", (
         Col("index", "fixed32", "vehicle index (/vehicles/registry)"),
         Col("x_m", "double"), Col("y_m", "double"), Col("z_m", "float", "road height"),
@@ -172,7 +164,7 @@ VEHICLES = MessageSpec(
 
 LEADER_VIEW = MessageSpec(
     "LeaderView", "What each CAV believes about its predecessor at the start of a long-term slot (MODEL 7).",
-    _slot_scalars(False),
+    LONG_SCALARS,
     (("cav", (
         Col("cav", "fixed32", "vehicle index of the CAV"), Col("gap_m", "float"), Col("gap_var_m2", "float"),
         Col("speed_mps", "float"), Col("speed_var_m2ps2", "float"), Col("accel_mps2", "float"),
@@ -181,7 +173,7 @@ LEADER_VIEW = MessageSpec(
 
 VOI = MessageSpec(
     "VoIScores", "Candidates and their value of information for one long-term slot (MODEL 8).",
-    _slot_scalars(False),
+    LONG_SCALARS,
     (("candidate", (
         Col("candidate_cav", "fixed32"), Col("candidate_target", "fixed32", "vehicle index of the candidate HDV"),
         Col("candidate_rank", "uint32", "0 = nearest"), Col("candidate_distance_m", "float"),
@@ -194,67 +186,71 @@ VOI = MessageSpec(
 
 ACTIONS = MessageSpec(
     "Actions", "Long-term decisions of the policy: CAV controls and V2X subscriptions.",
-    _slot_scalars(False),
+    LONG_SCALARS,
     (("cav", (Col("cav", "fixed32"), Col("u_mps2", "float", "acceleration command"),
               Col("alpha_rad", "float", "steering command"))),
      ("subscribe", (Col("subscribe_cav", "fixed32"),
                     Col("subscribe_source", "fixed32", "CAV whose broadcast it receives")))))
 
 REQUESTS = MessageSpec(
-    "Requests", "Short-term decisions and their outcome: sensing requests β and per-CAV deliveries.",
-    _slot_scalars(True),
-    (("request", (Col("request_cav", "fixed32"), Col("request_target", "fixed32"))),
-     ("delivered", (Col("delivered_cav", "fixed32"),)),
-     ("failed", (Col("failed_cav", "fixed32"),))))
+    "Requests", "Short-term decisions of the T short-term slots of a long-term slot and their outcome: sensing "
+    "requests β and per-CAV deliveries.",
+    SHORT_SCALARS,
+    (_short_group("request", (Col("request_cav", "fixed32"), Col("request_target", "fixed32"))),
+     _short_group("delivered", (Col("delivered_cav", "fixed32"),)),
+     _short_group("failed", (Col("failed_cav", "fixed32"),))))
 
 ALLOCATION = MessageSpec(
-    "Allocation", "Serving clusters and OFDMA RU assignment of one short-term slot (MODEL 5).",
-    _slot_scalars(True) + (Col("n_ru", "uint32", "K"), Col("cluster_size", "uint32")),
-    (("vehicle", (Col("vehicle", "fixed32", "vehicles with RUs"), Col("vehicle_n_ru", "uint32"))),
-     ("cluster", (Col("cluster_vehicle", "fixed32"), Col("cluster_rsu", "sint32", "nearest first, −1 pads"))),
-     ("entry", (Col("entry_vehicle", "fixed32"), Col("entry_ru", "fixed32")))))
+    "Allocation", "Serving clusters and RU counts of the recorded short-term slots of a long-term slot (MODEL 5); "
+    "the assigned (vehicle, RU) entries ρ = 1 are the entry rows of /radio/slot, with their SINR.",
+    SHORT_SCALARS + (Col("n_ru", "uint32", "K"), Col("cluster_size", "uint32")),
+    (_short_group("vehicle", (Col("vehicle", "fixed32", "vehicles with RUs"), Col("vehicle_n_ru", "uint32"))),
+     _short_group("cluster", (Col("cluster_vehicle", "fixed32"),
+                              Col("cluster_rsu", "sint32", "nearest first, −1 pads")))))
 
 RADIO = MessageSpec(
-    "RadioSlot", "Radio outcome of one short-term slot (MODEL 2–6): rates, SINR per RU entry, sensing per pair.",
-    _slot_scalars(True) + (Col("coherent", "bool"),),
-    (("vehicle", (
-        Col("vehicle", "fixed32"), Col("rate_bps", "float", "0 for HDVs"),
-        Col("est_valid", "bool", "fused ISAC position estimate available"),
-        Col("est_x_m", "float"), Col("est_y_m", "float"), Col("est_var_x_m2", "float"),
-        Col("est_cov_xy_m2", "float"), Col("est_var_y_m2", "float"),
-    )), ("entry", (
-        Col("entry_vehicle", "fixed32"), Col("entry_ru", "fixed32"), Col("entry_sinr_db", "float"),
-    )), ("pair", (
-        Col("pair_rsu", "uint32"), Col("pair_vehicle", "fixed32"), Col("pair_n_ru", "uint32"),
-        Col("pair_snr_echo_db", "float"), Col("pair_crb_theta_rad2", "float"), Col("pair_crb_d_m2", "float"),
-        Col("pair_crb_vr_m2ps2", "float"), Col("pair_detected", "bool"), Col("pair_d_hat_m", "float"),
-        Col("pair_theta_hat_rad", "float"), Col("pair_vr_hat_mps", "float"),
-    )), ("geom", (
-        Col("geom_rsu", "uint32"), Col("geom_vehicle", "fixed32"), Col("geom_d_m", "float"), Col("geom_u", "float"),
-        Col("geom_vr_mps", "float", "radial speed"),
-    ))))
+    "RadioSlots", "Radio outcome of the recorded short-term slots of a long-term slot (MODEL 2–6): rates, SINR "
+    "per RU entry, sensing per (RSU, vehicle) pair.",
+    SHORT_SCALARS,
+    (_short_group("slot", (Col("slot_coherent", "bool", "joint transmission combined coherently"),)),
+     _short_group("vehicle", (
+         Col("vehicle", "fixed32"), Col("rate_bps", "float", "0 for HDVs"),
+         Col("est_valid", "bool", "fused ISAC position estimate available"),
+         Col("est_x_m", "float"), Col("est_y_m", "float"), Col("est_var_x_m2", "float"),
+         Col("est_cov_xy_m2", "float"), Col("est_var_y_m2", "float"),
+     )), _short_group("entry", (
+         Col("entry_vehicle", "fixed32"), Col("entry_ru", "fixed32", "an RU assigned to the vehicle (ρ = 1)"),
+         Col("entry_sinr_db", "float", "SINR Γ on that RU"),
+     )), _short_group("pair", (
+         Col("pair_rsu", "uint32"), Col("pair_vehicle", "fixed32"), Col("pair_n_ru", "uint32"),
+         Col("pair_snr_echo_db", "float"), Col("pair_crb_theta_rad2", "float"), Col("pair_crb_d_m2", "float"),
+         Col("pair_crb_vr_m2ps2", "float"), Col("pair_detected", "bool"), Col("pair_d_hat_m", "float"),
+         Col("pair_theta_hat_rad", "float"), Col("pair_vr_hat_mps", "float"),
+     )), _short_group("geom", (
+         Col("geom_rsu", "uint32"), Col("geom_vehicle", "fixed32"), Col("geom_d_m", "float"),
+         Col("geom_u", "float"), Col("geom_vr_mps", "float", "radial speed"),
+     ))))
 """``geom`` (every RSU × active vehicle) is written with ``recording.radio: all`` only."""
 
 
-def _stats_spec() -> MessageSpec:
+def _stats_cols() -> tuple[Col, ...]:
     from isac_cosim.cosim import RunStats
 
-    cols = tuple(Col(f.name, "sint64" if isinstance(f.default, int) else "double")
-                 for f in dataclasses.fields(RunStats))
-    return MessageSpec("StatsDelta", "Increments of the run counters (RunStats) during the slot.", cols)
+    return tuple(Col(f"stats_{f.name}", "sfixed64" if isinstance(f.default, int) else "double",
+                     "increment of the RunStats counter during the slot") for f in dataclasses.fields(RunStats))
 
 
-STATS = _stats_spec()
-
+STATS_PREFIX = "stats_"
 _SAFETY_COLS = (("cav", "fixed32", "vehicle index"), ("ttc_s", "float", "+inf when not closing"),
                 ("threshold_s", "float", ""), ("risky", "bool", ""),
                 ("spacing_error_m", "double", ""), ("velocity_error_mps", "double", ""))
 SAFETY = MessageSpec(
-    "SafetySlot", "MODEL 7 safety of one short-term slot from the ground truth and from each CAV's own view, and "
-    "the run-counter increments: everything the run summary is computed from.",
-    _slot_scalars(True) + (Col("n_cavs", "uint32", "CAVs in the network (exposure)"),
-                           Col("stats", "message", "RunStats increments", STATS)),
-    tuple((view, tuple(Col(f"{view}_{n}", k, d) for n, k, d in _SAFETY_COLS)) for view in ("truth", "own")))
+    "SafetySlots", "MODEL 7 safety of the T short-term slots of a long-term slot, from the ground truth and from "
+    "each CAV's own view, and the run-counter increments: everything the run summary is computed from.",
+    SHORT_SCALARS,
+    (_short_group("slot", (Col("slot_n_cavs", "uint32", "CAVs in the network (exposure)"),) + _stats_cols()),)
+    + tuple(_short_group(view, tuple(Col(f"{view}_{n}", k, d) for n, k, d in _SAFETY_COLS))
+            for view in ("truth", "own")))
 
 PROTOBUF_CHANNELS: dict[str, MessageSpec] = {
     "/traffic/vehicles": VEHICLES,

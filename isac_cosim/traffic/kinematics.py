@@ -4,8 +4,8 @@
 
 The model is written in the lane frame: x runs along the lane, y is the lateral offset from the lane centre and
 ψ the heading relative to the lane. The command (u, α) is held for one long-term slot Δ; the state is integrated
-over its T short-term slots δ = Δ/T with classical RK4 (``substeps`` per short-term slot). Bounds (MODEL 7):
-u and z in [accel_min, accel_max], |α| ≤ α_max, 0 ≤ ϑ cos ψ ≤ speed_max.
+over its T short-term slots δ = Δ/T: exactly for (ϑ, z, ψ), with Simpson's rule for the position. Bounds
+(MODEL 7): u and z in [accel_min, accel_max], |α| ≤ α_max, 0 ≤ ϑ cos ψ ≤ speed_max.
 
 How the motion reaches SUMO (``traffic/sumo.py``): the longitudinal speed at the end of the slot, ϑ cos ψ, is
 applied with ``vehicle.setSpeed`` and the lateral displacement with ``vehicle.changeSublane`` (SUMO's sublane
@@ -57,36 +57,47 @@ def clip_controls(u_mps2: np.ndarray, alpha_rad: np.ndarray, dyn: DynamicsConfig
             np.clip(alpha_rad, -dyn.steer_max_rad, dyn.steer_max_rad))
 
 
-def _derivative(state: np.ndarray, u: np.ndarray, tan_alpha: np.ndarray, dyn: DynamicsConfig) -> np.ndarray:
-    _, _, psi, speed, accel = state
-    return np.stack([speed * np.cos(psi), speed * np.sin(psi), speed * tan_alpha / dyn.length_m, accel,
-                     (u - accel) / dyn.lag_s])
+def _speed_and_integral(speed: np.ndarray, accel: np.ndarray, u: np.ndarray, tau_s: float | np.ndarray, lag_s: float
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact solution of ϑ̇ = z, ż = (u − z)/ξ after τ: (ϑ(τ), z(τ), ∫₀^τ ϑ dt)."""
+    e = np.exp(-tau_s / lag_s)
+    dz = accel - u
+    z = u + dz * e
+    v = speed + u * tau_s + dz * lag_s * (1.0 - e)
+    dist = speed * tau_s + 0.5 * u * tau_s**2 + dz * lag_s * (tau_s - lag_s * (1.0 - e))
+    return v, z, dist
 
 
 def integrate(start: KinematicState, u_mps2: np.ndarray, alpha_rad: np.ndarray, slot_s: float, n_short: int,
-              dyn: DynamicsConfig, substeps: int = 2) -> Trajectory:
+              dyn: DynamicsConfig) -> Trajectory:
     """Integrate MODEL 7 for one long-term slot of ``n_short`` short-term slots of ``slot_s``/``n_short`` each.
 
-    ``u_mps2`` and ``alpha_rad`` (n,) are clipped to their bounds and held constant. Returns the state at the end
-    of every short-term slot, shape (T, n) per quantity.
+    ``u_mps2`` and ``alpha_rad`` (n,) are clipped to their bounds and held constant. The longitudinal part
+    (ϑ, z) is linear and integrated exactly, and so is the heading ψ (ψ̇ ∝ ϑ); the position ∫ϑ(cos ψ, sin ψ) dt
+    uses Simpson's rule on the exact ϑ and ψ. The speed bounds are applied at the end of each short-term slot.
+    Returns the state at the end of every short-term slot, shape (T, n) per quantity.
     """
     u, alpha = clip_controls(np.asarray(u_mps2, float), np.asarray(alpha_rad, float), dyn)
-    tan_alpha = np.tan(alpha)
-    state = np.stack([start.x_m, start.y_m, start.psi_rad, start.speed_mps,
-                      np.clip(start.accel_mps2, dyn.accel_min_mps2, dyn.accel_max_mps2)]).astype(float)
-    h = slot_s / n_short / substeps
-    out = np.empty((n_short,) + state.shape)
+    k = np.tan(alpha) / dyn.length_m
+    h = slot_s / n_short
+    x = np.asarray(start.x_m, float).copy()
+    y = np.asarray(start.y_m, float).copy()
+    psi = np.asarray(start.psi_rad, float).copy()
+    speed = np.asarray(start.speed_mps, float).copy()
+    accel = np.clip(np.asarray(start.accel_mps2, float), dyn.accel_min_mps2, dyn.accel_max_mps2)
+    out = np.empty((5, n_short) + x.shape)
     for t in range(n_short):
-        for _ in range(substeps):
-            k1 = _derivative(state, u, tan_alpha, dyn)
-            k2 = _derivative(state + 0.5 * h * k1, u, tan_alpha, dyn)
-            k3 = _derivative(state + 0.5 * h * k2, u, tan_alpha, dyn)
-            k4 = _derivative(state + h * k3, u, tan_alpha, dyn)
-            state = state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            cos_psi = np.maximum(np.cos(state[2]), 1e-6)
-            state[3] = np.clip(state[3], 0.0, dyn.speed_max_mps / cos_psi)
-        out[t] = state
-    return Trajectory(out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4])
+        v_mid, _, s_mid = _speed_and_integral(speed, accel, u, 0.5 * h, dyn.lag_s)
+        v_end, z_end, s_end = _speed_and_integral(speed, accel, u, h, dyn.lag_s)
+        psi_mid = psi + k * s_mid
+        psi_end = psi + k * s_end
+        x = x + h / 6.0 * (speed * np.cos(psi) + 4.0 * v_mid * np.cos(psi_mid) + v_end * np.cos(psi_end))
+        y = y + h / 6.0 * (speed * np.sin(psi) + 4.0 * v_mid * np.sin(psi_mid) + v_end * np.sin(psi_end))
+        psi = psi_end
+        speed = np.clip(v_end, 0.0, dyn.speed_max_mps / np.maximum(np.cos(psi), 1e-6))
+        accel = z_end
+        out[:, t] = (x, y, psi, speed, accel)
+    return Trajectory(*out)
 
 
 class CavDynamics:

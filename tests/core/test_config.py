@@ -79,3 +79,10 @@ def test_every_key_is_documented():
     assert len(rows) > 60
     assert all(help_text for _, _, help_text in rows)
     assert ("radio.n_antennas", "32") in [(k, d) for k, d, _ in rows]
+
+
+def test_exponent_without_dot_is_a_number(tmp_path):
+    p = tmp_path / "e.yaml"
+    p.write_text("voi:\n  threshold_bits: 1e9\nradio:\n  carrier_hz: 28e9\n")
+    cfg = load_config(p)
+    assert cfg.voi.threshold_bits == 1e9 and cfg.radio.carrier_hz == 28e9

@@ -9,8 +9,9 @@ compress like real physics) — are fed to a :class:`Recorder`. It reports the t
 slot's share included) and the file size per simulated minute for each ``recording.radio``.
 
 ``--cosim`` runs the real co-simulation on ``sumo_scenarios/urban_4lane`` with ``paper.yaml`` (≈300 vehicles
-after the 120 s warm-up) and the recorder wrapped in a timer: it reports the co-simulation's wall time per
-simulated second, the recorder's share of it, and the log size per simulated minute.
+after the 120 s warm-up), alternately without and with recording (``--repeats`` each): it reports the loop's
+wall and CPU time per simulated second (warm-up excluded) both ways, the overhead, the time spent inside the
+recorder's calls, and the log size per simulated minute.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import statistics
 import sys
 import tempfile
 import time
@@ -192,35 +194,75 @@ class TimedRecorder:
         self.seconds += time.perf_counter() - now
 
 
-def bench_cosim(duration_s: float, radio: str, out: Path | None) -> dict:
-    from isac_cosim import recording, runner
+class LoopTimer:
+    """Wall and CPU time (all threads) from the first to the last long-term slot (the warm-up excluded)."""
+
+    def __init__(self) -> None:
+        self.first = self.last = None
+        self.slots = 0
+
+    def on_long_slot(self, record) -> None:  # noqa: ANN001
+        now = (time.perf_counter(), time.process_time())
+        self.first = self.first or now
+        self.last = now
+        self.slots += 1
+
+    def on_short_slot(self, record) -> None:  # noqa: ANN001
+        pass
+
+
+def _paper_run(duration_s: float, radio: str):  # noqa: ANN202
+    from isac_cosim import runner
     from isac_cosim.config import load_config
 
     repo = Path(__file__).resolve().parents[2]
     scenario = repo / "sumo_scenarios" / "urban_4lane"
     config = load_config(scenario / "paper.yaml", [f"recording.radio={radio}"])
-    run = runner.prepare(scenario / "urban_4lane.sumocfg", config, None, None, duration_s)
-    holder: list[TimedRecorder] = []
+    return runner.prepare(scenario / "urban_4lane.sumocfg", config, None, None, duration_s)
+
+
+def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
+    """Loop wall time per simulated second with and without the recorder, alternating; medians over repeats."""
+    from isac_cosim import recording, runner
+
     real = recording.open_recorder
+    timed: list[TimedRecorder] = []
 
     def timed_open(out_dir, prepared, manifest):  # noqa: ANN001, ANN202
-        holder.append(TimedRecorder(real(out_dir, prepared, manifest)))
-        return holder[0]
+        timed.append(TimedRecorder(real(out_dir, prepared, manifest)))
+        return timed[-1]
 
+    rows: dict[str, list] = {"off": [], "on": [], "inline": []}
+    size = sim_s = 0.0
     recording.open_recorder = timed_open
-    with tempfile.TemporaryDirectory() as tmp:
-        out_dir = out or Path(tmp)
-        metrics = runner.execute(run, out_dir, record=True)
-        size = sum(p.stat().st_size for p in out_dir.glob("run*.mcap"))
-    recording.open_recorder = real
-    rec = holder[0]
-    loop_s = rec.last - rec.first
-    sim_s = metrics["sim_seconds"]
-    return {"radio": radio, "sim_seconds": sim_s, "vehicles_seen": metrics["vehicles_seen"],
-            "cosim_wall_s_per_sim_s": (loop_s - rec.seconds) / max(sim_s - DT, DT),
-            "recorder_wall_s_per_sim_s": rec.seconds / sim_s,
-            "recorder_overhead_pct": 100.0 * rec.seconds / max(loop_s - rec.seconds, 1e-9),
-            "mb_per_sim_minute": size / 1e6 / sim_s * 60.0}
+    try:
+        for _ in range(repeats):
+            for mode in ("off", "on", "inline"):
+                recording.Recorder.background = mode != "inline"
+                clock = LoopTimer()
+                with tempfile.TemporaryDirectory() as tmp:
+                    metrics = runner.execute(_paper_run(duration_s, radio), Path(tmp), record=mode != "off",
+                                             observers=[clock])
+                    if mode != "off":
+                        size = sum(p.stat().st_size for p in Path(tmp).glob("run*.mcap"))
+                sim_s = (clock.slots - 1) * DT
+                rows[mode].append(((clock.last[0] - clock.first[0]) / sim_s, (clock.last[1] - clock.first[1]) / sim_s))
+    finally:
+        recording.open_recorder = real
+        recording.Recorder.background = True
+    off_wall = statistics.median(r[0] for r in rows["off"])
+    on_wall = statistics.median(r[0] for r in rows["on"])
+    inline_wall = statistics.median(r[0] for r in rows["inline"])
+    inside = statistics.median(t.seconds for t in timed) / (sim_s + DT)
+    return {"radio": radio, "sim_seconds": metrics["sim_seconds"], "vehicles_seen": metrics["vehicles_seen"],
+            "wall_s_per_sim_s_without": off_wall, "wall_s_per_sim_s_with": on_wall,
+            "overhead_wall_pct": 100.0 * (on_wall / off_wall - 1.0),
+            "overhead_wall_pct_inline_writer": 100.0 * (inline_wall / off_wall - 1.0),
+            "cpu_s_per_sim_s_without": statistics.median(r[1] for r in rows["off"]),
+            "cpu_s_per_sim_s_with": statistics.median(r[1] for r in rows["on"]),
+            "inside_recorder_s_per_sim_s": inside, "inside_recorder_pct": 100.0 * inside / off_wall,
+            "mb_per_sim_minute": size / 1e6 / metrics["sim_seconds"] * 60.0,
+            "runs": {k: [[round(a, 4), round(b, 4)] for a, b in v] for k, v in rows.items()}}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -229,18 +271,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--radio", default="served,all,none", help="comma-separated recording.radio modes")
     ap.add_argument("--cosim", action="store_true", help="run the paper-scale co-simulation instead")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds for --cosim")
+    ap.add_argument("--repeats", type=int, default=3, help="alternating runs without and with recording")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     radios = args.radio.split(",")
     if args.cosim:
-        results = [bench_cosim(args.duration, r, None) for r in radios]
+        results = [bench_cosim(args.duration, r, args.repeats) for r in radios]
     else:
         results = bench_synthetic(args.slots, radios)
     if args.json:
         print(json.dumps(results, indent=2))
     else:
         for r in results:
-            print("  ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
+            print("  ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()
+                            if k != "runs"))
     return 0
 
 

@@ -38,13 +38,26 @@ def test_radio_modes_and_decimation_control_what_is_written(tmp_path) -> None:
         fake_run(out, "nearest", duration_s=2.0,
                  overrides=(f"recording.radio={radio}", f"recording.radio_decimation={dec}"))
         log = RunLog(out)
-        counts[(radio, dec)] = log.channels["/radio/slot"].message_count
         cols = log.columns("/radio/slot")
+        counts[(radio, dec)] = cols["slot_sub_slot"].size
         assert (cols["geom_d_m"].size > 0) == (radio == "all")
         if radio == "all":
             n_rsu = 2
             assert cols["geom_d_m"].size == n_rsu * cols["vehicle"].size
-        assert log.channels["/safety/metrics"].message_count == 200
+        assert log.channels["/safety/metrics"].message_count == 20, "one message per long-term slot"
+        assert log.columns("/safety/metrics")["slot_sub_slot"].size == 200
+        alloc = log.columns("/radio/allocation")
+        np.testing.assert_array_equal(alloc["vehicle"], cols["vehicle"])
+        n_ru = np.zeros(alloc["vehicle"].size, np.int64)
+        key = {(m, v): i for i, (m, v) in enumerate(zip(alloc["vehicle.msg"] * 100 + alloc["vehicle_sub_slot"],
+                                                         alloc["vehicle"]))}
+        for m, v in zip(cols["entry.msg"] * 100 + cols["entry_sub_slot"], cols["entry_vehicle"]):
+            n_ru[key[(m, v)]] += 1
+        np.testing.assert_array_equal(n_ru, alloc["vehicle_n_ru"]), "RU counts agree with the assigned entries"
+        assert alloc["cluster_rsu"].size == 2 * alloc["vehicle"].size
+        for group in ("slot", "vehicle", "entry", "pair"):
+            short_index = cols["long_slot"][cols[f"{group}.msg"]] * 10 + cols[f"{group}_sub_slot"]
+            np.testing.assert_array_equal(np.unique(short_index % dec), [0])
     assert counts[("served", 1)] == counts[("all", 1)] == 200
     assert counts[("served", 4)] == 50
 
@@ -55,19 +68,24 @@ def test_columns_concatenate_groups_and_index_their_messages(fake_log) -> None:
     veh = log.columns("/traffic/vehicles")
     m = veh["log_time_s"].size
     assert m == log.channels["/traffic/vehicles"].message_count == 60
-    assert veh["index"].size == veh["x_m"].size == veh["vehicle_msg"].size
-    np.testing.assert_array_equal(veh["vehicle_time_s"], veh["log_time_s"][veh["vehicle_msg"]])
+    assert veh["index"].size == veh["x_m"].size == veh["vehicle.msg"].size
+    np.testing.assert_array_equal(veh["vehicle.log_time_s"], veh["log_time_s"][veh["vehicle.msg"]])
     reg = log.columns("/vehicles/registry")
     assert sorted(reg["index"].tolist()) == list(range(summary["vehicles_seen"]))
     assert set(np.unique(veh["index"]).tolist()) <= set(reg["index"].tolist())
     cav_of = dict(zip(reg["index"].tolist(), (reg["role"] == "CAV").tolist()))
     assert all(cav_of[i] == c for i, c in zip(veh["index"].tolist(), veh["is_cav"].tolist()))
     window = log.columns("/safety/metrics", start_s=1.0, end_s=2.0)
-    assert window["log_time_s"].size == 100 and window["log_time_s"].min() >= 1.0 > window["log_time_s"].max() - 1
+    assert window["log_time_s"].size == 10 and window["slot_sub_slot"].size == 100
+    assert window["log_time_s"].min() >= 1.0 > window["log_time_s"].max() - 1
+    assert window["truth.time_s"].min() >= 1.0 and window["truth.time_s"].max() < 2.0
     safety = log.columns("/safety/metrics")
     assert safety["truth_ttc_s"].size == summary["instances"]
     assert safety["truth_ttc_s"].dtype == np.float32 and safety["truth_spacing_error_m"].dtype == np.float64
-    assert int(safety["stats.short_slots"].sum()) == 600
+    assert int(safety["stats_short_slots"].sum()) == 600
+    t = safety["truth.time_s"]
+    np.testing.assert_allclose(t, safety["log_time_s"][safety["truth.msg"]] + 0.01 * safety["truth_sub_slot"])
+    assert np.all(np.diff(t) >= -1e-12), "rows are in time order"
 
 
 def test_official_reader_opens_the_log_and_counts_match(fake_log) -> None:
@@ -151,7 +169,7 @@ def test_an_exception_inside_the_context_manager_leaves_a_complete_file(tmp_path
             sim.run(5.0)
     assert rec.closed and (tmp_path / "run.mcap").is_file() and not (tmp_path / "run.mcap.part").exists()
     log = RunLog(tmp_path)
-    assert log.complete and log.channels["/safety/metrics"].message_count == 150
+    assert log.complete and log.columns("/safety/metrics")["slot_sub_slot"].size == 150
     rec.close()  # idempotent
 
 
@@ -175,7 +193,7 @@ def test_atexit_finishes_a_log_that_nobody_closed(tmp_path) -> None:
                           timeout=120)
     assert proc.returncode == 3, proc.stderr
     log = RunLog(tmp_path)
-    assert log.complete and log.channels["/safety/metrics"].message_count == 100
+    assert log.complete and log.columns("/safety/metrics")["slot_sub_slot"].size == 100
     assert summarize(log)["interrupted"] is True, "no metrics were stored: the run did not end normally"
 
 

@@ -63,7 +63,7 @@ def test_sigint_and_sigterm_leave_a_complete_indexed_log(tmp_path, sig) -> None:
     counts = _check_complete(out / "run.mcap")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["interrupted"] is True and metrics["sim_seconds"] < 30
-    assert counts["/safety/metrics"] >= 10 * counts["/traffic/vehicles"] - 10
+    assert counts["/safety/metrics"] == counts["/traffic/vehicles"], "the interrupted slot's rows are kept too"
     log = RunLog(out)
     assert log.complete and log.metadata["metrics"]["interrupted"] is True
     replayed = summarize(log)
@@ -71,7 +71,8 @@ def test_sigint_and_sigterm_leave_a_complete_indexed_log(tmp_path, sig) -> None:
     # the signal may land inside a slot, after the run counted it and before the recorder saw it: at most one
     # short-term slot (and the long-term slot it belongs to) may be missing from the log
     assert abs(replayed["sim_seconds"] - metrics["sim_seconds"]) <= 0.1 + 1e-9
-    most_per_slot = int(np.bincount(log.columns("/safety/metrics")["truth_msg"]).max())
+    safety = log.columns("/safety/metrics")
+    most_per_slot = int(np.bincount(safety["truth.msg"] * 10 + safety["truth_sub_slot"]).max())
     assert 0 <= metrics["instances"] - replayed["instances"] <= most_per_slot
 
 
@@ -118,7 +119,7 @@ def test_sigkill_loses_at_most_the_last_simulated_second(tmp_path) -> None:
     assert times[-1] >= reached_s - 1.0 - dt - 1e-9, (times[-1], reached_s)
     assert (abs(times[1:] - times[:-1] - dt) < 1e-6).all(), "no long-term slot is missing before the loss"
     slots = log.columns("/safety/metrics")
-    assert slots["log_time_s"].size >= 10 * (times.size - 1)
+    assert slots["slot_sub_slot"].size >= 10 * (times.size - 1)
     replayed = summarize(log)
     assert replayed["interrupted"] is True and replayed["sim_seconds"] >= reached_s - times[0] - 1.0 - dt
 

@@ -24,12 +24,12 @@ def _random_column(kind: str, n: int, rng: np.random.Generator) -> np.ndarray:
         return rng.integers(-2**31, 2**31 - 1, n)
     if kind in ("uint64", "sint64"):
         return rng.integers(0, 2**62, n)
+    if kind == "sfixed64":
+        return rng.integers(-2**62, 2**62, n)
     raise AssertionError(kind)
 
 
 def _random_scalar(col: schemas.Col, rng: np.random.Generator):  # noqa: ANN202
-    if col.kind == "message":
-        return {c.name: _random_scalar(c, rng) for c in col.message.scalars}
     if col.kind in ("double", "float"):
         return float(np.float32(rng.normal(0, 5)))
     if col.kind == "bool":
@@ -52,12 +52,7 @@ def test_encoder_round_trips_through_protobuf(topic: str, size: int) -> None:
     data = spec.encoder()(values)
     msg = spec.message_class().FromString(data)
     for c in spec.scalars:
-        got = getattr(msg, c.name)
-        if c.kind == "message":
-            for sub in c.message.scalars:
-                assert getattr(got, sub.name) == pytest.approx(values[c.name][sub.name]), sub.name
-        else:
-            assert got == pytest.approx(values[c.name]), c.name
+        assert getattr(msg, c.name) == pytest.approx(values[c.name]), c.name
     for _, cols in spec.groups:
         for c in cols:
             want = np.asarray(values[c.name])

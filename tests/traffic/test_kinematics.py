@@ -28,8 +28,8 @@ def test_constant_command_straight_line(u, z0):
     z = u + (z0 - u) * e
     v = v0 + u * t + (z0 - u) * xi * (1 - e)
     x = v0 * t + 0.5 * u * t**2 + (z0 - u) * xi * (t - xi * (1 - e))
-    np.testing.assert_allclose(traj.accel_mps2[:, 0], z, atol=2e-4)
-    np.testing.assert_allclose(traj.speed_mps[:, 0], v, atol=1e-6)
+    np.testing.assert_allclose(traj.accel_mps2[:, 0], z, atol=1e-12)
+    np.testing.assert_allclose(traj.speed_mps[:, 0], v, atol=1e-12)
     np.testing.assert_allclose(traj.x_m[:, 0], x, atol=1e-7)
     np.testing.assert_allclose(traj.y_m[:, 0], 0.0, atol=1e-12)
 

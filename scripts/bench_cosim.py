@@ -1,0 +1,175 @@
+"""Benchmark the co-simulation at paper scale against the bare libsumo loop, in the same run.
+
+Scenario: urban_4lane at high density (about 300 vehicles), 4 RSUs, M = 32, K = 64, T = 10, the ``voi``
+heuristic, 60 s of simulated time after a warm-up that fills the network. In the same process, on the same
+scenario, seed and SUMO options, it times:
+
+* the bare libsumo loop: ``simulationStep`` plus the snapshot (``SumoBackend.step``), no control;
+* the co-simulation without recording, with the time per component (traffic, radio, VoI, perception, safety,
+  policy) in milliseconds per simulated second;
+* the co-simulation with MCAP recording (the recording overhead);
+* the co-simulation at V ≈ 100, 300 and 1000 vehicles (``demand_v100``, ``demand_high``, ``demand_v1000``) to show
+  how the cost grows with V.
+
+Each timing is the median over ``--repeats`` runs. Goals (issue 4/5): real-time factor ≥ 4 on one core,
+≤ 5× the bare loop, cost from V = 300 to 1000 growing at most linearly, recording ≤ 10 % overhead.
+
+    python scripts/bench_cosim.py [--quick] [--json OUT] [--repeats N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+REPO = Path(__file__).resolve().parents[1]
+SCEN = REPO / "sumo_scenarios" / "urban_4lane"
+CFG = SCEN / "urban_4lane.sumocfg"
+DEMANDS = {100: ("demand_v100.rou.xml", 120.0), 300: ("demand_high.rou.xml", 120.0),
+           1000: ("demand_v1000.rou.xml", 300.0)}
+
+
+def _setup(route: str, warmup_s: float, duration_s: float, policy: str = "voi"):
+    from isac_cosim import runner
+    from isac_cosim.config import load_config
+
+    cfg = load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}"])
+    return runner.prepare(CFG, cfg, [str(SCEN / route)], policy, duration_s)
+
+
+def bare_loop(run, duration_s: float) -> tuple[float, float]:
+    """(wall seconds, mean vehicles) of SUMO step + snapshot for ``duration_s`` after the warm-up."""
+    from isac_cosim import runner
+
+    backend = runner.make_backend(run)
+    snap = backend.start()
+    n = int(round(duration_s / run.long_slot_s))
+    vehicles = 0
+    t0 = time.perf_counter()
+    for _ in range(n):
+        snap = backend.step()
+        vehicles += snap.n_vehicles
+    wall = time.perf_counter() - t0
+    backend.close()
+    return wall, vehicles / n
+
+
+def cosim(run, duration_s: float, record_dir: Path | None = None) -> dict:
+    """Wall seconds, per-component ms per simulated second and mean vehicles of one co-simulation run."""
+    from agents.policy import make_policy
+    from isac_cosim import runner
+    from isac_cosim.cosim import CoSimulation
+
+    backend = runner.make_backend(run)
+    observers = []
+    recorder = None
+    if record_dir is not None:
+        from isac_cosim.recording import open_recorder
+
+        recorder = open_recorder(record_dir, run, runner.manifest(run, ["bench_cosim"]))
+        observers.append(recorder)
+    sim = CoSimulation(backend, run.rsus, run.config, make_policy(run.policy_name, run.config), observers)
+    sim.start()
+    sim.timers.seconds.clear()
+    vehicles = []
+    t0 = time.perf_counter()
+    metrics = sim.run(duration_s, lambda s: vehicles.append(sim.snapshot.n_vehicles))
+    wall = time.perf_counter() - t0
+    backend.close()
+    if recorder is not None:
+        recorder.close(metrics)
+    comps = {k: v / duration_s * 1e3 for k, v in sim.timers.seconds.items()}
+    comps["other"] = wall / duration_s * 1e3 - sum(comps.values())
+    return {"wall_s": wall, "components_ms": comps, "vehicles": statistics.mean(vehicles) if vehicles else 0.0}
+
+
+def median_of(fn, repeats: int) -> tuple[float, list]:
+    results = [fn() for _ in range(repeats)]
+    walls = [r["wall_s"] if isinstance(r, dict) else r[0] for r in results]
+    order = sorted(range(len(walls)), key=walls.__getitem__)
+    return statistics.median(walls), [results[i] for i in order]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="5 s runs after short warm-ups, one repeat (CI smoke)")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per timing; the median is reported (default 3)")
+    ap.add_argument("--no-scaling", action="store_true", help="skip the V = 100 / 1000 runs")
+    ap.add_argument("--json", help="write the results here")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    duration = 5.0 if args.quick else args.duration
+    repeats = 1 if args.quick else args.repeats
+    warm = (lambda v: 20.0) if args.quick else (lambda v: DEMANDS[v][1])
+
+    run = _setup(DEMANDS[300][0], warm(300), duration)
+    bare_wall, _ = median_of(lambda: bare_loop(run, duration), repeats)
+    wall, runs = median_of(lambda: cosim(run, duration), repeats)
+    med = runs[len(runs) // 2]
+    with tempfile.TemporaryDirectory() as tmp:
+        rec_wall, rec_runs = median_of(lambda: cosim(run, duration, Path(tempfile.mkdtemp(dir=tmp))), repeats)
+        rec_files = sorted(Path(tmp).rglob("*.mcap"))
+        rec_mb = rec_files[0].stat().st_size / 1e6 if rec_files else float("nan")
+    result = {
+        "scenario": "urban_4lane, demand_high", "policy": "voi", "duration_s": duration, "repeats": repeats,
+        "vehicles_mean": med["vehicles"], "rsus": len(run.rsus), "n_antennas": run.config.radio.n_antennas,
+        "n_resource_units": run.config.radio.n_resource_units, "short_slots": run.config.time.short_slots,
+        "wall_s_median": wall, "realtime_factor": duration / wall, "bare_sumo_wall_s_median": bare_wall,
+        "ratio_to_bare_sumo": wall / bare_wall, "components_ms": med["components_ms"],
+        "recording": {"wall_s_median": rec_wall, "overhead": rec_wall / wall - 1.0,
+                      "file_mb": rec_mb, "mb_per_sim_minute": rec_mb * 60.0 / duration},
+        "goals": {"realtime_factor_min": 4.0, "ratio_to_bare_sumo_max": 5.0, "recording_overhead_max": 0.10},
+    }
+    if not args.no_scaling:
+        scaling = []
+        for v in (100, 300, 1000):
+            r = run if v == 300 else _setup(DEMANDS[v][0], warm(v), duration)
+            w, rs = (wall, runs) if v == 300 else median_of(lambda: cosim(r, duration), repeats)
+            mid = rs[len(rs) // 2]
+            scaling.append({"V_target": v, "vehicles_mean": mid["vehicles"], "wall_ms_per_sim_s": w / duration * 1e3,
+                            "components_ms": mid["components_ms"]})
+        base = scaling[1]
+        for s in scaling:
+            s["cost_ratio_to_V300"] = s["wall_ms_per_sim_s"] / base["wall_ms_per_sim_s"]
+            s["vehicle_ratio_to_V300"] = s["vehicles_mean"] / base["vehicles_mean"]
+        result["scaling"] = scaling
+        result["scaling_at_most_linear"] = scaling[2]["cost_ratio_to_V300"] <= scaling[2]["vehicle_ratio_to_V300"]
+    _print(result)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def _print(r: dict) -> None:
+    print(f"urban_4lane high density: {r['vehicles_mean']:.0f} vehicles, {r['rsus']} RSUs, M = {r['n_antennas']}, "
+          f"K = {r['n_resource_units']}, T = {r['short_slots']}, policy voi, {r['duration_s']:.0f} s simulated, "
+          f"median of {r['repeats']}")
+    print(f"  co-simulation        {r['wall_s_median']:7.2f} s wall   real-time factor {r['realtime_factor']:5.2f}  "
+          f"(goal ≥ 4)")
+    print(f"  bare libsumo loop    {r['bare_sumo_wall_s_median']:7.2f} s wall   co-simulation / bare "
+          f"{r['ratio_to_bare_sumo']:5.2f}  (goal ≤ 5)")
+    rec = r["recording"]
+    print(f"  with MCAP recording  {rec['wall_s_median']:7.2f} s wall   overhead {100 * rec['overhead']:5.1f} %  "
+          f"(goal ≤ 10 %), {rec['mb_per_sim_minute']:.1f} MB per simulated minute")
+    print("  ms per simulated second: " + ", ".join(f"{k} {v:.1f}" for k, v in r["components_ms"].items()))
+    for s in r.get("scaling", []):
+        print(f"  V ≈ {s['vehicles_mean']:6.0f}: {s['wall_ms_per_sim_s']:7.1f} ms per simulated second "
+              f"(× {s['cost_ratio_to_V300']:.2f} of V300 for × {s['vehicle_ratio_to_V300']:.2f} vehicles)")
+    if "scaling_at_most_linear" in r:
+        print(f"  cost grows at most linearly from V300 to V1000: {r['scaling_at_most_linear']}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,104 @@
+"""The RL environments: PettingZoo conformance and seeding, TorchRL specs, action handling (needs SUMO)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from isac_cosim.env import parallel_env
+
+from scenario_paths import TINY, URBAN
+
+pytestmark = pytest.mark.sumo
+
+URBAN_SHORT = dict(time__warmup_s=90, time__duration_s=1.5)
+
+
+def test_parallel_api_on_tiny_with_agents_entering_and_leaving():
+    env = parallel_env(TINY, time__duration_s=30)
+    entered, left = set(), set()
+    obs, _ = env.reset(seed=0)
+    start = set(env.agents)
+    while env.agents:
+        obs, rew, term, trunc, info = env.step({a: env.action_space(a).sample() for a in env.agents})
+        entered |= set(env.agents) - start
+        left |= {a for a, t in term.items() if t}
+    assert entered and left, "CAVs depart into and arrive out of the episode"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parallel_api_test(parallel_env(TINY, time__duration_s=30), num_cycles=3000)
+
+
+def test_parallel_api_and_seed_on_urban():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parallel_api_test(parallel_env(URBAN, **URBAN_SHORT), num_cycles=200)
+    parallel_seed_test(lambda: parallel_env(URBAN, **URBAN_SHORT), num_cycles=150)
+
+
+def test_parallel_seed_on_tiny():
+    parallel_seed_test(lambda: parallel_env(TINY, time__duration_s=5), num_cycles=500)
+
+
+def test_time_scales_are_explicit_and_actions_are_checked():
+    env = parallel_env(TINY, time__duration_s=5, time__warmup_s=4)
+    obs, info = env.reset(seed=1)
+    cav = next(a for a in env.agents if a.startswith("cav"))
+    assert info[cav]["phase"] == "long"
+    phases = []
+    for k in range(25):
+        acts = {a: env.action_space(a).sample() for a in env.agents}
+        acts[cav] = np.full(env.action_space(cav).shape, 3.0, np.float32)
+        obs, rew, term, trunc, info = env.step(acts)
+        phases.append(info["rsu_0"]["phase"])
+        assert info["rsu_0"]["clipped"] >= env.action_space(cav).shape[0], "out-of-bounds actions are counted"
+    assert phases[:11] == ["short"] * 9 + ["long", "short"], "phase of the next step: long every T = 10 steps"
+    names = env.cav_names + env.rsu_names
+    with pytest.raises(ValueError, match="expected shape"):
+        env.step({cav: np.zeros(3)})
+    with pytest.raises(KeyError, match="unknown agent"):
+        env.step({"cav_999999": np.zeros(10)})
+    assert set(env.possible_agents) == set(names)
+    env.close()
+
+
+def test_rewards_follow_the_documented_bounds():
+    env = parallel_env(TINY, time__duration_s=10, time__warmup_s=3)
+    env.reset(seed=2)
+    w = env.core.config.agents.reward
+    cav_r, rsu_r = [], []
+    def action(agent):
+        a = np.zeros(env.action_space(agent).shape, np.float32)
+        if agent.startswith("cav"):
+            a[2:] = 1.0  # request every candidate
+        return a
+
+    while env.agents:
+        _, rew, _, _, _ = env.step({a: action(a) for a in env.agents})
+        cav_r += [r for a, r in rew.items() if a.startswith("cav")]
+        rsu_r += [r for a, r in rew.items() if a.startswith("rsu")]
+    cav_r, rsu_r = np.array(cav_r), np.array(rsu_r)
+    assert cav_r.max() <= w.w_ttc + 1e-6 and cav_r.min() >= -(w.w_risk + w.collision_penalty + 10)
+    assert (cav_r < w.w_ttc).any(), "closing CAVs earn less than the TTC cap"
+    assert rsu_r.max() <= 0.0 and (rsu_r < 0).any(), "RSUs pay for CRBs"
+
+
+@pytest.mark.parametrize("scenario, overrides", [(TINY, ["time.warmup_s=8", "time.duration_s=5"]),
+                                                 (URBAN, ["time.warmup_s=60", "time.duration_s=1"])])
+def test_torchrl_env_passes_check_env_specs(scenario, overrides):
+    import torch
+    from torchrl.envs.utils import check_env_specs
+
+    from isac_cosim.config import load_config
+    from isac_cosim.env.torchrl import IsacTorchEnv
+
+    torch.set_num_threads(1)
+    env = IsacTorchEnv(scenario, load_config(None, overrides))
+    check_env_specs(env)
+    td = env.rollout(20, break_when_any_done=False)
+    assert td["next", "cav", "reward"].shape[-2:] == (env.core.layout.n_cav, 1)
+    assert td["next", "cav", "mask"].any(), "some CAV slots are bound"
+    env.close()
