@@ -14,6 +14,8 @@ following on the CAV's own leader view, lane keeping) and differs in what it ask
 * ``aoi``: the pairs whose information is oldest first.
 * ``ttc``: the pairs with the smallest closing TTC first (ties: gap).
 * ``genie``: perfect states of every vehicle at every CAV (an upper bound); no radio traffic.
+* ``liu_lite``, ``dou_lite``: the literature benchmarks of the seed paper, reduced as MODEL 12 says (see their
+  classes).
 
 Budget rule and RU demand (shared, ``isac_cosim/planning.py``): request pairs are taken in the baseline's
 priority order while the RU-streams they need fit into the slot; a CAV asks for the RUs its items need, a
@@ -28,7 +30,9 @@ import numpy as np
 from isac_cosim.config import Config
 from isac_cosim.control import cth_acceleration, lane_keeping_steer
 from isac_cosim.decisions import Controls, LongTermView, RadioPlan, ShortTermView
-from isac_cosim.planning import budgeted, default_radio_plan
+from isac_cosim.planning import budgeted, default_radio_plan, items_per_ru
+from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi
+from isac_cosim.radio.sensing import echo_beta2, echo_snr_tot
 
 
 class HeuristicPolicy:
@@ -195,7 +199,108 @@ class Genie(HeuristicPolicy):
         return Controls(u, alpha, None)
 
 
+class LiuLite(HeuristicPolicy):
+    """MODEL 12 ``liu_lite`` (after Z. Liu et al. 2023, STAR-RIS-empowered ISAC, sensing-SNR maximisation).
+
+    The V2I road has no RIS, so this is the RIS-free reduction: per RSU and RU, x = √p_c w_c ζ_c + √p_s w_s s with
+    angle-MRT beams toward the communication user c and the sensing target t, and the split that maximises the
+    illumination p_c g_tc + p_s g_ts subject to SINR_c ≥ Γ,
+
+        p_s* = (P − Γ(I + σ²)/(|α_c|² g_cc)) / (1 + Γ g_cs/g_cc),   p_c = P − p_s*   (comm only when p_s* < 0),
+
+    Γ being the SINR the user's items need on its RUs (``isac_cosim/radio_modes.py``). Targets in round robin (the
+    candidates whose information is oldest, one per CAV and slot, sensed by the overlays, not by RUs of their
+    own); sensing metric SNR; no CRB and no Doppler (track speeds by differencing positions); no VoI or TTC.
+    """
+
+    name = "liu_lite"
+    static_requests = False
+
+    def requests(self, view: ShortTermView) -> np.ndarray:
+        c = view.candidates
+        age = np.where(c.rows >= 0, np.minimum(view.candidate_age_s, 1e6), -np.inf)
+        out = np.zeros(c.rows.shape, bool)
+        has = np.isfinite(age).any(axis=1)
+        out[np.flatnonzero(has), np.argmax(age, axis=1)[has]] = True
+        return out
+
+    def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
+        n_items = view.pending_items + requests.sum(axis=1)
+        plan = default_radio_plan(view, np.zeros_like(requests))
+        demand = plan.demand_ru.copy()
+        cav = np.flatnonzero(n_items > 0)
+        if cav.size:
+            per_ru = items_per_ru(view, view.cav_rows[cav])
+            demand[view.cav_rows[cav]] = np.minimum(np.ceil(n_items[cav] / np.maximum(per_ru, 1)),
+                                                    self.config.radio.comm_rus_max)
+        items = np.zeros(view.snapshot.n_vehicles)
+        items[view.cav_rows] = n_items
+        targets = np.unique(view.candidates.rows[requests])
+        return RadioPlan(demand, np.maximum(plan.weight, items), beam="angle_mrt", items=items, mode="liu",
+                         overlay_targets=targets, doppler=False)
+
+
+class DouLite(HeuristicPolicy):
+    """MODEL 12 ``dou_lite`` (after Dou et al. 2023, sensing-efficient NOMA-aided ISAC; reconstructed from its
+    abstract).
+
+    1. NOMA pairing: CAVs inside one beam (|u₁ − u₂| < 1/M) and one cluster share one beam and their RUs; the far
+       user's share a_f ≥ ½ is the minimum that meets its rate, the near user cancels it (SIC):
+       SINR_f = a_f p g_f / ((1 − a_f) p g_f + I_f + σ²), SINR_n = (1 − a_f) p g_n / (I_n + σ²).
+    2. Sensing mutual information of target t over its G_t resource elements: I_t = G_t log₂(1 + SNR_tot/G_t);
+       a target counts as sensed if I_t ≥ I_req (:data:`I_REQ_BITS`).
+    3. Schedule: c_t, the RUs target t needs for I_t ≥ I_req (from its predicted one-RU echo SNR, MODEL 6, at its
+       nearest RSU); sort ascending and add targets while the RU budget left after the users' minimum needs
+       allows (this maximises the count). Every CAV that has a scheduled target as candidate requests its report.
+    4. No Doppler (angle and range only; speeds by differencing tracks). No VoI or TTC.
+    """
+
+    name = "dou_lite"
+    static_requests = True
+    I_REQ_BITS = 120.0
+    """I_req: about the MI of one RU at the 20 dB detection threshold (G = 224, SNR 100: 224·log₂(1.45) ≈ 119 bit)."""
+
+    def requests(self, view: ShortTermView) -> np.ndarray:
+        slot_start = view.snapshot.time_s
+        if self._cached is not None and self._cached[0] == slot_start:
+            return self._cached[1]
+        cfg = self.config.radio
+        c = view.candidates
+        targets = np.unique(c.rows[c.rows >= 0])
+        out = np.zeros(c.rows.shape, bool)
+        if targets.size:
+            snr1 = one_ru_echo_snr(view, targets)
+            cost = rus_needed_for_mi(snr1, self.I_REQ_BITS, cfg.n_resource_units, cfg.tones_per_ru * cfg.n_symbols)
+            n_rsu = view.rsu_pos_m.shape[0]
+            users = int(np.count_nonzero(view.pending_items > 0)) + len(view.cav_ids)
+            budget = max(cfg.n_resource_units * n_rsu // max(min(cfg.cluster_size, n_rsu), 1) - users, 0)
+            chosen = targets[dou_schedule(cost, budget)]
+            out = np.isin(c.rows, chosen) & (c.rows >= 0)
+            self._cost = dict(zip(targets.tolist(), cost.tolist()))
+        self._cached = (slot_start, out)
+        return out
+
+    def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
+        plan = default_radio_plan(view, requests)
+        rc, rk = np.nonzero(requests)
+        if rc.size:
+            targets = view.candidates.rows[rc, rk]
+            cost = np.array([self._cost.get(t, self.config.radio.sense_rus) for t in targets.tolist()])
+            plan.demand_ru[targets] = np.maximum(cost, 1)
+        return RadioPlan(plan.demand_ru, plan.weight, beam="angle_mrt", items=plan.items, mode="dou", doppler=False)
+
+
+def one_ru_echo_snr(view: ShortTermView, rows: np.ndarray) -> np.ndarray:
+    """Predicted SNR_tot (n,) of one RU of an angle-MRT beam at full per-RU power toward each vehicle at ``rows``
+    from its nearest RSU (MODEL 6: M_r·N_s·|β|²·(P_r/K)·M / σ²_tone at the predicted distance)."""
+    cfg = view.config.radio
+    near = view.clusters[rows, 0]
+    d = np.linalg.norm(view.veh_pos_m[rows] - view.rsu_pos_m[near], axis=1)
+    gain = cfg.rsu_power_w / cfg.n_resource_units * cfg.n_antennas
+    return echo_snr_tot(echo_beta2(d, cfg.wavelength_m, cfg.rcs_m2), gain, cfg)
+
+
 BASELINES: dict[str, type[HeuristicPolicy]] = {
     cls.name: cls for cls in (NoSharing, Nearest, ValueOfInformation, ShareAll, RandomPairs, AgeOfInformation,
-                              GreedyTTC, Genie)
+                              GreedyTTC, Genie, LiuLite, DouLite)
 }

@@ -24,7 +24,7 @@ from typing import Callable, Iterator, Protocol, Sequence
 
 import numpy as np
 
-from isac_cosim import safety
+from isac_cosim import radio_modes, safety
 from isac_cosim.config import Config
 from isac_cosim.decisions import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
 from isac_cosim.errors import NumericalError
@@ -45,6 +45,10 @@ BROADCAST_SLOTS = 4
 """Candidate CAV broadcasts per CAV (MODEL 8 long-term candidates): the CAVs nearest ahead, leader first."""
 MIN_LOS_COSINE = 0.05
 """Radial velocities whose line of sight is this close to perpendicular to the road give no speed estimate."""
+DIFFERENCING_BASELINE_S = 0.3
+"""Without Doppler, track speeds difference positions at least this far apart in time."""
+UNKNOWN_SPEED_VAR = 1e4
+"""Variance [m²/s²] recorded for a track speed nothing measured (ignored by the fusion)."""
 
 
 @dataclass(frozen=True)
@@ -191,12 +195,15 @@ class CoSimulation:
         self.long_slot_s = backend.step_length_s
         self.n_short = config.time.short_slots
         self.short_slot_s = self.long_slot_s / self.n_short
-        seeds = np.random.SeedSequence(config.seed).spawn(3)
+        seeds = np.random.SeedSequence(config.seed).spawn(4)
         self.rng_radio = np.random.default_rng(seeds[0])
+        self.rng_probe = np.random.default_rng(seeds[3])
+        """Noise of the first pass of the two-pass benchmark radio modes (``radio_modes.py``)."""
         self.perception = Perception(config.perception, np.random.default_rng(seeds[1]))
         self.policy.reset(int(seeds[2].generate_state(1)[0]))
         self.dynamics = CavDynamics(config.traffic.dynamics)
         self.scheduler = make_scheduler(config.radio.scheduler, config.radio.ru_pattern)
+        self._liu_rr = radio_modes.LiuRoundRobin(len(rsus))
         self.registry = VehicleRegistry()
         self.truth = safety.SafetyAccumulator(self.short_slot_s)
         self.own_view = safety.SafetyAccumulator(self.short_slot_s)
@@ -533,13 +540,28 @@ class CoSimulation:
         pos, vel = short.veh_pos_m, short.veh_vel_mps
         demand = np.asarray(plan.demand_ru, np.int64)
         active = np.flatnonzero(demand > 0)
+        targets = None
+        if plan.mode == "liu" and plan.overlay_targets is not None and len(plan.overlay_targets):
+            active = np.union1d(active, np.asarray(plan.overlay_targets, np.int64))
+            targets = np.searchsorted(active, np.asarray(plan.overlay_targets, np.int64))
         keys = self._vidx[active]
         cl = clusters[active][:, :1] if plan.beam == "single_rsu" else clusters[active]
-        alloc = self.scheduler.schedule(demand[active], cl, len(self.rsu_ids), cfg.n_resource_units,
-                                        weight=np.asarray(plan.weight, float)[active], veh_keys=keys)
+        weight = np.asarray(plan.weight, float)[active]
         geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
         beams = self._beams(plan, short, active)
-        outcome = evaluate_slot(geom, beams, alloc, cfg, self.rng_radio)
+        items = np.zeros(active.size) if plan.items is None else np.asarray(plan.items, float)[active]
+        if plan.mode == "dou":
+            outcome, alloc = radio_modes.dou_slot(geom, beams, demand[active], self.scheduler.schedule, items, cl,
+                                                  weight, keys, self.short_slot_s, cfg, self.rng_radio,
+                                                  self.rng_probe)
+        else:
+            alloc = self.scheduler.schedule(demand[active], cl, len(self.rsu_ids), cfg.n_resource_units,
+                                            weight=weight, veh_keys=keys)
+            if targets is not None:
+                outcome = radio_modes.liu_slot(geom, beams, alloc, targets, items, self.short_slot_s, cfg,
+                                               self.rng_radio, self.rng_probe, self._liu_rr)
+            else:
+                outcome = evaluate_slot(geom, beams, alloc, cfg, self.rng_radio)
         bad = ~np.isfinite(outcome.rate_bps)
         if bad.any():
             vid = snap.ids[active[np.flatnonzero(bad)[0]]]
@@ -551,7 +573,7 @@ class CoSimulation:
         self.stats.short_slots += 1
         self.stats.sensed_pairs += int(outcome.detected.size)
         self.stats.detected_pairs += int(np.count_nonzero(outcome.detected))
-        self._update_tracks(snap, pos, active, outcome)
+        self._update_tracks(snap, short.time_s, pos, active, outcome, plan.doppler)
         return outcome, active, alloc
 
     def _beams(self, plan: RadioPlan, short: ShortTermView, active: np.ndarray) -> Beams:
@@ -564,34 +586,41 @@ class CoSimulation:
         kind = "csi_mrt" if plan.beam == "single_rsu" else plan.beam
         return Beams(kind, power_scale=scale)
 
-    def _update_tracks(self, snap: TrafficSnapshot, pos: np.ndarray, active: np.ndarray,
-                       outcome: RadioOutcome) -> None:
-        """Fuse this slot's detections into the network's tracks (position: radio fusion; speed: radial speeds
-        projected on the lane direction, inverse-variance fused over RSUs)."""
+    def _update_tracks(self, snap: TrafficSnapshot, time_s: float, pos: np.ndarray, active: np.ndarray,
+                       outcome: RadioOutcome, doppler: bool = True) -> None:
+        """Fuse this slot's detections into the network's tracks: the position from the radio's fusion; the speed
+        from the radial speeds projected on the lane direction, inverse-variance fused over RSUs, or, without
+        Doppler, by differencing positions over at least ``DIFFERENCING_BASELINE_S``."""
         det = np.flatnonzero(outcome.detected)
         if det.size == 0:
             return
         pv = outcome.pair_veh[det]
-        pr = outcome.pair_rsu[det]
-        rows = active[pv]
-        los = pos[rows] - self.rsu_pos_m[pr]
-        los /= np.linalg.norm(los, axis=1, keepdims=True)
-        heading = snap.heading_rad[rows]
-        cosine = np.cos(heading) * los[:, 0] + np.sin(heading) * los[:, 1]
-        usable = np.abs(cosine) >= MIN_LOS_COSINE
         n_a = active.size
-        w = np.where(usable, cosine**2 / outcome.var_vr_m2ps2[det], 0.0)
-        s = np.where(usable, -outcome.vr_hat_mps[det] / np.where(usable, cosine, 1.0), 0.0)
-        wsum = np.bincount(pv, weights=w, minlength=n_a)
-        speed = np.bincount(pv, weights=w * s, minlength=n_a) / np.maximum(wsum, 1e-300)
-        inv_th = np.bincount(pv, weights=1.0 / outcome.crb_theta_rad2[det], minlength=n_a)
-        inv_d = np.bincount(pv, weights=1.0 / outcome.crb_d_m2[det], minlength=n_a)
         valid = np.flatnonzero(outcome.est_valid)
         index = self._vidx[active[valid]]
-        speed_var = np.where(wsum[valid] > 0, 1.0 / np.maximum(wsum[valid], 1e-300), np.inf)
-        speed_val = np.where(wsum[valid] > 0, speed[valid], snap.speed_mps[active[valid]])
-        self.perception.tracks.update(index, snap.time_s, outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid],
-                                      speed_val, np.where(np.isfinite(speed_var), speed_var, 1e4))
+        tracks = self.perception.tracks
+        if doppler:
+            pr = outcome.pair_rsu[det]
+            rows = active[pv]
+            los = pos[rows] - self.rsu_pos_m[pr]
+            los /= np.linalg.norm(los, axis=1, keepdims=True)
+            heading = snap.heading_rad[rows]
+            cosine = np.cos(heading) * los[:, 0] + np.sin(heading) * los[:, 1]
+            usable = np.abs(cosine) >= MIN_LOS_COSINE
+            w = np.where(usable, cosine**2 / outcome.var_vr_m2ps2[det], 0.0)
+            s = np.where(usable, -outcome.vr_hat_mps[det] / np.where(usable, cosine, 1.0), 0.0)
+            wsum = np.bincount(pv, weights=w, minlength=n_a)
+            speed = np.bincount(pv, weights=w * s, minlength=n_a) / np.maximum(wsum, 1e-300)
+            speed_var = np.where(wsum[valid] > 0, 1.0 / np.maximum(wsum[valid], 1e-300), np.inf)
+            speed_val = np.where(wsum[valid] > 0, speed[valid], 0.0)
+        else:
+            speed_val, speed_var = tracks.differenced_speed(index, time_s, outcome.est_xy_m[valid],
+                                                            outcome.est_cov_xy_m2[valid],
+                                                            snap.heading_rad[active[valid]], DIFFERENCING_BASELINE_S)
+        inv_th = np.bincount(pv, weights=1.0 / outcome.crb_theta_rad2[det], minlength=n_a)
+        inv_d = np.bincount(pv, weights=1.0 / outcome.crb_d_m2[det], minlength=n_a)
+        tracks.update(index, time_s, outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid], speed_val,
+                      np.where(np.isfinite(speed_var), speed_var, UNKNOWN_SPEED_VAR))
         self._crb_theta.set(index, 1.0 / inv_th[valid])
         self._crb_d.set(index, 1.0 / inv_d[valid])
 

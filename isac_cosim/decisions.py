@@ -145,7 +145,7 @@ class ShortTermView:
 
 @dataclass(frozen=True)
 class RadioPlan:
-    """Short-term radio decision: RU demand, scheduler weights and beams, snapshot rows (V,).
+    """Short-term radio decision: RU demand, scheduler weights, beams and radio mode; snapshot rows (V,).
 
     demand_ru:   (V,) int64 RUs wanted per vehicle (CAVs: downlink; HDVs: sensing-only beams)
     weight:      (V,) float64 priority for the request-weighted scheduler (ignored by round robin)
@@ -159,6 +159,15 @@ class RadioPlan:
     beam: str = "angle_mrt"
     steer_offset_u: np.ndarray | None = None
     power_scale: np.ndarray | None = None
+    items: np.ndarray | None = None
+    """(V,) items each CAV expects this slot (the rate each needs; used by the ``liu``/``dou`` modes)."""
+    mode: str = "ofdma"
+    """'ofdma' (MODEL 5), 'liu' (sensing overlays, MODEL 12 liu_lite) or 'dou' (NOMA pairs, MODEL 12 dou_lite);
+    see ``isac_cosim/radio_modes.py``."""
+    overlay_targets: np.ndarray | None = None
+    """(L,) rows of the vehicles the ``liu`` mode's sensing beams illuminate (in round robin per RSU)."""
+    doppler: bool = True
+    """False: the network's tracks get speeds by differencing positions (benchmarks without Doppler)."""
 
 
 @runtime_checkable

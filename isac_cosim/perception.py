@@ -112,21 +112,26 @@ class NetworkTracks:
     def __init__(self, capacity: int = 1024) -> None:
         self._alloc(capacity)
 
+    _FIELDS = ("t", "xy", "cov", "speed", "speed_var", "anchor_t", "anchor_xy", "anchor_var")
+
     def _alloc(self, n: int) -> None:
         self.t = np.full(n, -np.inf)
         self.xy = np.full((n, 2), np.nan)
         self.cov = np.full((n, 2, 2), np.nan)
         self.speed = np.full(n, np.nan)
         self.speed_var = np.full(n, np.inf)
+        self.anchor_t = np.full(n, -np.inf)
+        self.anchor_xy = np.full((n, 2), np.nan)
+        self.anchor_var = np.full(n, np.inf)
 
     def _ensure(self, max_index: int) -> None:
         n = self.t.size
         if max_index < n:
             return
-        old = (self.t, self.xy, self.cov, self.speed, self.speed_var)
+        old = [getattr(self, f) for f in self._FIELDS]
         self._alloc(max(2 * n, max_index + 1))
-        for new, a in zip((self.t, self.xy, self.cov, self.speed, self.speed_var), old):
-            new[:n] = a
+        for name, a in zip(self._FIELDS, old):
+            getattr(self, name)[:n] = a
 
     def update(self, index: np.ndarray, t_s: float, xy_m: np.ndarray, cov_m2: np.ndarray, speed_mps: np.ndarray,
                speed_var: np.ndarray) -> None:
@@ -139,6 +144,27 @@ class NetworkTracks:
         self.cov[index] = cov_m2
         self.speed[index] = speed_mps
         self.speed_var[index] = speed_var
+
+    def differenced_speed(self, index: np.ndarray, t_s: float, xy_m: np.ndarray, cov_m2: np.ndarray,
+                          heading_rad: np.ndarray, baseline_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Speed along the heading from the displacement since each track's anchor (a position at least
+        ``baseline_s`` old); (speed (n,), variance (n,)); the anchor moves to the new position when used, and
+        vehicles without a usable anchor keep their previous speed estimate (inf variance if none)."""
+        self._ensure(int(index.max()) if index.size else 0)
+        dt = t_s - self.anchor_t[index]
+        use = np.isfinite(dt) & (dt >= baseline_s)
+        h = np.stack([np.cos(heading_rad), np.sin(heading_rad)], axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            speed = np.einsum("ij,ij->i", xy_m - self.anchor_xy[index], h) / dt
+            var = (0.5 * np.trace(cov_m2, axis1=1, axis2=2) + self.anchor_var[index]) / dt**2
+        speed = np.where(use, speed, self.speed[index])
+        var = np.where(use, var, self.speed_var[index])
+        reset = use | ~np.isfinite(self.anchor_t[index]) | (dt > 10 * baseline_s)
+        sel = index[reset]
+        self.anchor_t[sel] = t_s
+        self.anchor_xy[sel] = xy_m[reset]
+        self.anchor_var[sel] = 0.5 * np.trace(cov_m2[reset], axis1=1, axis2=2)
+        return np.nan_to_num(speed, nan=0.0), np.where(np.isfinite(speed), var, np.inf)
 
     def lookup(self, index: np.ndarray) -> tuple[np.ndarray, Estimates]:
         """(found (n,) bool, estimates in order; vehicles never sensed hold NaN and time −inf)."""

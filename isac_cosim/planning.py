@@ -78,4 +78,6 @@ def default_radio_plan(view: ShortTermView, requests: np.ndarray, beam: str | No
         targets = view.candidates.rows[rc, rk]
         demand[targets] = cfg.sense_rus
         np.add.at(weight, targets, 1.0)
-    return RadioPlan(demand, weight, beam=beam or cfg.beam)
+    items = np.zeros(n_veh)
+    items[view.cav_rows] = n_items
+    return RadioPlan(demand, weight, beam=beam or cfg.beam, items=items)

@@ -42,6 +42,7 @@ Rewards (weights ``agents.reward``):
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -196,6 +197,7 @@ class EnvCore:
         run = replace(self.run, config=replace(cfg, seed=self._seed))
         backend = runner.make_backend(run, isolate=self.isolate)
         self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers)
+        self._finalizer = weakref.finalize(self, backend.close)
         self.sim.start()
         n = self.layout.n_cav
         self.slot_vehicle = [None] * n

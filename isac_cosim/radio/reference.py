@@ -183,7 +183,10 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         aimed = (r, k) in sensing_beam and sensing_beam[(r, k)][0] == v
         return owner is not None and (owner == v or carries.get(owner) == v) or aimed
 
-    pairs = [(r, v) for r in range(n_rsu) for v in range(n_veh) if any(senses(r, v, k) for k in range(n_ru))]
+    sensed = {(r, v) for (r, _), v in served.items()}
+    sensed |= {(r, carries[v]) for (r, _), v in served.items() if v in carries}
+    sensed |= {(r, t) for (r, _), (t, _, _) in sensing_beam.items()}
+    pairs = sorted(sensed)
     n_pairs = len(pairs)
     z = rng.standard_normal((3, n_pairs)).tolist()
     floor_th = math.radians(config.floor_angle_deg)

@@ -8,11 +8,6 @@ torn file keeps only its complete chunks (research note §3). :class:`McapFile` 
 * registration of the log's channels (protobuf with the embedded descriptor set, or JSON with a JSON Schema);
 * a context manager and an idempotent :meth:`close`.
 
-:class:`BackgroundWriter` runs one :class:`McapFile` on a worker thread: the recorder only encodes messages and
-queues them, the worker calls ``add_message`` and compresses chunks (zstd releases the GIL), so that work
-overlaps with the co-simulation. Python runs signal handlers in the main thread only, so a KeyboardInterrupt
-can never tear a record the worker is writing.
-
 File naming of a run directory (:func:`segment_name`): ``run.mcap`` for an unsegmented run, else ``run-0001.mcap``,
 ``run-0002.mcap``, … (``recording.segment_s``).
 """
@@ -22,10 +17,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import queue
-import threading
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Mapping
 
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -125,90 +118,6 @@ class McapFile:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-_FLUSH, _METADATA, _CLOSE = "flush", "metadata", "close"
-
-
-class RecordingError(RuntimeError):
-    """The log could not be written (disk full, permissions, …); raised in the thread that records."""
-
-
-class BackgroundWriter:
-    """Owns a started :class:`McapFile` (channels registered) and writes it on a worker thread.
-
-    ``write`` only queues (``queue.SimpleQueue.put``); ``flush(wait=True)`` returns once everything queued so far
-    is in the OS, so the SIGKILL bound of :meth:`McapFile.flush` still holds; ``close`` finishes and renames the
-    file and joins the worker (idempotent; a second call after an interrupted one waits again). The worker is a
-    daemon thread, so a recorder nobody closed still finishes at interpreter exit through ``atexit``.
-    """
-
-    def __init__(self, file: McapFile) -> None:
-        self.file = file
-        self.path = file.path
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self.put = self._queue.put
-        self.error: BaseException | None = None
-        self._close_queued = False
-        self._thread = threading.Thread(target=self._run, name=f"mcap-writer {file.path.name}", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        f = self.file
-        get = self._queue.get
-        write = f.write
-        while True:
-            item = get()
-            head = item[0]
-            try:
-                if type(head) is int:
-                    write(*item)
-                elif head == _FLUSH:
-                    f.flush()
-                elif head == _METADATA:
-                    f.metadata(item[1], item[2])
-                elif head == _CLOSE:
-                    f.close(item[1])
-                    return
-            except BaseException as exc:  # noqa: BLE001  (reported to the recording thread, see check())
-                if self.error is None:
-                    self.error = exc
-                if head == _CLOSE:
-                    return
-            finally:
-                if head == _FLUSH:
-                    item[1].set()
-
-    def write(self, channel_id: int, time_ns: int, data: bytes, sequence: int = 0) -> None:
-        self.put((channel_id, time_ns, data, sequence))
-
-    def metadata(self, name: str, data: Mapping[str, str]) -> None:
-        self.put((_METADATA, name, dict(data)))
-
-    def check(self) -> None:
-        if self.error is not None:
-            raise RecordingError(f"{self.file.part_path}: writing the log failed: {self.error}") from self.error
-
-    def flush(self, wait: bool = True) -> None:
-        """Close the open chunk and hand it to the OS; with ``wait``, return when that is done."""
-        self.check()
-        done = threading.Event()
-        self.put((_FLUSH, done))
-        if wait:
-            done.wait()
-            self.check()
-
-    def close(self, rename: bool = True) -> Path:
-        if not self._close_queued:
-            self._close_queued = True
-            self.put((_CLOSE, rename))
-        self._thread.join()
-        self.check()
-        return self.path if rename else self.file.part_path
-
-    @property
-    def closed(self) -> bool:
-        return self._close_queued and not self._thread.is_alive()
 
 
 def json_text(value: object) -> str:

@@ -33,12 +33,13 @@ import numpy as np
 
 from isac_cosim.config import Config, RecordingConfig, to_dict
 from isac_cosim.recording import schemas
-from isac_cosim.recording.mcapfile import (PART_SUFFIX, RUN_STEM, BackgroundWriter, McapFile, flatten, json_text,
-                                           json_values, segment_name)
+from isac_cosim.recording.mcapfile import (PART_SUFFIX, RUN_STEM, McapFile, flatten, json_text, json_values,
+                                           segment_name)
 
 NS = 1_000_000_000
 
 
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
 _SAFETY_FIELDS = ("ttc_s", "threshold_s", "risky", "spacing_error_m", "velocity_error_mps")
 _SAFETY_FIELDS_OF = operator.attrgetter(*_SAFETY_FIELDS)
 
@@ -52,24 +53,26 @@ def _json(obj: Any) -> bytes:
 
 
 def _db(x: np.ndarray) -> np.ndarray:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return 10.0 * np.log10(x)
+    """10·log10(x); callers run under ``np.errstate(all="ignore")`` (0 → −inf)."""
+    return 10.0 * np.log10(x)
 
 
-class _Inline:
-    """The :class:`BackgroundWriter` interface, writing on the calling thread (``Recorder.background = False``)."""
+class _Deferred:
+    """Hold SIGINT/SIGTERM while the log is written (POSIX); they are delivered right after the block.
 
-    def __init__(self, file: McapFile) -> None:
-        self.file = file
-        self.path = file.path
-        self.write = file.write
-        self.metadata = file.metadata
+    Python raises KeyboardInterrupt at an arbitrary bytecode; inside the mcap Writer that could leave a torn
+    record in the open chunk. Blocking the signals around each write costs two syscalls per long-term slot.
+    """
 
-    def flush(self, wait: bool = True) -> None:
-        self.file.flush()
+    __slots__ = ("_old",)
+    enabled = hasattr(signal, "pthread_sigmask")
 
-    def close(self, rename: bool = True) -> Path:
-        return self.file.close(rename)
+    def __enter__(self) -> None:
+        self._old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED) if self.enabled else None
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
 
 
 class Recorder:
@@ -78,9 +81,6 @@ class Recorder:
     ``config`` is the run's resolved configuration (its ``recording`` section applies), ``manifest`` the run
     manifest (stored as metadata; its ``rsus`` feed the Foxglove view), ``long_slot_s`` Δ.
     """
-
-    background = True
-    """Write (add_message, compression) on a worker thread; False writes on the calling thread."""
 
     def __init__(self, out_dir: Path, config: Config, manifest: dict, long_slot_s: float) -> None:
         self.out_dir = Path(out_dir)
@@ -110,11 +110,12 @@ class Recorder:
         self._last_flush_ns: int | None = None
         self._segment = 0
         self._segment_start_ns: int | None = None
-        self._file: BackgroundWriter | None = None
+        self._file: McapFile | None = None
         self._needs_preamble = True
         self.paths: list[Path] = []
         self.closed = False
         self._old_sigterm: Any = None
+        self.out_dir.mkdir(parents=True, exist_ok=True)
         self._remove_stale()
         self._open_file()
         atexit.register(self._close_at_exit)
@@ -140,7 +141,7 @@ class Recorder:
         f.metadata("config", flatten("", to_dict(self.config), {}))
         f.metadata("manifest", json_values(self.manifest))
         self._ids = {t: f.log_channel(t) for t in self._topics}
-        self._file = BackgroundWriter(f) if self.background else _Inline(f)
+        self._file = f
         self._needs_preamble = True
         self.paths.append(f.path)
 
@@ -179,7 +180,7 @@ class Recorder:
     def on_long_slot(self, record) -> None:  # noqa: ANN001  (cosim.LongSlotRecord)
         if self.closed:
             return
-        with np.errstate(all="ignore"):
+        with _Deferred(), np.errstate(all="ignore"):
             self._write_short_slots()
             self._long_slot(record)
 
@@ -308,43 +309,48 @@ class Recorder:
     _get_vehicle = operator.attrgetter(*_VEHICLE_FIELDS)
 
     def _write_radio(self, recs: list, idx: np.ndarray, t_ns: int, base: dict) -> None:
+        """/radio/allocation and /radio/slot of the recorded short-term slots ``recs`` (vectorised over them)."""
         cat = np.concatenate
         sub = np.array([r.slot_index for r in recs], np.int64)
-        va = [idx.take(r.veh_rows) for r in recs]
         outs = [r.outcome for r in recs]
         allocs = [r.allocation for r in recs]
-        entries = [a.entries for a in allocs]
         pair = dict(zip(self._PAIR_FIELDS, zip(*map(self._get_pair, outs))))
         veh = dict(zip(self._VEHICLE_FIELDS, zip(*map(self._get_vehicle, outs))))
-        n_veh = [v.size for v in va]
-        n_ru = allocs[0].rho.shape[1]
-        v_sub = np.repeat(sub, n_veh)
-        e_sub = np.repeat(sub, [e[0].size for e in entries])
-        entry_vehicle = cat([v.take(e[1]) for v, e in zip(va, entries)])
+        veh_rows = [r.veh_rows for r in recs]
+        n_veh = np.array([v.size for v in veh_rows], np.int64)
+        offset = np.cumsum(n_veh) - n_veh
+        vehicles = idx.take(cat(veh_rows))
+        entries = [a.entries for a in allocs]
+        n_entry = [e[0].size for e in entries]
+        entry_row = cat([e[1] for e in entries]) + np.repeat(offset, n_entry)
         entry_ru = cat([e[0] for e in entries])
-        vehicles = cat(va)
-        clusters = [a.clusters for a in allocs]
+        entry_vehicle = vehicles.take(entry_row)
+        v_sub = np.repeat(sub, n_veh)
+        clusters = cat([a.clusters for a in allocs])
+        n_ru = allocs[0].rho.shape[1]
+        c_size = clusters.shape[1]
         self._write_proto("/radio/allocation", t_ns, {
-            **base, "n_ru": n_ru, "cluster_size": clusters[0].shape[1], "vehicle_sub_slot": v_sub,
-            "vehicle": vehicles, "vehicle_n_ru": cat([np.bincount(e[1], minlength=n) for e, n in zip(entries, n_veh)]),
-            "cluster_sub_slot": np.repeat(sub, [c.size for c in clusters]),
-            "cluster_vehicle": cat([np.repeat(v, c.shape[1]) for v, c in zip(va, clusters)]),
-            "cluster_rsu": cat([c.ravel() for c in clusters])})
+            **base, "n_ru": n_ru, "cluster_size": c_size, "vehicle_sub_slot": v_sub, "vehicle": vehicles,
+            "vehicle_n_ru": np.bincount(entry_row, minlength=vehicles.size),
+            "cluster_sub_slot": np.repeat(v_sub, c_size), "cluster_vehicle": np.repeat(vehicles, c_size),
+            "cluster_rsu": clusters})
         est = cat(veh["est_xy_m"])
         cov = cat(veh["est_cov_xy_m2"])
-        sinr = cat([s.ravel().take(e[1] * s.shape[1] + e[0]) for s, e in zip(veh["sinr"], entries)])
+        sinr = cat(veh["sinr"]).ravel().take(entry_row * n_ru + entry_ru)
+        n_pair = [p.size for p in pair["pair_rsu"]]
         values = {
             **base, "slot_sub_slot": sub, "slot_coherent": np.array(veh["coherent"], bool),
             "vehicle_sub_slot": v_sub, "vehicle": vehicles, "rate_bps": cat(veh["rate_bps"]),
             "est_valid": cat(veh["est_valid"]), "est_x_m": est[:, 0], "est_y_m": est[:, 1],
             "est_var_x_m2": cov[:, 0, 0], "est_cov_xy_m2": cov[:, 0, 1], "est_var_y_m2": cov[:, 1, 1],
-            "entry_sub_slot": e_sub, "entry_vehicle": entry_vehicle, "entry_ru": entry_ru, "entry_sinr_db": _db(sinr),
-            "pair_sub_slot": np.repeat(sub, [p.size for p in pair["pair_rsu"]]),
-            "pair_vehicle": cat([v.take(p) for v, p in zip(va, pair["pair_veh"])]),
+            "entry_sub_slot": np.repeat(sub, n_entry), "entry_vehicle": entry_vehicle, "entry_ru": entry_ru,
+            "entry_sinr_db": _db(sinr), "pair_sub_slot": np.repeat(sub, n_pair),
+            "pair_vehicle": vehicles.take(cat(pair["pair_veh"]) + np.repeat(offset, n_pair)),
             "pair_snr_echo_db": _db(cat(pair["snr_echo_tot"])), "pair_n_ru": cat(pair["n_ru"]),
             **{f"pair_{k.removeprefix('pair_')}": cat(pair[k]) for k in self._PAIR_FIELDS[:-2] if k != "n_ru"}}
         if self.radio_mode == "all":
             shapes = [o.d_m.shape for o in outs]
+            va = np.split(vehicles, np.cumsum(n_veh)[:-1])
             values.update(
                 geom_sub_slot=np.repeat(sub, [a * b for a, b in shapes]),
                 geom_rsu=cat([np.repeat(np.arange(a), b) for a, b in shapes]),
@@ -405,20 +411,21 @@ class Recorder:
 
     # ------------------------------------------------------------------------------------------ closing
     def close(self, metrics: dict | None = None) -> list[Path]:
-        """Finish the current file (with ``metrics`` stored as metadata ``metrics``), rename it; idempotent.
-
-        A close interrupted while it waits for the writer thread is completed by the next call (or at exit).
-        """
-        if not self.closed:
-            if self._file is not None:
-                with np.errstate(all="ignore"):
-                    self._write_short_slots()
+        """Write the pending short-term slots, finish the current file (with ``metrics`` stored as metadata
+        ``metrics``) and rename it; idempotent."""
+        if self.closed:
+            return self.paths
+        with _Deferred():
             self.closed = True
-            if self._file is not None and metrics:
-                self._file.metadata("metrics", json_values(metrics))
-        if self._file is not None:
-            self._file.close()
-        atexit.unregister(self._close_at_exit)
+            atexit.unregister(self._close_at_exit)
+            if self._file is not None:
+                try:
+                    with np.errstate(all="ignore"):
+                        self._write_short_slots()
+                    if metrics:
+                        self._file.metadata("metrics", json_values(metrics))
+                finally:
+                    self._file.close()
         return self.paths
 
     def _close_at_exit(self) -> None:

@@ -103,34 +103,35 @@ class MessageSpec:
     # ------------------------------------------------------------------------------------------ encoding
     def encoder(self) -> Callable[[Mapping[str, Any]], bytes]:
         """A function mapping {field name: scalar or array} to the wire bytes; missing names are left out."""
-        plan: list[tuple[str, Callable[[Any], bytes]]] = []
-        for number, col, repeated in self.fields():
-            plan.append((col.name, _field_encoder(number, col, repeated)))
+        plan = [(col.name, _field_encoder(number, col, repeated)) for number, col, repeated in self.fields()]
 
         def encode(values: Mapping[str, Any]) -> bytes:
-            parts = []
+            parts: list = []
+            get = values.get
             for name, enc in plan:
-                v = values.get(name)
+                v = get(name)
                 if v is not None:
-                    parts.append(enc(v))
+                    enc(v, parts)
             return b"".join(parts)
 
         return encode
 
 
-def _field_encoder(number: int, col: Col, repeated: bool) -> Callable[[Any], bytes]:
+def _field_encoder(number: int, col: Col, repeated: bool) -> Callable[[Any, list], None]:
+    """``(value, parts)`` → appends the field's encoding to ``parts``."""
     kind = col.kind
     if repeated:
         if kind == "string":
             t = wire.tag(number, wire.WIRE_LEN)
-            return lambda v: b"".join(wire.scalar_string(t, s) or t + b"\x00" for s in v)
+            return lambda v, parts: parts.extend(wire.scalar_string(t, s) or t + b"\x00" for s in v)
         return wire.packed_encoder(number, kind)
     t = wire.tag(number, _WIRE_TYPES[kind])
-    return {"double": lambda v: wire.scalar_double(t, v), "float": lambda v: wire.scalar_float(t, v),
-            "uint32": lambda v: wire.scalar_varint(t, v), "uint64": lambda v: wire.scalar_varint(t, v),
-            "bool": lambda v: wire.scalar_varint(t, bool(v)), "sint32": lambda v: wire.scalar_svarint(t, v),
-            "sint64": lambda v: wire.scalar_svarint(t, v), "string": lambda v: wire.scalar_string(t, v),
-            "fixed32": lambda v: t + struct.pack("<I", v) if v else b""}[kind]
+    scalar = {"double": wire.scalar_double, "float": wire.scalar_float, "uint32": wire.scalar_varint,
+              "uint64": wire.scalar_varint, "bool": lambda tg, v: wire.scalar_varint(tg, bool(v)),
+              "sint32": wire.scalar_svarint, "sint64": wire.scalar_svarint, "string": wire.scalar_string,
+              "fixed32": lambda tg, v: tg + struct.pack("<I", v) if v else b"",
+              "sfixed64": lambda tg, v: tg + struct.pack("<q", v) if v else b""}[kind]
+    return lambda v, parts: parts.append(scalar(t, v))
 
 
 # ---------------------------------------------------------------------------------------------- messages

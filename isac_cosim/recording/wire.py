@@ -131,24 +131,26 @@ def array_payload(kind: str, values) -> bytes:  # noqa: ANN001
 
 
 def packed_encoder(field_number: int, kind: str):  # noqa: ANN201
-    """A function column → encoded packed field (b"" for an empty column), as lean as possible per call."""
+    """A function ``(column, parts)`` that appends the packed field's header and payload to ``parts``.
+
+    Fixed-width payloads are appended as contiguous NumPy arrays (``bytes.join`` reads their buffer), so a
+    column that already has the wire dtype is copied once, into the message. Empty columns append nothing.
+    """
     t = tag(field_number, WIRE_LEN)
-    dtype = _FIXED.get(kind)
+    dtype = _FIXED.get(kind) or ("|b1" if kind == "bool" else None)
     if dtype is not None:
-        def enc_fixed(values) -> bytes:  # noqa: ANN001
-            b = np.asarray(values, dtype=dtype).tobytes()
-            return t + varint(len(b)) + b if b else b""
+        def enc_fixed(values, parts: list) -> None:  # noqa: ANN001
+            a = np.ascontiguousarray(values, dtype=dtype)
+            if a.size:
+                parts.append(t + varint(a.nbytes))
+                parts.append(a)
 
         return enc_fixed
-    if kind == "bool":
-        def enc_bool(values) -> bytes:  # noqa: ANN001
-            b = np.asarray(values, dtype=bool).tobytes()
-            return t + varint(len(b)) + b if b else b""
 
-        return enc_bool
-
-    def enc_varint(values) -> bytes:  # noqa: ANN001
+    def enc_varint(values, parts: list) -> None:  # noqa: ANN001
         b = array_payload(kind, values)
-        return t + varint(len(b)) + b if b else b""
+        if b:
+            parts.append(t + varint(len(b)))
+            parts.append(b)
 
     return enc_varint

@@ -27,15 +27,20 @@ def test_parallel_api_on_tiny_with_agents_entering_and_leaving():
         entered |= set(env.agents) - start
         left |= {a for a, t in term.items() if t}
     assert entered and left, "CAVs depart into and arrive out of the episode"
+    env.close()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        parallel_api_test(parallel_env(TINY, time__duration_s=30), num_cycles=3000)
+        checked = parallel_env(TINY, time__duration_s=30)
+        parallel_api_test(checked, num_cycles=3000)
+        checked.close()
 
 
 def test_parallel_api_and_seed_on_urban():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        parallel_api_test(parallel_env(URBAN, **URBAN_SHORT), num_cycles=200)
+        checked = parallel_env(URBAN, **URBAN_SHORT)
+        parallel_api_test(checked, num_cycles=200)
+        checked.close()
     parallel_seed_test(lambda: parallel_env(URBAN, **URBAN_SHORT), num_cycles=150)
 
 
@@ -80,6 +85,7 @@ def test_rewards_follow_the_documented_bounds():
         _, rew, _, _, _ = env.step({a: action(a) for a in env.agents})
         cav_r += [r for a, r in rew.items() if a.startswith("cav")]
         rsu_r += [r for a, r in rew.items() if a.startswith("rsu")]
+    env.close()
     cav_r, rsu_r = np.array(cav_r), np.array(rsu_r)
     assert cav_r.max() <= w.w_ttc + 1e-6 and cav_r.min() >= -(w.w_risk + w.collision_penalty + 10)
     assert (cav_r < w.w_ttc).any(), "closing CAVs earn less than the TTC cap"

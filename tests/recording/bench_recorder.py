@@ -232,13 +232,12 @@ def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
         timed.append(TimedRecorder(real(out_dir, prepared, manifest)))
         return timed[-1]
 
-    rows: dict[str, list] = {"off": [], "on": [], "inline": []}
+    rows: dict[str, list] = {"off": [], "on": []}
     size = sim_s = 0.0
     recording.open_recorder = timed_open
     try:
         for _ in range(repeats):
-            for mode in ("off", "on", "inline"):
-                recording.Recorder.background = mode != "inline"
+            for mode in ("off", "on"):
                 clock = LoopTimer()
                 with tempfile.TemporaryDirectory() as tmp:
                     metrics = runner.execute(_paper_run(duration_s, radio), Path(tmp), record=mode != "off",
@@ -249,15 +248,14 @@ def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
                 rows[mode].append(((clock.last[0] - clock.first[0]) / sim_s, (clock.last[1] - clock.first[1]) / sim_s))
     finally:
         recording.open_recorder = real
-        recording.Recorder.background = True
     off_wall = statistics.median(r[0] for r in rows["off"])
     on_wall = statistics.median(r[0] for r in rows["on"])
-    inline_wall = statistics.median(r[0] for r in rows["inline"])
+    paired = [100.0 * (b[0] / a[0] - 1.0) for a, b in zip(rows["off"], rows["on"])]
     inside = statistics.median(t.seconds for t in timed) / (sim_s + DT)
     return {"radio": radio, "sim_seconds": metrics["sim_seconds"], "vehicles_seen": metrics["vehicles_seen"],
             "wall_s_per_sim_s_without": off_wall, "wall_s_per_sim_s_with": on_wall,
             "overhead_wall_pct": 100.0 * (on_wall / off_wall - 1.0),
-            "overhead_wall_pct_inline_writer": 100.0 * (inline_wall / off_wall - 1.0),
+            "overhead_wall_pct_paired": paired,
             "cpu_s_per_sim_s_without": statistics.median(r[1] for r in rows["off"]),
             "cpu_s_per_sim_s_with": statistics.median(r[1] for r in rows["on"]),
             "inside_recorder_s_per_sim_s": inside, "inside_recorder_pct": 100.0 * inside / off_wall,
