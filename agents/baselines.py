@@ -4,10 +4,10 @@ Every baseline drives its CAVs with the same long-term law (``isac_cosim.control
 following on the CAV's own leader view, lane keeping) and differs in what it asks the network for:
 
 * ``none``: no requests and no V2X; CAVs use their on-board sensor only (range 100 m, leader only).
-* ``nearest``: sensing requests for the candidate HDVs with the smallest distance first; subscribes to the
-  leader's broadcast when the leader is a CAV.
-* ``voi``: requests the candidates whose short-term VoI reaches DL_th, highest VoI first; subscribes to the CAV
-  broadcasts whose long-term VoI reaches DL_th (MODEL 8 ŝ_v).
+* ``nearest``: a sensing request for the candidate HDV with the smallest gap; subscribes to the leader's
+  broadcast when the leader is a CAV.
+* ``voi``: requests the selected candidate (short-term VoI ≥ DL_th, MODEL 8 ŝ_v) with the highest VoI;
+  subscribes to the CAV broadcasts whose long-term VoI reaches DL_th.
 * ``all``: requests every candidate HDV in coverage (within Δq_th) and subscribes to every candidate broadcast;
   what the RUs cannot carry is not delivered.
 * ``random``: random (CAV, HDV) pairs up to the RU budget.
@@ -17,10 +17,13 @@ following on the CAV's own leader view, lane keeping) and differs in what it ask
 * ``liu_lite``, ``dou_lite``: the literature benchmarks of the seed paper, reduced as MODEL 12 says (see their
   classes).
 
-Budget rule and RU demand (shared, ``isac_cosim/planning.py``): request pairs are taken in the baseline's
-priority order while the RU-streams they need fit into the slot; a CAV asks for the RUs its items need, a
-requested HDV gets a sensing-only beam of ``radio.sense_rus`` RUs. Beams: angle-MRT at the RSUs' predicted
-directions (``radio.beam`` selects another kind).
+Requests: under MODEL 12's "equal split" every CAV asks for its own highest-priority candidate and the
+round-robin scheduler shares the RUs out across CAVs and slots (a request whose HDV is not sensed in the slot
+carries the network's latest track, if fresh); ``ttc`` instead takes the most critical pairs across all CAVs
+until the slot's RU-streams are spent (``planning.budgeted``). RU demand (``planning.default_radio_plan``): a
+CAV asks for the RUs its items need, a requested HDV gets a sensing-only beam of ``radio.sense_rus`` RUs. Beams:
+angle-MRT at the RSUs' predicted directions (``radio.beam`` selects another kind). Candidates are the HDVs ahead
+within Δq_th in the CAV's and the neighbouring lanes, smallest gap first (``decisions.Candidates``).
 """
 
 from __future__ import annotations
@@ -40,6 +43,10 @@ class HeuristicPolicy:
 
     name = "heuristic"
     uses_v2x = True
+    split = "equal"
+    """How the priority becomes requests: ``equal`` (MODEL 12 "equal split": every CAV asks for its own top
+    candidate, and the round-robin RU scheduler shares the RUs out across CAVs and slots) or ``budget`` (the
+    pairs with the highest priority across all CAVs until the slot's RU-streams are spent)."""
     static_requests = True
     """The priority depends only on the long-term slot's candidates, so the requests of short-term slot 0 are
     reused for slots 1 … T−1 (a policy whose priority changes within a long-term slot sets this False)."""
@@ -58,7 +65,8 @@ class HeuristicPolicy:
         cfg = self.config
         snap, rows = view.snapshot, view.cav_rows
         u = cth_acceleration(view.leader.gap_m, snap.speed_mps[rows], view.leader.speed_mps, view.leader.accel_mps2,
-                             snap.allowed_speed_mps[rows], cfg.safety, cfg.traffic.dynamics)
+                             snap.allowed_speed_mps[rows], cfg.safety, cfg.traffic.dynamics,
+                             view.leader.accel_var_m2ps4)
         alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
                                    cfg.safety, cfg.traffic.dynamics)
         return Controls(u, alpha, self.subscribe(view))
@@ -83,12 +91,22 @@ class HeuristicPolicy:
         slot_start = view.snapshot.time_s
         if self.static_requests and self._cached is not None and self._cached[0] == slot_start:
             return self._cached[1]
-        req = budgeted(self.priority(view), view)
+        priority = self.priority(view)
+        req = budgeted(priority, view) if self.split == "budget" else top_per_cav(priority)
         self._cached = (slot_start, req)
         return req
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
         return default_radio_plan(view, requests)
+
+
+def top_per_cav(priority: np.ndarray) -> np.ndarray:
+    """(n_cav, C) bool: each CAV's single highest-priority candidate (none where every priority is −inf/NaN)."""
+    p = np.where(np.isnan(priority), -np.inf, priority)
+    out = np.zeros(p.shape, bool)
+    has = np.isfinite(p).any(axis=1)
+    out[np.flatnonzero(has), np.argmax(p, axis=1)[has]] = True
+    return out
 
 
 class NoSharing(HeuristicPolicy):
@@ -166,6 +184,7 @@ class GreedyTTC(HeuristicPolicy):
     announced distance and speed."""
 
     name = "ttc"
+    split = "budget"
 
     def priority(self, view: ShortTermView) -> np.ndarray:
         c = view.candidates
@@ -218,11 +237,7 @@ class LiuLite(HeuristicPolicy):
 
     def requests(self, view: ShortTermView) -> np.ndarray:
         c = view.candidates
-        age = np.where(c.rows >= 0, np.minimum(view.candidate_age_s, 1e6), -np.inf)
-        out = np.zeros(c.rows.shape, bool)
-        has = np.isfinite(age).any(axis=1)
-        out[np.flatnonzero(has), np.argmax(age, axis=1)[has]] = True
-        return out
+        return top_per_cav(np.where(c.rows >= 0, np.minimum(view.candidate_age_s, 1e6), -np.inf))
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
         n_items = view.pending_items + requests.sum(axis=1)
@@ -272,7 +287,7 @@ class DouLite(HeuristicPolicy):
             snr1 = one_ru_echo_snr(view, targets)
             cost = rus_needed_for_mi(snr1, self.I_REQ_BITS, cfg.n_resource_units, cfg.tones_per_ru * cfg.n_symbols)
             n_rsu = view.rsu_pos_m.shape[0]
-            users = int(np.count_nonzero(view.pending_items > 0)) + len(view.cav_ids)
+            users = int(np.count_nonzero(view.pending_items > 0))
             budget = max(cfg.n_resource_units * n_rsu // max(min(cfg.cluster_size, n_rsu), 1) - users, 0)
             chosen = targets[dou_schedule(cost, budget)]
             out = np.isin(c.rows, chosen) & (c.rows >= 0)

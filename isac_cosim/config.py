@@ -218,7 +218,9 @@ class PerceptionConfig:
     onboard_range_m: float = _pos(100.0, "range of the on-board sensor (leader only) [m]")
     onboard_sigma_pos_m: float = _nonneg(0.5, "on-board gap noise σ [m]")
     onboard_sigma_speed_mps: float = _nonneg(0.1, "on-board speed noise σ [m/s]")
-    share_range_m: float = _pos(100.0, "Δq_th: CAVs within this gap receive shared items [m]")
+    share_range_m: float = _pos(100.0, "Δq_th: vehicles ahead within this gap are a CAV's candidates [m]")
+    candidate_lateral_m: float = _pos(6.0, "candidates lie within this distance of the CAV's axis (its lane and "
+                                      "the neighbouring ones) [m]")
     max_age_s: float = _pos(1.0, "estimates older than this are dropped [s]")
 
 

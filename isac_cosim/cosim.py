@@ -45,10 +45,7 @@ BROADCAST_SLOTS = 4
 """Candidate CAV broadcasts per CAV (MODEL 8 long-term candidates): the CAVs nearest ahead, leader first."""
 MIN_LOS_COSINE = 0.05
 """Radial velocities whose line of sight is this close to perpendicular to the road give no speed estimate."""
-DIFFERENCING_BASELINE_S = 0.3
-"""Without Doppler, track speeds difference positions at least this far apart in time."""
-UNKNOWN_SPEED_VAR = 1e4
-"""Variance [m²/s²] recorded for a track speed nothing measured (ignored by the fusion)."""
+
 
 
 @dataclass(frozen=True)
@@ -209,7 +206,7 @@ class CoSimulation:
         self.own_view = safety.SafetyAccumulator(self.short_slot_s)
         self.stats = RunStats()
         self.timers = Timers()
-        self.voi_short = VoITracker.from_config(config.voi, own_dim=2, cand_dim=4, target_dim=2)
+        self.voi_short = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2)
         self.voi_long = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2)
         self._roles: dict[str, bool] = {}
         self._rate = IndexedValues(0.0)
@@ -298,7 +295,7 @@ class CoSimulation:
             clusters = (serving_clusters(self.rsu_pos_m, antenna, self.config.radio.cluster_size)
                         if len(self.rsu_ids) else np.zeros((snap.n_vehicles, 0), np.int64))
         with self.timers("voi"):
-            candidates, bc_rows, bc_voi = self._voi_update(snap, cav_rows, cav_ids)
+            candidates, bc_rows, bc_voi = self._voi_update(snap, cav_rows, cav_ids, leader)
         view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, self.dynamics.heading_of(list(cav_ids)),
                             candidates, bc_rows, bc_voi, self.config)
         self._slot = _LongSlot(view=view, antenna=antenna, vel=snap.velocity_mps, clusters=clusters)
@@ -348,8 +345,19 @@ class CoSimulation:
         self.stats.teleports += len(ev.teleport_start)
 
     # ------------------------------------------------------------------------------------------ VoI (MODEL 8)
-    def _voi_update(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: tuple[str, ...]
+    def _voi_update(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: tuple[str, ...], leader: LeaderView
                     ) -> tuple[Candidates, np.ndarray, np.ndarray]:
+        """Candidates and the two VoI trackers (MODEL 8), sampled once per long-term slot.
+
+        Short-term: y = the CAV's next (e, ẽ) (ground truth, the quantity to predict); x_v = what the CAV knows of
+        itself now (speed, and e, ẽ from its own leader view, with a known flag); x_c = the candidate's state
+        (gap and lateral offset along the CAV's axis, speed) and the CAV's last downlink rate (channel state).
+        Within a long-term slot SUMO does not step (MODEL 1), so (e, ẽ) only changes between long-term slots:
+        that is where the samples are taken. Long-term: y = the predecessor's next (acceleration, lateral
+        offset); x_v = (u, ψ, e, ẽ) from the CAV's view; x_c = the candidate CAV's (u, gap, speed, acceleration).
+        The candidates' states come from the network's full knowledge (the MEC side, which holds every track),
+        so the estimates are the value of the information an RSU could send.
+        """
         cfg = self.config
         n_cav = cav_rows.size
         c_slots = cfg.agents.n_candidates
@@ -357,7 +365,8 @@ class CoSimulation:
         xy = snap.pos_m[:, :2]
         heading = snap.heading_rad
         h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
-        rows, dist = _nearest(xy[cav_rows], xy[hdv_rows], c_slots, cfg.perception.share_range_m)
+        rows, dist = _ahead(xy[cav_rows], h[cav_rows], snap.length_m[cav_rows], xy[hdv_rows], snap.length_m[hdv_rows],
+                            c_slots, cfg.perception.share_range_m, cfg.perception.candidate_lateral_m)
         cand_rows = _lookup(hdv_rows, rows)
         valid = cand_rows >= 0
         rel = xy[np.maximum(cand_rows, 0)] - xy[cav_rows][:, None, :]
@@ -366,15 +375,19 @@ class CoSimulation:
         own_speed = snap.speed_mps[cav_rows]
         cand_speed = snap.speed_mps[np.maximum(cand_rows, 0)]
         closing = own_speed[:, None] - cand_speed
-        bumper_gap = along - 0.5 * (snap.length_m[cav_rows][:, None] + snap.length_m[np.maximum(cand_rows, 0)])
         with np.errstate(divide="ignore", invalid="ignore"):
-            ttc = np.where(valid & (along > 0) & (closing > 0), np.maximum(bumper_gap, 0.0) / closing, np.inf)
+            ttc = np.where(valid & (closing > 0), np.maximum(dist, 0.0) / closing, np.inf)
         gap = snap.gap_m[cav_rows]
         lead = snap.leader_index[cav_rows]
         lead_speed = np.where(lead >= 0, snap.speed_mps[np.maximum(lead, 0)], own_speed)
         e = np.where(np.isfinite(gap), safety.spacing_error_m(np.minimum(gap, 1e3), own_speed, cfg.safety), 0.0)
         e_v = safety.velocity_error_mps(own_speed, lead_speed)
-        own = np.stack([e, e_v], axis=1)
+        target = np.stack([e, e_v], axis=1)
+        known = np.isfinite(leader.gap_m) & np.isfinite(leader.speed_mps)
+        e_view = np.where(known, safety.spacing_error_m(np.nan_to_num(leader.gap_m), own_speed, cfg.safety), 0.0)
+        ev_view = np.where(known, own_speed - np.nan_to_num(leader.speed_mps), 0.0)
+        own_err = np.stack([e_view, ev_view], axis=1)
+        own = np.concatenate([own_speed[:, None], own_err, known[:, None]], axis=1)
         rate = self._rate_rows[cav_rows]
         pair_c, pair_k = np.nonzero(valid)
         ids = snap.ids
@@ -382,7 +395,7 @@ class CoSimulation:
         cand_keys = ids[cand_rows[pair_c, pair_k]].tolist()
         features = np.stack([along[pair_c, pair_k], lateral[pair_c, pair_k], cand_speed[pair_c, pair_k],
                              np.log1p(rate[pair_c] / 1e6)], axis=1)
-        self.voi_short.observe(cav_keys, cand_keys, own[pair_c], features, own[pair_c])
+        self.voi_short.observe(cav_keys, cand_keys, own[pair_c], features, target[pair_c])
         bits = np.full((n_cav, c_slots), np.nan)
         if pair_c.size:
             bits[pair_c, pair_k] = self._scores(self.voi_short, cav_keys, cand_keys)
@@ -393,9 +406,8 @@ class CoSimulation:
         if pair_c.size:
             age[pair_c, pair_k] = self.perception.knowledge_age_s(snap.time_s, self._vidx[cav_rows[pair_c]],
                                                                   self._vidx[cand_rows[pair_c, pair_k]])
-        candidates = Candidates(cand_rows, np.where(valid, dist, np.inf), valid & (along > 0), bits, selected, age,
-                                ttc)
-        bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, cav_ids, own, h)
+        candidates = Candidates(cand_rows, np.where(valid, dist, np.inf), valid, bits, selected, age, ttc)
+        bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, cav_ids, own_err, h)
         return candidates, bc_rows, bc_voi
 
     def _broadcast_candidates(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: tuple[str, ...],
@@ -588,9 +600,9 @@ class CoSimulation:
 
     def _update_tracks(self, snap: TrafficSnapshot, time_s: float, pos: np.ndarray, active: np.ndarray,
                        outcome: RadioOutcome, doppler: bool = True) -> None:
-        """Fuse this slot's detections into the network's tracks: the position from the radio's fusion; the speed
-        from the radial speeds projected on the lane direction, inverse-variance fused over RSUs, or, without
-        Doppler, by differencing positions over at least ``DIFFERENCING_BASELINE_S``."""
+        """Fuse this slot's detections into the network's tracks (``perception.NetworkTracks``): the position from
+        the radio's fusion; the speed measurement from the radial speeds projected on the lane direction,
+        inverse-variance fused over RSUs (none without Doppler: the track filter then runs on positions)."""
         det = np.flatnonzero(outcome.detected)
         if det.size == 0:
             return
@@ -599,6 +611,8 @@ class CoSimulation:
         valid = np.flatnonzero(outcome.est_valid)
         index = self._vidx[active[valid]]
         tracks = self.perception.tracks
+        speed_val = np.zeros(valid.size)
+        speed_var = np.full(valid.size, np.inf)
         if doppler:
             pr = outcome.pair_rsu[det]
             rows = active[pv]
@@ -613,14 +627,10 @@ class CoSimulation:
             speed = np.bincount(pv, weights=w * s, minlength=n_a) / np.maximum(wsum, 1e-300)
             speed_var = np.where(wsum[valid] > 0, 1.0 / np.maximum(wsum[valid], 1e-300), np.inf)
             speed_val = np.where(wsum[valid] > 0, speed[valid], 0.0)
-        else:
-            speed_val, speed_var = tracks.differenced_speed(index, time_s, outcome.est_xy_m[valid],
-                                                            outcome.est_cov_xy_m2[valid],
-                                                            snap.heading_rad[active[valid]], DIFFERENCING_BASELINE_S)
         inv_th = np.bincount(pv, weights=1.0 / outcome.crb_theta_rad2[det], minlength=n_a)
         inv_d = np.bincount(pv, weights=1.0 / outcome.crb_d_m2[det], minlength=n_a)
-        tracks.update(index, time_s, outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid], speed_val,
-                      np.where(np.isfinite(speed_var), speed_var, UNKNOWN_SPEED_VAR))
+        tracks.update(index, time_s, outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid],
+                      snap.heading_rad[active[valid]], speed_val, speed_var)
         self._crb_theta.set(index, 1.0 / inv_th[valid])
         self._crb_d.set(index, 1.0 / inv_d[valid])
 
@@ -739,7 +749,38 @@ def _lookup(values: np.ndarray, idx: np.ndarray, fill: int = -1) -> np.ndarray:
 
 def _take(est: Estimates, sel: np.ndarray) -> Estimates:
     return Estimates(est.xy_m[sel], est.cov_xy_m2[sel], est.speed_mps[sel], est.speed_var_m2ps2[sel],
-                     est.accel_mps2[sel], est.time_s[sel], est.source)
+                     est.accel_mps2[sel], est.time_s[sel], est.source,
+                     None if est.accel_var_m2ps4 is None else est.accel_var_m2ps4[sel])
+
+
+def _ahead(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray, hdv_len: np.ndarray,
+           k: int, max_gap_m: float, max_lateral_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate HDVs of each CAV: ahead (bumper-to-bumper gap along the CAV's heading in [0, ``max_gap_m``]), within
+    ``max_lateral_m`` of its axis, the ≤ k smallest gaps first. Returns (idx (n, k) −1-padded, gap (n, k) inf-padded).
+    Vehicles alongside (overlapping the CAV) are not candidates: they are nobody's leader yet.
+    """
+    n, m = cav_xy.shape[0], hdv_xy.shape[0]
+    if n == 0 or m == 0:
+        return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
+    dx = hdv_xy[None, :, 0] - cav_xy[:, 0, None]
+    dy = hdv_xy[None, :, 1] - cav_xy[:, 1, None]
+    along = dx * cav_heading[:, 0, None] + dy * cav_heading[:, 1, None]
+    lateral = dy * cav_heading[:, 0, None] - dx * cav_heading[:, 1, None]
+    gap = along - 0.5 * (cav_len[:, None] + hdv_len[None, :])
+    ok = (gap >= 0) & (gap <= max_gap_m) & (np.abs(lateral) <= max_lateral_m)
+    key = np.where(ok, gap, np.inf)
+    kk = min(k, m)
+    part = np.argpartition(key, kk - 1, axis=1)[:, :kk] if kk < m else np.broadcast_to(np.arange(m), (n, m))
+    kp = np.take_along_axis(key, part, axis=1)
+    order = np.argsort(kp, axis=1, kind="stable")
+    part = np.take_along_axis(part, order, axis=1)
+    kp = np.take_along_axis(kp, order, axis=1)
+    fin = np.isfinite(kp)
+    idx, dist = np.where(fin, part, -1), np.where(fin, kp, np.inf)
+    if kk < k:
+        idx = np.concatenate([idx, np.full((n, k - kk), -1, np.int64)], axis=1)
+        dist = np.concatenate([dist, np.full((n, k - kk), np.inf)], axis=1)
+    return idx, dist
 
 
 def _nearest(a_xy: np.ndarray, b_xy: np.ndarray, k: int, max_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -28,7 +28,9 @@ class LeaderView:
 
     gap_m, gap_var_m2:         bumper-to-bumper gap estimate and its variance
     speed_mps, speed_var_m2ps2: the leader's speed estimate and its variance
-    accel_mps2:                the leader's acceleration, known only from a V2X broadcast (else NaN)
+    accel_mps2, accel_var_m2ps4: the leader's acceleration and its variance: exact from a V2X broadcast, from the
+                               network's track in an ISAC report; NaN/inf where neither reached the CAV (the
+                               on-board sensor measures gap and speed only)
     age_s:                     age of the newest information used
     source:                    (n_cav,) int8, bit 1 on-board, bit 2 V2X broadcast, bit 4 ISAC report
     """
@@ -40,6 +42,7 @@ class LeaderView:
     accel_mps2: np.ndarray
     age_s: np.ndarray
     source: np.ndarray
+    accel_var_m2ps4: np.ndarray | None = None
 
 
 SOURCE_ONBOARD = 1
@@ -49,11 +52,13 @@ SOURCE_ISAC = 4
 
 @dataclass(frozen=True)
 class Candidates:
-    """The HDVs a CAV may ask the RSUs to sense and report (MODEL 8), fixed for one long-term slot.
+    """The HDVs a CAV may ask the RSUs to sense and report (MODEL 8), fixed for one long-term slot: the HDVs
+    ahead of it within Δq_th (``perception.share_range_m``) and ``perception.candidate_lateral_m`` of its axis
+    (its lane and the neighbouring ones: leaders and would-be cut-ins), smallest gap first.
 
-    rows:       (n_cav, C) int64, snapshot rows of candidate HDVs, nearest first, −1 where empty
-    distance_m: (n_cav, C) float64, distance CAV–candidate (inf where empty)
-    ahead:      (n_cav, C) bool, the candidate is ahead of the CAV (positive along-heading offset)
+    rows:       (n_cav, C) int64, snapshot rows of candidate HDVs, smallest gap first, −1 where empty
+    distance_m: (n_cav, C) float64, bumper-to-bumper gap along the CAV's heading (inf where empty)
+    ahead:      (n_cav, C) bool, a candidate is present (every candidate is ahead)
     voi_bits:   (n_cav, C) float64, short-term VoI estimate (NaN where not estimated)
     selected:   (n_cav, C) bool, VoI ≥ DL_th (MODEL 8 ŝ_v)
     age_s:      (n_cav, C) float64, age of the CAV's information about the candidate (inf if none)

@@ -7,7 +7,8 @@ Three sources feed a CAV's knowledge:
 * **V2X broadcasts** of other CAVs (position, speed, acceleration u, steering α), relayed by the RSUs and received
   only in a slot whose delivery test passes (MODEL 5);
 * **ISAC reports** of HDVs: the network's track of the HDV (horizontal position with the CRB-consistent covariance
-  of MODEL 2/6, speed from the radial velocities), delivered on request; each report keeps its age and source.
+  of MODEL 2/6; speed and acceleration from a Kalman filter on the along-road positions and radial speeds),
+  delivered on request; each report keeps its age and source.
 
 Knowledge is one fused best estimate per (CAV, vehicle) pair, stored in flat arrays (rows handed out by a
 dictionary keyed by SUMO ids). Estimates are predicted forward at constant velocity (constant acceleration for
@@ -91,7 +92,7 @@ class PairIndex:
 
 @dataclass(frozen=True)
 class Estimates:
-    """A batch of estimates of n vehicles at time t: xy (n, 2), cov (n, 2, 2), speed/var/accel (n,)."""
+    """A batch of estimates of n vehicles at time t: xy (n, 2), cov (n, 2, 2), speed, accel and variances (n,)."""
 
     xy_m: np.ndarray
     cov_xy_m2: np.ndarray
@@ -100,29 +101,36 @@ class Estimates:
     accel_mps2: np.ndarray
     time_s: np.ndarray
     source: int
+    accel_var_m2ps4: np.ndarray | None = None
+    """Variance of ``accel_mps2`` (None: exact where given, e.g. a V2X broadcast)."""
 
 
 class NetworkTracks:
-    """The RSUs' latest fused track of each sensed vehicle (what ISAC reports carry and beams steer at).
+    """The RSUs' track of each sensed vehicle: what ISAC reports carry and what beams steer at.
+
+    Horizontal position: the latest fused ISAC estimate (MODEL 6 fusion, with its covariance). Motion along the
+    vehicle's heading: a constant-acceleration Kalman filter on (s, ϑ, z) — s the along-heading coordinate, white
+    jerk of spectral density :data:`TRACK_JERK_PSD` — updated with the along-heading position and, where the
+    RSUs measured radial speeds, the speed (MODEL 6 estimates with CRB + floor variances). The filter is what
+    gives a CAV its HDV leader's acceleration, which no on-board sensor of MODEL 12 measures. A track whose
+    heading turned by more than :data:`TRACK_RESET_RAD` or that was not updated for :data:`TRACK_RESET_S` restarts.
 
     Indexed by the run's stable vehicle index (``registry.VehicleRegistry``), so that lookups in the short-term
     loop are array gathers. Time is −inf for a vehicle never sensed.
     """
 
+    _FIELDS = ("t", "xy", "cov", "heading", "state", "p")
+
     def __init__(self, capacity: int = 1024) -> None:
         self._alloc(capacity)
-
-    _FIELDS = ("t", "xy", "cov", "speed", "speed_var", "anchor_t", "anchor_xy", "anchor_var")
 
     def _alloc(self, n: int) -> None:
         self.t = np.full(n, -np.inf)
         self.xy = np.full((n, 2), np.nan)
         self.cov = np.full((n, 2, 2), np.nan)
-        self.speed = np.full(n, np.nan)
-        self.speed_var = np.full(n, np.inf)
-        self.anchor_t = np.full(n, -np.inf)
-        self.anchor_xy = np.full((n, 2), np.nan)
-        self.anchor_var = np.full(n, np.inf)
+        self.heading = np.zeros(n)
+        self.state = np.zeros((n, 3))
+        self.p = np.zeros((n, 3, 3))
 
     def _ensure(self, max_index: int) -> None:
         n = self.t.size
@@ -133,46 +141,89 @@ class NetworkTracks:
         for name, a in zip(self._FIELDS, old):
             getattr(self, name)[:n] = a
 
-    def update(self, index: np.ndarray, t_s: float, xy_m: np.ndarray, cov_m2: np.ndarray, speed_mps: np.ndarray,
-               speed_var: np.ndarray) -> None:
-        """Replace the tracks of the vehicles ``index`` (n,) with this slot's fused estimates."""
+    def update(self, index: np.ndarray, t_s: float, xy_m: np.ndarray, cov_m2: np.ndarray, heading_rad: np.ndarray,
+               speed_mps: np.ndarray, speed_var: np.ndarray) -> None:
+        """Fuse this slot's estimates of the vehicles ``index`` (n,): positions (n, 2) with covariances (n, 2, 2),
+        headings (n,) (the lane direction), and radial-speed-based speeds with variances (n,) (inf: none)."""
         if index.size == 0:
             return
         self._ensure(int(index.max()))
+        h = np.stack([np.cos(heading_rad), np.sin(heading_rad)], axis=1)
+        s_meas = np.einsum("ij,ij->i", xy_m, h)
+        s_var = np.einsum("ij,ijk,ik->i", h, cov_m2, h)
+        dt = t_s - self.t[index]
+        turn = np.abs(np.angle(np.exp(1j * (heading_rad - self.heading[index]))))
+        fresh = np.isfinite(dt) & (dt <= TRACK_RESET_S) & (turn <= TRACK_RESET_RAD)
+        x = self.state[index]
+        p = self.p[index]
+        # tracks carried over: re-express s in the current heading's coordinate, then predict
+        x[:, 0] = np.where(fresh, np.einsum("ij,ij->i", self.xy[index], h) + (x[:, 0] - np.einsum(
+            "ij,ij->i", self.xy[index], np.stack([np.cos(self.heading[index]), np.sin(self.heading[index])], 1))),
+            s_meas)
+        dtf = np.where(fresh, dt, 0.0)
+        f = np.zeros((index.size, 3, 3))
+        f[:, 0, 0] = f[:, 1, 1] = f[:, 2, 2] = 1.0
+        f[:, 0, 1] = f[:, 1, 2] = dtf
+        f[:, 0, 2] = 0.5 * dtf**2
+        q = TRACK_JERK_PSD * np.stack([
+            np.stack([dtf**5 / 20, dtf**4 / 8, dtf**3 / 6], -1),
+            np.stack([dtf**4 / 8, dtf**3 / 3, dtf**2 / 2], -1),
+            np.stack([dtf**3 / 6, dtf**2 / 2, dtf], -1)], -2)
+        x = np.einsum("nij,nj->ni", f, x)
+        p = np.einsum("nij,njk,nlk->nil", f, p, f) + q
+        v0 = np.where(np.isfinite(speed_var), speed_mps, 0.0)
+        init = np.zeros((index.size, 3, 3))
+        init[:, 0, 0] = s_var
+        init[:, 1, 1] = np.where(np.isfinite(speed_var), speed_var, TRACK_INIT_SPEED_VAR)
+        init[:, 2, 2] = TRACK_INIT_ACCEL_VAR
+        new = ~fresh
+        x[new] = np.stack([s_meas, v0, np.zeros(index.size)], 1)[new]
+        p[new] = init[new]
+        x, p = _kf_update(x, p, 0, s_meas, s_var, fresh)
+        has_v = np.isfinite(speed_var) & fresh
+        x, p = _kf_update(x, p, 1, speed_mps, np.where(has_v, speed_var, 1.0), has_v)
+        self.state[index] = x
+        self.p[index] = p
         self.t[index] = t_s
         self.xy[index] = xy_m
         self.cov[index] = cov_m2
-        self.speed[index] = speed_mps
-        self.speed_var[index] = speed_var
-
-    def differenced_speed(self, index: np.ndarray, t_s: float, xy_m: np.ndarray, cov_m2: np.ndarray,
-                          heading_rad: np.ndarray, baseline_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Speed along the heading from the displacement since each track's anchor (a position at least
-        ``baseline_s`` old); (speed (n,), variance (n,)); the anchor moves to the new position when used, and
-        vehicles without a usable anchor keep their previous speed estimate (inf variance if none)."""
-        self._ensure(int(index.max()) if index.size else 0)
-        dt = t_s - self.anchor_t[index]
-        use = np.isfinite(dt) & (dt >= baseline_s)
-        h = np.stack([np.cos(heading_rad), np.sin(heading_rad)], axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            speed = np.einsum("ij,ij->i", xy_m - self.anchor_xy[index], h) / dt
-            var = (0.5 * np.trace(cov_m2, axis1=1, axis2=2) + self.anchor_var[index]) / dt**2
-        speed = np.where(use, speed, self.speed[index])
-        var = np.where(use, var, self.speed_var[index])
-        reset = use | ~np.isfinite(self.anchor_t[index]) | (dt > 10 * baseline_s)
-        sel = index[reset]
-        self.anchor_t[sel] = t_s
-        self.anchor_xy[sel] = xy_m[reset]
-        self.anchor_var[sel] = 0.5 * np.trace(cov_m2[reset], axis1=1, axis2=2)
-        return np.nan_to_num(speed, nan=0.0), np.where(np.isfinite(speed), var, np.inf)
+        self.heading[index] = heading_rad
 
     def lookup(self, index: np.ndarray) -> tuple[np.ndarray, Estimates]:
-        """(found (n,) bool, estimates in order; vehicles never sensed hold NaN and time −inf)."""
+        """(found (n,) bool, estimates in order: latest position, filtered speed and acceleration with their
+        variances; vehicles never sensed hold NaN and time −inf)."""
         if index.size:
             self._ensure(int(index.max()))
         t = self.t[index]
-        return np.isfinite(t), Estimates(self.xy[index], self.cov[index], self.speed[index], self.speed_var[index],
-                                         np.full(index.size, np.nan), t, SOURCE_ISAC)
+        found = np.isfinite(t)
+        nan = np.where(found, 1.0, np.nan)
+        return found, Estimates(self.xy[index], self.cov[index], self.state[index, 1] * nan,
+                                self.p[index, 1, 1] * nan, self.state[index, 2] * nan, t, SOURCE_ISAC,
+                                self.p[index, 2, 2] * nan)
+
+
+def _kf_update(x: np.ndarray, p: np.ndarray, component: int, z: np.ndarray, r: np.ndarray, use: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Scalar Kalman update of state ``component`` with measurement z (variance r) where ``use``; shapes (n, 3),
+    (n, 3, 3), (n,)."""
+    ph = p[:, :, component]
+    s = ph[:, component] + r
+    k = np.where(use[:, None], ph / s[:, None], 0.0)
+    x = x + k * (z - x[:, component])[:, None]
+    p = p - k[:, :, None] * ph[:, None, :]
+    return x, 0.5 * (p + np.transpose(p, (0, 2, 1)))
+
+
+TRACK_JERK_PSD = 2.0
+"""White-jerk spectral density of the track filter [m²/s⁵]: accelerations change by ~1.4 m/s² in a second."""
+TRACK_RESET_S = 1.0
+"""A track not updated for this long restarts [s]."""
+TRACK_RESET_RAD = 0.2
+"""A track whose vehicle turned by more than this restarts [rad]."""
+TRACK_INIT_SPEED_VAR = 100.0
+"""Prior speed variance of a new track without a speed measurement [m²/s²]."""
+TRACK_INIT_ACCEL_VAR = 4.0
+"""Prior acceleration variance of a new track [m²/s⁴]."""
 
 
 class Perception:
@@ -198,16 +249,18 @@ class Perception:
         self.speed = np.zeros(n)
         self.speed_var = np.full(n, np.inf)
         self.accel = np.full(n, np.nan)
+        self.accel_var = np.full(n, np.inf)
         self.source = np.zeros(n, np.int8)
 
     def _ensure_capacity(self, n: int) -> None:
         old = self.t.size
         if n <= old:
             return
-        saved = (self.t, self.xy, self.var_pos, self.speed, self.speed_var, self.accel, self.source)
+        names = ("t", "xy", "var_pos", "speed", "speed_var", "accel", "accel_var", "source")
+        saved = [getattr(self, k) for k in names]
         self._alloc(max(2 * old, n))
-        for new, a in zip((self.t, self.xy, self.var_pos, self.speed, self.speed_var, self.accel, self.source), saved):
-            new[:old] = a
+        for name, a in zip(names, saved):
+            getattr(self, name)[:old] = a
 
     def receive(self, cav_index: np.ndarray, target_index: np.ndarray, est: Estimates) -> None:
         """Store delivered items: CAV ``cav_index[i]`` now knows ``est[i]`` about ``target_index[i]``.
@@ -227,6 +280,7 @@ class Perception:
         self.speed[rows] = est.speed_mps[sel]
         self.speed_var[rows] = est.speed_var_m2ps2[sel]
         self.accel[rows] = est.accel_mps2[sel]
+        self.accel_var[rows] = 0.0 if est.accel_var_m2ps4 is None else est.accel_var_m2ps4[sel]
         self.source[rows] = est.source
         self.delivered_items += len(keys)
 
@@ -283,6 +337,7 @@ class Perception:
         heading = snap.heading_rad[cav_rows]
         h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         accel = np.where(have, self.accel[r], np.nan)
+        accel_var = np.where(have & np.isfinite(accel), self.accel_var[r] + TRACK_JERK_PSD * age, np.inf)
         a0 = np.nan_to_num(accel)
         speed_pred = self.speed[r] + a0 * age
         travel = self.speed[r] * age + 0.5 * a0 * age**2
@@ -298,13 +353,13 @@ class Perception:
         source = (np.where(np.isfinite(g_on), SOURCE_ONBOARD, 0)
                   | np.where(have, self.source[r], 0)).astype(np.int8)
         newest = np.where(np.isfinite(g_on), 0.0, np.where(have, age, np.inf))
-        return LeaderView(gap, var_g, speed, var_v, accel, newest, source)
+        return LeaderView(gap, var_g, speed, var_v, accel, newest, source, accel_var)
 
     def leader_view_extrapolated(self, view: LeaderView, own_speed_mps: np.ndarray, elapsed_s: float) -> LeaderView:
         """The view after ``elapsed_s`` at constant velocities (MODEL 1), for the CAV-view safety metrics."""
         gap = view.gap_m - (own_speed_mps - view.speed_mps) * elapsed_s
         return LeaderView(gap, view.gap_var_m2, view.speed_mps, view.speed_var_m2ps2, view.accel_mps2,
-                          view.age_s + elapsed_s, view.source)
+                          view.age_s + elapsed_s, view.source, view.accel_var_m2ps4)
 
 
 def _fuse(a: np.ndarray, var_a: np.ndarray, b: np.ndarray, var_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -152,7 +152,6 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
             on_progress: Callable[[float], None] | None = None, observers: Sequence = ()) -> dict:
     """Run the co-simulation and write the run directory. Returns the metrics (also in metrics.json)."""
     from agents.policy import make_policy
-    from isac_cosim.cosim import CoSimulation
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -160,48 +159,6 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
     man = manifest(run, argv or sys.argv)
     (out_dir / "manifest.json").write_text(json.dumps(man, indent=2))
     policy = make_policy(run.policy_name, run.config)
-    if getattr(policy, "env_driven", False):
-        return _execute_env_driven(run, out_dir, man, policy, record, on_progress, observers)
-    backend = make_backend(run, log_file=out_dir / "sumo.log")
-    recorder = None
-    record = run.config.recording.enabled if record is None else record
-    obs = list(observers)
-    if record:
-        from isac_cosim.recording import open_recorder
-
-        recorder = open_recorder(out_dir, run, man)
-        obs.append(recorder)
-    sim = CoSimulation(backend, run.rsus, run.config, policy, obs)
-    t0 = time.perf_counter()
-    interrupted = False
-    metrics: dict = {}
-    try:
-        with _SigtermAsInterrupt():
-            try:
-                sim.start()
-                metrics = sim.run(run.duration_s, on_progress)
-            except KeyboardInterrupt:
-                interrupted = True
-                metrics = sim.summary()
-    finally:
-        backend.close()
-        metrics["wall_seconds"] = round(time.perf_counter() - t0, 3)
-        metrics["interrupted"] = interrupted
-        metrics["policy"] = run.policy_name
-        metrics["seed"] = run.config.seed
-        (out_dir / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
-        if recorder is not None:
-            recorder.close(metrics)
-    if interrupted:
-        raise KeyboardInterrupt
-    return metrics
-
-
-def _execute_env_driven(run: PreparedRun, out_dir: Path, man: dict, policy, record: bool | None,  # noqa: ANN001
-                        on_progress: Callable[[float], None] | None, observers: Sequence) -> dict:
-    """Run a trained policy through the environment core, so it sees the observations it was trained on."""
-    from isac_cosim.env.core import EnvCore
-
     obs = list(observers)
     recorder = None
     if run.config.recording.enabled if record is None else record:
@@ -209,37 +166,84 @@ def _execute_env_driven(run: PreparedRun, out_dir: Path, man: dict, policy, reco
 
         recorder = open_recorder(out_dir, run, man)
         obs.append(recorder)
-    core = EnvCore(run.scenario.sumocfg, run.config, route_files=[str(p) for p in run.scenario.route_files],
-                   duration_s=run.duration_s, observers=obs)
-    policy.checkpoint.check_layout(core.layout)
+    driver_cls = _EnvDriver if getattr(policy, "env_driven", False) else _CosimDriver
+    driver = driver_cls(run, policy, obs, out_dir / "sumo.log")
     t0 = time.perf_counter()
     interrupted = False
     metrics: dict = {}
     try:
         with _SigtermAsInterrupt():
             try:
-                core.reset(run.config.seed)
-                while not core.finished:
-                    core.step(*policy.act(core.cav_obs, core.rsu_obs))
-                    if on_progress is not None and core.t == 0:
-                        on_progress(core.sim.sim_seconds)
-                metrics = core.sim.summary()
+                metrics = driver.run(on_progress)
             except KeyboardInterrupt:
                 interrupted = True
-                metrics = core.sim.summary() if core.sim is not None else {}
+                metrics = driver.summary()
     finally:
-        core.close()
-        metrics["wall_seconds"] = round(time.perf_counter() - t0, 3)
-        metrics["interrupted"] = interrupted
-        metrics["policy"] = run.policy_name
-        metrics["seed"] = run.config.seed
-        metrics["clipped_actions"] = core.clipped_total
+        driver.close()
+        metrics.update(driver.extra(), wall_seconds=round(time.perf_counter() - t0, 3), interrupted=interrupted,
+                       policy=run.policy_name, seed=run.config.seed)
         (out_dir / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
         if recorder is not None:
             recorder.close(metrics)
     if interrupted:
         raise KeyboardInterrupt
     return metrics
+
+
+class _CosimDriver:
+    """A heuristic policy: :meth:`CoSimulation.run` asks it for every decision."""
+
+    def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
+        from isac_cosim.cosim import CoSimulation
+
+        self.run_spec = run
+        self.backend = make_backend(run, log_file=log_file)
+        self.sim = CoSimulation(self.backend, run.rsus, run.config, policy, observers)
+
+    def run(self, on_progress: Callable[[float], None] | None) -> dict:
+        self.sim.start()
+        return self.sim.run(self.run_spec.duration_s, on_progress)
+
+    def summary(self) -> dict:
+        return self.sim.summary()
+
+    def close(self) -> None:
+        self.backend.close()
+
+    def extra(self) -> dict:
+        return {}
+
+
+class _EnvDriver:
+    """A trained policy acts on environment observations, so it runs through the environment core and sees
+    exactly the observations it was trained on."""
+
+    def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
+        from isac_cosim.env.core import EnvCore
+
+        self.run_spec = run
+        self.policy = policy
+        self.core = EnvCore(run.scenario.sumocfg, run.config, route_files=[str(p) for p in run.scenario.route_files],
+                            duration_s=run.duration_s, observers=observers)
+        policy.checkpoint.check_layout(self.core.layout)
+
+    def run(self, on_progress: Callable[[float], None] | None) -> dict:
+        core = self.core
+        core.reset(self.run_spec.config.seed)
+        while not core.finished:
+            core.step(*self.policy.act(core.cav_obs, core.rsu_obs))
+            if on_progress is not None and core.t == 0:
+                on_progress(core.sim.sim_seconds)
+        return core.sim.summary()
+
+    def summary(self) -> dict:
+        return self.core.sim.summary() if self.core.sim is not None else {}
+
+    def close(self) -> None:
+        self.core.close()
+
+    def extra(self) -> dict:
+        return {"clipped_actions": self.core.clipped_total}
 
 
 def _json_safe(d: dict) -> dict:

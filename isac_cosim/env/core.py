@@ -210,6 +210,7 @@ class EnvCore:
         self.t = 0
         self.unbound = 0
         self._served: list[np.ndarray] = [np.zeros(0, np.int64)] * self.layout.n_rsu
+        self._served_index: list[np.ndarray] = [np.zeros(0, np.int64)] * self.layout.n_rsu
         self._served_sinr_db = {r: np.zeros(0) for r in range(self.layout.n_rsu)}
         self._served_rus = {r: np.zeros(0) for r in range(self.layout.n_rsu)}
         self._n_steps_total = int(round(self.run.duration_s / self.sim.long_slot_s)) * self.n_short
@@ -296,6 +297,7 @@ class EnvCore:
                 self.finished = True
             else:
                 self._bind(self.view)
+                self._remap_served(self.view)
                 self._long_features(self.view)
         truncated = self.finished or self._steps >= self._n_steps_total
         if truncated:
@@ -308,7 +310,7 @@ class EnvCore:
         dyn = cfg.traffic.dynamics
         snap, rows = view.snapshot, view.cav_rows
         u = cth_acceleration(view.leader.gap_m, snap.speed_mps[rows], view.leader.speed_mps, view.leader.accel_mps2,
-                             snap.allowed_speed_mps[rows], cfg.safety, dyn)
+                             snap.allowed_speed_mps[rows], cfg.safety, dyn, view.leader.accel_var_m2ps4)
         alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
                                    cfg.safety, dyn)
         bound = self._cav_slot >= 0
@@ -376,6 +378,18 @@ class EnvCore:
         self._remember_service(alloc, active, outcome)
         return cav_r, rsu_r
 
+    def _remap_served(self, view: LongTermView) -> None:
+        """The served lists hold snapshot rows; carry them over to the new long-term slot's rows by vehicle index
+        (vehicles that left are dropped)."""
+        row_of = {int(i): r for r, i in enumerate(self.sim._vidx.tolist())}
+        for r, ids in enumerate(self._served_index):
+            keep = [(row_of[i], k) for k, i in enumerate(ids.tolist()) if i in row_of]
+            self._served[r] = np.array([a for a, _ in keep], np.int64)
+            pick = np.array([k for _, k in keep], np.int64)
+            self._served_sinr_db[r] = self._served_sinr_db[r][pick] if pick.size else np.zeros(0)
+            self._served_rus[r] = self._served_rus[r][pick] if pick.size else np.zeros(0)
+            self._served_index[r] = ids[pick] if pick.size else np.zeros(0, np.int64)
+
     def _remember_service(self, alloc, active: np.ndarray, outcome) -> None:  # noqa: ANN001
         """What each RSU served in this slot (most RUs first): its next observation and action slots."""
         lay = self.layout
@@ -389,6 +403,7 @@ class EnvCore:
             order = np.argsort(-n_ru[mine], kind="stable")[:SERVED_SLOTS]
             served.append(active[mine[order]])
         self._served = served
+        self._served_index = [self.sim._vidx[rows] for rows in served]
         if active.size:
             sinr_sum = np.nansum(outcome.sinr, axis=1)
             sinr_db = 10 * np.log10(np.maximum(sinr_sum / np.maximum(n_ru, 1), 1e-12))

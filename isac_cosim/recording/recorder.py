@@ -101,6 +101,7 @@ class Recorder:
         self._registry_rows: list[tuple[int, str, str, str, float | None]] = []
         self._lanes: dict[str, int] = {}
         self._index = np.zeros(0, np.int64)
+        self._index_u4 = np.zeros(0, "<u4")
         self._pending: list[tuple[int, Any]] = []
         self._long_t = (0, 0.0)
         self._stats_keys = [c.name.removeprefix(schemas.STATS_PREFIX) for c in dict(schemas.SAFETY.groups)["slot"]
@@ -200,19 +201,21 @@ class Recorder:
         snap = record.snapshot
         idx = np.asarray(record.vehicle_index, np.int64)
         self._index = idx
+        self._index_u4 = idx.astype("<u4")
         if record.new_vehicles:
             self._register(record, idx, t_ns)
         lane = self._lane_indices(snap.lane_id, t_ns, record.time_s)
         base = {"long_slot": self._long, "time_s": record.time_s}
         lead = snap.leader_index
         pos = snap.pos_m
+        idx32 = self._index_u4
         self._write_proto("/traffic/vehicles", t_ns, {
-            **base, "index": idx, "x_m": pos[:, 0], "y_m": pos[:, 1], "z_m": pos[:, 2],
+            **base, "index": idx32, "x_m": pos[:, 0], "y_m": pos[:, 1], "z_m": pos[:, 2],
             "speed_mps": snap.speed_mps, "accel_mps2": snap.accel_mps2, "heading_rad": snap.heading_rad,
             "lane": lane, "lane_index": snap.lane_index, "lateral_offset_m": snap.lateral_offset_m,
             "is_cav": snap.is_cav, "leader": np.where(lead >= 0, idx.take(np.maximum(lead, 0)), -1) if idx.size
             else lead, "gap_m": snap.gap_m, "allowed_speed_mps": snap.allowed_speed_mps})
-        cav = idx.take(record.cav_rows)
+        cav = idx32.take(record.cav_rows)
         lv = record.leader
         self._write_proto("/perception/estimates", t_ns, {
             **base, "cav": cav, "gap_m": lv.gap_m, "gap_var_m2": lv.gap_var_m2, "speed_mps": lv.speed_mps,
@@ -230,17 +233,17 @@ class Recorder:
             return np.asarray(a).ravel().take(flat)
 
         self._write_proto("/voi/scores", t_ns, {
-            **base, "candidate_cav": cav.take(ci), "candidate_target": idx.take(rows.ravel().take(flat)),
+            **base, "candidate_cav": cav.take(ci), "candidate_target": idx32.take(rows.ravel().take(flat)),
             "candidate_rank": ck, "candidate_distance_m": take(cand.distance_m), "candidate_ahead": take(cand.ahead),
             "candidate_voi_bits": take(cand.voi_bits), "candidate_selected": take(cand.selected),
             "candidate_age_s": take(cand.age_s), "candidate_ttc_s": take(cand.ttc_s),
-            "broadcast_cav": cav.take(bi), "broadcast_source": idx.take(bc_rows[bi, bk]), "broadcast_rank": bk,
+            "broadcast_cav": cav.take(bi), "broadcast_source": idx32.take(bc_rows[bi, bk]), "broadcast_rank": bk,
             "broadcast_voi_bits": np.asarray(record.bc_voi)[bi, bk]})
         ctl = record.controls
         values = {**base, "cav": cav, "u_mps2": ctl.u_mps2, "alpha_rad": ctl.alpha_rad}
         if ctl.subscribe is not None and bc_rows.size:
             si, sk = np.nonzero(np.asarray(ctl.subscribe, bool) & (bc_rows >= 0))
-            values.update(subscribe_cav=cav.take(si), subscribe_source=idx.take(bc_rows[si, sk]))
+            values.update(subscribe_cav=cav.take(si), subscribe_source=idx32.take(bc_rows[si, sk]))
         self._write_proto("/agents/actions", t_ns, values)
         ev = snap.events
         if ev.departed or ev.arrived or ev.teleport_start or ev.teleport_end or ev.collisions:
@@ -262,24 +265,19 @@ class Recorder:
             return
         self._pending = []
         t_ns, time_s = self._long_t
-        idx = self._index
+        idx = self._index_u4
         recs = [r for _, r in pending]
-        sub = np.array([r.slot_index for r in recs], np.int64)
+        sub = np.array([r.slot_index for r in recs], np.uint8 if self.n_short < 256 else np.int64)
         base = {"long_slot": self._long, "time_s": time_s, "short_slot_s": self.long_slot_s / self.n_short}
         out: dict[str, Any] = dict(base)
-
-        def rows(group: str, arrays: list, sub_slots: np.ndarray = sub) -> None:
-            out[f"{group}_sub_slot"] = np.repeat(sub_slots, [len(a) for a in arrays])
-
-        def cat(arrays: list) -> np.ndarray:
-            return np.concatenate(arrays) if len(arrays) > 1 else np.asarray(arrays[0])
+        cat = np.concatenate
 
         for view in ("truth", "own"):
             cav_rows = [getattr(r, f"{view}_cav_rows") for r in recs]
-            rows(view, cav_rows)
+            out[f"{view}_sub_slot"] = np.repeat(sub, [a.size for a in cav_rows])
             out[f"{view}_cav"] = idx.take(cat(cav_rows))
             columns = zip(*map(_SAFETY_FIELDS_OF, (getattr(r, view) for r in recs)))
-            out.update(zip((f"{view}_{n}" for n in _SAFETY_FIELDS), map(np.concatenate, columns)))
+            out.update(zip((f"{view}_{n}" for n in _SAFETY_FIELDS), map(list, columns)))
         out["slot_sub_slot"] = sub
         out["slot_n_cavs"] = np.array([r.n_cavs for r in recs], np.int64)
         keys = self._stats_keys
@@ -292,7 +290,7 @@ class Recorder:
         for group, attr in (("request", "request_cav_rows"), ("delivered", "delivered_cav_rows"),
                             ("failed", "failed_cav_rows")):
             arrays = [getattr(r, attr) for r in recs]
-            rows(group, arrays)
+            out[f"{group}_sub_slot"] = np.repeat(sub, [a.size for a in arrays])
             out[f"{group}_cav"] = idx.take(cat(arrays))
         out["request_target"] = idx.take(cat([r.request_target_rows for r in recs]))
         self._write_proto("/agents/requests", t_ns, out)
@@ -300,7 +298,7 @@ class Recorder:
         if self.radio_mode != "none":
             radio = [r for k, r in pending if k % self.decimation == 0]
             if radio:
-                self._write_radio(radio, idx, t_ns, base)
+                self._write_radio(radio, idx, t_ns, base, sub.dtype)
 
     _PAIR_FIELDS = ("pair_rsu", "n_ru", "crb_theta_rad2", "crb_d_m2", "crb_vr_m2ps2", "detected", "d_hat_m",
                     "theta_hat_rad", "vr_hat_mps", "snr_echo_tot", "pair_veh")
@@ -308,14 +306,17 @@ class Recorder:
     _get_pair = operator.attrgetter(*_PAIR_FIELDS)
     _get_vehicle = operator.attrgetter(*_VEHICLE_FIELDS)
 
-    def _write_radio(self, recs: list, idx: np.ndarray, t_ns: int, base: dict) -> None:
-        """/radio/allocation and /radio/slot of the recorded short-term slots ``recs`` (vectorised over them)."""
+    def _write_radio(self, recs: list, idx: np.ndarray, t_ns: int, base: dict, sub_dtype: np.dtype) -> None:
+        """/radio/allocation and /radio/slot of the recorded short-term slots ``recs`` (vectorised over them).
+
+        Columns are handed to the encoder as lists of per-slot arrays; it concatenates them into the wire dtype.
+        """
         cat = np.concatenate
-        sub = np.array([r.slot_index for r in recs], np.int64)
+        sub = np.array([r.slot_index for r in recs], sub_dtype)
         outs = [r.outcome for r in recs]
         allocs = [r.allocation for r in recs]
-        pair = dict(zip(self._PAIR_FIELDS, zip(*map(self._get_pair, outs))))
-        veh = dict(zip(self._VEHICLE_FIELDS, zip(*map(self._get_vehicle, outs))))
+        pair = dict(zip(self._PAIR_FIELDS, map(list, zip(*map(self._get_pair, outs)))))
+        veh = dict(zip(self._VEHICLE_FIELDS, map(list, zip(*map(self._get_vehicle, outs)))))
         veh_rows = [r.veh_rows for r in recs]
         n_veh = np.array([v.size for v in veh_rows], np.int64)
         offset = np.cumsum(n_veh) - n_veh
@@ -324,39 +325,38 @@ class Recorder:
         n_entry = [e[0].size for e in entries]
         entry_row = cat([e[1] for e in entries]) + np.repeat(offset, n_entry)
         entry_ru = cat([e[0] for e in entries])
-        entry_vehicle = vehicles.take(entry_row)
         v_sub = np.repeat(sub, n_veh)
-        clusters = cat([a.clusters for a in allocs])
+        clusters = [a.clusters for a in allocs]
         n_ru = allocs[0].rho.shape[1]
-        c_size = clusters.shape[1]
+        c_size = clusters[0].shape[1]
         self._write_proto("/radio/allocation", t_ns, {
             **base, "n_ru": n_ru, "cluster_size": c_size, "vehicle_sub_slot": v_sub, "vehicle": vehicles,
             "vehicle_n_ru": np.bincount(entry_row, minlength=vehicles.size),
             "cluster_sub_slot": np.repeat(v_sub, c_size), "cluster_vehicle": np.repeat(vehicles, c_size),
-            "cluster_rsu": clusters})
+            "cluster_rsu": cat(clusters)})
         est = cat(veh["est_xy_m"])
         cov = cat(veh["est_cov_xy_m2"])
         sinr = cat(veh["sinr"]).ravel().take(entry_row * n_ru + entry_ru)
         n_pair = [p.size for p in pair["pair_rsu"]]
         values = {
             **base, "slot_sub_slot": sub, "slot_coherent": np.array(veh["coherent"], bool),
-            "vehicle_sub_slot": v_sub, "vehicle": vehicles, "rate_bps": cat(veh["rate_bps"]),
-            "est_valid": cat(veh["est_valid"]), "est_x_m": est[:, 0], "est_y_m": est[:, 1],
+            "vehicle_sub_slot": v_sub, "vehicle": vehicles, "rate_bps": veh["rate_bps"],
+            "est_valid": veh["est_valid"], "est_x_m": est[:, 0], "est_y_m": est[:, 1],
             "est_var_x_m2": cov[:, 0, 0], "est_cov_xy_m2": cov[:, 0, 1], "est_var_y_m2": cov[:, 1, 1],
-            "entry_sub_slot": np.repeat(sub, n_entry), "entry_vehicle": entry_vehicle, "entry_ru": entry_ru,
-            "entry_sinr_db": _db(sinr), "pair_sub_slot": np.repeat(sub, n_pair),
+            "entry_sub_slot": np.repeat(sub, n_entry), "entry_vehicle": vehicles.take(entry_row),
+            "entry_ru": entry_ru, "entry_sinr_db": _db(sinr), "pair_sub_slot": np.repeat(sub, n_pair),
             "pair_vehicle": vehicles.take(cat(pair["pair_veh"]) + np.repeat(offset, n_pair)),
-            "pair_snr_echo_db": _db(cat(pair["snr_echo_tot"])), "pair_n_ru": cat(pair["n_ru"]),
-            **{f"pair_{k.removeprefix('pair_')}": cat(pair[k]) for k in self._PAIR_FIELDS[:-2] if k != "n_ru"}}
+            "pair_snr_echo_db": _db(cat(pair["snr_echo_tot"])), "pair_n_ru": pair["n_ru"],
+            **{f"pair_{k.removeprefix('pair_')}": pair[k] for k in self._PAIR_FIELDS[:-2] if k != "n_ru"}}
         if self.radio_mode == "all":
             shapes = [o.d_m.shape for o in outs]
             va = np.split(vehicles, np.cumsum(n_veh)[:-1])
             values.update(
                 geom_sub_slot=np.repeat(sub, [a * b for a, b in shapes]),
-                geom_rsu=cat([np.repeat(np.arange(a), b) for a, b in shapes]),
-                geom_vehicle=cat([np.tile(v, a) for v, (a, _) in zip(va, shapes)]),
-                geom_d_m=cat([o.d_m.ravel() for o in outs]), geom_u=cat([o.u.ravel() for o in outs]),
-                geom_vr_mps=cat([o.v_r_mps.ravel() for o in outs]))
+                geom_rsu=[np.repeat(np.arange(a), b) for a, b in shapes],
+                geom_vehicle=[np.tile(v, a) for v, (a, _) in zip(va, shapes)],
+                geom_d_m=[o.d_m.ravel() for o in outs], geom_u=[o.u.ravel() for o in outs],
+                geom_vr_mps=[o.v_r_mps.ravel() for o in outs])
         self._write_proto("/radio/slot", t_ns, values)
 
     # ------------------------------------------------------------------------------------------ registries

@@ -112,7 +112,7 @@ def small_or_varints(values) -> bytes:  # noqa: ANN001
     if arr.dtype.kind == "i" and int(arr.min()) < 0:
         raise ValueError(f"negative value {int(arr.min())} in an unsigned varint column")
     if int(arr.max()) < 0x80:
-        return arr.astype(_U8).tobytes()
+        return arr.tobytes() if arr.dtype == _U8 else arr.astype(_U8).tobytes()
     return varints(arr)
 
 
@@ -133,14 +133,19 @@ def array_payload(kind: str, values) -> bytes:  # noqa: ANN001
 def packed_encoder(field_number: int, kind: str):  # noqa: ANN201
     """A function ``(column, parts)`` that appends the packed field's header and payload to ``parts``.
 
-    Fixed-width payloads are appended as contiguous NumPy arrays (``bytes.join`` reads their buffer), so a
-    column that already has the wire dtype is copied once, into the message. Empty columns append nothing.
+    ``column`` is an array or a list of arrays (concatenated here, straight into the wire dtype, which saves a
+    pass over the data). Fixed-width payloads are appended as contiguous NumPy arrays (``bytes.join`` reads their
+    buffer), so a column that already has the wire dtype is copied once, into the message. Empty columns append
+    nothing.
     """
     t = tag(field_number, WIRE_LEN)
     dtype = _FIXED.get(kind) or ("|b1" if kind == "bool" else None)
     if dtype is not None:
         def enc_fixed(values, parts: list) -> None:  # noqa: ANN001
-            a = np.ascontiguousarray(values, dtype=dtype)
+            if type(values) is list:
+                a = np.concatenate(values, dtype=dtype, casting="unsafe") if values else _EMPTY
+            else:
+                a = np.ascontiguousarray(values, dtype=dtype)
             if a.size:
                 parts.append(t + varint(a.nbytes))
                 parts.append(a)
@@ -148,9 +153,14 @@ def packed_encoder(field_number: int, kind: str):  # noqa: ANN201
         return enc_fixed
 
     def enc_varint(values, parts: list) -> None:  # noqa: ANN001
+        if type(values) is list:
+            values = np.concatenate(values) if values else _EMPTY
         b = array_payload(kind, values)
         if b:
             parts.append(t + varint(len(b)))
             parts.append(b)
 
     return enc_varint
+
+
+_EMPTY = np.zeros(0)

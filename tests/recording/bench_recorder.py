@@ -11,7 +11,9 @@ slot's share included) and the file size per simulated minute for each ``recordi
 ``--cosim`` runs the real co-simulation on ``sumo_scenarios/urban_4lane`` with ``paper.yaml`` (≈300 vehicles
 after the 120 s warm-up), alternately without and with recording (``--repeats`` each): it reports the loop's
 wall and CPU time per simulated second (warm-up excluded) both ways, the overhead, the time spent inside the
-recorder's calls, and the log size per simulated minute.
+recorder's calls, and the log size per simulated minute. The machine is shared and bursts of other work
+distort whole-run times by ±5 %; ``overhead_pct_median_slot_ratio`` (the median over all long-term slots of
+the paired ratio of slot times, with/without) is the robust estimate.
 """
 
 from __future__ import annotations
@@ -200,12 +202,14 @@ class LoopTimer:
     def __init__(self) -> None:
         self.first = self.last = None
         self.slots = 0
+        self.stamps: list[float] = []
 
     def on_long_slot(self, record) -> None:  # noqa: ANN001
         now = (time.perf_counter(), time.process_time())
         self.first = self.first or now
         self.last = now
         self.slots += 1
+        self.stamps.append(now[0])
 
     def on_short_slot(self, record) -> None:  # noqa: ANN001
         pass
@@ -233,6 +237,7 @@ def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
         return timed[-1]
 
     rows: dict[str, list] = {"off": [], "on": []}
+    per_slot: dict[str, list] = {"off": [], "on": []}
     size = sim_s = 0.0
     recording.open_recorder = timed_open
     try:
@@ -246,16 +251,22 @@ def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
                         size = sum(p.stat().st_size for p in Path(tmp).glob("run*.mcap"))
                 sim_s = (clock.slots - 1) * DT
                 rows[mode].append(((clock.last[0] - clock.first[0]) / sim_s, (clock.last[1] - clock.first[1]) / sim_s))
+                per_slot[mode].append(np.diff(clock.stamps))
     finally:
         recording.open_recorder = real
     off_wall = statistics.median(r[0] for r in rows["off"])
     on_wall = statistics.median(r[0] for r in rows["on"])
     paired = [100.0 * (b[0] / a[0] - 1.0) for a, b in zip(rows["off"], rows["on"])]
+    ratios = np.concatenate([on / off for off, on in zip(per_slot["off"], per_slot["on"])
+                             if on.size == off.size])
+    medians = [float(100.0 * (np.median(on) / np.median(off) - 1.0)) for off, on in zip(per_slot["off"], per_slot["on"])]
     inside = statistics.median(t.seconds for t in timed) / (sim_s + DT)
     return {"radio": radio, "sim_seconds": metrics["sim_seconds"], "vehicles_seen": metrics["vehicles_seen"],
             "wall_s_per_sim_s_without": off_wall, "wall_s_per_sim_s_with": on_wall,
             "overhead_wall_pct": 100.0 * (on_wall / off_wall - 1.0),
             "overhead_wall_pct_paired": paired,
+            "overhead_pct_median_slot_ratio": 100.0 * (float(np.median(ratios)) - 1.0),
+            "overhead_pct_median_slot_time": medians,
             "cpu_s_per_sim_s_without": statistics.median(r[1] for r in rows["off"]),
             "cpu_s_per_sim_s_with": statistics.median(r[1] for r in rows["on"]),
             "inside_recorder_s_per_sim_s": inside, "inside_recorder_pct": 100.0 * inside / off_wall,

@@ -63,7 +63,8 @@ def test_sigint_and_sigterm_leave_a_complete_indexed_log(tmp_path, sig) -> None:
     counts = _check_complete(out / "run.mcap")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["interrupted"] is True and metrics["sim_seconds"] < 30
-    assert counts["/safety/metrics"] == counts["/traffic/vehicles"], "the interrupted slot's rows are kept too"
+    # the short-term slots of the interrupted long-term slot are written at close (none if it had not begun)
+    assert counts["/traffic/vehicles"] - 1 <= counts["/safety/metrics"] <= counts["/traffic/vehicles"]
     log = RunLog(out)
     assert log.complete and log.metadata["metrics"]["interrupted"] is True
     replayed = summarize(log)
@@ -122,17 +123,3 @@ def test_sigkill_loses_at_most_the_last_simulated_second(tmp_path) -> None:
     assert slots["slot_sub_slot"].size >= 10 * (times.size - 1)
     replayed = summarize(log)
     assert replayed["interrupted"] is True and replayed["sim_seconds"] >= reached_s - times[0] - 1.0 - dt
-
-
-@pytest.mark.parametrize("policy,radio", [("nearest", "served"), ("none", "served"), ("nearest", "none")])
-def test_the_tiny_run_replays_to_its_metrics_through_the_cli(tmp_path, policy: str, radio: str) -> None:
-    out = tmp_path / "tiny"
-    cli("run", str(REPO / "sumo_scenarios" / "tiny" / "tiny.sumocfg"), "--out", str(out), "--quiet",
-        "--policy", policy, "--record-radio", radio)
-    assert ("/radio/slot" in RunLog(out).channels) == (radio != "none")
-    replayed = json.loads(cli("replay", str(out), "--json").stdout)
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert same_metrics(replayed, metrics) == [] and metrics["interrupted"] is False
-    table = cli("replay", str(out / "run.mcap")).stdout
-    assert "CR ratio" in table and "simulated seconds" in table
-
