@@ -80,7 +80,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         for policy, stats in paired.items():
             diff.add_row(policy, *[_cell(stats[m]) for m in METRICS])
         out_console.print(diff)
-    console.print(f"results: {Path(args.out) / 'results.csv'}, results.json, results.png")
+    console.print(f"results: {Path(args.out) / 'results.csv'}, results.json, results.png, results_paired.png")
     return 0
 
 

@@ -3,7 +3,8 @@
 Each (policy, seed) job is a normal run (``runner.prepare`` + ``runner.execute``) in its own process (libsumo
 holds one simulation per process), writing ``OUT/runs/<policy>-seed<k>/``. The results are aggregated per
 policy into ``results.csv`` and ``results.json`` (mean and 95 % CI half-width across seeds of every metric in
-:data:`METRICS`), printed as a table, and drawn as a bar chart with error bars (``results.png``).
+:data:`METRICS`), printed as a table, and drawn as a bar chart with error bars (``results.png``); the paired
+differences to the reference policy on the same seeds go to ``results.json`` and ``results_paired.png``.
 """
 
 from __future__ import annotations
@@ -142,6 +143,34 @@ def plot_results(out: Path, summary: dict) -> Path:
     return path
 
 
+def plot_paired(out: Path, paired: dict, reference: str) -> Path | None:
+    """Bar chart of the paired differences to the reference policy (the sharper comparison)."""
+    if not paired:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h")
+    policies = list(paired)
+    fig, axes = plt.subplots(1, 4, figsize=(15, 4), constrained_layout=True)
+    for ax, m in zip(axes, shown):
+        means = [paired[p][m]["mean"] for p in policies]
+        cis = [paired[p][m]["ci95"] for p in policies]
+        ax.bar(range(len(policies)), [0 if not math.isfinite(v) else v for v in means],
+               yerr=[0 if not math.isfinite(c) else c for c in cis], capsize=4, color="#DD8452")
+        ax.axhline(0.0, color="black", lw=0.8)
+        ax.set_xticks(range(len(policies)), [_label(p) for p in policies], rotation=35, ha="right")
+        ax.set_title(f"Δ {m}")
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"paired difference to {reference} on the same seeds (mean ± 95 % CI)")
+    path = out / "results_paired.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def evaluate(scenario: str, policies: Sequence[str], seeds: Sequence[int], config: Config, out: Path, *,
              route_files: Sequence[str] | None = None, duration_s: float | None = None, jobs: int | None = None,
              record: bool = False, on_done: Callable[[Job, dict], None] | None = None) -> dict:
@@ -173,6 +202,7 @@ def evaluate(scenario: str, policies: Sequence[str], seeds: Sequence[int], confi
     paired = paired_differences(per_run, reference) if len(per_run) > 1 else {}
     write_results(out, summary, per_run, paired, reference)
     plot_results(out, summary)
+    plot_paired(out, paired, reference)
     return {"summary": summary, "paired": paired, "reference": reference}
 
 

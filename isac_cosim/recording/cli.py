@@ -146,7 +146,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
     r = recover(args.file, args.output, force=args.force)
     span = "no messages" if r.start_s is None else f"{r.start_s:.3f} … {r.end_s:.3f} s"
     how = "the input was complete" if r.source_complete else (
-        f"read {r.scanned_bytes} of {r.source_bytes} bytes" + (f", stopped at: {r.stopped}" if r.stopped else ""))
+        f"kept bytes 0…{r.scanned_bytes} of {r.source_bytes}" + (f", then: {r.stopped}" if r.stopped else ""))
     print(f"recovered {r.messages} messages on {r.channels} channels ({span}) into {args.output}; {how}")
     return 0
 

@@ -9,8 +9,8 @@ Foxglove schemas (``foxglove_schemas_protobuf``), which the 3D, Plot and Raw Mes
 * ``/scene/vehicles`` (foxglove.SceneUpdate): every vehicle as a box, blue for CAVs and grey for HDVs, turned
   to its heading, with an arrow on the roof; hovering shows its SUMO id, role, speed and lane;
 * ``/scene/beams`` (foxglove.SceneUpdate): per RSU, a line to every vehicle it beams toward in the first
-  recorded short-term slot of the long-term slot, coloured by the vehicle's mean SINR (red −10 dB → yellow → green ≥ 30 dB; grey: sensing-only, no SINR) — needs a log
-  recorded with ``--record-radio served`` or ``all``;
+  recorded short-term slot of the long-term slot, coloured by the vehicle's mean SINR (red −10 dB → yellow →
+  green ≥ 30 dB; grey: sensing-only, no SINR) — needs a log recorded with ``--record-radio served`` or ``all``;
 * ``/metrics`` (JSON): flat numbers per long-term slot for the Plot panel (TTC, risk, errors, deliveries,
   rates, SINR, sensing).
 

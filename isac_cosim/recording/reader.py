@@ -188,8 +188,7 @@ class LogFile:
                 except Exception as exc:  # noqa: BLE001  (a torn or corrupt tail ends the scan)
                     self.scan_error = _describe(exc)
                     return
-                finally:
-                    self.scanned_bytes = f.tell()
+                self.scanned_bytes = f.tell()
                 yield rec
 
     def _scan_summary(self) -> None:
@@ -283,7 +282,7 @@ class RunLog:
         out = []
         for f in self.files:
             if not f.indexed:
-                where = f"; stopped at byte {f.scanned_bytes} of {f.size}" if f.scan_error else ""
+                where = f"; kept bytes 0…{f.scanned_bytes} of {f.size}" if f.scan_error else ""
                 why = f" ({f.scan_error})" if f.scan_error else ""
                 out.append(f"{f.path}: incomplete log (no valid summary), read by scanning: every complete chunk "
                            f"is kept{where}{why}")

@@ -57,6 +57,12 @@ def _db(x: np.ndarray) -> np.ndarray:
     return 10.0 * np.log10(x)
 
 
+def _registry_row(snap, index: int, vid: str, row: int) -> tuple:  # noqa: ANN001
+    length = float(snap.length_m[row])
+    return (index, vid, "CAV" if snap.is_cav[row] else "HDV", str(snap.vtype[row]),
+            length if math.isfinite(length) else None)
+
+
 class _Deferred:
     """Hold SIGINT/SIGTERM while the log is written (POSIX); they are delivered right after the block.
 
@@ -98,7 +104,8 @@ class Recorder:
                         if self.radio_mode != "none" or t not in schemas.RADIO_TOPICS]
         self._seq: dict[str, int] = {t: 0 for t in self._topics}
         self._registry: dict[str, int] = {}
-        self._registry_rows: list[tuple[int, str, str, str, float | None]] = []
+        self._registry_rows: dict[int, tuple[int, str, str, str, float | None]] = {}
+        self._unknown: dict[int, str] = {}
         self._lanes: dict[str, int] = {}
         self._index = np.zeros(0, np.int64)
         self._index_u4 = np.zeros(0, "<u4")
@@ -154,7 +161,7 @@ class Recorder:
         self._write_json("/config", t_ns, {"config": to_dict(self.config), "manifest": self.manifest,
                                            "recording": rec})
         if self._registry_rows:
-            self._write_registry(t_ns, time_s, self._registry_rows, full=True)
+            self._write_registry(t_ns, time_s, list(self._registry_rows.values()), full=True)
         if self._lanes:
             self._write_json("/traffic/lanes", t_ns, {"time_s": time_s, "full": True,
                                                       "index": list(self._lanes.values()),
@@ -202,7 +209,7 @@ class Recorder:
         idx = np.asarray(record.vehicle_index, np.int64)
         self._index = idx
         self._index_u4 = idx.astype("<u4")
-        if record.new_vehicles:
+        if record.new_vehicles or self._unknown:
             self._register(record, idx, t_ns)
         lane = self._lane_indices(snap.lane_id, t_ns, record.time_s)
         base = {"long_slot": self._long, "time_s": record.time_s}
@@ -361,19 +368,30 @@ class Recorder:
 
     # ------------------------------------------------------------------------------------------ registries
     def _register(self, record, idx: np.ndarray, t_ns: int) -> None:  # noqa: ANN001
+        """Registry rows for the indices handed out in this slot, and for earlier unknown ones now in the snapshot.
+
+        The co-simulation may register a vehicle it never saw in a snapshot (one that arrived during the step
+        before the first slot); it gets role "?" and, should it appear later, a second row with its role.
+        """
         snap = record.snapshot
-        row_of = {int(i): r for r, i in enumerate(idx.tolist())}
+        if not record.new_vehicles and not np.isin(idx, np.fromiter(self._unknown, np.int64)).any():
+            return
+        row_of = {i: r for r, i in enumerate(idx.tolist())}
+        arrived = set(snap.events.arrived)
         rows = []
         for index, vid in record.new_vehicles:
-            r = row_of.get(int(index))
+            index = int(index)
+            self._registry[vid] = index
+            r = row_of.get(index)
             if r is None:
-                rows.append((int(index), vid, "?", "", None))
+                rows.append((index, vid, "?", "", None))
+                if vid not in arrived:
+                    self._unknown[index] = vid
             else:
-                length = float(snap.length_m[r])
-                rows.append((int(index), vid, "CAV" if snap.is_cav[r] else "HDV", str(snap.vtype[r]),
-                             length if math.isfinite(length) else None))
-            self._registry[vid] = int(index)
-        self._registry_rows.extend(rows)
+                rows.append(_registry_row(snap, index, vid, r))
+        for index in [i for i in self._unknown if i in row_of]:
+            rows.append(_registry_row(snap, index, self._unknown.pop(index), row_of[index]))
+        self._registry_rows.update((row[0], row) for row in rows)
         self._write_registry(t_ns, record.time_s, rows, full=False)
 
     def _lane_indices(self, lane_id: np.ndarray, t_ns: int, time_s: float) -> np.ndarray:

@@ -6,7 +6,8 @@ The summary of :meth:`isac_cosim.cosim.CoSimulation.summary` is rebuilt from
   ground-truth and own-view :class:`~isac_cosim.safety.SlotSafety` rows and the CAV count, fed to two
   :class:`~isac_cosim.safety.SafetyAccumulator` exactly as the run does, and the
   :class:`~isac_cosim.cosim.RunStats` increments, summed into a fresh ``RunStats``;
-* ``/vehicles/registry``: the vehicles seen and their roles;
+* ``/vehicles/registry``: the vehicles seen in a snapshot and their roles (role "?" rows — indices the run
+  handed out for vehicles it never saw — do not count);
 * the number of complete long-term slots (T safety messages each) × Δ, and the RSUs of the ``manifest``.
 
 Radio channels are not used, so a log recorded with ``--record-radio none`` replays too. On a complete log the
@@ -53,7 +54,8 @@ def summarize(log: RunLog) -> dict:
     roles: dict[int, bool] = {}
     for _, reg in log.messages("/vehicles/registry"):
         for index, role in zip(reg["index"], reg["role"]):
-            roles.setdefault(int(index), role == "CAV")
+            if role in ("CAV", "HDV"):
+                roles.setdefault(int(index), role == "CAV")
     n_long = sum(1 for n in slots_per_long.values() if n == n_short)
     out = {**truth.summary(), **own.summary("view_"), **stats.summary()}
     n_cav = sum(roles.values())

@@ -51,7 +51,7 @@ def format_info(d: dict) -> str:
         else:
             state = "INCOMPLETE (no summary): read by scanning"
             if f["scan_stopped"]:
-                state += f", stopped at byte {f['scanned_bytes']} ({f['scan_stopped']})"
+                state += f", readable up to byte {f['scanned_bytes']} ({f['scan_stopped']})"
         lines.append(f"{f['path']}: {f['bytes'] / 1e6:.2f} MB, {f['messages']} messages, {state}; "
                      f"written by {f['library'] or '?'}")
     if d["time_range_s"]:
@@ -60,7 +60,7 @@ def format_info(d: dict) -> str:
     rec = d.get("recording") or {}
     if rec:
         seg = f", segments of {rec['segment_s']} s" if rec.get("segment_s") else ""
-        lines.append(f"recording: radio {rec.get('radio')}, every {rec.get('radio_decimation')}. short-term slot, "
+        lines.append(f"recording: radio {rec.get('radio')} (decimation {rec.get('radio_decimation')}), "
                      f"flush every {rec.get('flush_every_s')} s{seg}")
     if d["interrupted"] is not None:
         lines.append(f"run interrupted: {'yes' if d['interrupted'] else 'no'}")

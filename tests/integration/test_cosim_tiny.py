@@ -64,3 +64,9 @@ def test_sensing_reports_are_delivered_and_physical():
     assert 0 < m["detection_ratio"] <= 1
     assert 0 < m["crb_d_mean_m2"] < 10.0 and 0 < m["crb_theta_mean_rad2"] < 1e-3
     assert m["sum_rate_mbps"] > 0
+
+
+def test_genie_yields_the_lowest_cr():
+    """Perfect leader states (acceleration included) beat every information-limited policy on the same traffic."""
+    cr = {p: simulate(p, 0, duration=25.0)[0]["cr_ratio"] for p in ("none", "nearest", "voi", "genie")}
+    assert cr["genie"] < min(cr[p] for p in ("none", "nearest", "voi")), cr

@@ -76,16 +76,21 @@ def synthetic_slots(n_long: int, seed: int = 0):
     from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot
 
     rng = np.random.default_rng(seed)
-    ids = np.array([f"flow{i // 50}.{i}" for i in range(N_VEH)], dtype=object)
-    is_cav = np.arange(N_VEH) % 2 == 1
     x = rng.uniform(0, 1000, N_VEH)
     lane = rng.integers(0, 4, N_VEH)
     speed = rng.uniform(8, 15, N_VEH)
-    cav_rows = np.flatnonzero(is_cav)
-    n_cav = cav_rows.size
     stats_keys = list(RunStats().counters())
     for k in range(n_long):
         t0 = 120.0 + k * DT
+        first = k // 5  # every 5 slots the oldest vehicle leaves and the one registered 5 slots earlier enters
+        index = np.arange(first, first + N_VEH)
+        ids = np.array([f"veh{i}" for i in index], dtype=object)
+        is_cav = index % 2 == 1
+        cav_rows = np.flatnonzero(is_cav)
+        n_cav = cav_rows.size
+        new = [(int(i), f"veh{i}") for i in index] if k == 0 else []
+        if k % 5 == 0:
+            new.append((first + N_VEH, f"veh{first + N_VEH}"))
         x = x + speed * DT
         speed = np.clip(speed + rng.normal(0, 0.1, N_VEH), 0, 20)
         lead = np.where(rng.random(N_VEH) < 0.9, rng.integers(0, N_VEH, N_VEH), -1)
@@ -95,7 +100,7 @@ def synthetic_slots(n_long: int, seed: int = 0):
             rng.normal(0, 0.5, N_VEH), rng.normal(0, 0.01, N_VEH), np.array([f"E0_{i}" for i in lane], object),
             lane, rng.normal(0, 0.1, N_VEH), np.full(N_VEH, 4.5), lead, np.where(lead >= 0, ids[lead], ""),
             np.where(lead >= 0, rng.uniform(5, 60, N_VEH), np.inf), np.full(N_VEH, 13.9),
-            TrafficEvents(departed=(f"new{k}",) if k % 5 == 0 else ()))
+            TrafficEvents(departed=(ids[-1],) if k % 5 == 0 and k else ()))
         f = lambda n: rng.normal(0, 1, n)  # noqa: E731
         leader = LeaderView(f(n_cav), f(n_cav), f(n_cav), f(n_cav), f(n_cav), f(n_cav),
                             rng.integers(0, 8, n_cav).astype(np.int8))
@@ -105,8 +110,7 @@ def synthetic_slots(n_long: int, seed: int = 0):
                           rng.random(shape) < 0.3, rng.random(shape), rng.uniform(0, 30, shape))
         bc = np.where(rng.random((n_cav, N_BC)) < 0.5, rng.choice(cav_rows, (n_cav, N_BC)), -1)
         controls = Controls(f(n_cav), f(n_cav), rng.random((n_cav, N_BC)) < 0.3)
-        long = LongSlotRecord(t0, snap, np.arange(N_VEH) + k // 5, cav_rows, controls, leader, cand,
-                              [(N_VEH + k // 5, f"new{k}")] if k % 5 == 0 else [], bc, rng.random((n_cav, N_BC)))
+        long = LongSlotRecord(t0, snap, index, cav_rows, controls, leader, cand, new, bc, rng.random((n_cav, N_BC)))
         active = np.sort(rng.choice(N_VEH, N_ACTIVE, replace=False))
         truth_rows = cav_rows[rng.random(n_cav) < 0.93]
         own_rows = cav_rows[rng.random(n_cav) < 0.9]
@@ -120,7 +124,8 @@ def synthetic_slots(n_long: int, seed: int = 0):
             alloc = Allocation.from_entries(rng.integers(0, N_RSU, (N_ACTIVE, 2)), veh[keep], ru[keep], N_RU)
             sinr = np.full((N_ACTIVE, N_RU), np.nan)
             sinr[veh[keep], ru[keep]] = rng.exponential(50, keep.size)
-            outcome = RadioOutcome(**{f.name: _outcome_field(f.name, sinr, rng) for f in dataclasses.fields(RadioOutcome)})
+            outcome = RadioOutcome(**{f.name: _outcome_field(f.name, sinr, rng)
+                                      for f in dataclasses.fields(RadioOutcome)})
 
             def view(base):  # noqa: ANN001, ANN202
                 """MODEL 7 at sub-slot t from the long slot's gap and speeds (the structure real data have)."""
@@ -215,17 +220,18 @@ class LoopTimer:
         pass
 
 
-def _paper_run(duration_s: float, radio: str):  # noqa: ANN202
+def _paper_run(duration_s: float, radio: str, decimation: int = 1):  # noqa: ANN202
     from isac_cosim import runner
     from isac_cosim.config import load_config
 
     repo = Path(__file__).resolve().parents[2]
     scenario = repo / "sumo_scenarios" / "urban_4lane"
-    config = load_config(scenario / "paper.yaml", [f"recording.radio={radio}"])
+    config = load_config(scenario / "paper.yaml", [f"recording.radio={radio}",
+                                                   f"recording.radio_decimation={decimation}"])
     return runner.prepare(scenario / "urban_4lane.sumocfg", config, None, None, duration_s)
 
 
-def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
+def bench_cosim(duration_s: float, radio: str, repeats: int, decimation: int = 1) -> dict:
     """Loop wall time per simulated second with and without the recorder, alternating; medians over repeats."""
     from isac_cosim import recording, runner
 
@@ -245,8 +251,8 @@ def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
             for mode in ("off", "on"):
                 clock = LoopTimer()
                 with tempfile.TemporaryDirectory() as tmp:
-                    metrics = runner.execute(_paper_run(duration_s, radio), Path(tmp), record=mode != "off",
-                                             observers=[clock])
+                    metrics = runner.execute(_paper_run(duration_s, radio, decimation), Path(tmp),
+                                             record=mode != "off", observers=[clock])
                     if mode != "off":
                         size = sum(p.stat().st_size for p in Path(tmp).glob("run*.mcap"))
                 sim_s = (clock.slots - 1) * DT
@@ -259,9 +265,11 @@ def bench_cosim(duration_s: float, radio: str, repeats: int) -> dict:
     paired = [100.0 * (b[0] / a[0] - 1.0) for a, b in zip(rows["off"], rows["on"])]
     ratios = np.concatenate([on / off for off, on in zip(per_slot["off"], per_slot["on"])
                              if on.size == off.size])
-    medians = [float(100.0 * (np.median(on) / np.median(off) - 1.0)) for off, on in zip(per_slot["off"], per_slot["on"])]
+    medians = [float(100.0 * (np.median(on) / np.median(off) - 1.0))
+               for off, on in zip(per_slot["off"], per_slot["on"])]
     inside = statistics.median(t.seconds for t in timed) / (sim_s + DT)
-    return {"radio": radio, "sim_seconds": metrics["sim_seconds"], "vehicles_seen": metrics["vehicles_seen"],
+    return {"radio": radio, "radio_decimation": decimation, "sim_seconds": metrics["sim_seconds"],
+            "vehicles_seen": metrics["vehicles_seen"],
             "wall_s_per_sim_s_without": off_wall, "wall_s_per_sim_s_with": on_wall,
             "overhead_wall_pct": 100.0 * (on_wall / off_wall - 1.0),
             "overhead_wall_pct_paired": paired,
@@ -281,11 +289,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cosim", action="store_true", help="run the paper-scale co-simulation instead")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds for --cosim")
     ap.add_argument("--repeats", type=int, default=3, help="alternating runs without and with recording")
+    ap.add_argument("--decimation", type=int, default=1, help="recording.radio_decimation for --cosim")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     radios = args.radio.split(",")
     if args.cosim:
-        results = [bench_cosim(args.duration, r, args.repeats) for r in radios]
+        results = [bench_cosim(args.duration, r, args.repeats, args.decimation) for r in radios]
     else:
         results = bench_synthetic(args.slots, radios)
     if args.json:

@@ -7,7 +7,7 @@ import json
 import shutil
 
 import pytest
-from conftest import cli, same_metrics
+from recording_support import cli, same_metrics
 from mcap.reader import make_reader
 from mcap.writer import Writer
 

@@ -9,7 +9,7 @@ import textwrap
 
 import numpy as np
 import pytest
-from conftest import ENV, REPO, fake_config, fake_run, same_metrics
+from recording_support import ENV, REPO, fake_config, fake_run, same_metrics
 from mcap.reader import make_reader
 
 from isac_cosim.recording import Recorder, RunLog
@@ -144,7 +144,7 @@ def test_segments_are_complete_files_that_replay_together(tmp_path) -> None:
 
 def test_an_exception_inside_the_context_manager_leaves_a_complete_file(tmp_path) -> None:
     from agents.policy import make_policy
-    from conftest import fake_rsus, fake_vehicles
+    from recording_support import fake_rsus, fake_vehicles
 
     from isac_cosim.cosim import CoSimulation
     from isac_cosim.traffic.fake import FakeBackend
@@ -178,7 +178,7 @@ def test_atexit_finishes_a_log_that_nobody_closed(tmp_path) -> None:
         import sys
         sys.path.insert(0, {str(REPO / 'tests' / 'recording')!r})
         from pathlib import Path
-        from conftest import fake_config, fake_rsus, fake_vehicles
+        from recording_support import fake_config, fake_rsus, fake_vehicles
         from agents.policy import make_policy
         from isac_cosim.cosim import CoSimulation
         from isac_cosim.recording import Recorder
@@ -203,3 +203,55 @@ def test_a_new_run_in_the_same_directory_replaces_the_old_log_files(tmp_path) ->
     (tmp_path / "run-0009.mcap.part").write_bytes(b"stale")
     fake_run(tmp_path, "none", duration_s=1.0)
     assert sorted(p.name for p in tmp_path.glob("run*")) == ["run.mcap"]
+
+
+def test_indices_handed_out_for_unseen_vehicles_get_their_role_once_they_appear(tmp_path) -> None:
+    from bench_recorder import N_RSU, synthetic_slots
+
+    config = fake_config()
+    with Recorder(tmp_path, config, {"rsus": [{"id": f"r{i}"} for i in range(N_RSU)]}, 0.1) as rec:
+        for long, shorts in synthetic_slots(25):
+            rec.on_long_slot(long)
+            for s in shorts:
+                rec.on_short_slot(s)
+    log = RunLog(tmp_path)
+    reg = log.columns("/vehicles/registry")
+    roles: dict[int, str] = {}
+    for index, role in zip(reg["index"].tolist(), reg["role"].tolist()):
+        if role != "?" or index not in roles:
+            roles[index] = role
+    assert "?" in reg["role"].tolist(), "the synthetic run registers vehicles before they appear"
+    seen = log.columns("/traffic/vehicles")
+    first_role = {}
+    for index, cav in zip(seen["index"].tolist(), seen["is_cav"].tolist()):
+        first_role.setdefault(index, "CAV" if cav else "HDV")
+    assert all(roles[i] == r for i, r in first_role.items())
+    assert summarize(log)["vehicles_seen"] == len(first_role)
+
+
+def test_a_vehicle_that_arrived_before_the_first_slot_is_not_counted(tmp_path) -> None:
+    import dataclasses
+
+    from agents.policy import make_policy
+    from recording_support import fake_rsus, fake_vehicles
+
+    from isac_cosim.cosim import CoSimulation
+    from isac_cosim.traffic.fake import FakeBackend
+    from isac_cosim.traffic.snapshot import TrafficEvents
+
+    class Ghost(FakeBackend):
+        def start(self):  # noqa: ANN202
+            snap = super().start()
+            return dataclasses.replace(snap, events=TrafficEvents(departed=snap.events.departed, arrived=("ghost",)))
+
+    config = fake_config()
+    manifest = {"rsus": [{"id": s.rsu_id} for s in fake_rsus()]}
+    with Recorder(tmp_path, config, manifest, 0.1) as rec:
+        sim = CoSimulation(Ghost(fake_vehicles(6)), fake_rsus(), config, make_policy("none", config), [rec])
+        summary = sim.run(1.0)
+    log = RunLog(tmp_path)
+    reg = log.columns("/vehicles/registry")
+    assert dict(zip(reg["sumo_id"].tolist(), reg["role"].tolist())).get("ghost") == "?"
+    replayed = summarize(log)
+    assert replayed["vehicles_seen"] == summary["vehicles_seen"] == len(reg["index"]) - 1
+    assert same_metrics(replayed, summary) == []

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import REPO, cli, same_metrics
+from recording_support import REPO, cli, same_metrics
 
 from isac_cosim.recording import RunLog
 
