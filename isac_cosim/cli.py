@@ -79,7 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run directory (default: runs/<scenario>-<policy>-seed<N>-<time>)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a config key, e.g. --set radio.n_antennas=16 (repeatable)")
-    run.add_argument("--record-radio", choices=("all", "served", "none"), help="radio streams in the log")
+    run.add_argument("--record-radio", choices=("all", "served", "none"), help="radio streams in the log "
+                     "(default: recording.radio, 'served')")
+    run.add_argument("--record-decimation", type=int, metavar="N", help="log the radio streams of every N-th "
+                     "short-term slot (default: recording.radio_decimation)")
     run.add_argument("--no-record", action="store_true", help="do not write run.mcap")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -124,6 +127,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides.append(f"seed={args.seed}")
     if args.record_radio:
         overrides.append(f"recording.radio={args.record_radio}")
+    if args.record_decimation is not None:
+        overrides.append(f"recording.radio_decimation={args.record_decimation}")
     config = load_config(args.config, overrides)
     run = runner.prepare(args.scenario, config, _split_csv(args.route_files), args.policy, args.duration)
     from agents.policy import make_policy

@@ -460,7 +460,7 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
                 merged = _merge(merged, node)
                 cfg = _build(Config, merged, "--set: ")
             except ConfigError as exc:
-                raise ConfigError(f"--set {text}: {str(exc).split(': ', 2)[-1]}") from None
+                raise ConfigError(f"--set {str(exc).split(': ', 1)[-1]}") from None
     return cfg
 
 

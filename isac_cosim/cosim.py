@@ -94,9 +94,25 @@ class ShortSlotRecord:
 
 
 class Observer(Protocol):
+    """Receives the records of every slot (e.g. the MCAP recorder).
+
+    The arrays in a record are handed over: the co-simulation never changes them afterwards, and observers must
+    not change them either (a recorder may keep a long-term slot's records until the next one)."""
+
     def on_long_slot(self, record: LongSlotRecord) -> None: ...
 
     def on_short_slot(self, record: ShortSlotRecord) -> None: ...
+
+
+def run_summary(truth: safety.SafetyAccumulator, own_view: safety.SafetyAccumulator, stats: "RunStats",
+                roles: Sequence[bool], sim_seconds: float, n_rsus: int) -> dict:
+    """The summary of a run (MODEL 7 metrics from the ground truth and, prefixed ``view_``, from the CAVs' own view;
+    radio/VoI statistics; vehicles seen by role; simulated seconds; RSU count). Used by the run and by replay."""
+    out = {**truth.summary(), **own_view.summary("view_"), **stats.summary()}
+    n_cav = int(sum(bool(r) for r in roles))
+    out.update(vehicles_seen=len(roles), cavs_seen=n_cav, hdvs_seen=len(roles) - n_cav,
+               sim_seconds=round(sim_seconds, 9), rsus=n_rsus)
+    return out
 
 
 @dataclass
@@ -245,11 +261,9 @@ class CoSimulation:
         return self.long_slots * self.long_slot_s
 
     def summary(self) -> dict:
-        out = {**self.truth.summary(), **self.own_view.summary("view_"), **self.stats.summary()}
-        n_cav = sum(self._roles.values())
-        out.update(vehicles_seen=len(self._roles), cavs_seen=n_cav, hdvs_seen=len(self._roles) - n_cav,
-                   sim_seconds=round(self.sim_seconds, 9), rsus=len(self.rsu_ids))
-        return out
+        """The run summary so far (``metrics.json`` without the wall time); see :func:`run_summary`."""
+        return run_summary(self.truth, self.own_view, self.stats, list(self._roles.values()), self.sim_seconds,
+                           len(self.rsu_ids))
 
     # ------------------------------------------------------------------------------------------ one slot τ
     def step(self) -> bool:

@@ -10,7 +10,7 @@ from isac_cosim.errors import UserError
 
 
 def add_commands(sub, parser_class) -> None:  # noqa: ANN001
-    p = sub.add_parser("evaluate", help="compare policies on the same seeds with 95 % confidence intervals",
+    p = sub.add_parser("evaluate", help="compare policies on the same seeds with 95 %% confidence intervals",
                        description="Run every policy on seeds 0…N−1 (one process per run, in parallel) and write "
                        "results.csv, results.json and results.png to --out.")
     p.add_argument("--scenario", required=True, help="a SUMO .sumocfg")

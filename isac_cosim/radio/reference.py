@@ -216,7 +216,7 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         crb_th = crb_u / (1 - u[r][v] ** 2) if abs(u[r][v]) < 1 else math.inf
         crb_d = c**2 / (32 * math.pi**2 * brms2) * inv_snr if brms2 > 0 else math.inf
         crb_v = lam**2 / (32 * math.pi**2 * t_rms2) * inv_snr
-        row = dict(n_ru=n_rus, snr=snr, brms2=brms2, crb_u=crb_u, crb_th=crb_th, crb_d=crb_d, crb_v=crb_v,
+        row = dict(n_ru=n_rus, gain=sum(tone_gain), snr=snr, brms2=brms2, crb_u=crb_u, crb_th=crb_th, crb_d=crb_d, crb_v=crb_v,
                    var_u=crb_u + floor_th**2 * (1 - u[r][v] ** 2), var_th=crb_th + floor_th**2,
                    var_d=crb_d + config.floor_range_m**2, var_v=crb_v + config.floor_speed_mps**2,
                    detected=snr >= 10 ** (config.detection_snr_db / 10), d_hat=math.nan, u_hat=math.nan,
@@ -266,7 +266,8 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         d_m=np.array(d), u=np.array(u), v_r_mps=np.array(vr), sinr=sinr, rate_bps=rate,
         coherent=bool(beams.coherent), pair_rsu=np.array([r for r, _ in pairs], dtype=np.int64),
         pair_veh=np.array([v for _, v in pairs], dtype=np.int64), n_ru=n_rus_arr,
-        G=n_rus_arr * q_tones * config.n_symbols, snr_echo_tot=column("snr"), brms2_hz2=column("brms2"),
+        G=n_rus_arr * q_tones * config.n_symbols, beam_gain_w=column("gain"), snr_echo_tot=column("snr"),
+        brms2_hz2=column("brms2"),
         crb_u=column("crb_u"), crb_theta_rad2=column("crb_th"), crb_d_m2=column("crb_d"),
         crb_vr_m2ps2=column("crb_v"), detected=column("detected", bool), var_u=column("var_u"),
         var_theta_rad2=column("var_th"), var_d_m2=column("var_d"), var_vr_m2ps2=column("var_v"),

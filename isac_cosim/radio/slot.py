@@ -56,6 +56,8 @@ class RadioOutcome:
       pair_rsu, pair_veh: (P,) int64
       n_ru:               (P,) int64, RUs in 𝓣_rv (the RUs on which r streams to v or aims a sensing beam at v)
       G:                  (P,) int64, resource elements |𝓣_rv|·N_s = n_ru·Q·N_s
+      beam_gain_w:        (P,) float64, Σ over the pair's RUs of the beam gain |ā(u_rv)ᴴ f_rk|² [W] (all beams r
+                          sends toward v on those RUs; MODEL 4/6)
       snr_echo_tot:       (P,) float64, linear SNR_tot
       brms2_hz2:          (P,) float64, B_rms² of the pair's tones
       crb_u, crb_theta_rad2, crb_d_m2, crb_vr_m2ps2: (P,) float64 (inf where SNR_tot = 0)
@@ -81,6 +83,7 @@ class RadioOutcome:
     pair_veh: np.ndarray
     n_ru: np.ndarray
     G: np.ndarray
+    beam_gain_w: np.ndarray
     snr_echo_tot: np.ndarray
     brms2_hz2: np.ndarray
     crb_u: np.ndarray
@@ -225,7 +228,8 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, row_rsu: np.ndarray, row_ve
     truth = np.array([pg.d_m.take(pairs), pg.u.take(pairs), pg.v_r_mps.take(pairs)])
     d, u, vr = truth
     beta2 = sensing.echo_beta2(d, config.wavelength_m, config.rcs_m2)
-    snr = sensing.echo_snr_tot(beta2, np.bincount(inv, weights=gain, minlength=n_pairs), config)
+    gain_sum = np.bincount(inv, weights=gain, minlength=n_pairs)
+    snr = sensing.echo_snr_tot(beta2, gain_sum, config)
     with np.errstate(divide="ignore", invalid="ignore"):
         crb_u, crb_th, crb_d, crb_v = sensing.crbs(snr, brms2, u, config)
     var_u, var_th, var_d, var_v = sensing.estimate_variances(crb_u, crb_th, crb_d, crb_v, u, config)
@@ -249,7 +253,7 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, row_rsu: np.ndarray, row_ve
     return RadioOutcome(
         d_m=pg.d_m, u=pg.u, v_r_mps=pg.v_r_mps, sinr=sinr, rate_bps=rate, coherent=coherent,
         pair_rsu=pr, pair_veh=pv, n_ru=n_ru, G=n_ru * config.tones_per_ru * config.n_symbols,
-        snr_echo_tot=snr, brms2_hz2=brms2, crb_u=crb_u, crb_theta_rad2=crb_th, crb_d_m2=crb_d,
+        beam_gain_w=gain_sum, snr_echo_tot=snr, brms2_hz2=brms2, crb_u=crb_u, crb_theta_rad2=crb_th, crb_d_m2=crb_d,
         crb_vr_m2ps2=crb_v, detected=detected, var_u=var_u, var_theta_rad2=var_th, var_d_m2=var_d,
         var_vr_m2ps2=var_v, d_hat_m=d_hat, u_hat=u_hat, theta_hat_rad=np.arccos(u_hat), vr_hat_mps=vr_hat,
         xy_hat_m=xy_hat, est_xy_m=est_xy, est_cov_xy_m2=est_cov, est_valid=est_valid)

@@ -307,8 +307,8 @@ class Recorder:
             if radio:
                 self._write_radio(radio, idx, t_ns, base, sub.dtype)
 
-    _PAIR_FIELDS = ("pair_rsu", "n_ru", "crb_theta_rad2", "crb_d_m2", "crb_vr_m2ps2", "detected", "d_hat_m",
-                    "theta_hat_rad", "vr_hat_mps", "snr_echo_tot", "pair_veh")
+    _PAIR_FIELDS = ("pair_rsu", "n_ru", "beam_gain_w", "crb_theta_rad2", "crb_d_m2", "crb_vr_m2ps2", "detected",
+                    "d_hat_m", "theta_hat_rad", "vr_hat_mps", "snr_echo_tot", "pair_veh")
     _VEHICLE_FIELDS = ("rate_bps", "est_valid", "est_xy_m", "est_cov_xy_m2", "sinr", "coherent")
     _get_pair = operator.attrgetter(*_PAIR_FIELDS)
     _get_vehicle = operator.attrgetter(*_VEHICLE_FIELDS)

@@ -26,7 +26,7 @@ from isac_cosim.recording.reader import LogError, RunLog
 
 def summarize(log: RunLog) -> dict:
     """The run summary (the keys of ``metrics.json`` but ``wall_seconds``) from ``log``."""
-    from isac_cosim.cosim import RunStats
+    from isac_cosim.cosim import RunStats, run_summary
     from isac_cosim.safety import SafetyAccumulator, SlotSafety
 
     rec = log.metadata.get("recording")
@@ -57,10 +57,7 @@ def summarize(log: RunLog) -> dict:
             if role in ("CAV", "HDV"):
                 roles.setdefault(int(index), role == "CAV")
     n_long = sum(1 for n in slots_per_long.values() if n == n_short)
-    out = {**truth.summary(), **own.summary("view_"), **stats.summary()}
-    n_cav = sum(roles.values())
-    out.update(vehicles_seen=len(roles), cavs_seen=n_cav, hdvs_seen=len(roles) - n_cav,
-               sim_seconds=round(n_long * long_slot_s, 9), rsus=len(manifest.get("rsus", [])))
+    out = run_summary(truth, own, stats, list(roles.values()), n_long * long_slot_s, len(manifest.get("rsus", [])))
     metrics = log.metadata.get("metrics", {})
     out["interrupted"] = bool(metrics.get("interrupted", True)) if metrics else True
     for key in ("policy", "seed"):

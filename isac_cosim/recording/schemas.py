@@ -224,6 +224,7 @@ RADIO = MessageSpec(
          Col("entry_sinr_db", "float", "SINR Γ on that RU"),
      )), _short_group("pair", (
          Col("pair_rsu", "uint32"), Col("pair_vehicle", "fixed32"), Col("pair_n_ru", "uint32"),
+         Col("pair_beam_gain_w", "float", "Σ over the pair's RUs of |ā(u)ᴴ f|² (beam gain toward the vehicle)"),
          Col("pair_snr_echo_db", "float"), Col("pair_crb_theta_rad2", "float"), Col("pair_crb_d_m2", "float"),
          Col("pair_crb_vr_m2ps2", "float"), Col("pair_detected", "bool"), Col("pair_d_hat_m", "float"),
          Col("pair_theta_hat_rad", "float"), Col("pair_vr_hat_mps", "float"),

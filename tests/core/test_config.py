@@ -59,7 +59,7 @@ def test_bad_values_name_file_and_key(tmp_path, text, message):
 
 
 def test_override_errors_name_the_key():
-    with pytest.raises(ConfigError, match=r"--set radio.beam=foo: expected one of"):
+    with pytest.raises(ConfigError, match=r"--set radio.beam: expected one of .*, got .foo."):
         load_config(None, ["radio.beam=foo"])
     with pytest.raises(ConfigError, match="expected section.key=value"):
         load_config(None, ["radio.beam"])

@@ -146,3 +146,18 @@ def test_bad_input_in_a_real_process_has_no_traceback(tmp_path):
     assert proc.stderr.strip().count("\n") == 0 and "Traceback" not in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "isac_cosim.cli", "run"], capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("command", [[], ["run"], ["evaluate"], ["replay"], ["log", "info"], ["log", "recover"],
+                                     ["log", "foxglove"], ["radio", "probe"], ["config"]])
+def test_every_help_works(command, capsys):
+    with pytest.raises(SystemExit) as done:
+        main([*command, "--help"])
+    assert done.value.code == 0
+    assert "usage: isac-cosim" in capsys.readouterr().out
+
+
+def test_bad_decimation_is_a_config_error(tmp_path, capsys):
+    code, _, err = run_cli(["run", str(TINY), "--record-decimation", "0", "--quiet", "--out", str(tmp_path / "o")],
+                           capsys)
+    assert code == 2 and "--set recording.radio_decimation: expected a positive integer, got 0" in err
