@@ -17,7 +17,9 @@ following on the CAV's own leader view, lane keeping) and differs in what it ask
 * ``liu_lite``, ``dou_lite``: the literature benchmarks of the seed paper, reduced as MODEL 12 says (see their
   classes).
 
-Requests: under MODEL 12's "equal split" every CAV asks for its own highest-priority candidate and the
+Requests: a CAV never asks again within a long-term slot for a candidate refreshed in that slot (SUMO does not
+step within it, MODEL 1, so the report would repeat itself). Under MODEL 12's "equal split" every CAV asks for
+its own highest-priority candidate and the
 round-robin scheduler shares the RUs out across CAVs and slots (a request whose HDV is not sensed in the slot
 carries the network's latest track, if fresh); ``ttc`` instead takes the most critical pairs across all CAVs
 until the slot's RU-streams are spent (``planning.budgeted``). RU demand (``planning.default_radio_plan``): a
@@ -88,6 +90,17 @@ class HeuristicPolicy:
         return np.full(view.candidates.rows.shape, -np.inf)
 
     def requests(self, view: ShortTermView) -> np.ndarray:
+        """β: the policy's selection, less the candidates already refreshed in this long-term slot.
+
+        Within a long-term slot SUMO does not step (MODEL 1), so a report delivered in slot t' < t carries what
+        slot t would sense again; a CAV does not ask twice for it."""
+        req = self.select(view)
+        if view.slot_index > 0 and req.any():
+            req = req & (view.candidate_age_s > view.slot_index * view.short_slot_s + 1e-9)
+        return req
+
+    def select(self, view: ShortTermView) -> np.ndarray:
+        """The requests the policy wants in this slot, (n_cav, C) bool (before the refresh rule)."""
         slot_start = view.snapshot.time_s
         if self.static_requests and self._cached is not None and self._cached[0] == slot_start:
             return self._cached[1]
@@ -147,7 +160,7 @@ class ShareAll(HeuristicPolicy):
     def priority(self, view: ShortTermView) -> np.ndarray:
         return np.where(view.candidates.rows >= 0, -view.candidates.distance_m, -np.inf)
 
-    def requests(self, view: ShortTermView) -> np.ndarray:
+    def select(self, view: ShortTermView) -> np.ndarray:
         return view.candidates.rows >= 0
 
     def subscribe(self, view: LongTermView) -> np.ndarray | None:
@@ -235,7 +248,7 @@ class LiuLite(HeuristicPolicy):
     name = "liu_lite"
     static_requests = False
 
-    def requests(self, view: ShortTermView) -> np.ndarray:
+    def select(self, view: ShortTermView) -> np.ndarray:
         c = view.candidates
         return top_per_cav(np.where(c.rows >= 0, np.minimum(view.candidate_age_s, 1e6), -np.inf))
 
@@ -275,7 +288,7 @@ class DouLite(HeuristicPolicy):
     I_REQ_BITS = 120.0
     """I_req: about the MI of one RU at the 20 dB detection threshold (G = 224, SNR 100: 224·log₂(1.45) ≈ 119 bit)."""
 
-    def requests(self, view: ShortTermView) -> np.ndarray:
+    def select(self, view: ShortTermView) -> np.ndarray:
         slot_start = view.snapshot.time_s
         if self._cached is not None and self._cached[0] == slot_start:
             return self._cached[1]

@@ -297,7 +297,8 @@ class RecordingConfig:
 
     enabled: bool = _knob(True, "write run.mcap")
     radio: str = _one_of("served", "which RSU–vehicle pairs /radio/slot records", "all", "served", "none")
-    radio_decimation: int = _pos(1, "record every n-th short-term slot of the radio streams")
+    radio_decimation: int = _pos(2, "record the radio streams of every n-th short-term slot (2: 50 Hz at T = 10; "
+                                 "1: every slot, +10 % log size and ~2 % more run time at paper scale)")
     flush_every_s: float = _pos(1.0, "flush the open chunk every this many simulated seconds")
     segment_s: float | None = _knob(None, "start a new file every this many simulated seconds; null = one file",
                                     _positive, "a positive number or null")

@@ -573,16 +573,27 @@ class CoSimulation:
         keys = self._vidx[active]
         cl = clusters[active][:, :1] if plan.beam == "single_rsu" else clusters[active]
         weight = np.asarray(plan.weight, float)[active]
-        geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
-        beams = self._beams(plan, short, active)
         items = np.zeros(active.size) if plan.items is None else np.asarray(plan.items, float)[active]
         if plan.mode == "dou":
-            outcome, alloc = radio_modes.dou_slot(geom, beams, demand[active], self.scheduler.schedule, items, cl,
-                                                  weight, keys, self.short_slot_s, cfg, self.rng_radio,
-                                                  self.rng_probe)
+            geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
+            outcome, alloc = radio_modes.dou_slot(geom, self._beams(plan, short, active), demand[active],
+                                                  self.scheduler.schedule, items, cl, weight, keys,
+                                                  self.short_slot_s, cfg, self.rng_radio, self.rng_probe)
         else:
             alloc = self.scheduler.schedule(demand[active], cl, len(self.rsu_ids), cfg.n_resource_units,
                                             weight=weight, veh_keys=keys)
+            keep = alloc.rho.any(axis=1)
+            if targets is not None:
+                keep[targets] = True
+            if not keep.all():
+                # only vehicles with RUs (or overlay targets) take part in the slot's radio
+                kept = np.flatnonzero(keep)
+                alloc = Allocation(alloc.clusters[kept], alloc.rho[kept])
+                if targets is not None:
+                    targets = np.searchsorted(kept, targets)
+                active, items = active[kept], items[kept]
+            geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
+            beams = self._beams(plan, short, active)
             if targets is not None:
                 outcome = radio_modes.liu_slot(geom, beams, alloc, targets, items, self.short_slot_s, cfg,
                                                self.rng_radio, self.rng_probe, self._liu_rr)

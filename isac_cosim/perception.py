@@ -130,7 +130,8 @@ class NetworkTracks:
         self.cov = np.full((n, 2, 2), np.nan)
         self.heading = np.zeros(n)
         self.state = np.zeros((n, 3))
-        self.p = np.zeros((n, 3, 3))
+        self.p = np.zeros((n, 6))
+        """Upper triangle of the filter covariance: (ss, sv, sa, vv, va, aa)."""
 
     def _ensure(self, max_index: int) -> None:
         n = self.t.size
@@ -148,42 +149,46 @@ class NetworkTracks:
         if index.size == 0:
             return
         self._ensure(int(index.max()))
-        h = np.stack([np.cos(heading_rad), np.sin(heading_rad)], axis=1)
-        s_meas = np.einsum("ij,ij->i", xy_m, h)
-        s_var = np.einsum("ij,ijk,ik->i", h, cov_m2, h)
+        c, sn = np.cos(heading_rad), np.sin(heading_rad)
+        s_meas = xy_m[:, 0] * c + xy_m[:, 1] * sn
+        s_var = c * c * cov_m2[:, 0, 0] + 2 * c * sn * cov_m2[:, 0, 1] + sn * sn * cov_m2[:, 1, 1]
         dt = t_s - self.t[index]
         turn = np.abs(np.angle(np.exp(1j * (heading_rad - self.heading[index]))))
         fresh = np.isfinite(dt) & (dt <= TRACK_RESET_S) & (turn <= TRACK_RESET_RAD)
-        x = self.state[index]
-        p = self.p[index]
-        # tracks carried over: re-express s in the current heading's coordinate, then predict
-        x[:, 0] = np.where(fresh, np.einsum("ij,ij->i", self.xy[index], h) + (x[:, 0] - np.einsum(
-            "ij,ij->i", self.xy[index], np.stack([np.cos(self.heading[index]), np.sin(self.heading[index])], 1))),
-            s_meas)
-        dtf = np.where(fresh, dt, 0.0)
-        f = np.zeros((index.size, 3, 3))
-        f[:, 0, 0] = f[:, 1, 1] = f[:, 2, 2] = 1.0
-        f[:, 0, 1] = f[:, 1, 2] = dtf
-        f[:, 0, 2] = 0.5 * dtf**2
-        q = TRACK_JERK_PSD * np.stack([
-            np.stack([dtf**5 / 20, dtf**4 / 8, dtf**3 / 6], -1),
-            np.stack([dtf**4 / 8, dtf**3 / 3, dtf**2 / 2], -1),
-            np.stack([dtf**3 / 6, dtf**2 / 2, dtf], -1)], -2)
-        x = np.einsum("nij,nj->ni", f, x)
-        p = np.einsum("nij,njk,nlk->nil", f, p, f) + q
-        v0 = np.where(np.isfinite(speed_var), speed_mps, 0.0)
-        init = np.zeros((index.size, 3, 3))
-        init[:, 0, 0] = s_var
-        init[:, 1, 1] = np.where(np.isfinite(speed_var), speed_var, TRACK_INIT_SPEED_VAR)
-        init[:, 2, 2] = TRACK_INIT_ACCEL_VAR
+        x0, x1, x2 = self.state[index].T
+        p00, p01, p02, p11, p12, p22 = self.p[index].T
+        old_xy = self.xy[index]
+        h_old = self.heading[index]
+        # a carried-over track: its along-heading coordinate re-expressed in the current heading, then predicted
+        shift = old_xy[:, 0] * (c - np.cos(h_old)) + old_xy[:, 1] * (sn - np.sin(h_old))
+        x0 = np.where(fresh, x0 + np.nan_to_num(shift), s_meas)
+        a = np.where(fresh, dt, 0.0)
+        b = 0.5 * a * a
+        q = TRACK_JERK_PSD
+        x0, x1 = x0 + a * x1 + b * x2, x1 + a * x2
+        p00, p01, p02, p11, p12 = (
+            p00 + 2 * a * p01 + 2 * b * p02 + a * a * p11 + 2 * a * b * p12 + b * b * p22 + q * a**5 / 20,
+            p01 + a * p02 + a * p11 + (a * a + b) * p12 + a * b * p22 + q * a**4 / 8,
+            p02 + a * p12 + b * p22 + q * a**3 / 6,
+            p11 + 2 * a * p12 + a * a * p22 + q * a**3 / 3,
+            p12 + a * p22 + q * a * a / 2)
+        p22 = p22 + q * a
         new = ~fresh
-        x[new] = np.stack([s_meas, v0, np.zeros(index.size)], 1)[new]
-        p[new] = init[new]
-        x, p = _kf_update(x, p, 0, s_meas, s_var, fresh)
-        has_v = np.isfinite(speed_var) & fresh
-        x, p = _kf_update(x, p, 1, speed_mps, np.where(has_v, speed_var, 1.0), has_v)
-        self.state[index] = x
-        self.p[index] = p
+        has_v = np.isfinite(speed_var)
+        x0 = np.where(new, s_meas, x0)
+        x1 = np.where(new, np.where(has_v, speed_mps, 0.0), x1)
+        x2 = np.where(new, 0.0, x2)
+        p00 = np.where(new, s_var, p00)
+        p11 = np.where(new, np.where(has_v, speed_var, TRACK_INIT_SPEED_VAR), p11)
+        p22 = np.where(new, TRACK_INIT_ACCEL_VAR, p22)
+        p01, p02, p12 = (np.where(new, 0.0, v) for v in (p01, p02, p12))
+        state = [x0, x1, x2]
+        cov = [p00, p01, p02, p11, p12, p22]
+        _kf_scalar_update(state, cov, 0, s_meas, s_var, fresh)
+        use_v = has_v & fresh
+        _kf_scalar_update(state, cov, 1, np.where(use_v, speed_mps, 0.0), np.where(use_v, speed_var, 1.0), use_v)
+        self.state[index] = np.stack(state, axis=1)
+        self.p[index] = np.stack(cov, axis=1)
         self.t[index] = t_s
         self.xy[index] = xy_m
         self.cov[index] = cov_m2
@@ -197,21 +202,26 @@ class NetworkTracks:
         t = self.t[index]
         found = np.isfinite(t)
         nan = np.where(found, 1.0, np.nan)
-        return found, Estimates(self.xy[index], self.cov[index], self.state[index, 1] * nan,
-                                self.p[index, 1, 1] * nan, self.state[index, 2] * nan, t, SOURCE_ISAC,
-                                self.p[index, 2, 2] * nan)
+        return found, Estimates(self.xy[index], self.cov[index], self.state[index, 1] * nan, self.p[index, 3] * nan,
+                                self.state[index, 2] * nan, t, SOURCE_ISAC, self.p[index, 5] * nan)
 
 
-def _kf_update(x: np.ndarray, p: np.ndarray, component: int, z: np.ndarray, r: np.ndarray, use: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Scalar Kalman update of state ``component`` with measurement z (variance r) where ``use``; shapes (n, 3),
-    (n, 3, 3), (n,)."""
-    ph = p[:, :, component]
-    s = ph[:, component] + r
-    k = np.where(use[:, None], ph / s[:, None], 0.0)
-    x = x + k * (z - x[:, component])[:, None]
-    p = p - k[:, :, None] * ph[:, None, :]
-    return x, 0.5 * (p + np.transpose(p, (0, 2, 1)))
+_COV_INDEX = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
+"""Position of P[i][j] in the packed upper triangle (ss, sv, sa, vv, va, aa)."""
+
+
+def _kf_scalar_update(state: list, cov: list, comp: int, z: np.ndarray, r: np.ndarray, use: np.ndarray) -> None:
+    """In-place scalar Kalman update of state component ``comp`` with measurement z (variance r) where ``use``;
+    ``state`` is [x0, x1, x2] and ``cov`` the packed upper triangle, arrays (n,)."""
+    col = [cov[_COV_INDEX[i][comp]] for i in range(3)]
+    s = col[comp] + r
+    gain = [np.where(use, ci / s, 0.0) for ci in col]
+    innovation = z - state[comp]
+    for i in range(3):
+        state[i] = state[i] + gain[i] * innovation
+    for i in range(3):
+        for j in range(i, 3):
+            cov[_COV_INDEX[i][j]] = cov[_COV_INDEX[i][j]] - gain[i] * col[j]
 
 
 TRACK_JERK_PSD = 2.0

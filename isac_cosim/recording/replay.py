@@ -59,7 +59,7 @@ def summarize(log: RunLog) -> dict:
     n_long = sum(1 for n in slots_per_long.values() if n == n_short)
     out = run_summary(truth, own, stats, list(roles.values()), n_long * long_slot_s, len(manifest.get("rsus", [])))
     metrics = log.metadata.get("metrics", {})
-    out["interrupted"] = bool(metrics.get("interrupted", True)) if metrics else True
+    out["interrupted"] = (bool(metrics.get("interrupted", True)) if metrics else True) or not log.complete
     for key in ("policy", "seed"):
         if key in manifest:
             out[key] = manifest[key]
