@@ -18,6 +18,9 @@ from isac_cosim.decisions import (Candidates, Controls, LeaderView, LongTermView
                                   ShortTermView)
 from isac_cosim.errors import UserError
 
+__all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "RadioPlan", "ShortTermView", "make_policy",
+           "policy_names"]
+
 
 def policy_names() -> list[str]:
     from agents.baselines import BASELINES

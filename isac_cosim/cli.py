@@ -14,7 +14,6 @@ Errors the user can fix are printed as one line (``isac-cosim: error: ...``) wit
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path

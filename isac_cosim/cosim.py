@@ -16,11 +16,8 @@ recorder) receive one :class:`LongSlotRecord` and T :class:`ShortSlotRecord` per
 
 from __future__ import annotations
 
-import math
-import time
-from contextlib import contextmanager
-from dataclasses import dataclass, field
-from typing import Callable, Iterator, Protocol, Sequence
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -39,143 +36,12 @@ from isac_cosim.traffic.backend import TrafficBackend
 from isac_cosim.traffic.kinematics import CavDynamics
 from isac_cosim.traffic.rsus import RsuSite
 from isac_cosim.traffic.snapshot import TrafficSnapshot
-from isac_cosim.voi import VoITracker
-
-BROADCAST_SLOTS = 4
-"""Candidate CAV broadcasts per CAV (MODEL 8 long-term candidates): the CAVs nearest ahead, leader first."""
+from isac_cosim.records import (IndexedValues, LongSlotRecord, Observer, RunStats, ShortSlotRecord, Timers,  # noqa: F401
+                                run_summary)
+from isac_cosim.selection import Selection, SelectionInputs
 MIN_LOS_COSINE = 0.05
 """Radial velocities whose line of sight is this close to perpendicular to the road give no speed estimate."""
 
-
-
-@dataclass(frozen=True)
-class LongSlotRecord:
-    """What happened at the start of long-term slot τ (for observers)."""
-
-    time_s: float
-    snapshot: TrafficSnapshot
-    vehicle_index: np.ndarray
-    """(V,) stable integer index of every snapshot row (see ``registry.VehicleRegistry``)."""
-    cav_rows: np.ndarray
-    controls: Controls
-    leader: LeaderView
-    candidates: Candidates
-    new_vehicles: list[tuple[int, str]]
-    """Registry entries added in this slot: (index, SUMO id)."""
-    bc_rows: np.ndarray
-    """(n_cav, B) candidate CAV broadcasts (snapshot rows, −1 empty); ``bc_voi`` their long-term VoI."""
-    bc_voi: np.ndarray
-
-
-@dataclass(frozen=True)
-class ShortSlotRecord:
-    """One short-term slot (for observers). Rows ``veh_rows`` index the long-term snapshot."""
-
-    time_s: float
-    slot_index: int
-    veh_rows: np.ndarray
-    """(V_a,) snapshot rows of the vehicles that had RUs (the radio arrays below are over these)."""
-    allocation: Allocation
-    outcome: RadioOutcome
-    request_cav_rows: np.ndarray
-    request_target_rows: np.ndarray
-    delivered_cav_rows: np.ndarray
-    failed_cav_rows: np.ndarray
-    truth: safety.SlotSafety
-    truth_cav_rows: np.ndarray
-    """(n,) snapshot rows of the CAVs with a leader (the rows of ``truth``)."""
-    own: safety.SlotSafety
-    own_cav_rows: np.ndarray
-    """(n',) snapshot rows of the CAVs that know a leader (the rows of ``own``)."""
-    n_cavs: int
-    stats_delta: dict
-    """Increments of the :class:`RunStats` counters during this slot (the long-term slot's VoI counters are
-    included in its slot 0)."""
-
-
-class Observer(Protocol):
-    """Receives the records of every slot (e.g. the MCAP recorder).
-
-    The arrays in a record are handed over: the co-simulation never changes them afterwards, and observers must
-    not change them either (a recorder may keep a long-term slot's records until the next one)."""
-
-    def on_long_slot(self, record: LongSlotRecord) -> None: ...
-
-    def on_short_slot(self, record: ShortSlotRecord) -> None: ...
-
-
-def run_summary(truth: safety.SafetyAccumulator, own_view: safety.SafetyAccumulator, stats: "RunStats",
-                roles: Sequence[bool], sim_seconds: float, n_rsus: int) -> dict:
-    """The summary of a run (MODEL 7 metrics from the ground truth and, prefixed ``view_``, from the CAVs' own view;
-    radio/VoI statistics; vehicles seen by role; simulated seconds; RSU count). Used by the run and by replay."""
-    out = {**truth.summary(), **own_view.summary("view_"), **stats.summary()}
-    n_cav = int(sum(bool(r) for r in roles))
-    out.update(vehicles_seen=len(roles), cavs_seen=n_cav, hdvs_seen=len(roles) - n_cav,
-               sim_seconds=round(sim_seconds, 9), rsus=n_rsus)
-    return out
-
-
-@dataclass
-class RunStats:
-    """Counters behind the radio and VoI part of the run summary."""
-
-    items_requested: int = 0
-    items_delivered: int = 0
-    items_empty: int = 0
-    deliveries_attempted: int = 0
-    deliveries_failed: int = 0
-    crb_theta_sum_rad2: float = 0.0
-    crb_d_sum_m2: float = 0.0
-    hdv_estimates_delivered: int = 0
-    sum_rate_bps_total: float = 0.0
-    short_slots: int = 0
-    sensed_pairs: int = 0
-    detected_pairs: int = 0
-    voi_selected_sum_bits: float = 0.0
-    voi_selected_count: int = 0
-    collisions: int = 0
-    teleports: int = 0
-
-    def counters(self) -> dict[str, float]:
-        return dict(self.__dict__)
-
-    def add(self, delta: dict) -> None:
-        for k, v in delta.items():
-            setattr(self, k, getattr(self, k) + v)
-
-    def summary(self) -> dict[str, float]:
-        nan = float("nan")
-        return {
-            "delivery_ratio": self.items_delivered / self.items_requested if self.items_requested else nan,
-            "items_requested": self.items_requested,
-            "items_delivered": self.items_delivered,
-            "rate_outage": self.deliveries_failed / self.deliveries_attempted if self.deliveries_attempted else 0.0,
-            "crb_theta_mean_rad2": (self.crb_theta_sum_rad2 / self.hdv_estimates_delivered
-                                    if self.hdv_estimates_delivered else nan),
-            "crb_d_mean_m2": self.crb_d_sum_m2 / self.hdv_estimates_delivered if self.hdv_estimates_delivered else nan,
-            "hdv_estimates_delivered": self.hdv_estimates_delivered,
-            "sum_rate_mbps": self.sum_rate_bps_total / self.short_slots / 1e6 if self.short_slots else 0.0,
-            "detection_ratio": self.detected_pairs / self.sensed_pairs if self.sensed_pairs else nan,
-            "voi_selected_mean_bits": (self.voi_selected_sum_bits / self.voi_selected_count
-                                       if self.voi_selected_count else nan),
-            "collisions": self.collisions,
-            "teleports": self.teleports,
-        }
-
-
-@dataclass
-class Timers:
-    """Wall-clock seconds per component (for ``scripts/bench_cosim.py``)."""
-
-    seconds: dict[str, float] = field(default_factory=dict)
-
-    @contextmanager
-    def __call__(self, name: str) -> Iterator[None]:
-        t0 = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
 
 
 @dataclass
@@ -222,8 +88,7 @@ class CoSimulation:
         self.own_view = safety.SafetyAccumulator(self.short_slot_s)
         self.stats = RunStats()
         self.timers = Timers()
-        self.voi_short = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2)
-        self.voi_long = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2)
+        self.selection = Selection(config, self.long_slot_s)
         self._roles: dict[str, bool] = {}
         self._rate = IndexedValues(0.0)
         self._crb_theta = IndexedValues(np.nan)
@@ -231,7 +96,6 @@ class CoSimulation:
         self._last_u = IndexedValues(0.0)
         self._vidx = np.zeros(0, np.int64)
         self._rate_rows = np.zeros(0)
-        self._rescore_every = max(1, int(round(config.voi.rescore_every_s / self.long_slot_s)))
         self.snapshot: TrafficSnapshot | None = None
         self.start_time_s = 0.0
         self.long_slots = 0
@@ -309,7 +173,9 @@ class CoSimulation:
             clusters = (serving_clusters(self.rsu_pos_m, antenna, self.config.radio.cluster_size)
                         if len(self.rsu_ids) else np.zeros((snap.n_vehicles, 0), np.int64))
         with self.timers("voi"):
-            candidates, bc_rows, bc_voi = self._voi_update(snap, cav_rows, cav_ids, leader)
+            candidates, bc_rows, bc_voi = self.selection.update(snap, cav_rows, cav_ids, leader, SelectionInputs(
+                vehicle_index, self._rate_rows, self._last_u, self.dynamics.heading_of(list(cav_ids)),
+                self.perception.knowledge_age_s, self.stats, self.long_slots))
         view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, self.dynamics.heading_of(list(cav_ids)),
                             candidates, bc_rows, bc_voi, self.config)
         self._slot = _LongSlot(view=view, antenna=antenna, vel=snap.velocity_mps, clusters=clusters)
@@ -350,120 +216,9 @@ class CoSimulation:
             gone = list(ev.arrived)
             self.perception.forget(self.registry.indices(gone))
             self.dynamics.forget(gone)
-            for vid in gone:
-                self.voi_short.forget(vid)
-                self.voi_short.forget_candidate(vid)
-                self.voi_long.forget(vid)
-                self.voi_long.forget_candidate(vid)
+            self.selection.forget(gone)
         self.stats.collisions += len(ev.collisions)
         self.stats.teleports += len(ev.teleport_start)
-
-    # ------------------------------------------------------------------------------------------ VoI (MODEL 8)
-    def _voi_update(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: tuple[str, ...], leader: LeaderView
-                    ) -> tuple[Candidates, np.ndarray, np.ndarray]:
-        """Candidates and the two VoI trackers (MODEL 8), sampled once per long-term slot.
-
-        Short-term: y = the CAV's next (e, ẽ) (ground truth, the quantity to predict); x_v = what the CAV knows of
-        itself now (speed, and e, ẽ from its own leader view, with a known flag); x_c = the candidate's state
-        (gap and lateral offset along the CAV's axis, speed) and the CAV's last downlink rate (channel state).
-        Within a long-term slot SUMO does not step (MODEL 1), so (e, ẽ) only changes between long-term slots:
-        that is where the samples are taken. Long-term: y = the predecessor's next (acceleration, lateral
-        offset); x_v = (u, ψ, e, ẽ) from the CAV's view; x_c = the candidate CAV's (u, gap, speed, acceleration).
-        The candidates' states come from the network's full knowledge (the MEC side, which holds every track),
-        so the estimates are the value of the information an RSU could send.
-        """
-        cfg = self.config
-        n_cav = cav_rows.size
-        c_slots = cfg.agents.n_candidates
-        hdv_rows = np.flatnonzero(~snap.is_cav)
-        xy = snap.pos_m[:, :2]
-        heading = snap.heading_rad
-        h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
-        rows, dist = _ahead(xy[cav_rows], h[cav_rows], snap.length_m[cav_rows], xy[hdv_rows], snap.length_m[hdv_rows],
-                            c_slots, cfg.perception.share_range_m, cfg.perception.candidate_lateral_m)
-        cand_rows = _lookup(hdv_rows, rows)
-        valid = cand_rows >= 0
-        rel = xy[np.maximum(cand_rows, 0)] - xy[cav_rows][:, None, :]
-        along = np.einsum("ncj,nj->nc", rel, h[cav_rows])
-        lateral = np.einsum("ncj,nj->nc", rel, np.stack([-h[cav_rows, 1], h[cav_rows, 0]], axis=1))
-        own_speed = snap.speed_mps[cav_rows]
-        cand_speed = snap.speed_mps[np.maximum(cand_rows, 0)]
-        closing = own_speed[:, None] - cand_speed
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ttc = np.where(valid & (closing > 0), np.maximum(dist, 0.0) / closing, np.inf)
-        gap = snap.gap_m[cav_rows]
-        lead = snap.leader_index[cav_rows]
-        lead_speed = np.where(lead >= 0, snap.speed_mps[np.maximum(lead, 0)], own_speed)
-        e = np.where(np.isfinite(gap), safety.spacing_error_m(np.minimum(gap, 1e3), own_speed, cfg.safety), 0.0)
-        e_v = safety.velocity_error_mps(own_speed, lead_speed)
-        target = np.stack([e, e_v], axis=1)
-        known = np.isfinite(leader.gap_m) & np.isfinite(leader.speed_mps)
-        e_view = np.where(known, safety.spacing_error_m(np.nan_to_num(leader.gap_m), own_speed, cfg.safety), 0.0)
-        ev_view = np.where(known, own_speed - np.nan_to_num(leader.speed_mps), 0.0)
-        own_err = np.stack([e_view, ev_view], axis=1)
-        own = np.concatenate([own_speed[:, None], own_err, known[:, None]], axis=1)
-        rate = self._rate_rows[cav_rows]
-        pair_c, pair_k = np.nonzero(valid)
-        ids = snap.ids
-        cav_keys = [cav_ids[i] for i in pair_c.tolist()]
-        cand_keys = ids[cand_rows[pair_c, pair_k]].tolist()
-        features = np.stack([along[pair_c, pair_k], lateral[pair_c, pair_k], cand_speed[pair_c, pair_k],
-                             np.log1p(rate[pair_c] / 1e6)], axis=1)
-        self.voi_short.observe(cav_keys, cand_keys, own[pair_c], features, target[pair_c])
-        bits = np.full((n_cav, c_slots), np.nan)
-        if pair_c.size:
-            bits[pair_c, pair_k] = self._scores(self.voi_short, cav_keys, cand_keys)
-        selected = valid & (np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits)
-        self.stats.voi_selected_sum_bits += float(bits[selected].sum())
-        self.stats.voi_selected_count += int(selected.sum())
-        age = np.full((n_cav, c_slots), np.inf)
-        if pair_c.size:
-            age[pair_c, pair_k] = self.perception.knowledge_age_s(snap.time_s, self._vidx[cav_rows[pair_c]],
-                                                                  self._vidx[cand_rows[pair_c, pair_k]])
-        candidates = Candidates(cand_rows, np.where(valid, dist, np.inf), valid, bits, selected, age, ttc)
-        bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, cav_ids, own_err, h)
-        return candidates, bc_rows, bc_voi
-
-    def _broadcast_candidates(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_ids: tuple[str, ...],
-                              own_err: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Long-term candidates: CAVs ahead within the share range, the leader first (MODEL 8 long-term VoI)."""
-        n_cav = cav_rows.size
-        rows, _ = _nearest(snap.pos_m[cav_rows, :2], snap.pos_m[cav_rows, :2], BROADCAST_SLOTS + 1,
-                           self.config.perception.share_range_m)
-        rows = np.where(rows == np.arange(n_cav)[:, None], -1, rows)
-        bc = _lookup(cav_rows, rows)
-        rel = snap.pos_m[np.maximum(bc, 0), :2] - snap.pos_m[cav_rows, None, :2]
-        ahead = np.einsum("ncj,nj->nc", rel, h[cav_rows]) > 0
-        bc = np.where(ahead, bc, -1)
-        lead = snap.leader_index[cav_rows]
-        lead_is_cav = (lead >= 0) & snap.is_cav[np.maximum(lead, 0)]
-        first = np.where(lead_is_cav, lead, -1)
-        bc = np.where(bc == first[:, None], -1, bc)
-        bc = np.concatenate([first[:, None], bc], axis=1)
-        order = np.argsort(bc < 0, axis=1, kind="stable")
-        bc = np.take_along_axis(bc, order, axis=1)[:, :BROADCAST_SLOTS]
-        pc, pk = np.nonzero(bc >= 0)
-        voi = np.full(bc.shape, np.nan)
-        if pc.size:
-            u_own = self._last_u.get(self._vidx[cav_rows])
-            own = np.concatenate([np.stack([u_own, self.dynamics.heading_of(list(cav_ids))], axis=1), own_err], 1)
-            b_ids = snap.ids[bc[pc, pk]].tolist()
-            u_b = self._last_u.get(self._vidx[bc[pc, pk]])
-            rel_b = snap.pos_m[bc[pc, pk], :2] - snap.pos_m[cav_rows[pc], :2]
-            feat = np.stack([u_b, np.einsum("nj,nj->n", rel_b, h[cav_rows[pc]]), snap.speed_mps[bc[pc, pk]],
-                             snap.accel_mps2[bc[pc, pk]]], axis=1)
-            lead_rows = np.maximum(lead[pc], 0)
-            target = np.stack([snap.accel_mps2[lead_rows], snap.lateral_offset_m[lead_rows]], axis=1)
-            target[lead[pc] < 0] = 0.0
-            keys_c = [cav_ids[i] for i in pc.tolist()]
-            self.voi_long.observe(keys_c, b_ids, own[pc], feat, target)
-            voi[pc, pk] = self._scores(self.voi_long, keys_c, b_ids)
-        return bc, voi
-
-    def _scores(self, tracker: VoITracker, cav_keys: list[str], cand_keys: list[str]) -> np.ndarray:
-        """VoI bits of the pairs: re-estimated every ``voi.rescore_every_s``, else each pair's last estimate."""
-        bits, _, _ = tracker.scores(cav_keys, cand_keys, refresh=self.long_slots % self._rescore_every == 0)
-        return bits
 
     def _queue_broadcasts(self, snap: TrafficSnapshot, cav_rows: np.ndarray, controls: Controls,
                           bc_rows: np.ndarray) -> dict:
@@ -742,91 +497,9 @@ class CoSimulation:
                                      f"non-finite {name}")
 
 
-class IndexedValues:
-    """A float per stable vehicle index (``registry.VehicleRegistry``), grown on demand; ``fill`` where unset."""
-
-    def __init__(self, fill: float = 0.0, capacity: int = 1024) -> None:
-        self.fill = fill
-        self.values = np.full(capacity, fill)
-
-    def _ensure(self, index: np.ndarray) -> None:
-        if index.size and int(index.max()) >= self.values.size:
-            grown = np.full(max(2 * self.values.size, int(index.max()) + 1), self.fill)
-            grown[: self.values.size] = self.values
-            self.values = grown
-
-    def get(self, index: np.ndarray) -> np.ndarray:
-        self._ensure(index)
-        return self.values[index]
-
-    def set(self, index: np.ndarray, values: np.ndarray) -> None:
-        self._ensure(index)
-        self.values[index] = values
-
-
-def _lookup(values: np.ndarray, idx: np.ndarray, fill: int = -1) -> np.ndarray:
-    """values[idx] where idx ≥ 0, else ``fill`` (safe for an empty ``values``)."""
-    out = np.full(idx.shape, fill, dtype=values.dtype)
-    ok = idx >= 0
-    out[ok] = values[idx[ok]]
-    return out
-
-
 def _take(est: Estimates, sel: np.ndarray) -> Estimates:
     return Estimates(est.xy_m[sel], est.cov_xy_m2[sel], est.speed_mps[sel], est.speed_var_m2ps2[sel],
                      est.accel_mps2[sel], est.time_s[sel], est.source,
                      None if est.accel_var_m2ps4 is None else est.accel_var_m2ps4[sel])
 
 
-def _ahead(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray, hdv_len: np.ndarray,
-           k: int, max_gap_m: float, max_lateral_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Candidate HDVs of each CAV: ahead (bumper-to-bumper gap along the CAV's heading in [0, ``max_gap_m``]), within
-    ``max_lateral_m`` of its axis, the ≤ k smallest gaps first. Returns (idx (n, k) −1-padded, gap (n, k) inf-padded).
-    Vehicles alongside (overlapping the CAV) are not candidates: they are nobody's leader yet.
-    """
-    n, m = cav_xy.shape[0], hdv_xy.shape[0]
-    if n == 0 or m == 0:
-        return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
-    dx = hdv_xy[None, :, 0] - cav_xy[:, 0, None]
-    dy = hdv_xy[None, :, 1] - cav_xy[:, 1, None]
-    along = dx * cav_heading[:, 0, None] + dy * cav_heading[:, 1, None]
-    lateral = dy * cav_heading[:, 0, None] - dx * cav_heading[:, 1, None]
-    gap = along - 0.5 * (cav_len[:, None] + hdv_len[None, :])
-    ok = (gap >= 0) & (gap <= max_gap_m) & (np.abs(lateral) <= max_lateral_m)
-    key = np.where(ok, gap, np.inf)
-    kk = min(k, m)
-    part = np.argpartition(key, kk - 1, axis=1)[:, :kk] if kk < m else np.broadcast_to(np.arange(m), (n, m))
-    kp = np.take_along_axis(key, part, axis=1)
-    order = np.argsort(kp, axis=1, kind="stable")
-    part = np.take_along_axis(part, order, axis=1)
-    kp = np.take_along_axis(kp, order, axis=1)
-    fin = np.isfinite(kp)
-    idx, dist = np.where(fin, part, -1), np.where(fin, kp, np.inf)
-    if kk < k:
-        idx = np.concatenate([idx, np.full((n, k - kk), -1, np.int64)], axis=1)
-        dist = np.concatenate([dist, np.full((n, k - kk), np.inf)], axis=1)
-    return idx, dist
-
-
-def _nearest(a_xy: np.ndarray, b_xy: np.ndarray, k: int, max_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """For each row of ``a_xy`` (n, 2), the ≤ k nearest rows of ``b_xy`` (m, 2) within ``max_m``, nearest first.
-
-    Returns (idx (n, k) int64 with −1 padding, distance (n, k) with inf padding).
-    """
-    n, m = a_xy.shape[0], b_xy.shape[0]
-    if n == 0 or m == 0:
-        return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
-    d2 = (a_xy[:, 0, None] - b_xy[None, :, 0]) ** 2 + (a_xy[:, 1, None] - b_xy[None, :, 1]) ** 2
-    kk = min(k, m)
-    part = np.argpartition(d2, kk - 1, axis=1)[:, :kk] if kk < m else np.broadcast_to(np.arange(m), (n, m))
-    d2k = np.take_along_axis(d2, part, axis=1)
-    order = np.argsort(d2k, axis=1, kind="stable")
-    part = np.take_along_axis(part, order, axis=1)
-    dist = np.sqrt(np.take_along_axis(d2k, order, axis=1))
-    ok = dist <= max_m
-    idx = np.where(ok, part, -1)
-    dist = np.where(ok, dist, np.inf)
-    if kk < k:
-        idx = np.concatenate([idx, np.full((n, k - kk), -1, np.int64)], axis=1)
-        dist = np.concatenate([dist, np.full((n, k - kk), np.inf)], axis=1)
-    return idx, dist

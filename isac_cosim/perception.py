@@ -332,7 +332,6 @@ class Perception:
         """Each CAV's fused belief about its predecessor at the snapshot time (MODEL 7: what it knows).
 
         ``vehicle_index`` (V,) maps the snapshot's rows to stable vehicle indices."""
-        n = cav_rows.size
         t_now = snap.time_s
         g_on, v_on = self.onboard(snap, cav_rows)
         var_g_on = np.where(np.isfinite(g_on), self.cfg.onboard_sigma_pos_m**2, np.inf)

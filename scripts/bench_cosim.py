@@ -20,7 +20,6 @@ Each timing is the median over ``--repeats`` runs. Goals (issue 4/5): real-time 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import statistics

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from agents.baselines import BASELINES, one_ru_echo_snr
 from isac_cosim.config import load_config

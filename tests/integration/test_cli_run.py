@@ -11,7 +11,7 @@ import pytest
 
 from isac_cosim.cli import main
 
-from scenario_paths import REPO, TINY, URBAN
+from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo
 
@@ -82,7 +82,7 @@ def test_any_user_scenario_runs_with_defaults(tmp_path):
     rou = tmp_path / "grid.rou.xml"
     rou.write_text(GRID_TRIPS.format(trips="\n    ".join(trips)))
     cfg = tmp_path / "grid.sumocfg"
-    cfg.write_text(f"""<configuration><input><net-file value="grid.net.xml"/><route-files value="grid.rou.xml"/>
+    cfg.write_text("""<configuration><input><net-file value="grid.net.xml"/><route-files value="grid.rou.xml"/>
         </input><time><begin value="0"/><end value="40"/><step-length value="0.5"/></time></configuration>""")
     proc = subprocess.run([sys.executable, "-m", "isac_cosim.cli", "run", str(cfg), "--duration", "20",
                            "--out", str(tmp_path / "out"), "--quiet", "--no-record"],

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from recording_support import CLI, ENV, REPO, URBAN, cli, same_metrics
+from recording_support import CLI, ENV, REPO, URBAN, cli
 from mcap.reader import make_reader
 
 from isac_cosim.recording import RunLog

@@ -1,0 +1,169 @@
+"""What the co-simulation hands out besides decisions: per-slot records for observers, run counters and the
+run summary (shared by the run and by ``isac-cosim replay``), per-component timers, per-vehicle value stores."""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Iterator, Protocol, Sequence
+
+import numpy as np
+
+from isac_cosim import safety
+from isac_cosim.decisions import Candidates, Controls, LeaderView
+from isac_cosim.radio.allocation import Allocation
+from isac_cosim.radio.slot import RadioOutcome
+from isac_cosim.traffic.snapshot import TrafficSnapshot
+
+
+@dataclass(frozen=True)
+class LongSlotRecord:
+    """What happened at the start of long-term slot τ (for observers)."""
+
+    time_s: float
+    snapshot: TrafficSnapshot
+    vehicle_index: np.ndarray
+    """(V,) stable integer index of every snapshot row (see ``registry.VehicleRegistry``)."""
+    cav_rows: np.ndarray
+    controls: Controls
+    leader: LeaderView
+    candidates: Candidates
+    new_vehicles: list[tuple[int, str]]
+    """Registry entries added in this slot: (index, SUMO id)."""
+    bc_rows: np.ndarray
+    """(n_cav, B) candidate CAV broadcasts (snapshot rows, −1 empty); ``bc_voi`` their long-term VoI."""
+    bc_voi: np.ndarray
+
+
+@dataclass(frozen=True)
+class ShortSlotRecord:
+    """One short-term slot (for observers). Rows ``veh_rows`` index the long-term snapshot."""
+
+    time_s: float
+    slot_index: int
+    veh_rows: np.ndarray
+    """(V_a,) snapshot rows of the vehicles that had RUs (the radio arrays below are over these)."""
+    allocation: Allocation
+    outcome: RadioOutcome
+    request_cav_rows: np.ndarray
+    request_target_rows: np.ndarray
+    delivered_cav_rows: np.ndarray
+    failed_cav_rows: np.ndarray
+    truth: safety.SlotSafety
+    truth_cav_rows: np.ndarray
+    """(n,) snapshot rows of the CAVs with a leader (the rows of ``truth``)."""
+    own: safety.SlotSafety
+    own_cav_rows: np.ndarray
+    """(n',) snapshot rows of the CAVs that know a leader (the rows of ``own``)."""
+    n_cavs: int
+    stats_delta: dict
+    """Increments of the :class:`RunStats` counters during this slot (the long-term slot's VoI counters are
+    included in its slot 0)."""
+
+
+class Observer(Protocol):
+    """Receives the records of every slot (e.g. the MCAP recorder).
+
+    The arrays in a record are handed over: the co-simulation never changes them afterwards, and observers must
+    not change them either (a recorder may keep a long-term slot's records until the next one)."""
+
+    def on_long_slot(self, record: LongSlotRecord) -> None: ...
+
+    def on_short_slot(self, record: ShortSlotRecord) -> None: ...
+
+
+def run_summary(truth: safety.SafetyAccumulator, own_view: safety.SafetyAccumulator, stats: "RunStats",
+                roles: Sequence[bool], sim_seconds: float, n_rsus: int) -> dict:
+    """The summary of a run (MODEL 7 metrics from the ground truth and, prefixed ``view_``, from the CAVs' own view;
+    radio/VoI statistics; vehicles seen by role; simulated seconds; RSU count). Used by the run and by replay."""
+    out = {**truth.summary(), **own_view.summary("view_"), **stats.summary()}
+    n_cav = int(sum(bool(r) for r in roles))
+    out.update(vehicles_seen=len(roles), cavs_seen=n_cav, hdvs_seen=len(roles) - n_cav,
+               sim_seconds=round(sim_seconds, 9), rsus=n_rsus)
+    return out
+
+
+@dataclass
+class RunStats:
+    """Counters behind the radio and VoI part of the run summary."""
+
+    items_requested: int = 0
+    items_delivered: int = 0
+    items_empty: int = 0
+    deliveries_attempted: int = 0
+    deliveries_failed: int = 0
+    crb_theta_sum_rad2: float = 0.0
+    crb_d_sum_m2: float = 0.0
+    hdv_estimates_delivered: int = 0
+    sum_rate_bps_total: float = 0.0
+    short_slots: int = 0
+    sensed_pairs: int = 0
+    detected_pairs: int = 0
+    voi_selected_sum_bits: float = 0.0
+    voi_selected_count: int = 0
+    collisions: int = 0
+    teleports: int = 0
+
+    def counters(self) -> dict[str, float]:
+        return dict(self.__dict__)
+
+    def add(self, delta: dict) -> None:
+        for k, v in delta.items():
+            setattr(self, k, getattr(self, k) + v)
+
+    def summary(self) -> dict[str, float]:
+        nan = float("nan")
+        return {
+            "delivery_ratio": self.items_delivered / self.items_requested if self.items_requested else nan,
+            "items_requested": self.items_requested,
+            "items_delivered": self.items_delivered,
+            "rate_outage": self.deliveries_failed / self.deliveries_attempted if self.deliveries_attempted else 0.0,
+            "crb_theta_mean_rad2": (self.crb_theta_sum_rad2 / self.hdv_estimates_delivered
+                                    if self.hdv_estimates_delivered else nan),
+            "crb_d_mean_m2": self.crb_d_sum_m2 / self.hdv_estimates_delivered if self.hdv_estimates_delivered else nan,
+            "hdv_estimates_delivered": self.hdv_estimates_delivered,
+            "sum_rate_mbps": self.sum_rate_bps_total / self.short_slots / 1e6 if self.short_slots else 0.0,
+            "detection_ratio": self.detected_pairs / self.sensed_pairs if self.sensed_pairs else nan,
+            "voi_selected_mean_bits": (self.voi_selected_sum_bits / self.voi_selected_count
+                                       if self.voi_selected_count else nan),
+            "collisions": self.collisions,
+            "teleports": self.teleports,
+        }
+
+
+@dataclass
+class Timers:
+    """Wall-clock seconds per component (for ``scripts/bench_cosim.py``)."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+
+class IndexedValues:
+    """A float per stable vehicle index (``registry.VehicleRegistry``), grown on demand; ``fill`` where unset."""
+
+    def __init__(self, fill: float = 0.0, capacity: int = 1024) -> None:
+        self.fill = fill
+        self.values = np.full(capacity, fill)
+
+    def _ensure(self, index: np.ndarray) -> None:
+        if index.size and int(index.max()) >= self.values.size:
+            grown = np.full(max(2 * self.values.size, int(index.max()) + 1), self.fill)
+            grown[: self.values.size] = self.values
+            self.values = grown
+
+    def get(self, index: np.ndarray) -> np.ndarray:
+        self._ensure(index)
+        return self.values[index]
+
+    def set(self, index: np.ndarray, values: np.ndarray) -> None:
+        self._ensure(index)
+        self.values[index] = values
