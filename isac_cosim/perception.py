@@ -119,7 +119,7 @@ class NetworkTracks:
     loop are array gathers. Time is −inf for a vehicle never sensed.
     """
 
-    _FIELDS = ("t", "xy", "cov", "heading", "state", "p")
+    _FIELDS = ("t", "xy", "cov", "heading", "x0", "x1", "x2", "p00", "p01", "p02", "p11", "p12", "p22")
 
     def __init__(self, capacity: int = 1024) -> None:
         self._alloc(capacity)
@@ -129,9 +129,9 @@ class NetworkTracks:
         self.xy = np.full((n, 2), np.nan)
         self.cov = np.full((n, 2, 2), np.nan)
         self.heading = np.zeros(n)
-        self.state = np.zeros((n, 3))
-        self.p = np.zeros((n, 6))
-        """Upper triangle of the filter covariance: (ss, sv, sa, vv, va, aa)."""
+        for name in self._FIELDS[4:]:
+            setattr(self, name, np.zeros(n))
+        """Filter state (s, ϑ, z) as x0, x1, x2 and the upper triangle of its covariance as p00 … p22."""
 
     def _ensure(self, max_index: int) -> None:
         n = self.t.size
@@ -153,42 +153,45 @@ class NetworkTracks:
         s_meas = xy_m[:, 0] * c + xy_m[:, 1] * sn
         s_var = c * c * cov_m2[:, 0, 0] + 2 * c * sn * cov_m2[:, 0, 1] + sn * sn * cov_m2[:, 1, 1]
         dt = t_s - self.t[index]
-        turn = np.abs(np.angle(np.exp(1j * (heading_rad - self.heading[index]))))
-        fresh = np.isfinite(dt) & (dt <= TRACK_RESET_S) & (turn <= TRACK_RESET_RAD)
-        x0, x1, x2 = self.state[index].T
-        p00, p01, p02, p11, p12, p22 = self.p[index].T
-        old_xy = self.xy[index]
         h_old = self.heading[index]
-        # a carried-over track: its along-heading coordinate re-expressed in the current heading, then predicted
-        shift = old_xy[:, 0] * (c - np.cos(h_old)) + old_xy[:, 1] * (sn - np.sin(h_old))
-        x0 = np.where(fresh, x0 + np.nan_to_num(shift), s_meas)
+        turn = np.abs(np.remainder(heading_rad - h_old + np.pi, 2 * np.pi) - np.pi)
+        fresh = (dt <= TRACK_RESET_S) & (turn <= TRACK_RESET_RAD)
         a = np.where(fresh, dt, 0.0)
+        # a carried-over track: its along-heading coordinate re-expressed in the current heading, then predicted
+        old_xy = self.xy[index]
+        x0 = self.x0[index] + old_xy[:, 0] * (c - np.cos(h_old)) + old_xy[:, 1] * (sn - np.sin(h_old))
+        x1, x2 = self.x1[index], self.x2[index]
+        p00, p01, p02 = self.p00[index], self.p01[index], self.p02[index]
+        p11, p12, p22 = self.p11[index], self.p12[index], self.p22[index]
         b = 0.5 * a * a
         q = TRACK_JERK_PSD
         x0, x1 = x0 + a * x1 + b * x2, x1 + a * x2
-        p00, p01, p02, p11, p12 = (
-            p00 + 2 * a * p01 + 2 * b * p02 + a * a * p11 + 2 * a * b * p12 + b * b * p22 + q * a**5 / 20,
-            p01 + a * p02 + a * p11 + (a * a + b) * p12 + a * b * p22 + q * a**4 / 8,
-            p02 + a * p12 + b * p22 + q * a**3 / 6,
-            p11 + 2 * a * p12 + a * a * p22 + q * a**3 / 3,
-            p12 + a * p22 + q * a * a / 2)
-        p22 = p22 + q * a
-        new = ~fresh
+        a3 = a * b
+        p00, p01, p02, p11, p12, p22 = (
+            p00 + 2 * a * p01 + 2 * b * p02 + a * a * p11 + 2 * a3 * p12 + b * b * p22 + q * a3 * b / 5,
+            p01 + a * p02 + a * p11 + 3 * b * p12 + a3 * p22 + q * b * b / 2,
+            p02 + a * p12 + b * p22 + q * a3 / 3,
+            p11 + 2 * a * p12 + a * a * p22 + q * 2 * a3 / 3,
+            p12 + a * p22 + q * b,
+            p22 + q * a)
         has_v = np.isfinite(speed_var)
-        x0 = np.where(new, s_meas, x0)
-        x1 = np.where(new, np.where(has_v, speed_mps, 0.0), x1)
-        x2 = np.where(new, 0.0, x2)
-        p00 = np.where(new, s_var, p00)
-        p11 = np.where(new, np.where(has_v, speed_var, TRACK_INIT_SPEED_VAR), p11)
-        p22 = np.where(new, TRACK_INIT_ACCEL_VAR, p22)
-        p01, p02, p12 = (np.where(new, 0.0, v) for v in (p01, p02, p12))
+        new = ~fresh
+        if new.any():
+            x0 = np.where(new, s_meas, x0)
+            x1 = np.where(new, np.where(has_v, speed_mps, 0.0), x1)
+            x2 = np.where(new, 0.0, x2)
+            p00 = np.where(new, s_var, p00)
+            p11 = np.where(new, np.where(has_v, speed_var, TRACK_INIT_SPEED_VAR), p11)
+            p22 = np.where(new, TRACK_INIT_ACCEL_VAR, p22)
+            p01, p02, p12 = (np.where(new, 0.0, v) for v in (p01, p02, p12))
         state = [x0, x1, x2]
         cov = [p00, p01, p02, p11, p12, p22]
         _kf_scalar_update(state, cov, 0, s_meas, s_var, fresh)
         use_v = has_v & fresh
-        _kf_scalar_update(state, cov, 1, np.where(use_v, speed_mps, 0.0), np.where(use_v, speed_var, 1.0), use_v)
-        self.state[index] = np.stack(state, axis=1)
-        self.p[index] = np.stack(cov, axis=1)
+        if use_v.any():
+            _kf_scalar_update(state, cov, 1, np.where(use_v, speed_mps, 0.0), np.where(use_v, speed_var, 1.0), use_v)
+        for name, value in zip(self._FIELDS[4:], state + cov):
+            getattr(self, name)[index] = value
         self.t[index] = t_s
         self.xy[index] = xy_m
         self.cov[index] = cov_m2
@@ -202,8 +205,8 @@ class NetworkTracks:
         t = self.t[index]
         found = np.isfinite(t)
         nan = np.where(found, 1.0, np.nan)
-        return found, Estimates(self.xy[index], self.cov[index], self.state[index, 1] * nan, self.p[index, 3] * nan,
-                                self.state[index, 2] * nan, t, SOURCE_ISAC, self.p[index, 5] * nan)
+        return found, Estimates(self.xy[index], self.cov[index], self.x1[index] * nan, self.p11[index] * nan,
+                                self.x2[index] * nan, t, SOURCE_ISAC, self.p22[index] * nan)
 
 
 _COV_INDEX = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
@@ -214,8 +217,8 @@ def _kf_scalar_update(state: list, cov: list, comp: int, z: np.ndarray, r: np.nd
     """In-place scalar Kalman update of state component ``comp`` with measurement z (variance r) where ``use``;
     ``state`` is [x0, x1, x2] and ``cov`` the packed upper triangle, arrays (n,)."""
     col = [cov[_COV_INDEX[i][comp]] for i in range(3)]
-    s = col[comp] + r
-    gain = [np.where(use, ci / s, 0.0) for ci in col]
+    scale = np.where(use, 1.0 / (col[comp] + r), 0.0)
+    gain = [ci * scale for ci in col]
     innovation = z - state[comp]
     for i in range(3):
         state[i] = state[i] + gain[i] * innovation

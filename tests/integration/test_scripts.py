@@ -1,0 +1,47 @@
+"""Every script and scenario generator runs (STYLE 8): the benchmarks in --quick mode, the generators into a
+temporary folder, where they must reproduce the bundled files (needs SUMO)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from scenario_paths import REPO
+
+pytestmark = pytest.mark.sumo
+
+
+@pytest.mark.parametrize("script, keys", [
+    ("bench_traffic.py", {"bare_step_ms_median", "step_with_snapshot_and_actuation_ms_median", "ratio"}),
+    ("bench_radio.py", {"cases"}),
+    ("bench_cosim.py", {"realtime_factor", "ratio_to_bare_sumo", "components_ms", "recording", "scaling"}),
+    ("bench_env.py", {"pettingzoo_ratio", "torchrl_ratio"}),
+])
+def test_benchmark_scripts_run_quick(tmp_path, script, keys):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, str(REPO / "scripts" / script), "--quick", "--json", str(out)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert keys <= set(json.loads(out.read_text()))
+
+
+def _strip_comments(text: str) -> list[str]:
+    return [line for line in text.splitlines() if not line.lstrip().startswith(("<!--", "-->")) and "generated on" not in line]
+
+
+@pytest.mark.parametrize("scenario", ["tiny", "urban_4lane"])
+def test_scenario_generators_reproduce_the_bundled_files(tmp_path, scenario):
+    src = REPO / "sumo_scenarios" / scenario
+    shutil.copy(src / "generate.py", tmp_path / "generate.py")
+    proc = subprocess.run([sys.executable, str(tmp_path / "generate.py")], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    produced = {p.name for p in tmp_path.iterdir() if p.suffix in (".xml", ".sumocfg")}
+    bundled = {p.name for p in src.iterdir() if p.suffix in (".xml", ".sumocfg")}
+    assert produced == bundled
+    for name in sorted(bundled):
+        assert _strip_comments((tmp_path / name).read_text()) == _strip_comments((src / name).read_text()), name
