@@ -11,7 +11,8 @@ scenario, seed and SUMO options, it times:
 * the co-simulation at V ≈ 100, 300 and 1000 vehicles (``demand_v100``, ``demand_high``, ``demand_v1000``) to show
   how the cost grows with V.
 
-Each timing is the median over ``--repeats`` runs. Goals (issue 4/5): real-time factor ≥ 4 on one core,
+Each timing is the median over ``--repeats`` runs; the runs with and without recording alternate in pairs and the
+overhead is the median of the per-pair ratios. Goals (issue 4/5): real-time factor ≥ 4 on one core,
 ≤ 5× the bare loop, cost from V = 300 to 1000 growing at most linearly, recording ≤ 10 % overhead.
 
     python scripts/bench_cosim.py [--quick] [--json OUT] [--repeats N]
@@ -115,19 +116,32 @@ def main(argv: list[str] | None = None) -> int:
 
     run = _setup(DEMANDS[300][0], warm(300), duration)
     bare_wall, _ = median_of(lambda: bare_loop(run, duration), repeats)
-    wall, runs = median_of(lambda: cosim(run, duration), repeats)
-    med = runs[len(runs) // 2]
+    # Recording on/off in interleaved pairs (alternating which goes first): the overhead is the median of the
+    # per-pair ratios, which this VM's slow drifts in speed (±10 % between minutes) do not bias.
+    plain_runs, rec_runs, pair_ratios = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        rec_wall, rec_runs = median_of(lambda: cosim(run, duration, Path(tempfile.mkdtemp(dir=tmp))), repeats)
+        for i in range(repeats):
+            order = (False, True) if i % 2 == 0 else (True, False)
+            pair = {}
+            for rec in order:
+                pair[rec] = cosim(run, duration, Path(tempfile.mkdtemp(dir=tmp)) if rec else None)
+            plain_runs.append(pair[False])
+            rec_runs.append(pair[True])
+            pair_ratios.append(pair[True]["wall_s"] / pair[False]["wall_s"])
         rec_files = sorted(Path(tmp).rglob("*.mcap"))
         rec_mb = rec_files[0].stat().st_size / 1e6 if rec_files else float("nan")
+    runs = sorted(plain_runs, key=lambda r: r["wall_s"])
+    wall = statistics.median(r["wall_s"] for r in plain_runs)
+    rec_wall = statistics.median(r["wall_s"] for r in rec_runs)
+    med = runs[len(runs) // 2]
     result = {
         "scenario": "urban_4lane, demand_high", "policy": "voi", "duration_s": duration, "repeats": repeats,
         "vehicles_mean": med["vehicles"], "rsus": len(run.rsus), "n_antennas": run.config.radio.n_antennas,
         "n_resource_units": run.config.radio.n_resource_units, "short_slots": run.config.time.short_slots,
         "wall_s_median": wall, "realtime_factor": duration / wall, "bare_sumo_wall_s_median": bare_wall,
         "ratio_to_bare_sumo": wall / bare_wall, "components_ms": med["components_ms"],
-        "recording": {"wall_s_median": rec_wall, "overhead": rec_wall / wall - 1.0,
+        "recording": {"wall_s_median": rec_wall, "overhead": statistics.median(pair_ratios) - 1.0,
+                      "overhead_pairs": [r - 1.0 for r in pair_ratios],
                       "file_mb": rec_mb, "mb_per_sim_minute": rec_mb * 60.0 / duration},
         "goals": {"realtime_factor_min": 4.0, "ratio_to_bare_sumo_max": 5.0, "recording_overhead_max": 0.10},
     }

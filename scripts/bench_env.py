@@ -6,9 +6,15 @@ simulated second of:
 * ``CoSimulation.step`` with the ``random`` baseline (10 long-term slots): like the environment, it decides its
   requests anew in every short-term slot (``nearest`` reuses them within a long-term slot);
 * the raw PettingZoo ``ParallelEnv.step`` (100 short-term steps), actions prepared outside the timing;
-* the TorchRL training path, ``IsacTorchEnv`` (100 ``step`` + ``step_mdp`` calls with spec-sampled actions).
+* the TorchRL training path, ``IsacTorchEnv`` (100 ``step`` + ``step_mdp`` calls).
 
-The env's actions request ~half of the candidates, so its radio load is budget-limited like the heuristic's.
+Same workload. The environment's overhead is what is measured, so the env is driven the way the co-simulation
+drives itself: the CAVs' (u, α) are the heuristic controller's (``EnvCore.heuristic_cav_action``, computed outside
+the timing, as an agent's forward pass would be) and the request scores are uniform random, so ~half of the
+candidates are requested and ``planning.budgeted`` cuts them to the RU budget like the ``random`` baseline. All
+three paths are timed over the same simulated windows. For reference it also times the PettingZoo env with fully
+random actions (random accelerations change the traffic itself, so SUMO and the VoI windows cost more).
+
 Goals (issue 6): raw env ≤ 1.3× and TorchRL ≤ 2× the co-simulation, per simulated second. Medians of
 ``--repeats`` windows of ``--seconds`` simulated seconds each.
 
@@ -48,7 +54,7 @@ def time_cosim(cfg, seconds: float, repeats: int) -> list[float]:
     backend = runner.make_backend(run)
     sim = CoSimulation(backend, run.rsus, cfg, make_policy("random", cfg))
     sim.start()
-    sim.run(1.0)
+    sim.run(seconds)  # the env paths discard their first window too
     out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -58,7 +64,19 @@ def time_cosim(cfg, seconds: float, repeats: int) -> list[float]:
     return out
 
 
-def time_pettingzoo(cfg, seconds: float, repeats: int) -> tuple[list[float], int]:
+def _actions(env, rng: np.random.Generator, heuristic: bool) -> dict[str, np.ndarray]:
+    """Per-agent actions: uniform random, or heuristic (u, α) with uniform random request scores."""
+    if not heuristic:
+        return {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+    core = env.core
+    cav = core.heuristic_cav_action()
+    cav[:, 2:] = rng.uniform(-1, 1, cav[:, 2:].shape)
+    rsu = rng.uniform(-1, 1, (core.layout.n_rsu, core.layout.rsu_act_dim)).astype(np.float32)
+    idx = env._index
+    return {a: (cav[idx[a]] if a[0] == "c" else rsu[idx[a]]) for a in env.agents}
+
+
+def time_pettingzoo(cfg, seconds: float, repeats: int, heuristic: bool = True) -> tuple[list[float], int]:
     from isac_cosim.env.pettingzoo import IsacParallelEnv
 
     env = IsacParallelEnv(SCEN / "urban_4lane.sumocfg", cfg)
@@ -69,7 +87,7 @@ def time_pettingzoo(cfg, seconds: float, repeats: int) -> tuple[list[float], int
     for k in range(repeats + 1):
         spent = 0.0
         for _ in range(steps):
-            actions = {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+            actions = _actions(env, rng, heuristic)
             t0 = time.perf_counter()
             env.step(actions)
             spent += time.perf_counter() - t0
@@ -92,12 +110,16 @@ def time_torchrl(cfg, seconds: float, repeats: int) -> list[float]:
     steps = int(round(seconds / env.core.sim.short_slot_s))
     out = []
     for k in range(repeats + 1):
-        t0 = time.perf_counter()
+        spent = 0.0
         for _ in range(steps):
             td = env.rand_action(td)
+            cav = env.core.heuristic_cav_action()
+            td["cav", "action"][:, :2] = torch.from_numpy(cav[:, :2])
+            t0 = time.perf_counter()
             td = step_mdp(env.step(td))
+            spent += time.perf_counter() - t0
         if k:
-            out.append((time.perf_counter() - t0) / seconds)
+            out.append(spent / seconds)
     env.close()
     torch.set_num_threads(1)
     return out
@@ -108,27 +130,46 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="short warm-up and windows (CI smoke)")
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per window (default 5)")
     ap.add_argument("--repeats", type=int, default=3, help="windows per path; the median is reported (default 3)")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="rounds of all paths in turn (fresh SUMO each); ratios are per round, then the median "
+                         "(robust to this VM's drift; default 3)")
     ap.add_argument("--json", help="write the results here")
     args = ap.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    seconds, repeats, warm = (0.5, 1, 20.0) if args.quick else (args.seconds, args.repeats, 120.0)
+    seconds, repeats, warm, rounds = (0.5, 1, 20.0, 1) if args.quick else (args.seconds, args.repeats, 120.0,
+                                                                           args.rounds)
     cfg = config(warm, seconds * (repeats + 2) + 1.0)
-    cosim = statistics.median(time_cosim(cfg, seconds, repeats))
-    pz, n_agents = time_pettingzoo(cfg, seconds, repeats)
-    trl = time_torchrl(cfg, seconds, repeats)
-    result = {"agents": n_agents, "cosim_ms_per_sim_s": cosim * 1e3, "pettingzoo_ms_per_sim_s": statistics.median(pz) * 1e3,
-              "torchrl_ms_per_sim_s": statistics.median(trl) * 1e3}
-    result["pettingzoo_ratio"] = result["pettingzoo_ms_per_sim_s"] / result["cosim_ms_per_sim_s"]
-    result["torchrl_ratio"] = result["torchrl_ms_per_sim_s"] / result["cosim_ms_per_sim_s"]
+    paths = ("cosim", "pettingzoo", "torchrl", "pettingzoo_random_actions")
+    per_round: dict[str, list[float]] = {p: [] for p in paths}
+    n_agents = 0
+    for k in range(rounds):
+        per_round["cosim"].append(statistics.median(time_cosim(cfg, seconds, repeats)))
+        pz, n_agents = time_pettingzoo(cfg, seconds, repeats)
+        per_round["pettingzoo"].append(statistics.median(pz))
+        per_round["torchrl"].append(statistics.median(time_torchrl(cfg, seconds, repeats)))
+        per_round["pettingzoo_random_actions"].append(
+            statistics.median(time_pettingzoo(cfg, seconds, repeats, heuristic=False)[0]))
+        print(f"round {k + 1}/{rounds}: " + ", ".join(f"{p} {per_round[p][-1] * 1e3:.1f}" for p in paths)
+              + " ms per simulated second", flush=True)
+    result: dict = {"agents": n_agents, "rounds": rounds, "windows_per_round": repeats, "window_sim_s": seconds}
+    for p in paths:
+        result[f"{p}_ms_per_sim_s"] = statistics.median(per_round[p]) * 1e3
+        result[f"{p}_ms_per_sim_s_rounds"] = [v * 1e3 for v in per_round[p]]
+    for p in paths[1:]:
+        name = p.replace("_actions", "") + "_ratio" if p != "pettingzoo_random_actions" else "pettingzoo_random_ratio"
+        result[name] = statistics.median(a / c for a, c in zip(per_round[p], per_round["cosim"]))
     result["goals"] = {"pettingzoo_ratio_max": 1.3, "torchrl_ratio_max": 2.0}
-    print(f"agents (CAV slots + RSUs): {n_agents}; wall ms per simulated second, median of {repeats}")
-    print(f"  CoSimulation.step       {result['cosim_ms_per_sim_s']:8.1f}")
-    print(f"  PettingZoo step         {result['pettingzoo_ms_per_sim_s']:8.1f}   × {result['pettingzoo_ratio']:.2f}"
+    print(f"agents (CAV slots + RSUs): {n_agents}; wall ms per simulated second (median over {rounds} rounds of the "
+          f"median of {repeats} windows); ratio = median of the per-round ratios")
+    print(f"  CoSimulation.step        {result['cosim_ms_per_sim_s']:8.1f}")
+    print(f"  PettingZoo step          {result['pettingzoo_ms_per_sim_s']:8.1f}   × {result['pettingzoo_ratio']:.2f}"
           "  (goal ≤ 1.3)")
-    print(f"  TorchRL step            {result['torchrl_ms_per_sim_s']:8.1f}   × {result['torchrl_ratio']:.2f}"
+    print(f"  TorchRL step             {result['torchrl_ms_per_sim_s']:8.1f}   × {result['torchrl_ratio']:.2f}"
           "  (goal ≤ 2)")
+    print(f"  PettingZoo, random (u,α) {result['pettingzoo_random_actions_ms_per_sim_s']:8.1f}   × "
+          f"{result['pettingzoo_random_ratio']:.2f}  (different traffic; reference only)")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return 0

@@ -209,10 +209,7 @@ class EnvCore:
         self.rsu_obs[:] = 0.0
         self.t = 0
         self.unbound = 0
-        self._served: list[np.ndarray] = [np.zeros(0, np.int64)] * self.layout.n_rsu
-        self._served_index: list[np.ndarray] = [np.zeros(0, np.int64)] * self.layout.n_rsu
-        self._served_sinr_db = {r: np.zeros(0) for r in range(self.layout.n_rsu)}
-        self._served_rus = {r: np.zeros(0) for r in range(self.layout.n_rsu)}
+        self._served = _Served.empty()
         self._n_steps_total = int(round(self.run.duration_s / self.sim.long_slot_s)) * self.n_short
         self._steps = 0
         self.view = self.sim.prepare_long()
@@ -305,7 +302,7 @@ class EnvCore:
         self._short_features()
         return StepResult(cav_reward, rsu_reward, terminated, truncated, phase_long, clipped)
 
-    def _controls(self, view: LongTermView, action: np.ndarray) -> Controls:
+    def _controls(self, view: LongTermView, action: np.ndarray, heuristic: bool = False) -> Controls:
         cfg = self.config
         dyn = cfg.traffic.dynamics
         snap, rows = view.snapshot, view.cav_rows
@@ -313,7 +310,7 @@ class EnvCore:
                              snap.allowed_speed_mps[rows], cfg.safety, dyn, view.leader.accel_var_m2ps4)
         alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
                                    cfg.safety, dyn)
-        bound = self._cav_slot >= 0
+        bound = self._cav_slot >= 0 if not heuristic else np.zeros(rows.size, bool)
         a = action[self._cav_slot[bound]]
         u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
         alpha[bound] = a[:, 1] * dyn.steer_max_rad
@@ -323,19 +320,36 @@ class EnvCore:
             sub[:, 0] = (bc[:, 0] >= 0) & (bc[:, 0] == snap.leader_index[rows])
         return Controls(u, alpha, sub)
 
+    def heuristic_cav_action(self) -> np.ndarray:
+        """The CAV actions (N, 2 + C) that reproduce the heuristic controller: (u, α) of the CTH controller and lane
+        keeping (MODEL 7) in action units, request scores 0 (no requests; fill columns 2: to request). A reference
+        for trainers (behaviour cloning, sanity checks) and for ``scripts/bench_env.py``."""
+        lay = self.layout
+        out = np.zeros((lay.n_cav, lay.cav_act_dim), np.float32)
+        view = self.view
+        if view is None or self.finished:
+            return out
+        dyn = self.config.traffic.dynamics
+        controls = self._controls(view, np.zeros((lay.n_cav, lay.cav_act_dim)), heuristic=True)
+        bound = self._cav_slot >= 0
+        span = dyn.accel_max_mps2 - dyn.accel_min_mps2
+        a0 = 2.0 * (controls.u_mps2[bound] - dyn.accel_min_mps2) / span - 1.0
+        a1 = controls.alpha_rad[bound] / max(dyn.steer_max_rad, 1e-12)
+        out[self._cav_slot[bound], 0] = np.clip(a0, -1.0, 1.0)
+        out[self._cav_slot[bound], 1] = np.clip(a1, -1.0, 1.0)
+        return out
+
     def _beams(self, plan, short, rsu_action: np.ndarray):  # noqa: ANN001, ANN202 - RadioPlan
         from dataclasses import replace
 
         n_veh = short.snapshot.n_vehicles
         offset = np.zeros((self.layout.n_rsu, n_veh))
         power = np.ones((self.layout.n_rsu, n_veh))
-        m = self.config.radio.n_antennas
-        for r, served in enumerate(self._served):
-            k = served.size
-            if k:
-                a = rsu_action[r].reshape(SERVED_SLOTS, 2)[:k]
-                offset[r, served] = a[:, 0] / m
-                power[r, served] = 0.5 * (a[:, 1] + 1.0)
+        srv = self._served
+        if srv.rows.size:
+            a = rsu_action.reshape(self.layout.n_rsu, SERVED_SLOTS, 2)[srv.owner, srv.slot]
+            offset[srv.owner, srv.rows] = a[:, 0] / self.config.radio.n_antennas
+            power[srv.owner, srv.rows] = 0.5 * (a[:, 1] + 1.0)
         return replace(plan, steer_offset_u=offset, power_scale=power)
 
     # ------------------------------------------------------------------------------------------ rewards
@@ -380,37 +394,31 @@ class EnvCore:
 
     def _remap_served(self, view: LongTermView) -> None:
         """The served lists hold snapshot rows; carry them over to the new long-term slot's rows by vehicle index
-        (vehicles that left are dropped)."""
-        row_of = {int(i): r for r, i in enumerate(self.sim._vidx.tolist())}
-        for r, ids in enumerate(self._served_index):
-            keep = [(row_of[i], k) for k, i in enumerate(ids.tolist()) if i in row_of]
-            self._served[r] = np.array([a for a, _ in keep], np.int64)
-            pick = np.array([k for _, k in keep], np.int64)
-            self._served_sinr_db[r] = self._served_sinr_db[r][pick] if pick.size else np.zeros(0)
-            self._served_rus[r] = self._served_rus[r][pick] if pick.size else np.zeros(0)
-            self._served_index[r] = ids[pick] if pick.size else np.zeros(0, np.int64)
+        (vehicles that left are dropped, the later ones move up)."""
+        srv = self._served
+        vidx = self.sim._vidx
+        order = np.argsort(vidx, kind="stable")
+        pos = np.minimum(np.searchsorted(vidx, srv.index, sorter=order), max(vidx.size - 1, 0))
+        keep = (vidx[order[pos]] == srv.index) if vidx.size else np.zeros(srv.index.size, bool)
+        self._served = srv.take(keep, order[pos[keep]], self.layout.n_rsu)
 
     def _remember_service(self, alloc, active: np.ndarray, outcome) -> None:  # noqa: ANN001
-        """What each RSU served in this slot (most RUs first): its next observation and action slots."""
-        lay = self.layout
-        rho = alloc.rho
-        n_ru = rho.sum(axis=1)
-        served_rows = n_ru > 0
-        member = (alloc.clusters[:, :, None] == np.arange(lay.n_rsu)).any(axis=1) & served_rows[:, None]
-        served = []
-        for r in range(lay.n_rsu):
-            mine = np.flatnonzero(member[:, r])
-            order = np.argsort(-n_ru[mine], kind="stable")[:SERVED_SLOTS]
-            served.append(active[mine[order]])
-        self._served = served
-        self._served_index = [self.sim._vidx[rows] for rows in served]
+        """What each RSU served in this slot (most RUs first, ties by row): its next observation and action slots."""
+        n_ru = alloc.rho.sum(axis=1)
+        cl = alloc.clusters
+        a_idx, l_idx = np.nonzero((cl >= 0) & (n_ru > 0)[:, None])
+        owner = cl[a_idx, l_idx]
+        order = np.lexsort((a_idx, -n_ru[a_idx], owner))
+        a_idx, owner = a_idx[order], owner[order]
         if active.size:
             sinr_sum = np.nansum(outcome.sinr, axis=1)
             sinr_db = 10 * np.log10(np.maximum(sinr_sum / np.maximum(n_ru, 1), 1e-12))
         else:
             sinr_db = np.zeros(0)
-        self._served_sinr_db = {r: sinr_db[np.searchsorted(active, s)] if s.size else s for r, s in enumerate(served)}
-        self._served_rus = {r: n_ru[np.searchsorted(active, s)] if s.size else s for r, s in enumerate(served)}
+        rows = active[a_idx]
+        full = _Served(owner, np.zeros(owner.size, np.int64), rows, self.sim._vidx[rows], sinr_db[a_idx],
+                       n_ru[a_idx].astype(float))
+        self._served = full.take(np.ones(owner.size, bool), rows, self.layout.n_rsu)
 
     # ------------------------------------------------------------------------------------------ observations
     def _long_features(self, view: LongTermView) -> None:
@@ -497,21 +505,48 @@ class EnvCore:
         snap = view.snapshot
         n_rsu = self.layout.n_rsu
         out = np.zeros((n_rsu, SERVED_SLOTS, len(RSU_SLOT_FEATURES)), np.float32)
-        counts = [s.size for s in self._served]
-        if sum(counts):
-            rows = np.concatenate(self._served)
-            owner = np.repeat(np.arange(n_rsu), counts)
-            slot = np.concatenate([np.arange(c) for c in counts])
+        srv = self._served
+        if srv.rows.size:
+            rows, owner = srv.rows, srv.owner
             elapsed = self.t * sim.short_slot_s
             pos = sim._slot.antenna + sim._slot.vel * elapsed
             diff = sim.predicted_position(snap, pos, rows, elapsed) - sim.rsu_pos_m[owner]
-            d = np.linalg.norm(diff, axis=1)
+            d = np.sqrt(np.einsum("ni,ni->n", diff, diff))
             u = np.clip(np.einsum("ni,ni->n", diff, sim.rsu_axis[owner]) / np.maximum(d, 1e-9), -1.0, 1.0)
-            sinr = np.concatenate([self._served_sinr_db[r] for r in range(n_rsu)])
-            rus = np.concatenate([self._served_rus[r] for r in range(n_rsu)])
-            out[owner, slot] = np.stack([np.ones(rows.size), u, d / 500.0, snap.is_cav[rows], sinr / 40.0,
-                                         rus / self.config.radio.n_resource_units], axis=1)
-        self.rsu_obs[:] = np.concatenate([out.reshape(n_rsu, -1), np.broadcast_to(phase, (n_rsu, 2))], axis=1)
+            out[owner, srv.slot] = np.stack([np.ones(rows.size), u, d / 500.0, snap.is_cav[rows], srv.sinr_db / 40.0,
+                                             srv.rus / self.config.radio.n_resource_units], axis=1)
+        self.rsu_obs[:, :-2] = out.reshape(n_rsu, -1)
+        self.rsu_obs[:, -2:] = phase
+
+
+@dataclass(frozen=True)
+class _Served:
+    """The vehicles each RSU observes and steers (at most S each), packed and sorted by (owner, slot)."""
+
+    owner: np.ndarray
+    """(n,) RSU index."""
+    slot: np.ndarray
+    """(n,) position in the RSU's observation/action, 0 … S−1."""
+    rows: np.ndarray
+    """(n,) snapshot rows of the current long-term slot."""
+    index: np.ndarray
+    """(n,) stable vehicle indices (to carry the rows over to the next long-term slot)."""
+    sinr_db: np.ndarray
+    rus: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "_Served":
+        z = np.zeros(0, np.int64)
+        return cls(z, z, z, z, np.zeros(0), np.zeros(0))
+
+    def take(self, keep: np.ndarray, rows: np.ndarray, n_rsu: int) -> "_Served":
+        """The entries ``keep`` (order kept) with new ``rows``; slots renumbered and capped at S per RSU."""
+        owner = self.owner[keep]
+        start = np.searchsorted(owner, np.arange(n_rsu))
+        slot = np.arange(owner.size) - start[owner] if owner.size else owner
+        cap = slot < SERVED_SLOTS
+        return _Served(owner[cap], slot[cap], np.asarray(rows)[cap], self.index[keep][cap], self.sinr_db[keep][cap],
+                       self.rus[keep][cap])
 
 
 class _EnvDriven:

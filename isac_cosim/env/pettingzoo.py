@@ -30,7 +30,9 @@ class IsacParallelEnv(ParallelEnv):
         self.possible_agents = self.cav_names + self.rsu_names
         self._cav_names_arr = np.array(self.cav_names, dtype=object)
         self.agents: list[str] = []
-        self._index = {a: i for i, a in enumerate(self.cav_names)} | {a: i for i, a in enumerate(self.rsu_names)}
+        self._cav_index = {a: i for i, a in enumerate(self.cav_names)}
+        self._rsu_index = {a: i for i, a in enumerate(self.rsu_names)}
+        self._index = self._cav_index | self._rsu_index
         self._spaces = {
             "cav": (spaces.Box(-np.inf, np.inf, (lay.cav_obs_dim,), np.float32),
                     spaces.Box(-1.0, 1.0, (lay.cav_act_dim,), np.float32)),
@@ -71,25 +73,31 @@ class IsacParallelEnv(ParallelEnv):
         before = bool(self.agents)
         cav_act = np.zeros((lay.n_cav, lay.cav_act_dim))
         rsu_act = np.zeros((lay.n_rsu, lay.rsu_act_dim))
-        idx = self._index
-        for group, target in (("c", cav_act), ("r", rsu_act)):
-            names = [a for a in actions if a[0] == group]
-            if not names:
+        cav_index, rsu_index = self._cav_index, self._rsu_index
+        rows: tuple[list[int], list[int]] = ([], [])
+        values: tuple[list, list] = ([], [])
+        for a, v in actions.items():
+            i = cav_index.get(a)
+            g = 0
+            if i is None:
+                i = rsu_index.get(a)
+                g = 1
+                if i is None:
+                    raise KeyError(f"unknown agent {a!r}")
+            rows[g].append(i)
+            values[g].append(v)
+        for g, target in enumerate((cav_act, rsu_act)):
+            if not rows[g]:
                 continue
-            unknown = [a for a in names if a not in idx]
-            if unknown:
-                raise KeyError(f"unknown agent {unknown[0]!r}")
             try:
-                values = np.asarray([actions[a] for a in names], dtype=np.float64)
+                block = np.asarray(values[g], dtype=np.float64)
             except ValueError:
-                values = None
-            if values is None or values.shape != (len(names),) + target.shape[1:]:
-                bad = next(a for a in names if np.shape(actions[a]) != target.shape[1:])
+                block = None
+            if block is None or block.shape != (len(rows[g]),) + target.shape[1:]:
+                names = self.cav_names if g == 0 else self.rsu_names
+                bad = next(names[i] for i, v in zip(rows[g], values[g]) if np.shape(v) != target.shape[1:])
                 raise ValueError(f"action of {bad}: expected shape {target.shape[1:]}, got {np.shape(actions[bad])}")
-            target[[idx[a] for a in names]] = values
-        unknown = [a for a in actions if a[0] not in "cr"]
-        if unknown:
-            raise KeyError(f"unknown agent {unknown[0]!r}")
+            target[rows[g]] = block
         alive_before = np.flatnonzero(core.cav_alive)
         res = core.step(cav_act, rsu_act)
         alive_after = np.flatnonzero(core.cav_alive) if not core.finished else np.zeros(0, np.int64)

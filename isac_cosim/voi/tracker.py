@@ -317,7 +317,8 @@ class VoITracker:
         width = self._feature_dim + self.target_dim
 
         def resized(name: str, shape: tuple[int, ...], dtype: type, fill: float) -> np.ndarray:
-            arr = np.full((capacity, *shape), fill, dtype=dtype)
+            # zeros come from calloc (pages zeroed lazily by the OS): growing a large ring buffer costs ~nothing
+            arr = np.zeros((capacity, *shape), dtype) if fill == 0 else np.full((capacity, *shape), fill, dtype)
             if old:
                 arr[:old] = getattr(self, name)
             return arr

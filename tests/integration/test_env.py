@@ -108,3 +108,27 @@ def test_torchrl_env_passes_check_env_specs(scenario, overrides):
     assert td["next", "cav", "reward"].shape[-2:] == (env.core.layout.n_cav, 1)
     assert td["next", "cav", "mask"].any(), "some CAV slots are bound"
     env.close()
+
+
+def test_heuristic_cav_action_reproduces_the_cth_controller():
+    """Decoding ``heuristic_cav_action`` gives the CTH acceleration and lane-keeping steer wherever they lie inside
+    the action bounds (outside, they are clipped to the bound)."""
+    env = parallel_env(TINY, time__duration_s=30, time__warmup_s=10)
+    env.reset(seed=0)
+    core = env.core
+    for _ in range(3 * core.n_short):  # a few long-term slots, so that CAVs are bound and have leaders
+        env.step({a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents})
+    bound = core._cav_slot >= 0
+    assert bound.any()
+    action = core.heuristic_cav_action()
+    assert np.all(np.abs(action) <= 1.0) and not action[:, 2:].any()
+    lay = core.layout
+    reference = core._controls(core.view, np.zeros((lay.n_cav, lay.cav_act_dim)), heuristic=True)
+    decoded = core._controls(core.view, action.astype(np.float64))
+    dyn = core.config.traffic.dynamics
+    u = np.clip(reference.u_mps2, dyn.accel_min_mps2, dyn.accel_max_mps2)
+    alpha = np.clip(reference.alpha_rad, -dyn.steer_max_rad, dyn.steer_max_rad)
+    assert np.any((u[bound] > dyn.accel_min_mps2) & (u[bound] < dyn.accel_max_mps2)), "some commands not at a bound"
+    np.testing.assert_allclose(decoded.u_mps2[bound], u[bound], atol=1e-5)
+    np.testing.assert_allclose(decoded.alpha_rad[bound], alpha[bound], atol=1e-6)
+    env.close()
