@@ -166,34 +166,64 @@ class Selection:
 
 
 
-def ahead_candidates(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray, hdv_len: np.ndarray,
-           k: int, max_gap_m: float, max_lateral_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Candidate HDVs of each CAV: ahead (bumper-to-bumper gap along the CAV's heading in [0, ``max_gap_m``]), within
-    ``max_lateral_m`` of its axis, the ≤ k smallest gaps first. Returns (idx (n, k) −1-padded, gap (n, k) inf-padded).
-    Vehicles alongside (overlapping the CAV) are not candidates: they are nobody's leader yet.
+def x_window(a_x: np.ndarray, b_x: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each point of ``a_x`` (n,), the points of ``b_x`` (m,) with |x_b − x_a| ≤ ``radius_m``: a sweep over b
+    sorted by x, so the neighbour searches below cost O(n·w) for a window of w points instead of O(n·m).
+
+    Returns (cols (n, w) int64 indices into b, in increasing x; ok (n, w) bool, False for padding).
     """
-    n, m = cav_xy.shape[0], hdv_xy.shape[0]
-    if n == 0 or m == 0:
+    order = np.argsort(b_x, kind="stable")
+    xs = b_x[order]
+    lo = np.searchsorted(xs, a_x - radius_m, side="left")
+    hi = np.searchsorted(xs, a_x + radius_m, side="right")
+    w = int((hi - lo).max()) if a_x.size else 0
+    pos = lo[:, None] + np.arange(w)
+    ok = pos < hi[:, None]
+    cols = order[np.minimum(pos, max(xs.size - 1, 0))] if xs.size else np.zeros(pos.shape, np.int64)
+    return cols, ok
+
+
+def _smallest(key: np.ndarray, cols: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ≤ k smallest finite ``key`` (n, w) per row, smallest first: (cols (n, k) −1-padded, key (n, k) inf-padded)."""
+    n, w = key.shape
+    kk = min(k, w)
+    if kk == 0:
         return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
-    dx = hdv_xy[None, :, 0] - cav_xy[:, 0, None]
-    dy = hdv_xy[None, :, 1] - cav_xy[:, 1, None]
-    along = dx * cav_heading[:, 0, None] + dy * cav_heading[:, 1, None]
-    lateral = dy * cav_heading[:, 0, None] - dx * cav_heading[:, 1, None]
-    gap = along - 0.5 * (cav_len[:, None] + hdv_len[None, :])
-    ok = (gap >= 0) & (gap <= max_gap_m) & (np.abs(lateral) <= max_lateral_m)
-    key = np.where(ok, gap, np.inf)
-    kk = min(k, m)
-    part = np.argpartition(key, kk - 1, axis=1)[:, :kk] if kk < m else np.broadcast_to(np.arange(m), (n, m))
+    part = np.argpartition(key, kk - 1, axis=1)[:, :kk] if kk < w else np.broadcast_to(np.arange(w), (n, w))
     kp = np.take_along_axis(key, part, axis=1)
     order = np.argsort(kp, axis=1, kind="stable")
     part = np.take_along_axis(part, order, axis=1)
     kp = np.take_along_axis(kp, order, axis=1)
     fin = np.isfinite(kp)
-    idx, dist = np.where(fin, part, -1), np.where(fin, kp, np.inf)
+    idx = np.where(fin, np.take_along_axis(cols, part, axis=1), -1)
+    dist = np.where(fin, kp, np.inf)
     if kk < k:
         idx = np.concatenate([idx, np.full((n, k - kk), -1, np.int64)], axis=1)
         dist = np.concatenate([dist, np.full((n, k - kk), np.inf)], axis=1)
     return idx, dist
+
+
+def ahead_candidates(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray,
+                     hdv_len: np.ndarray, k: int, max_gap_m: float, max_lateral_m: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate HDVs of each CAV: ahead (bumper-to-bumper gap along the CAV's heading in [0, ``max_gap_m``]), within
+    ``max_lateral_m`` of its axis, the ≤ k smallest gaps first. Returns (idx (n, k) −1-padded, gap (n, k) inf-padded).
+    Vehicles alongside (overlapping the CAV) are not candidates: they are nobody's leader yet.
+
+    Only HDVs within |Δx| ≤ hypot(max_gap + longest half-lengths, max_lateral) can qualify (:func:`x_window`).
+    """
+    n, m = cav_xy.shape[0], hdv_xy.shape[0]
+    if n == 0 or m == 0:
+        return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
+    reach = float(np.hypot(max_gap_m + 0.5 * (cav_len.max() + hdv_len.max()), max_lateral_m)) + 1e-6
+    cols, inside = x_window(cav_xy[:, 0], hdv_xy[:, 0], reach)
+    dx = hdv_xy[cols, 0] - cav_xy[:, 0, None]
+    dy = hdv_xy[cols, 1] - cav_xy[:, 1, None]
+    along = dx * cav_heading[:, 0, None] + dy * cav_heading[:, 1, None]
+    lateral = dy * cav_heading[:, 0, None] - dx * cav_heading[:, 1, None]
+    gap = along - 0.5 * (cav_len[:, None] + hdv_len[cols])
+    ok = inside & (gap >= 0) & (gap <= max_gap_m) & (np.abs(lateral) <= max_lateral_m)
+    return _smallest(np.where(ok, gap, np.inf), cols, k)
 
 
 def nearest(a_xy: np.ndarray, b_xy: np.ndarray, k: int, max_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -204,20 +234,11 @@ def nearest(a_xy: np.ndarray, b_xy: np.ndarray, k: int, max_m: float) -> tuple[n
     n, m = a_xy.shape[0], b_xy.shape[0]
     if n == 0 or m == 0:
         return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
-    d2 = (a_xy[:, 0, None] - b_xy[None, :, 0]) ** 2 + (a_xy[:, 1, None] - b_xy[None, :, 1]) ** 2
-    kk = min(k, m)
-    part = np.argpartition(d2, kk - 1, axis=1)[:, :kk] if kk < m else np.broadcast_to(np.arange(m), (n, m))
-    d2k = np.take_along_axis(d2, part, axis=1)
-    order = np.argsort(d2k, axis=1, kind="stable")
-    part = np.take_along_axis(part, order, axis=1)
-    dist = np.sqrt(np.take_along_axis(d2k, order, axis=1))
-    ok = dist <= max_m
-    idx = np.where(ok, part, -1)
-    dist = np.where(ok, dist, np.inf)
-    if kk < k:
-        idx = np.concatenate([idx, np.full((n, k - kk), -1, np.int64)], axis=1)
-        dist = np.concatenate([dist, np.full((n, k - kk), np.inf)], axis=1)
-    return idx, dist
+    cols, inside = x_window(a_xy[:, 0], b_xy[:, 0], max_m)
+    d2 = (a_xy[:, 0, None] - b_xy[cols, 0]) ** 2 + (a_xy[:, 1, None] - b_xy[cols, 1]) ** 2
+    key = np.where(inside & (np.sqrt(d2) <= max_m), d2, np.inf)
+    idx, d2k = _smallest(key, cols, k)
+    return idx, np.sqrt(d2k)
 
 
 def lookup(values: np.ndarray, idx: np.ndarray, fill: int = -1) -> np.ndarray:

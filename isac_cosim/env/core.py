@@ -71,6 +71,13 @@ CANDIDATE_FEATURES = ("valid", "distance", "ahead", "age", "voi")
 RSU_SLOT_FEATURES = ("mask", "u_pred", "distance", "is_cav", "last_sinr", "rus")
 
 
+def voi_feature(bits: np.ndarray) -> np.ndarray:
+    """VoI in an observation: sign(b)·ln(1 + |b|)/5 (NaN → 0). The estimator's values are heavy-tailed (median a
+    few bits, a few pairs with near-deterministic windows up to ~1e12), so a linear scale would swamp the rest."""
+    b = np.nan_to_num(np.asarray(bits, float), nan=0.0, posinf=1e300, neginf=-1e300)
+    return np.sign(b) * np.log1p(np.abs(b)) / 5.0
+
+
 def cav_feature_names(n_slots: int, n_candidates: int) -> list[str]:
     return (list(OWN_FEATURES) + [f"leader_{f}" for f in LEADER_FEATURES]
             + [f"compact{i}_{f}" for i in range(n_slots) for f in COMPACT_FEATURES]
@@ -444,7 +451,7 @@ class EnvCore:
         cand = view.candidates
         c_valid = cand.rows >= 0
         c_feat = np.stack([c_valid, np.where(c_valid, cand.distance_m / 100.0, 0.0), cand.ahead,
-                           np.minimum(cand.age_s, 1.0), np.nan_to_num(cand.voi_bits / 20.0)], axis=2)
+                           np.minimum(cand.age_s, 1.0), voi_feature(cand.voi_bits)], axis=2)
         compact = self._compact(view)
         per_slot = np.zeros((rows.size, 4))
         full = np.concatenate([own, per_slot, leader, compact,
@@ -471,7 +478,7 @@ class EnvCore:
         lateral = np.einsum("ncj,nj->nc", rel, np.stack([-h[:, 1], h[:, 0]], axis=1))
         age = np.minimum(snap.time_s - est.time_s.reshape(n, c), 1.0)
         feat = np.stack([found.reshape(n, c), along / 100.0, lateral / 10.0, est.speed_mps.reshape(n, c) / 40.0, age,
-                         np.nan_to_num(cand.voi_bits / 20.0)], axis=2)
+                         voi_feature(cand.voi_bits)], axis=2)
         feat = np.nan_to_num(feat, nan=0.0, posinf=1.0, neginf=-1.0)
         score = np.where(cand.selected, np.nan_to_num(cand.voi_bits, nan=-np.inf), -np.inf)
         state, mask, _ = compact_state(score, feat[..., 1:], cand.selected & (cand.rows >= 0), k)

@@ -1,0 +1,68 @@
+"""Candidate searches of ``selection.py`` against brute force over every pair."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from isac_cosim.selection import ahead_candidates, nearest, x_window
+
+
+def _brute_ahead(cav_xy, h, cav_len, hdv_xy, hdv_len, k, max_gap, max_lat):
+    out_idx, out_gap = [], []
+    for i in range(cav_xy.shape[0]):
+        found = []
+        for j in range(hdv_xy.shape[0]):
+            d = hdv_xy[j] - cav_xy[i]
+            along = d @ h[i]
+            lateral = d[1] * h[i, 0] - d[0] * h[i, 1]
+            gap = along - 0.5 * (cav_len[i] + hdv_len[j])
+            if 0 <= gap <= max_gap and abs(lateral) <= max_lat:
+                found.append((gap, j))
+        found.sort()
+        found = found[:k] + [(np.inf, -1)] * (k - min(k, len(found)))
+        out_idx.append([j for _, j in found])
+        out_gap.append([g for g, _ in found])
+    return np.array(out_idx), np.array(out_gap)
+
+
+@pytest.mark.parametrize("seed, n_cav, n_hdv, k", [(0, 40, 60, 8), (1, 5, 3, 8), (2, 30, 200, 2), (3, 1, 0, 4)])
+def test_ahead_candidates_equal_brute_force(seed, n_cav, n_hdv, k):
+    rng = np.random.default_rng(seed)
+    # a 600 m road along x with lanes 4 m apart, plus a crossing road along y (junction traffic)
+    def place(n):
+        xy = np.stack([rng.uniform(0, 600, n), rng.integers(0, 4, n) * 4.0], axis=1)
+        cross = rng.random(n) < 0.2
+        xy[cross] = np.stack([np.full(cross.sum(), 300.0) + rng.integers(0, 2, cross.sum()) * 4.0,
+                              rng.uniform(-200, 200, cross.sum())], axis=1)
+        ang = np.where(cross, np.pi / 2, np.where(rng.random(n) < 0.5, 0.0, np.pi)) + rng.normal(0, 0.02, n)
+        return xy, np.stack([np.cos(ang), np.sin(ang)], axis=1), rng.uniform(4, 14, n)
+    cav_xy, h, cav_len = place(n_cav)
+    hdv_xy, _, hdv_len = place(n_hdv)
+    idx, gap = ahead_candidates(cav_xy, h, cav_len, hdv_xy, hdv_len, k, 100.0, 6.0)
+    ref_idx, ref_gap = _brute_ahead(cav_xy, h, cav_len, hdv_xy, hdv_len, k, 100.0, 6.0)
+    np.testing.assert_array_equal(idx, ref_idx)
+    np.testing.assert_allclose(gap, ref_gap, rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed, n, m, k", [(0, 50, 50, 5), (1, 20, 300, 3), (2, 4, 2, 5)])
+def test_nearest_equals_brute_force(seed, n, m, k):
+    rng = np.random.default_rng(seed)
+    a = np.stack([rng.uniform(0, 1000, n), rng.uniform(-10, 10, n)], axis=1)
+    b = np.stack([rng.uniform(0, 1000, m), rng.uniform(-10, 10, m)], axis=1)
+    idx, dist = nearest(a, b, k, 100.0)
+    d = np.linalg.norm(a[:, None] - b[None], axis=2)
+    for i in range(n):
+        order = [j for j in np.argsort(d[i], kind="stable") if d[i, j] <= 100.0][:k]
+        expect = order + [-1] * (k - len(order))
+        assert idx[i].tolist() == expect
+        np.testing.assert_allclose(dist[i, :len(order)], d[i, order], rtol=1e-12)
+        assert np.all(np.isinf(dist[i, len(order):]))
+
+
+def test_x_window_holds_exactly_the_points_within_the_radius():
+    rng = np.random.default_rng(5)
+    a, b = rng.uniform(0, 100, 30), rng.uniform(0, 100, 80)
+    cols, ok = x_window(a, b, 7.5)
+    for i in range(a.size):
+        assert sorted(cols[i][ok[i]].tolist()) == sorted(np.flatnonzero(np.abs(b - a[i]) <= 7.5).tolist())
