@@ -195,8 +195,10 @@ class CoSimulation:
         slot.pending = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
         record = LongSlotRecord(snap.time_s, snap, self._vidx, cav_rows, controls, view.leader, view.candidates,
                                 self.registry.take_new(), view.cav_broadcast_rows, view.cav_broadcast_voi_bits)
-        for obs in self.observers:
-            obs.on_long_slot(record)
+        if self.observers:
+            with self.timers("observers"):
+                for obs in self.observers:
+                    obs.on_long_slot(record)
 
     def finish_long(self) -> None:
         """Hand the CAV motion to SUMO and step it (the end of long-term slot τ)."""
@@ -273,14 +275,15 @@ class CoSimulation:
                                                             short.slot_index * self.short_slot_s)
         slot.last = (outcome, active, alloc, truth, truth_rows, delivered, failed)
         if self.observers:
-            now = self.stats.counters()
-            delta = {k: v - self._stats_mark[k] for k, v in now.items()}
-            self._stats_mark = now
-            rec = ShortSlotRecord(short.time_s, short.slot_index, active, alloc, outcome, cav_rows[rc],
-                                  candidates.rows[rc, rk], cav_rows[delivered], cav_rows[failed], truth, truth_rows,
-                                  own, own_rows, int(cav_rows.size), delta)
-            for obs in self.observers:
-                obs.on_short_slot(rec)
+            with self.timers("observers"):
+                now = self.stats.counters()
+                delta = {k: v - self._stats_mark[k] for k, v in now.items()}
+                self._stats_mark = now
+                rec = ShortSlotRecord(short.time_s, short.slot_index, active, alloc, outcome, cav_rows[rc],
+                                      candidates.rows[rc, rk], cav_rows[delivered], cav_rows[failed], truth,
+                                      truth_rows, own, own_rows, int(cav_rows.size), delta)
+                for obs in self.observers:
+                    obs.on_short_slot(rec)
 
     def _candidate_age(self, view: LongTermView, time_s: float) -> np.ndarray:
         cand = view.candidates.rows

@@ -83,10 +83,11 @@ def cosim(run, duration_s: float, record_dir: Path | None = None) -> dict:
     vehicles = []
     t0 = time.perf_counter()
     metrics = sim.run(duration_s, lambda s: vehicles.append(sim.snapshot.n_vehicles))
+    if recorder is not None:
+        with sim.timers("observers"):
+            recorder.close(metrics)  # summary, index, fsync and rename count as recording cost
     wall = time.perf_counter() - t0
     backend.close()
-    if recorder is not None:
-        recorder.close(metrics)
     comps = {k: v / duration_s * 1e3 for k, v in sim.timers.seconds.items()}
     comps["other"] = wall / duration_s * 1e3 - sum(comps.values())
     return {"wall_s": wall, "components_ms": comps, "vehicles": statistics.mean(vehicles) if vehicles else 0.0}
@@ -142,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_to_bare_sumo": wall / bare_wall, "components_ms": med["components_ms"],
         "recording": {"wall_s_median": rec_wall, "overhead": statistics.median(pair_ratios) - 1.0,
                       "overhead_pairs": [r - 1.0 for r in pair_ratios],
+                      "in_run_share": statistics.median(r["components_ms"].get("observers", 0.0) * duration / 1e3
+                                                        / (r["wall_s"] - r["components_ms"].get("observers", 0.0)
+                                                           * duration / 1e3) for r in rec_runs),
                       "file_mb": rec_mb, "mb_per_sim_minute": rec_mb * 60.0 / duration},
         "goals": {"realtime_factor_min": 4.0, "ratio_to_bare_sumo_max": 5.0, "recording_overhead_max": 0.10},
     }
@@ -176,6 +180,8 @@ def _print(r: dict) -> None:
     rec = r["recording"]
     print(f"  with MCAP recording  {rec['wall_s_median']:7.2f} s wall   overhead {100 * rec['overhead']:5.1f} %  "
           f"(goal ≤ 10 %), {rec['mb_per_sim_minute']:.1f} MB per simulated minute")
+    print("                       per pair: " + ", ".join(f"{100 * o:+.1f} %" for o in rec["overhead_pairs"])
+          + f"; time inside the recorder in the same runs: {100 * rec['in_run_share']:.1f} % of the rest")
     print("  ms per simulated second: " + ", ".join(f"{k} {v:.1f}" for k, v in r["components_ms"].items()))
     for s in r.get("scaling", []):
         print(f"  V ≈ {s['vehicles_mean']:6.0f}: {s['wall_ms_per_sim_s']:7.1f} ms per simulated second "

@@ -24,7 +24,8 @@ Actions (float32 ``Box(−1, 1)``, rescaled inside; values outside are clipped a
   The S vehicles are those the RSU served in the previous short-term slot (most RUs first); a vehicle it serves
   now without having listed it gets the default beam (no offset, full power).
 
-Observations (float32; all features scaled to O(1); see :data:`CAV_FEATURES`, :data:`RSU_FEATURES`):
+Observations (float32; all features scaled to O(1), VoI as sign(b)·ln(1 + |b|)/5 (:func:`voi_feature`); see
+:func:`cav_feature_names`, :func:`rsu_feature_names`):
 
 * CAV: own state and its spacing/velocity errors from its own view; its leader estimate with uncertainty and
   source; the compact augmented state (MODEL 8: the VoI-selected candidates, ordered by VoI, from what the CAV
