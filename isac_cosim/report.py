@@ -22,7 +22,7 @@ SUMMARY_ROWS = [
     ("delivery_ratio", "delivery ratio (items delivered / requested)", "{:.3f}"),
     ("crb_theta_mean_rad2", "mean CRB θ of delivered HDV estimates [rad²]", "{:.3e}"),
     ("crb_d_mean_m2", "mean CRB d of delivered HDV estimates [m²]", "{:.3e}"),
-    ("voi_selected_mean_bits", "mean VoI of the selected items [bit]", "{:.3f}"),
+    ("voi_selected_mean_bits", "mean VoI of the selected items [bit] (heavy-tailed)", "{:.4g}"),
     ("sum_rate_mbps", "mean sum rate [Mbit/s]", "{:.1f}"),
     ("rate_outage", "rate-constraint outage", "{:.3f}"),
     ("vehicles_seen", "vehicles (CAV / HDV)", None),
