@@ -414,7 +414,10 @@ class EnvCore:
         """What each RSU served in this slot (most RUs first, ties by row): its next observation and action slots."""
         n_ru = alloc.rho.sum(axis=1)
         cl = alloc.clusters
-        a_idx, l_idx = np.nonzero((cl >= 0) & (n_ru > 0)[:, None])
+        first = cl >= 0
+        for j in range(1, cl.shape[1]):  # an RSU listed twice in a cluster serves the vehicle once
+            first[:, j] &= (cl[:, :j] != cl[:, j:j + 1]).all(axis=1)
+        a_idx, l_idx = np.nonzero(first & (n_ru > 0)[:, None])
         owner = cl[a_idx, l_idx]
         order = np.lexsort((a_idx, -n_ru[a_idx], owner))
         a_idx, owner = a_idx[order], owner[order]
