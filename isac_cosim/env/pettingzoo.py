@@ -1,4 +1,8 @@
-"""PettingZoo ``ParallelEnv`` over the co-simulation (see ``env/__init__.py`` for the summary card)."""
+"""PettingZoo ``ParallelEnv`` over the co-simulation (see ``env/__init__.py`` for the summary card).
+
+``step`` returns one info dict shared by all agents of that step (``phase``, ``clipped``, ``unbound_cavs``); copy it
+before mutating it.
+"""
 
 from __future__ import annotations
 
