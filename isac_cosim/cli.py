@@ -17,7 +17,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 from isac_cosim.errors import NumericalError, UserError
 
@@ -33,14 +33,22 @@ def _split_csv(text: str | None) -> list[str] | None:
     return [p for p in text.split(",") if p] if text else None
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return v
+def positive_number(unit: str) -> Callable[[str], float]:
+    """An argparse ``type`` accepting a positive number of ``unit`` (clear message otherwise)."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number of {unit}, got {text!r}") from None
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"expected a positive number of {unit}, got {text!r}")
+        return v
+
+    return parse
+
+
+_positive_float = positive_number("seconds")
 
 
 def _seed(text: str) -> int:

@@ -17,6 +17,7 @@ import json
 import sys
 from pathlib import Path
 
+from isac_cosim.cli import positive_number
 from isac_cosim.errors import UserError
 
 REPLAY_EPILOG = """examples:
@@ -30,14 +31,7 @@ LOG_EPILOG = """examples:
 """
 
 
-def _rate(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected frames per second, got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number of frames per second, got {text!r}")
-    return v
+_rate = positive_number("frames per second")
 
 
 def add_commands(subparsers, parser_class) -> None:  # noqa: ANN001
