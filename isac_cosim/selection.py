@@ -46,8 +46,10 @@ class Selection:
 
     def __init__(self, config: Config, long_slot_s: float) -> None:
         self.config = config
-        self.voi_short = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2)
-        self.voi_long = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2)
+        # Start with room for a paper-scale run's pairs (~2 k short, ~1 k long; zero pages cost nothing until used):
+        # each doubling copies every window.
+        self.voi_short = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2, capacity=4096)
+        self.voi_long = VoITracker.from_config(config.voi, own_dim=4, cand_dim=4, target_dim=2, capacity=2048)
         self.rescore_every = max(1, int(round(config.voi.rescore_every_s / long_slot_s)))
 
     def forget(self, vehicle_ids: list[str]) -> None:

@@ -102,10 +102,11 @@ class IsacParallelEnv(ParallelEnv):
                 bad = next(names[i] for i, v in zip(rows[g], values[g]) if np.shape(v) != target.shape[1:])
                 raise ValueError(f"action of {bad}: expected shape {target.shape[1:]}, got {np.shape(actions[bad])}")
             target[rows[g]] = block
-        alive_before = np.flatnonzero(core.cav_alive)
+        alive_before = core.cav_alive.copy()
         res = core.step(cav_act, rsu_act)
-        alive_after = np.flatnonzero(core.cav_alive) if not core.finished else np.zeros(0, np.int64)
-        cav_idx = np.union1d(alive_before, alive_after) if before else alive_after
+        alive_now = core.cav_alive if not core.finished else np.zeros_like(core.cav_alive)
+        alive_after = np.flatnonzero(alive_now)
+        cav_idx = np.flatnonzero(alive_before | alive_now) if before else alive_after
         cav_names = self._cav_names_arr[cav_idx].tolist()
         rsu_names = self.rsu_names if (before or not res.truncated) else []
         obs = dict(zip(cav_names, core.cav_obs[cav_idx].copy())) | dict(zip(rsu_names, core.rsu_obs.copy()))
