@@ -9,7 +9,7 @@ scenario, seed and SUMO options, it times:
   policy) in milliseconds per simulated second;
 * the co-simulation with MCAP recording (the recording overhead);
 * the co-simulation at V ≈ 100, 300 and 1000 vehicles (``demand_v100``, ``demand_high``, ``demand_v1000``) to show
-  how the cost grows with V.
+  how the cost grows with V, in rounds of all three (ratios to V300 taken within each round).
 
 Each timing is the median over ``--repeats`` runs; the runs with and without recording alternate in pairs and the
 overhead is the median of the per-pair ratios. Goals (issue 4/5): real-time factor ≥ 4 on one core,
@@ -150,17 +150,21 @@ def main(argv: list[str] | None = None) -> int:
         "goals": {"realtime_factor_min": 4.0, "ratio_to_bare_sumo_max": 5.0, "recording_overhead_max": 0.10},
     }
     if not args.no_scaling:
+        # V ≈ 100, 300 and 1000 in rounds (each round runs all three in turn), so that the cost ratios to V300 are
+        # taken within a round, like the recording pairs; reported: the median of the per-round ratios.
+        setups = {v: (run if v == 300 else _setup(DEMANDS[v][0], warm(v), duration)) for v in (100, 300, 1000)}
+        rounds = [{v: cosim(setups[v], duration) for v in (100, 300, 1000)} for _ in range(repeats)]
         scaling = []
         for v in (100, 300, 1000):
-            r = run if v == 300 else _setup(DEMANDS[v][0], warm(v), duration)
-            w, rs = (wall, runs) if v == 300 else median_of(lambda: cosim(r, duration), repeats)
+            rs = sorted((r[v] for r in rounds), key=lambda x: x["wall_s"])
             mid = rs[len(rs) // 2]
-            scaling.append({"V_target": v, "vehicles_mean": mid["vehicles"], "wall_ms_per_sim_s": w / duration * 1e3,
-                            "components_ms": mid["components_ms"]})
-        base = scaling[1]
-        for s in scaling:
-            s["cost_ratio_to_V300"] = s["wall_ms_per_sim_s"] / base["wall_ms_per_sim_s"]
-            s["vehicle_ratio_to_V300"] = s["vehicles_mean"] / base["vehicles_mean"]
+            scaling.append({
+                "V_target": v, "vehicles_mean": mid["vehicles"],
+                "wall_ms_per_sim_s": statistics.median(x["wall_s"] for x in rs) / duration * 1e3,
+                "components_ms": mid["components_ms"],
+                "cost_ratio_to_V300": statistics.median(r[v]["wall_s"] / r[300]["wall_s"] for r in rounds),
+                "vehicle_ratio_to_V300": statistics.median(r[v]["vehicles"] / r[300]["vehicles"] for r in rounds),
+                "cost_ratio_rounds": [r[v]["wall_s"] / r[300]["wall_s"] for r in rounds]})
         result["scaling"] = scaling
         result["scaling_at_most_linear"] = scaling[2]["cost_ratio_to_V300"] <= scaling[2]["vehicle_ratio_to_V300"]
     _print(result)
@@ -185,7 +189,8 @@ def _print(r: dict) -> None:
     print("  ms per simulated second: " + ", ".join(f"{k} {v:.1f}" for k, v in r["components_ms"].items()))
     for s in r.get("scaling", []):
         print(f"  V ≈ {s['vehicles_mean']:6.0f}: {s['wall_ms_per_sim_s']:7.1f} ms per simulated second "
-              f"(× {s['cost_ratio_to_V300']:.2f} of V300 for × {s['vehicle_ratio_to_V300']:.2f} vehicles)")
+              f"(× {s['cost_ratio_to_V300']:.2f} of V300 for × {s['vehicle_ratio_to_V300']:.2f} vehicles; rounds "
+              + ", ".join(f"{c:.2f}" for c in s["cost_ratio_rounds"]) + ")")
     if "scaling_at_most_linear" in r:
         print(f"  cost grows at most linearly from V300 to V1000: {r['scaling_at_most_linear']}")
 
