@@ -19,15 +19,26 @@ URBAN_SHORT = dict(time__warmup_s=90, time__duration_s=1.5)
 
 def test_parallel_api_on_tiny_with_agents_entering_and_leaving():
     env = parallel_env(TINY, time__duration_s=30)
+    rng = np.random.default_rng(0)
+
+    def action(agent: str) -> np.ndarray:
+        """Seeded random actions; CAVs accelerate (u ≥ 1 m/s²) and keep their lane, so that some reach the end."""
+        a = rng.uniform(-1.0, 1.0, env.action_space(agent).shape).astype(np.float32)
+        if agent.startswith("cav_"):
+            a[0], a[1] = abs(a[0]), 0.0
+        return a
+
     entered, left = set(), set()
-    obs, _ = env.reset(seed=0)
-    start = set(env.agents)
-    while env.agents:
-        obs, rew, term, trunc, info = env.step({a: env.action_space(a).sample() for a in env.agents})
-        entered |= set(env.agents) - start
-        left |= {a for a, t in term.items() if t}
+    try:
+        obs, _ = env.reset(seed=0)
+        start = set(env.agents)
+        while env.agents:
+            obs, rew, term, trunc, info = env.step({a: action(a) for a in env.agents})
+            entered |= set(env.agents) - start
+            left |= {a for a, t in term.items() if t}
+    finally:
+        env.close()
     assert entered and left, "CAVs depart into and arrive out of the episode"
-    env.close()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         checked = parallel_env(TINY, time__duration_s=30)
@@ -52,6 +63,8 @@ def test_time_scales_are_explicit_and_actions_are_checked():
     env = parallel_env(TINY, time__duration_s=5, time__warmup_s=4)
     obs, info = env.reset(seed=1)
     cav = next(a for a in env.agents if a.startswith("cav"))
+    env.action_space(cav).seed(1)  # one Box per agent group: seeds every CAV's and every RSU's sampling
+    env.action_space("rsu_0").seed(2)
     assert info[cav]["phase"] == "long"
     phases = []
     for k in range(25):
