@@ -129,9 +129,9 @@ class NetworkTracks:
         self.xy = np.full((n, 2), np.nan)
         self.cov = np.full((n, 2, 2), np.nan)
         self.heading = np.zeros(n)
+        # filter state (s, ϑ, z) as x0, x1, x2 and the upper triangle of its covariance as p00 … p22
         for name in self._FIELDS[4:]:
             setattr(self, name, np.zeros(n))
-        """Filter state (s, ϑ, z) as x0, x1, x2 and the upper triangle of its covariance as p00 … p22."""
 
     def _ensure(self, max_index: int) -> None:
         n = self.t.size

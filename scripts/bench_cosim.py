@@ -93,6 +93,12 @@ def cosim(run, duration_s: float, record_dir: Path | None = None) -> dict:
     return {"wall_s": wall, "components_ms": comps, "vehicles": statistics.mean(vehicles) if vehicles else 0.0}
 
 
+def _observer_share(r: dict, duration_s: float) -> float:
+    """Wall time inside the observers (the recorder) relative to the rest of one run's wall time."""
+    inside_s = r["components_ms"].get("observers", 0.0) * duration_s / 1e3
+    return inside_s / (r["wall_s"] - inside_s)
+
+
 def median_of(fn, repeats: int) -> tuple[float, list]:
     results = [fn() for _ in range(repeats)]
     walls = [r["wall_s"] if isinstance(r, dict) else r[0] for r in results]
@@ -143,9 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_to_bare_sumo": wall / bare_wall, "components_ms": med["components_ms"],
         "recording": {"wall_s_median": rec_wall, "overhead": statistics.median(pair_ratios) - 1.0,
                       "overhead_pairs": [r - 1.0 for r in pair_ratios],
-                      "in_run_share": statistics.median(r["components_ms"].get("observers", 0.0) * duration / 1e3
-                                                        / (r["wall_s"] - r["components_ms"].get("observers", 0.0)
-                                                           * duration / 1e3) for r in rec_runs),
+                      "in_run_share": statistics.median(_observer_share(r, duration) for r in rec_runs),
                       "file_mb": rec_mb, "mb_per_sim_minute": rec_mb * 60.0 / duration},
         "goals": {"realtime_factor_min": 4.0, "ratio_to_bare_sumo_max": 5.0, "recording_overhead_max": 0.10},
     }

@@ -310,7 +310,9 @@ class EnvCore:
         self._short_features()
         return StepResult(cav_reward, rsu_reward, terminated, truncated, phase_long, clipped)
 
-    def _controls(self, view: LongTermView, action: np.ndarray, heuristic: bool = False) -> Controls:
+    def _controls(self, view: LongTermView, action: np.ndarray | None) -> Controls:
+        """(u, α) of every CAV: the action of bound slots, the heuristic controller elsewhere (everywhere if
+        ``action`` is None)."""
         cfg = self.config
         dyn = cfg.traffic.dynamics
         snap, rows = view.snapshot, view.cav_rows
@@ -318,8 +320,8 @@ class EnvCore:
                              snap.allowed_speed_mps[rows], cfg.safety, dyn, view.leader.accel_var_m2ps4)
         alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
                                    cfg.safety, dyn)
-        bound = self._cav_slot >= 0 if not heuristic else np.zeros(rows.size, bool)
-        a = action[self._cav_slot[bound]]
+        bound = self._cav_slot >= 0 if action is not None else np.zeros(rows.size, bool)
+        a = action[self._cav_slot[bound]] if action is not None else np.zeros((0, 2))
         u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
         alpha[bound] = a[:, 1] * dyn.steer_max_rad
         bc = view.cav_broadcast_rows
@@ -338,7 +340,7 @@ class EnvCore:
         if view is None or self.finished:
             return out
         dyn = self.config.traffic.dynamics
-        controls = self._controls(view, np.zeros((lay.n_cav, lay.cav_act_dim)), heuristic=True)
+        controls = self._controls(view, None)
         bound = self._cav_slot >= 0
         span = dyn.accel_max_mps2 - dyn.accel_min_mps2
         a0 = 2.0 * (controls.u_mps2[bound] - dyn.accel_min_mps2) / span - 1.0

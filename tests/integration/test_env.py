@@ -136,7 +136,7 @@ def test_heuristic_cav_action_reproduces_the_cth_controller():
     action = core.heuristic_cav_action()
     assert np.all(np.abs(action) <= 1.0) and not action[:, 2:].any()
     lay = core.layout
-    reference = core._controls(core.view, np.zeros((lay.n_cav, lay.cav_act_dim)), heuristic=True)
+    reference = core._controls(core.view, None)
     decoded = core._controls(core.view, action.astype(np.float64))
     dyn = core.config.traffic.dynamics
     u = np.clip(reference.u_mps2, dyn.accel_min_mps2, dyn.accel_max_mps2)
