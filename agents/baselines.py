@@ -1,6 +1,6 @@
 """Heuristic baselines (MODEL 12) on the same radio layer, seeds and traffic; only the decisions differ.
 
-Every baseline drives its CAVs with the same long-term law (``isac_cosim.control``: constant-time-headway car
+Every baseline drives its CAVs with the same long-term law (``isac_cosim.control.controller``: constant-time-headway car
 following on the CAV's own leader view, lane keeping) and differs in what it asks the network for:
 
 * ``none``: no requests and no V2X; CAVs use their on-board sensor only (range 100 m, leader only).
@@ -33,9 +33,9 @@ from __future__ import annotations
 import numpy as np
 
 from isac_cosim.config import Config
-from isac_cosim.control import cth_acceleration, lane_keeping_steer
-from isac_cosim.decisions import Controls, LongTermView, RadioPlan, ShortTermView
-from isac_cosim.planning import budgeted, default_radio_plan, items_per_ru
+from isac_cosim.control.controller import cth_acceleration, lane_keeping_steer
+from isac_cosim.sim.types import Controls, LongTermView, RadioPlan, ShortTermView
+from isac_cosim.control.planning import budgeted, default_radio_plan, items_per_ru
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi
 from isac_cosim.radio.sensing import echo_beta2, echo_snr_tot
 

@@ -1,20 +1,20 @@
 """The Policy protocol shared by learned and heuristic policies (ARCHITECTURE agents/policy.py).
 
-A policy answers three questions of :class:`isac_cosim.cosim.CoSimulation` (MODEL 1):
+A policy answers three questions of :class:`isac_cosim.sim.loop.CoSimulation` (MODEL 1):
 
 * ``long_term(view) -> Controls``: acceleration u and steering α per CAV for the long-term slot, and which
   candidate CAV broadcasts each CAV subscribes to;
 * ``requests(view) -> (n_cav, C) bool``: the sensing requests β of the short-term slot;
 * ``radio_plan(view, requests) -> RadioPlan``: RU demand per vehicle, scheduler weights and beams.
 
-The data types live in :mod:`isac_cosim.decisions` (the simulator must not import ``agents``); they are
+The data types live in :mod:`isac_cosim.sim.types` (the simulator must not import ``agents``); they are
 re-exported here for policy authors. :func:`make_policy` builds a policy by name.
 """
 
 from __future__ import annotations
 
 from isac_cosim.config import Config
-from isac_cosim.decisions import (Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan,  # noqa: F401
+from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan,  # noqa: F401
                                   ShortTermView)
 from isac_cosim.errors import UserError
 

@@ -17,20 +17,23 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import math
 import os
 import platform
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
 from isac_cosim import __version__
 from isac_cosim.config import Config, dump_config, to_dict
-from isac_cosim.traffic.roles import make_role_marker
-from isac_cosim.traffic.rsus import RsuSite, place_rsus
-from isac_cosim.traffic.scenario import Scenario, effective_lateral_resolution, load_scenario, long_slot_s
+from isac_cosim.env.core import EnvCore
+from isac_cosim.recording import open_recorder
+from isac_cosim.sim.loop import CoSimulation
+from isac_cosim.traffic.setup import PreparedRun, make_backend, prepare
+
+__all__ = ["PreparedRun", "default_out_dir", "execute", "make_backend", "manifest", "prepare"]
 
 
 def sha256_of(path: Path) -> str:
@@ -39,70 +42,6 @@ def sha256_of(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
-
-
-@dataclass
-class PreparedRun:
-    """Everything resolved before the first SUMO step."""
-
-    scenario: Scenario
-    config: Config
-    rsus: list[RsuSite]
-    policy_name: str
-    long_slot_s: float
-    duration_s: float | None
-    notes: list[str] = field(default_factory=list)
-
-
-def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | None = None,
-            policy: str | None = None, duration_s: float | None = None) -> PreparedRun:
-    """Resolve the scenario and configuration (raises ScenarioError/ConfigError with one-line messages)."""
-    scenario = load_scenario(sumocfg, route_files)
-    notes: list[str] = []
-    rsus, note = place_rsus(scenario, config.traffic)
-    if note:
-        notes.append(note)
-    _, note = make_role_marker(config.traffic, config.seed, scenario.vtype_params())
-    if note:
-        notes.append(note)
-    slot = long_slot_s(scenario, config.time.long_slot_s)
-    if config.time.long_slot_s is None and scenario.step_length_s is None:
-        notes.append(f"the .sumocfg sets no <step-length>: using Δ = {slot:g} s (time.long_slot_s)")
-    duration = duration_s if duration_s is not None else config.time.duration_s
-    if duration is None and scenario.end_s is not None:
-        duration = max(scenario.end_s - scenario.begin_s - config.time.warmup_s, slot)
-    return PreparedRun(scenario, config, rsus, policy or config.agents.policy, slot, duration, notes)
-
-
-def make_backend(run: PreparedRun, log_file: Path | None = None, isolate: bool | None = None):
-    """The libsumo backend of a prepared run (imports libsumo lazily).
-
-    ``isolate`` runs it in a child process (``traffic/remote.py``); None = only if this process already runs a
-    libsumo simulation (libsumo holds one per process).
-    """
-    from isac_cosim.traffic import sumo
-
-    if isolate is None:
-        isolate = sumo.simulation_active()
-    if isolate:
-        import functools
-
-        from isac_cosim.traffic.remote import ProcessBackend
-
-        return ProcessBackend(functools.partial(_backend_in_child, str(run.scenario.sumocfg),
-                                                [str(p) for p in run.scenario.route_files], run.config,
-                                                run.policy_name, log_file))
-    cfg = run.config
-    roles, _ = make_role_marker(cfg.traffic, cfg.seed, run.scenario.vtype_params())
-    return sumo.SumoBackend(run.scenario, roles, seed=cfg.seed, step_length_s=run.long_slot_s,
-                       lateral_resolution_m=effective_lateral_resolution(run.scenario, cfg.traffic),
-                       cav_speed_mode=cfg.traffic.cav_speed_mode, collision_action=cfg.traffic.collision_action,
-                       car_following=cfg.traffic.car_following, warmup_s=cfg.time.warmup_s,
-                       extra_args=cfg.traffic.sumo_args, log_file=log_file)
-
-
-def _backend_in_child(sumocfg: str, route_files: list[str], config: Config, policy: str, log_file: Path | None):
-    return make_backend(prepare(sumocfg, config, route_files, policy), log_file, isolate=False)
 
 
 def default_out_dir(run: PreparedRun) -> Path:
@@ -151,7 +90,7 @@ class _SigtermAsInterrupt:
 def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record: bool | None = None,
             on_progress: Callable[[float], None] | None = None, observers: Sequence = ()) -> dict:
     """Run the co-simulation and write the run directory. Returns the metrics (also in metrics.json)."""
-    from agents.policy import make_policy
+    from agents.policy import make_policy  # agents sits above the core (ARCHITECTURE): imported when a policy is built
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -162,8 +101,6 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
     obs = list(observers)
     recorder = None
     if run.config.recording.enabled if record is None else record:
-        from isac_cosim.recording import open_recorder
-
         recorder = open_recorder(out_dir, run, man)
         obs.append(recorder)
     driver_cls = _EnvDriver if getattr(policy, "env_driven", False) else _CosimDriver
@@ -194,8 +131,6 @@ class _CosimDriver:
     """A heuristic policy: :meth:`CoSimulation.run` asks it for every decision."""
 
     def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
-        from isac_cosim.cosim import CoSimulation
-
         self.run_spec = run
         self.backend = make_backend(run, log_file=log_file)
         self.sim = CoSimulation(self.backend, run.rsus, run.config, policy, observers)
@@ -219,8 +154,6 @@ class _EnvDriver:
     exactly the observations it was trained on."""
 
     def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
-        from isac_cosim.env.core import EnvCore
-
         self.run_spec = run
         self.policy = policy
         self.core = EnvCore(run.scenario.sumocfg, run.config, route_files=[str(p) for p in run.scenario.route_files],
@@ -247,8 +180,6 @@ class _EnvDriver:
 
 
 def _json_safe(d: dict) -> dict:
-    import math
-
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
 
 

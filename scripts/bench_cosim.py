@@ -67,7 +67,7 @@ def cosim(run, duration_s: float, record_dir: Path | None = None) -> dict:
     """Wall seconds, per-component ms per simulated second and mean vehicles of one co-simulation run."""
     from agents.policy import make_policy
     from isac_cosim import runner
-    from isac_cosim.cosim import CoSimulation
+    from isac_cosim.sim.loop import CoSimulation
 
     backend = runner.make_backend(run)
     observers = []

@@ -48,7 +48,7 @@ def config(warmup_s: float, duration_s: float):
 def time_cosim(cfg, seconds: float, repeats: int) -> list[float]:
     from agents.policy import make_policy
     from isac_cosim import runner
-    from isac_cosim.cosim import CoSimulation
+    from isac_cosim.sim.loop import CoSimulation
 
     run = runner.prepare(SCEN / "urban_4lane.sumocfg", cfg, policy="random")
     backend = runner.make_backend(run)

@@ -1,7 +1,7 @@
 """The array core of the RL environments: observations, actions, rewards and the agent pool (paper eq. U-v).
 
 Both the PettingZoo ``ParallelEnv`` (``env/pettingzoo.py``) and the TorchRL ``EnvBase`` (``env/torchrl.py``) are thin
-adapters over :class:`EnvCore`, which drives one :class:`isac_cosim.cosim.CoSimulation` phase by phase.
+adapters over :class:`EnvCore`, which drives one :class:`isac_cosim.sim.loop.CoSimulation` phase by phase.
 
 Time. One ``step`` is one short-term slot δ. On the first short-term slot of a long-term slot (phase ``long``)
 the CAVs' (u, α) part of the action is applied for the whole slot Δ; on the others (phase ``short``) it is
@@ -50,14 +50,14 @@ from typing import Sequence
 
 import numpy as np
 
-from isac_cosim import runner
 from isac_cosim.config import Config
-from isac_cosim.control import cth_acceleration, lane_keeping_steer
-from isac_cosim.cosim import CoSimulation
-from isac_cosim.decisions import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, Controls, LongTermView
+from isac_cosim.control.controller import cth_acceleration, lane_keeping_steer
+from isac_cosim.sim.loop import CoSimulation
+from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, Controls, LongTermView
 from isac_cosim.errors import UserError
-from isac_cosim.planning import budgeted, default_radio_plan
+from isac_cosim.control.planning import budgeted, default_radio_plan
 from isac_cosim.traffic.scenario import Scenario
+from isac_cosim.traffic.setup import PreparedRun, make_backend, prepare
 
 SERVED_SLOTS = 8
 """S, vehicles per RSU observation/action."""
@@ -122,7 +122,7 @@ class StepResult:
     clipped: int
 
 
-def estimate_cav_slots(run: runner.PreparedRun) -> int:
+def estimate_cav_slots(run: PreparedRun) -> int:
     """An upper estimate of the CAVs that depart before the episode ends (warm-up included), from the demand."""
     scenario: Scenario = run.scenario
     cfg = run.config
@@ -172,7 +172,7 @@ class EnvCore:
                  observers: Sequence = ()):
         self.config = config or Config()
         self.observers = list(observers)
-        self.run = runner.prepare(scenario, self.config, route_files, policy="env", duration_s=duration_s)
+        self.run = prepare(scenario, self.config, route_files, policy="env", duration_s=duration_s)
         if self.run.duration_s is None:
             raise UserError(f"{self.run.scenario.sumocfg}: the environment needs an episode length: set "
                             "time.duration_s or an <end> in the .sumocfg")
@@ -203,7 +203,7 @@ class EnvCore:
         from dataclasses import replace
 
         run = replace(self.run, config=replace(cfg, seed=self._seed))
-        backend = runner.make_backend(run, isolate=self.isolate)
+        backend = make_backend(run, isolate=self.isolate)
         self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers)
         self._finalizer = weakref.finalize(self, backend.close)
         self.sim.start()

@@ -1,4 +1,4 @@
-"""The MCAP recorder: an observer of :class:`isac_cosim.cosim.CoSimulation` (issue 5).
+"""The MCAP recorder: an observer of :class:`isac_cosim.sim.loop.CoSimulation` (issue 5).
 
 Per long-term slot it writes ``/traffic/vehicles``, ``/perception/estimates``, ``/voi/scores``, ``/agents/actions``
 and, when something changed, ``/vehicles/registry``, ``/traffic/lanes`` and ``/events``. The T short-term slots
@@ -8,7 +8,7 @@ concatenated, each tagged with its slot t): ``/safety/metrics``, ``/agents/reque
 short-term slot. Per-column costs are thus paid once per long-term slot, not T times (measured: the per-short-slot
 layout cost 3× more). Log time = simulated time in ns of the long-term slot's start.
 
-The recorder keeps references to the T :class:`~isac_cosim.cosim.ShortSlotRecord` of the current long-term slot
+The recorder keeps references to the T :class:`~isac_cosim.sim.loop.ShortSlotRecord` of the current long-term slot
 until it ends, so the co-simulation must not modify arrays it has handed to observers.
 
 Crash safety: files are written as ``*.part`` and renamed when closed; the open chunk is flushed every

@@ -1,11 +1,11 @@
 """The run summary recomputed from a log alone (``isac-cosim replay``; issue 5).
 
-The summary of :meth:`isac_cosim.cosim.CoSimulation.summary` is rebuilt from
+The summary of :meth:`isac_cosim.sim.loop.CoSimulation.summary` is rebuilt from
 
 * ``/safety/metrics`` (one message per long-term slot): for each of its short-term slots, in order, the
   ground-truth and own-view :class:`~isac_cosim.safety.SlotSafety` rows and the CAV count, fed to two
   :class:`~isac_cosim.safety.SafetyAccumulator` exactly as the run does, and the
-  :class:`~isac_cosim.cosim.RunStats` increments, summed into a fresh ``RunStats``;
+  :class:`~isac_cosim.sim.loop.RunStats` increments, summed into a fresh ``RunStats``;
 * ``/vehicles/registry``: the vehicles seen in a snapshot and their roles (role "?" rows — indices the run
   handed out for vehicles it never saw — do not count);
 * the number of complete long-term slots (T safety messages each) × Δ, and the RSUs of the ``manifest``.
@@ -26,7 +26,7 @@ from isac_cosim.recording.reader import LogError, RunLog
 
 def summarize(log: RunLog) -> dict:
     """The run summary (the keys of ``metrics.json`` but ``wall_seconds``) from ``log``."""
-    from isac_cosim.cosim import RunStats, run_summary
+    from isac_cosim.sim.loop import RunStats, run_summary
     from isac_cosim.safety import SafetyAccumulator, SlotSafety
 
     rec = log.metadata.get("recording")

@@ -236,7 +236,7 @@ RADIO = MessageSpec(
 
 
 def _stats_cols() -> tuple[Col, ...]:
-    from isac_cosim.cosim import RunStats
+    from isac_cosim.sim.loop import RunStats
 
     return tuple(Col(f"stats_{f.name}", "sfixed64" if isinstance(f.default, int) else "double",
                      "increment of the RunStats counter during the slot") for f in dataclasses.fields(RunStats))

@@ -10,7 +10,7 @@ from pathlib import Path
 import isac_cosim.radio as radio
 
 REPO = Path(__file__).resolve().parents[2]
-FORBIDDEN = ("isac_cosim.traffic", "isac_cosim.env", "isac_cosim.recording", "isac_cosim.cosim", "agents",
+FORBIDDEN = ("isac_cosim.traffic", "isac_cosim.env", "isac_cosim.recording", "isac_cosim.sim.loop", "agents",
              "libsumo", "traci", "torch")
 
 

@@ -68,8 +68,8 @@ def _outcome_field(name: str, sinr: np.ndarray, rng: np.random.Generator):  # no
 
 def synthetic_slots(n_long: int, seed: int = 0):
     """Yield (LongSlotRecord, [T ShortSlotRecord]) at paper scale."""
-    from isac_cosim.cosim import LongSlotRecord, RunStats, ShortSlotRecord
-    from isac_cosim.decisions import Candidates, Controls, LeaderView
+    from isac_cosim.sim.loop import LongSlotRecord, RunStats, ShortSlotRecord
+    from isac_cosim.sim.types import Candidates, Controls, LeaderView
     from isac_cosim.radio.allocation import Allocation
     from isac_cosim.radio.slot import RadioOutcome
     from isac_cosim.safety import SlotSafety

@@ -43,7 +43,7 @@ def fake_run(out_dir: Path, policy: str = "nearest", duration_s: float = 4.0, ov
              n_vehicles: int = 16):
     """A CoSimulation on the fake backend, recorded into ``out_dir``; returns (summary, recorder paths)."""
     from agents.policy import make_policy
-    from isac_cosim.cosim import CoSimulation
+    from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.recording import Recorder
     from isac_cosim.traffic.fake import FakeBackend
 

@@ -146,7 +146,7 @@ def test_an_exception_inside_the_context_manager_leaves_a_complete_file(tmp_path
     from agents.policy import make_policy
     from recording_support import fake_rsus, fake_vehicles
 
-    from isac_cosim.cosim import CoSimulation
+    from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.traffic.fake import FakeBackend
 
     config = fake_config()
@@ -180,7 +180,7 @@ def test_atexit_finishes_a_log_that_nobody_closed(tmp_path) -> None:
         from pathlib import Path
         from recording_support import fake_config, fake_rsus, fake_vehicles
         from agents.policy import make_policy
-        from isac_cosim.cosim import CoSimulation
+        from isac_cosim.sim.loop import CoSimulation
         from isac_cosim.recording import Recorder
         from isac_cosim.traffic.fake import FakeBackend
         config = fake_config()
@@ -235,7 +235,7 @@ def test_a_vehicle_that_arrived_before_the_first_slot_is_not_counted(tmp_path) -
     from agents.policy import make_policy
     from recording_support import fake_rsus, fake_vehicles
 
-    from isac_cosim.cosim import CoSimulation
+    from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.traffic.fake import FakeBackend
     from isac_cosim.traffic.snapshot import TrafficEvents
 

@@ -11,7 +11,7 @@ from typing import Iterator, Protocol, Sequence
 import numpy as np
 
 from isac_cosim import safety
-from isac_cosim.decisions import Candidates, Controls, LeaderView
+from isac_cosim.sim.types import Candidates, Controls, LeaderView
 from isac_cosim.radio.allocation import Allocation
 from isac_cosim.radio.slot import RadioOutcome
 from isac_cosim.traffic.snapshot import TrafficSnapshot

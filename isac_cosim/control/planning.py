@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from isac_cosim.decisions import RadioPlan, ShortTermView
+from isac_cosim.sim.types import RadioPlan, ShortTermView
 
 
 def items_per_ru(view: ShortTermView, rows: np.ndarray) -> np.ndarray:

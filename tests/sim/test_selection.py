@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isac_cosim.selection import ahead_candidates, nearest, x_window
+from isac_cosim.sim.selection import ahead_candidates, nearest, x_window
 
 
 def _brute_ahead(cav_xy, h, cav_len, hdv_xy, hdv_len, k, max_gap, max_lat):

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from isac_cosim.config import PerceptionConfig
-from isac_cosim.decisions import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, LeaderView
+from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, LeaderView
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 
 PROCESS_ACCEL_STD_MPS2 = 1.0

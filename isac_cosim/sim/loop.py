@@ -10,7 +10,7 @@ Per short-term slot t = 0 … T−1 (δ = Δ/T):
   knowledge → safety metrics from the ground truth and from each CAV's own view.
 Then the CAV motion is applied and SUMO steps.
 
-Decisions come from a :class:`isac_cosim.decisions.Policy`; the co-simulation knows no RL. Observers (the MCAP
+Decisions come from a :class:`isac_cosim.sim.types.Policy`; the co-simulation knows no RL. Observers (the MCAP
 recorder) receive one :class:`LongSlotRecord` and T :class:`ShortSlotRecord` per long-term slot.
 """
 
@@ -21,24 +21,25 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from isac_cosim import radio_modes, safety
+from isac_cosim import safety
+from isac_cosim.radio import procedures as radio_modes
 from isac_cosim.config import Config
-from isac_cosim.decisions import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
+from isac_cosim.sim.types import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
 from isac_cosim.errors import NumericalError
-from isac_cosim.perception import Estimates, Perception, v2x_estimates
+from isac_cosim.sim.perception import Estimates, Perception, v2x_estimates
 from isac_cosim.radio.allocation import Allocation, make_scheduler, serving_clusters
 from isac_cosim.radio.beams import Beams
 from isac_cosim.radio.comms import delivers
 from isac_cosim.radio.geometry import SlotGeometry
 from isac_cosim.radio.slot import RadioOutcome, evaluate_slot
-from isac_cosim.registry import VehicleRegistry
+from isac_cosim.sim.registry import VehicleRegistry
 from isac_cosim.traffic.backend import TrafficBackend
 from isac_cosim.traffic.kinematics import CavDynamics
 from isac_cosim.traffic.rsus import RsuSite
 from isac_cosim.traffic.snapshot import TrafficSnapshot
-from isac_cosim.records import (IndexedValues, LongSlotRecord, Observer, RunStats, ShortSlotRecord, Timers,  # noqa: F401
+from isac_cosim.sim.records import (IndexedValues, LongSlotRecord, Observer, RunStats, ShortSlotRecord, Timers,  # noqa: F401
                                 run_summary)
-from isac_cosim.selection import Selection, SelectionInputs
+from isac_cosim.sim.selection import Selection, SelectionInputs
 MIN_LOS_COSINE = 0.05
 """Radial velocities whose line of sight is this close to perpendicular to the road give no speed estimate."""
 

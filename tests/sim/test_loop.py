@@ -7,8 +7,8 @@ import pytest
 
 from agents.baselines import Nearest
 from isac_cosim.config import load_config
-from isac_cosim.cosim import CoSimulation
-from isac_cosim.decisions import Controls, RadioPlan, SOURCE_ISAC
+from isac_cosim.sim.loop import CoSimulation
+from isac_cosim.sim.types import Controls, RadioPlan, SOURCE_ISAC
 from isac_cosim.errors import ConfigError, NumericalError
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
 from isac_cosim.traffic.rsus import RsuSite

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isac_cosim.perception import TRACK_INIT_ACCEL_VAR, TRACK_INIT_SPEED_VAR, TRACK_JERK_PSD, NetworkTracks
+from isac_cosim.sim.perception import TRACK_INIT_ACCEL_VAR, TRACK_INIT_SPEED_VAR, TRACK_JERK_PSD, NetworkTracks
 
 
 def matrix_kf(times, s_meas, s_var, v_meas, v_var):

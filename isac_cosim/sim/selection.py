@@ -14,8 +14,8 @@ import numpy as np
 
 from isac_cosim import safety
 from isac_cosim.config import Config
-from isac_cosim.decisions import Candidates, LeaderView
-from isac_cosim.records import IndexedValues, RunStats
+from isac_cosim.sim.types import Candidates, LeaderView
+from isac_cosim.sim.records import IndexedValues, RunStats
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 from isac_cosim.voi import VoITracker
 
