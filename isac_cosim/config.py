@@ -279,6 +279,12 @@ class AgentsConfig:
     n_cav_slots: int | None = _knob(None, "CAV agent slots; null = from the demand", _positive,
                                     "a positive integer or null")
     n_candidates: int = _pos(8, "candidate HDVs per CAV in the request action")
+    cav_action: str = _one_of(
+        "residual", "meaning of a learned CAV's (a₀, a₁): 'residual' on the heuristic controller (u = u_ctrl + "
+        "a₀·residual_accel_mps2, α = α_lane + a₁·α_max; exploration starts from a safe policy) or 'direct' (the "
+        "paper's: u and α from the actor alone, affine maps of [−1, 1] onto the MODEL 7 bounds)", "residual", "direct")
+    residual_accel_mps2: float = _pos(2.0, "Δu_max, the largest acceleration a residual action adds to the "
+                                      "controller's [m/s²]")
     lr_actor: float = _pos(1e-4, "actor learning rate")
     lr_critic: float = _pos(1e-4, "critic learning rate")
     gamma_long: float = _knob(0.95, "discount of the long-term agents", _unit_interval, "a number in [0, 1]")

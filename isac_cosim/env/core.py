@@ -16,7 +16,10 @@ free slot are driven by the heuristic CTH controller and make no requests (``inf
 Actions (float32 ``Box(−1, 1)``, rescaled inside; values outside are clipped and counted in
 ``info["clipped"]``):
 
-* CAV, 2 + C: u ∈ [accel_min, accel_max] (affine map of a₀), α = a₁·α_max, then one score per candidate slot;
+* CAV, 2 + C: (a₀, a₁) set (u, α). With ``agents.cav_action: residual`` (default) they are residuals on the
+  heuristic controller, u = u_ctrl + a₀·Δu_max (``agents.residual_accel_mps2``) and α = α_lane + a₁·α_max, both
+  clipped to their MODEL 7 bounds, so a zero action drives like the heuristic policies; with ``direct``
+  u ∈ [accel_min, accel_max] is an affine map of a₀ and α = a₁·α_max. Then one score per candidate slot;
   candidate c is requested iff its score > 0, and if the requests exceed the slot's RU-streams the highest
   scores win (``planning.budgeted``). CAVs subscribe to their leader's broadcast when the leader is a CAV.
 * RSU, 2·S: for each of its S observed vehicles a steering offset a·(1/M) in direction cosine around the
@@ -187,6 +190,9 @@ class EnvCore:
         self.cav_obs = np.zeros((n_cav, self.layout.cav_obs_dim), np.float32)
         self.rsu_obs = np.zeros((self.layout.n_rsu, self.layout.rsu_obs_dim), np.float32)
         self.cav_alive = np.zeros(n_cav, bool)
+        self.cav_pos_m = np.zeros((n_cav, 2), np.float32)
+        """(N, 2) position of each bound CAV slot at the start of the long-term slot (0 for free slots). For
+        centralised critics that pick each agent's nearest neighbours during training; never an actor input."""
         self.cav_done = np.zeros(n_cav, bool)
         self.slot_vehicle: list[str | None] = [None] * n_cav
         self.clipped_total = 0
@@ -206,6 +212,7 @@ class EnvCore:
         backend = make_backend(run, isolate=self.isolate)
         self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers)
         self._finalizer = weakref.finalize(self, backend.close)
+        self.sim.stop_when_empty = False  # an episode has a fixed length; empty slots count as steps
         self.sim.start()
         n = self.layout.n_cav
         self.slot_vehicle = [None] * n
@@ -214,6 +221,7 @@ class EnvCore:
         self.cav_alive[:] = False
         self.cav_done[:] = False
         self.cav_obs[:] = 0.0
+        self.cav_pos_m[:] = 0.0
         self.rsu_obs[:] = 0.0
         self.t = 0
         self.unbound = 0
@@ -254,6 +262,7 @@ class EnvCore:
         self.cav_alive[slots] = False
         self.cav_done[slots] = True
         self.cav_obs[slots] = 0.0
+        self.cav_pos_m[slots] = 0.0
         return slots
 
     # ------------------------------------------------------------------------------------------ step
@@ -322,8 +331,13 @@ class EnvCore:
                                    cfg.safety, dyn)
         bound = self._cav_slot >= 0 if action is not None else np.zeros(rows.size, bool)
         a = action[self._cav_slot[bound]] if action is not None else np.zeros((0, 2))
-        u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
-        alpha[bound] = a[:, 1] * dyn.steer_max_rad
+        if cfg.agents.cav_action == "residual":
+            u[bound] = np.clip(u[bound] + a[:, 0] * cfg.agents.residual_accel_mps2, dyn.accel_min_mps2,
+                               dyn.accel_max_mps2)
+            alpha[bound] = np.clip(alpha[bound] + a[:, 1] * dyn.steer_max_rad, -dyn.steer_max_rad, dyn.steer_max_rad)
+        else:
+            u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
+            alpha[bound] = a[:, 1] * dyn.steer_max_rad
         bc = view.cav_broadcast_rows
         sub = np.zeros(bc.shape, bool)
         if bc.shape[1]:
@@ -332,12 +346,15 @@ class EnvCore:
 
     def heuristic_cav_action(self) -> np.ndarray:
         """The CAV actions (N, 2 + C) that reproduce the heuristic controller: (u, α) of the CTH controller and lane
-        keeping (MODEL 7) in action units, request scores 0 (no requests; fill columns 2: to request). A reference
+        keeping (MODEL 7) in action units (zeros with ``agents.cav_action: residual``, where the actor's (a₀, a₁)
+        are added to that controller), request scores 0 (no requests; fill columns 2: to request). A reference
         for trainers (behaviour cloning, sanity checks) and for ``scripts/bench_env.py``."""
         lay = self.layout
         out = np.zeros((lay.n_cav, lay.cav_act_dim), np.float32)
         view = self.view
         if view is None or self.finished:
+            return out
+        if self.config.agents.cav_action == "residual":
             return out
         dyn = self.config.traffic.dynamics
         controls = self._controls(view, None)
@@ -464,6 +481,7 @@ class EnvCore:
                                c_feat.reshape(rows.size, self.layout.n_candidates * len(CANDIDATE_FEATURES))], axis=1)
         bound = self._cav_slot >= 0
         self.cav_obs[self._cav_slot[bound]] = full[bound]
+        self.cav_pos_m[self._cav_slot[bound]] = snap.pos_m[rows[bound], :2]
 
     def _compact(self, view: LongTermView) -> np.ndarray:
         """MODEL 8 compact augmented state: selected candidates by VoI, from the CAV's own knowledge (n_cav, K·6)."""

@@ -5,6 +5,8 @@ encoding and attribute lookups), so :class:`IsacTorchEnv` is written directly ag
 tensor per group:
 
 * ``("cav", "observation")`` (N, d_cav) float32, ``("cav", "mask")`` (N,) bool (slot bound and alive),
+  ``("cav", "position")`` (N, 2) float32 (for centralised critics' neighbour choice in training only; never an
+  actor input),
   ``("cav", "action")`` (N, 2 + C) in [−1, 1], ``("cav", "reward")`` (N, 1), ``("cav", "done"|"terminated"|"truncated")``
   (N, 1) bool — a terminated slot stays done for the rest of the episode;
 * ``("rsu", ...)`` the same with R agents (always alive);
@@ -54,6 +56,7 @@ class IsacTorchEnv(EnvBase):
             return obs, act, rew, done
 
         cav = group(n, lay.cav_obs_dim, lay.cav_act_dim)
+        cav[0]["position"] = Unbounded((n, 2), dtype=torch.float32)
         rsu = group(r, lay.rsu_obs_dim, lay.rsu_act_dim)
         self.observation_spec = Composite(cav=cav[0], rsu=rsu[0], phase_long=Binary(shape=(1,), dtype=torch.bool))
         self.action_spec = Composite(cav=cav[1], rsu=rsu[1])
@@ -72,6 +75,7 @@ class IsacTorchEnv(EnvBase):
         return {
             "cav": {"observation": torch.from_numpy(core.cav_obs.copy()),
                     "mask": torch.from_numpy(core.cav_alive.copy()),
+                    "position": torch.from_numpy(core.cav_pos_m.copy()),
                     "terminated": cav_term, "truncated": trunc_c, "done": cav_term | trunc_c},
             "rsu": {"observation": torch.from_numpy(core.rsu_obs.copy()), "mask": torch.ones(r, dtype=torch.bool),
                     "terminated": torch.zeros(r, 1, dtype=torch.bool), "truncated": trunc_r, "done": trunc_r.clone()},

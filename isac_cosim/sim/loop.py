@@ -100,6 +100,7 @@ class CoSimulation:
         self.snapshot: TrafficSnapshot | None = None
         self.start_time_s = 0.0
         self.long_slots = 0
+        self.stop_when_empty = True
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def start(self) -> TrafficSnapshot:
@@ -114,6 +115,7 @@ class CoSimulation:
         if self.snapshot is None:
             self.start()
         n_slots = None if duration_s is None else int(round(duration_s / self.long_slot_s))
+        self.stop_when_empty = n_slots is None
         while n_slots is None or self.long_slots < n_slots:
             if not self.step():
                 break
@@ -154,10 +156,12 @@ class CoSimulation:
         return True
 
     def prepare_long(self) -> LongTermView | None:
-        """Start long-term slot τ: events, leader views, clusters, candidates and VoI. None when finished."""
+        """Start long-term slot τ: events, leader views, clusters, candidates and VoI. None when finished: the
+        network is empty, no vehicle is expected any more and :attr:`stop_when_empty` is set (a run with a fixed
+        duration clears it and records empty slots until its end)."""
         snap = self.snapshot
         assert snap is not None, "call start() first"
-        if snap.n_vehicles == 0 and self.backend.finished():
+        if self.stop_when_empty and snap.n_vehicles == 0 and self.backend.finished():
             return None
         self._stats_mark = self.stats.counters()
         self._handle_events(snap)
@@ -484,7 +488,7 @@ class CoSimulation:
     def _check_snapshot(self, snap: TrafficSnapshot) -> None:
         for name in ("pos_m", "speed_mps", "accel_mps2", "heading_rad"):
             arr = getattr(snap, name)
-            bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
+            bad = ~np.isfinite(arr).all(axis=tuple(range(1, arr.ndim)))
             if bad.any():
                 vid = snap.ids[np.flatnonzero(bad)[0]]
                 raise NumericalError(f"vehicle {vid!r} at t = {snap.time_s:.3f} s: non-finite {name} from traffic")
