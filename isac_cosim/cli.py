@@ -9,6 +9,10 @@
     isac-cosim config [--config X.yaml]        (print the resolved configuration / key reference)
 
 Errors the user can fix are printed as one line (``isac-cosim: error: ...``) with exit code 2, no traceback.
+
+Each command imports its machinery (runner, recording reader, experiments) when it runs, so that ``--help`` and
+argument errors answer in ~0.1 s instead of the ~0.9 s those imports take; the layering itself has no cycle
+(``tests/test_layers.py``).
 """
 
 from __future__ import annotations
@@ -17,9 +21,15 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
+from isac_cosim.cliargs import Parser as _Parser
+from isac_cosim.cliargs import non_negative_int as _seed
+from isac_cosim.cliargs import positive_number
+from isac_cosim.cliargs import split_csv as _split_csv
 from isac_cosim.errors import NumericalError, UserError
+from isac_cosim.experiments.cli import add_commands as add_experiment_commands
+from isac_cosim.recording.cli import add_commands as add_recording_commands
 
 EPILOG = """examples:
   isac-cosim run sumo_scenarios/urban_4lane/urban_4lane.sumocfg --config sumo_scenarios/urban_4lane/paper.yaml
@@ -29,41 +39,7 @@ EPILOG = """examples:
 """
 
 
-def _split_csv(text: str | None) -> list[str] | None:
-    return [p for p in text.split(",") if p] if text else None
-
-
-def positive_number(unit: str) -> Callable[[str], float]:
-    """An argparse ``type`` accepting a positive number of ``unit`` (clear message otherwise)."""
-
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number of {unit}, got {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"expected a positive number of {unit}, got {text!r}")
-        return v
-
-    return parse
-
-
 _positive_float = positive_number("seconds")
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return v
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (argparse's default also exits 2)
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -105,24 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     cfg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     cfg.add_argument("--keys", action="store_true", help="list every key with its default and meaning")
 
-    _add_optional_commands(sub)
+    add_recording_commands(sub, _Parser)
+    add_experiment_commands(sub, _Parser)
     return p
-
-
-def _add_optional_commands(sub) -> None:  # noqa: ANN001
-    """Subcommands contributed by other packages (recording, experiments); imported lazily."""
-    try:
-        from isac_cosim.recording.cli import add_commands as add_recording
-    except ImportError:
-        add_recording = None
-    if add_recording is not None:
-        add_recording(sub, _Parser)
-    try:
-        from isac_cosim.experiments.cli import add_commands as add_experiments
-    except ImportError:
-        add_experiments = None
-    if add_experiments is not None:
-        add_experiments(sub, _Parser)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -3,7 +3,7 @@
 * Serving cluster 𝓡_v: the RSUs with the largest large-scale gain, i.e. the nearest, nearest first.
 * RU assignment ρ_vᵏ ∈ {0, 1}. OFDMA rule: an RSU carries at most one stream per RU; a vehicle with ρ_vᵏ = 1 is
   served on RU k by every RSU of its cluster. HDVs may be given RUs: a sensing-only beam.
-* The one exception (MODEL 12 dou_lite): a declared NOMA pair (:class:`~isac_cosim.radio.noma.NomaPairs`) shares
+* The one exception (MODEL 12 dou_lite): a declared NOMA pair (:class:`NomaPairs`, built by ``radio/noma.py``) shares
   one beam, so its two vehicles may sit on the same RSU and RU, provided they have the same cluster and exactly
   the same RUs. Everything else still obeys the rule.
 
@@ -19,14 +19,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, NamedTuple, Protocol, Sequence
+from typing import NamedTuple, Protocol, Sequence
 
 import numpy as np
 
 from isac_cosim.errors import UserError
 
-if TYPE_CHECKING:
-    from isac_cosim.radio.noma import NomaPairs
 
 
 class OfdmaError(UserError):
@@ -71,6 +69,62 @@ class Allocation:
         flat = np.flatnonzero(self.rho.T.ravel())
         n_veh = self.rho.shape[0]
         return flat // n_veh, flat % n_veh
+
+
+@dataclass(frozen=True)
+class NomaPairs:
+    """Declared NOMA pairs of one short-term slot (MODEL 12 dou_lite step 1); indices are vehicle rows of the
+    slot's SlotGeometry / Allocation.
+
+    near:      (Q,) int64, the near user of each pair (larger large-scale gain; decodes with SIC)
+    far:       (Q,) int64, the far user of each pair
+    far_share: (Q,) float64 in [½, 1], a_f: the far user's share of the pair beam's power
+
+    The 2Q vehicles are distinct (pairs are disjoint). Arrays are converted to int64 / float64.
+    """
+
+    near: np.ndarray
+    far: np.ndarray
+    far_share: np.ndarray
+
+    def __post_init__(self) -> None:
+        near = np.asarray(self.near, dtype=np.int64)
+        far = np.asarray(self.far, dtype=np.int64)
+        share = np.asarray(self.far_share, dtype=np.float64)
+        if near.ndim != 1 or far.shape != near.shape or share.shape != near.shape:
+            raise ValueError(f"NomaPairs: near, far and far_share must be (Q,) arrays of one length, got "
+                             f"{near.shape}, {far.shape}, {share.shape}")
+        bad = ~(np.isfinite(share) & (share >= 0.5) & (share <= 1.0))
+        if bad.any():
+            q = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"NomaPairs: pair {q}: far_share {float(share[q])!r} outside [0.5, 1] (MODEL 12)")
+        both = np.concatenate([near, far])
+        if np.unique(both).size != both.size:
+            values, counts = np.unique(both, return_counts=True)
+            raise ValueError(f"NomaPairs: vehicle {int(values[counts > 1][0])} appears in more than one place "
+                             "(pairs are disjoint and near ≠ far)")
+        object.__setattr__(self, "near", near)
+        object.__setattr__(self, "far", far)
+        object.__setattr__(self, "far_share", share)
+
+    @property
+    def n_pairs(self) -> int:
+        return int(self.near.size)
+
+    def check(self, n_vehicles: int) -> None:
+        """Raise OfdmaError if a pair names a vehicle outside 0..V−1."""
+        both = np.concatenate([self.near, self.far])
+        if both.size and (both.min() < 0 or both.max() >= n_vehicles):
+            q = int(np.flatnonzero((both < 0) | (both >= n_vehicles))[0]) % self.near.size
+            raise OfdmaError(f"NOMA pair {q} (near {self.near[q]}, far {self.far[q]}): vehicle index outside "
+                             f"0..{n_vehicles - 1}")
+
+    def partner(self, n_vehicles: int) -> np.ndarray:
+        """(V,) int64: the other vehicle of each paired vehicle's pair, −1 for unpaired vehicles."""
+        out = np.full(n_vehicles, -1, dtype=np.int64)
+        out[self.near] = self.far
+        out[self.far] = self.near
+        return out
 
 
 class StreamTable(NamedTuple):

@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from isac_cosim.cli import positive_number
+from isac_cosim.cliargs import positive_number
 from isac_cosim.errors import UserError
 
 REPLAY_EPILOG = """examples:
