@@ -33,9 +33,9 @@ from __future__ import annotations
 import numpy as np
 
 from isac_cosim.config import Config
-from isac_cosim.control.controller import cth_acceleration, lane_keeping_steer
+from isac_cosim.control.controller import cth_acceleration, heuristic_controls, lane_keeping_steer
 from isac_cosim.sim.types import Controls, LongTermView, RadioPlan, ShortTermView
-from isac_cosim.control.planning import budgeted, default_radio_plan, items_per_ru
+from isac_cosim.control.planning import budgeted, default_radio_plan, items_per_ru, leader_subscription
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi
 from isac_cosim.radio.sensing import echo_beta2, echo_snr_tot
 
@@ -64,25 +64,11 @@ class HeuristicPolicy:
 
     # ------------------------------------------------------------------------------------ long term
     def long_term(self, view: LongTermView) -> Controls:
-        cfg = self.config
-        snap, rows = view.snapshot, view.cav_rows
-        u = cth_acceleration(view.leader.gap_m, snap.speed_mps[rows], view.leader.speed_mps, view.leader.accel_mps2,
-                             snap.allowed_speed_mps[rows], cfg.safety, cfg.traffic.dynamics,
-                             view.leader.accel_var_m2ps4)
-        alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
-                                   cfg.safety, cfg.traffic.dynamics)
-        return Controls(u, alpha, self.subscribe(view))
+        return Controls(*heuristic_controls(view, self.config), self.subscribe(view))
 
     def subscribe(self, view: LongTermView) -> np.ndarray | None:
-        """Default: the leader's broadcast when the leader is a CAV (column 0 holds it then)."""
-        if not self.uses_v2x:
-            return None
-        snap, rows = view.snapshot, view.cav_rows
-        bc = view.cav_broadcast_rows
-        sub = np.zeros(bc.shape, bool)
-        if bc.shape[1]:
-            sub[:, 0] = (bc[:, 0] >= 0) & (bc[:, 0] == snap.leader_index[rows])
-        return sub
+        """Default: the leader's broadcast when the leader is a CAV (``planning.leader_subscription``)."""
+        return leader_subscription(view) if self.uses_v2x else None
 
     # ------------------------------------------------------------------------------------ short term
     def priority(self, view: ShortTermView) -> np.ndarray:

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from isac_cosim.config import DynamicsConfig, SafetyConfig
+from isac_cosim.config import Config, DynamicsConfig, SafetyConfig
 from isac_cosim.safety import spacing_error_m
+from isac_cosim.sim.types import LongTermView
 
 ACCEL_PRIOR_STD_MPS2 = 1.0
 """Prior spread of a leader's acceleration, used to weigh an uncertain estimate in the feed-forward [m/s²]."""
@@ -53,3 +54,18 @@ def lane_keeping_steer(lateral_offset_m: np.ndarray, heading_rel_rad: np.ndarray
     v = np.maximum(np.asarray(speed_mps, float), 1.0)
     alpha = -dyn.length_m * (w * w * np.asarray(lateral_offset_m) + 2.0 * w * v * np.asarray(heading_rel_rad)) / v**2
     return np.clip(alpha, -dyn.steer_max_rad, dyn.steer_max_rad)
+
+
+def heuristic_controls(view: LongTermView, config: Config) -> tuple[np.ndarray, np.ndarray]:
+    """(u, α) of every CAV of the view (n_cav,) each: CTH following on the CAV's own leader view and lane keeping
+    (module docstring). The controls every heuristic baseline drives with, and the base of the RL environment's
+    residual actions. Only the CAV's own state and its knowledge enter (``view.leader``), never another vehicle's
+    truth."""
+    snap, rows = view.snapshot, view.cav_rows
+    dyn = config.traffic.dynamics
+    lead = view.leader
+    u = cth_acceleration(lead.gap_m, snap.speed_mps[rows], lead.speed_mps, lead.accel_mps2,
+                         snap.allowed_speed_mps[rows], config.safety, dyn, lead.accel_var_m2ps4)
+    alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
+                               config.safety, dyn)
+    return u, alpha

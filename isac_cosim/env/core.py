@@ -54,11 +54,13 @@ from typing import Sequence
 import numpy as np
 
 from isac_cosim.config import Config
-from isac_cosim.control.controller import cth_acceleration, lane_keeping_steer
+from isac_cosim.control.controller import heuristic_controls
 from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, Controls, LongTermView
 from isac_cosim.errors import UserError
-from isac_cosim.control.planning import budgeted, default_radio_plan
+from isac_cosim.radio.geometry import distance_and_cosine
+from isac_cosim.safety import desired_gap_m, spacing_error_m
+from isac_cosim.control.planning import budgeted, default_radio_plan, leader_subscription
 from isac_cosim.traffic.scenario import Scenario
 from isac_cosim.traffic.setup import PreparedRun, make_backend, prepare
 
@@ -320,16 +322,12 @@ class EnvCore:
         return StepResult(cav_reward, rsu_reward, terminated, truncated, phase_long, clipped)
 
     def _controls(self, view: LongTermView, action: np.ndarray | None) -> Controls:
-        """(u, α) of every CAV: the action of bound slots, the heuristic controller elsewhere (everywhere if
-        ``action`` is None)."""
+        """(u, α) of every CAV: the action of bound slots (residual on, or instead of, the heuristic controller,
+        ``agents.cav_action``), the heuristic controller elsewhere (everywhere if ``action`` is None)."""
         cfg = self.config
         dyn = cfg.traffic.dynamics
-        snap, rows = view.snapshot, view.cav_rows
-        u = cth_acceleration(view.leader.gap_m, snap.speed_mps[rows], view.leader.speed_mps, view.leader.accel_mps2,
-                             snap.allowed_speed_mps[rows], cfg.safety, dyn, view.leader.accel_var_m2ps4)
-        alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
-                                   cfg.safety, dyn)
-        bound = self._cav_slot >= 0 if action is not None else np.zeros(rows.size, bool)
+        u, alpha = heuristic_controls(view, cfg)
+        bound = self._cav_slot >= 0 if action is not None else np.zeros(view.cav_rows.size, bool)
         a = action[self._cav_slot[bound]] if action is not None else np.zeros((0, 2))
         if cfg.agents.cav_action == "residual":
             u[bound] = np.clip(u[bound] + a[:, 0] * cfg.agents.residual_accel_mps2, dyn.accel_min_mps2,
@@ -338,11 +336,7 @@ class EnvCore:
         else:
             u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
             alpha[bound] = a[:, 1] * dyn.steer_max_rad
-        bc = view.cav_broadcast_rows
-        sub = np.zeros(bc.shape, bool)
-        if bc.shape[1]:
-            sub[:, 0] = (bc[:, 0] >= 0) & (bc[:, 0] == snap.leader_index[rows])
-        return Controls(u, alpha, sub)
+        return Controls(u, alpha, leader_subscription(view))
 
     def heuristic_cav_action(self) -> np.ndarray:
         """The CAV actions (N, 2 + C) that reproduce the heuristic controller: (u, α) of the CTH controller and lane
@@ -384,7 +378,9 @@ class EnvCore:
         cfg = self.config
         w = cfg.agents.reward
         lay = self.layout
-        outcome, active, alloc, truth, truth_rows, delivered, failed = self.sim._slot.last
+        rec = self.sim.last_short
+        outcome, active, alloc, truth, truth_rows = (rec.outcome, rec.veh_rows, rec.allocation, rec.truth,
+                                                     rec.truth_cav_rows)
         snap = short.snapshot
         cav_r = np.zeros(lay.n_cav, np.float32)
         slots = self._cav_slot
@@ -395,7 +391,7 @@ class EnvCore:
             s = slots[pos]
             ok = s >= 0
             ttc = np.minimum(truth.ttc_s, w.ttc_cap_s) / w.ttc_cap_s
-            d_des = cfg.safety.standstill_gap_m + cfg.safety.time_headway_s * snap.speed_mps[truth_rows]
+            d_des = desired_gap_m(snap.speed_mps[truth_rows], cfg.safety)
             r = (w.w_ttc * ttc - w.w_risk * truth.risky - w.w_spacing * np.abs(truth.spacing_error_m) / d_des
                  - w.w_velocity * np.abs(truth.velocity_error_mps) / 10.0)
             cav_r[s[ok]] = r[ok]
@@ -412,8 +408,8 @@ class EnvCore:
             total = np.bincount(outcome.pair_rsu, weights=np.minimum(cost, 1e3), minlength=lay.n_rsu)
             count = np.bincount(outcome.pair_rsu, minlength=lay.n_rsu)
             rsu_r -= (w.w_crb * total / np.maximum(count, 1)).astype(np.float32)
-        if failed.size:
-            cl = self.sim._slot.clusters[short.cav_rows[failed]]
+        if rec.failed_cav_rows.size:
+            cl = self.sim.long_state.clusters[rec.failed_cav_rows]
             viol = np.bincount(cl[cl >= 0].ravel(), minlength=lay.n_rsu)
             rsu_r -= (w.w_rate * viol).astype(np.float32)
         self._remember_service(alloc, active, outcome)
@@ -423,7 +419,7 @@ class EnvCore:
         """The served lists hold snapshot rows; carry them over to the new long-term slot's rows by vehicle index
         (vehicles that left are dropped, the later ones move up)."""
         srv = self._served
-        vidx = self.sim._vidx
+        vidx = self.sim.long_state.vehicle_index
         order = np.argsort(vidx, kind="stable")
         pos = np.minimum(np.searchsorted(vidx, srv.index, sorter=order), max(vidx.size - 1, 0))
         keep = (vidx[order[pos]] == srv.index) if vidx.size else np.zeros(srv.index.size, bool)
@@ -446,7 +442,7 @@ class EnvCore:
         else:
             sinr_db = np.zeros(0)
         rows = active[a_idx]
-        full = _Served(owner, np.zeros(owner.size, np.int64), rows, self.sim._vidx[rows], sinr_db[a_idx],
+        full = _Served(owner, np.zeros(owner.size, np.int64), rows, self.sim.long_state.vehicle_index[rows], sinr_db[a_idx],
                        n_ru[a_idx].astype(float))
         self._served = full.take(np.ones(owner.size, bool), rows, self.layout.n_rsu)
 
@@ -458,7 +454,7 @@ class EnvCore:
         lead = view.leader
         known = np.isfinite(lead.gap_m)
         own_speed = snap.speed_mps[rows]
-        e = np.where(known, lead.gap_m - cfg.safety.standstill_gap_m - cfg.safety.time_headway_s * own_speed, 0.0)
+        e = np.where(known, spacing_error_m(lead.gap_m, own_speed, cfg.safety), 0.0)
         ev = np.where(np.isfinite(lead.speed_mps), own_speed - lead.speed_mps, 0.0)
         free = np.nan_to_num(snap.allowed_speed_mps[rows], nan=own_speed)
         own = np.stack([own_speed / 40.0, snap.accel_mps2[rows] / 5.0, snap.lateral_offset_m[rows] / 2.0,
@@ -492,7 +488,7 @@ class EnvCore:
         snap, rows = view.snapshot, view.cav_rows
         n, c = cand.rows.shape
         k = self.layout.n_slots
-        vidx = sim._vidx
+        vidx = sim.long_state.vehicle_index
         cav_idx = np.repeat(vidx[rows], c)
         tgt_idx = vidx[np.maximum(cand.rows, 0)].ravel()
         found, est = sim.perception.knowledge(cav_idx, tgt_idx)
@@ -519,8 +515,9 @@ class EnvCore:
             bound = slots >= 0
             sim = self.sim
             n = len(view.cav_ids)
-            rate = sim._rate_rows[view.cav_rows] if sim._rate_rows.size == view.snapshot.n_vehicles else np.zeros(n)
-            pending = sim._slot.pending["count"] if sim._slot.pending is not None else np.zeros(n)
+            state = sim.long_state
+            rate = state.rate_bps[view.cav_rows]
+            pending = state.broadcasts.count if state.broadcasts is not None else np.zeros(n)
             cols = self.cav_obs[:, _PER_SLOT]
             b = slots[bound]
             cols[b, 0] = np.log10(1.0 + rate[bound]) / 9.0
@@ -540,10 +537,8 @@ class EnvCore:
         if srv.rows.size:
             rows, owner = srv.rows, srv.owner
             elapsed = self.t * sim.short_slot_s
-            pos = sim._slot.antenna + sim._slot.vel * elapsed
-            diff = sim.predicted_position(snap, pos, rows, elapsed) - sim.rsu_pos_m[owner]
-            d = np.sqrt(np.einsum("ni,ni->n", diff, diff))
-            u = np.clip(np.einsum("ni,ni->n", diff, sim.rsu_axis[owner]) / np.maximum(d, 1e-9), -1.0, 1.0)
+            target = sim.predicted_position(snap, sim.long_state.antenna_at(elapsed), rows, elapsed)
+            d, u = distance_and_cosine(target - sim.rsu_pos_m[owner], sim.rsu_axis[owner])
             out[owner, srv.slot] = np.stack([np.ones(rows.size), u, d / 500.0, snap.is_cav[rows], srv.sinr_db / 40.0,
                                              srv.rus / self.config.radio.n_resource_units], axis=1)
         self.rsu_obs[:, :-2] = out.reshape(n_rsu, -1)

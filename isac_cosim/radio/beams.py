@@ -25,7 +25,7 @@ so the cost is O(A·R) for A active (vehicle, RU) entries; only ZF and raw beams
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -110,6 +110,29 @@ def make_beams(kind: str, steer_u: np.ndarray | None = None, power_scale: np.nda
     if kind == "single_rsu":
         kind = "csi_mrt"
     return Beams(kind, steer_u=steer_u, power_scale=power_scale, weights=weights)
+
+
+def planned_beams(kind: str, rows: np.ndarray, predicted_u: Callable[[np.ndarray], np.ndarray],
+                  steer_offset_u: np.ndarray | None = None, power_scale: np.ndarray | None = None) -> Beams:
+    """The beams a radio plan asks for, toward the vehicles ``rows`` of a slot (MODEL 4, 12; ``radio.beam``).
+
+    kind: 'angle_mrt' (steered at ``predicted_u(rows)`` (R, n), the direction cosines the RSUs' trackers predict,
+    plus ``steer_offset_u[:, rows]`` if given, clipped to [−1, 1]), 'csi_mrt', 'zf', or 'single_rsu' (CSI-MRT from
+    the nearest RSU only: see :func:`serving_subset`). ``power_scale`` (R, V): per-RU power share toward each
+    vehicle, clipped to [0, 1]. Offsets and scales are indexed by the same rows as ``rows``.
+    """
+    scale = None if power_scale is None else np.clip(np.asarray(power_scale)[:, rows], 0.0, 1.0)
+    if kind == "angle_mrt":
+        steer = predicted_u(rows)
+        if steer_offset_u is not None:
+            steer = np.clip(steer + np.asarray(steer_offset_u)[:, rows], -1.0, 1.0)
+        return Beams("angle_mrt", steer_u=steer, power_scale=scale)
+    return make_beams(kind, power_scale=scale)
+
+
+def serving_subset(kind: str, clusters: np.ndarray) -> np.ndarray:
+    """The serving clusters (V, C) a beam kind uses: the nearest RSU alone for 'single_rsu', else all (MODEL 5)."""
+    return clusters[:, :1] if kind == "single_rsu" else clusters
 
 
 def project_power(weights: np.ndarray, rsu_power_w: float) -> np.ndarray:

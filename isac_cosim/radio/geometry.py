@@ -112,6 +112,20 @@ class PairGeometry:
     v_r_mps: np.ndarray
 
 
+def distance_and_cosine(offset_m: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d = ‖Δ‖ and u = e_rᵀΔ/d (MODEL 2) for offsets Δ = p − p_r from an RSU's element 0.
+
+    offset_m: (..., 3) float64; axis: (..., 3) unit horizontal ULA axes, broadcastable against it (e.g. offsets
+    (R, n, 3) with axes (R, 1, 3) for every RSU–point pair, or (n, 3) with (n, 3) for one RSU per point).
+    Returns (d_m, u), each of the broadcast shape without the last axis; u is clipped to [−1, 1] and d floored at
+    1e-9 m in its division, so a point at the array gives u = 0. The RSUs' steering at predicted positions and the
+    RSU observations of the RL environment use it.
+    """
+    d = np.sqrt(np.einsum("...i,...i->...", offset_m, offset_m))
+    u = np.clip(np.einsum("...i,...i->...", offset_m, axis) / np.maximum(d, 1e-9), -1.0, 1.0)
+    return d, u
+
+
 def pair_geometry(geom: SlotGeometry) -> PairGeometry:
     """d, u and v_r for all (R, V) pairs (MODEL 2). Raises NumericalError at zero distance."""
     rsu, axis, pos, vel = geom.rsu_pos_m, geom.rsu_axis, geom.veh_pos_m, geom.veh_vel_mps
@@ -177,3 +191,11 @@ def position_gradients(diff_xy_m: np.ndarray, d_m: np.ndarray, u: np.ndarray, ax
     grad_d = diff_xy_m / d_m[:, None]
     grad_u = (axis_xy - u[:, None] * grad_d) / d_m[:, None]
     return grad_d, grad_u
+
+
+def travel_cosine(offset_m: np.ndarray, heading_rad: np.ndarray) -> np.ndarray:
+    """c = hᵀℓ between a vehicle's horizontal direction of travel h = (cos ψ, sin ψ, 0) and the unit line of sight
+    ℓ = Δ/‖Δ‖ from an RSU (MODEL 2): its radial closing speed is −ϑ·c. offset_m (P, 3) = p_v − p_r, heading_rad
+    (P,). Returns (P,)."""
+    los = offset_m / np.linalg.norm(offset_m, axis=1, keepdims=True)
+    return np.cos(heading_rad) * los[:, 0] + np.sin(heading_rad) * los[:, 1]

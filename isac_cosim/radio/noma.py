@@ -27,7 +27,6 @@ RUs and cluster) after it.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
 

@@ -149,3 +149,33 @@ def fuse_positions(veh: np.ndarray, xy_m: np.ndarray, grad_d: np.ndarray, grad_u
     est[:, 0] = origin[:, 0] + sa * ex + sb * ey
     est[:, 1] = origin[:, 1] + sb * ex + sc * ey
     return est, cov, valid
+
+
+MIN_LOS_COSINE = 0.05
+"""Radial speeds whose line of sight is this close to perpendicular to the direction of travel give no speed."""
+
+
+def speed_along(pair_veh: np.ndarray, vr_hat_mps: np.ndarray, var_vr_m2ps2: np.ndarray, los_cosine: np.ndarray,
+                n_vehicles: int) -> tuple[np.ndarray, np.ndarray]:
+    """Speed along a known direction of travel from the radial speeds several RSUs measured (MODEL 2, 6).
+
+    A vehicle moving at ϑ along unit direction h has radial (closing) speed v_r = −ϑ·c toward an RSU, c = hᵀℓ the
+    cosine between h and the unit line of sight ℓ from the RSU. Each pair gives ϑ̂ = −v̂_r/c with variance
+    var/c²; pairs with |c| < :data:`MIN_LOS_COSINE` give nothing. The pairs of a vehicle are fused by inverse
+    variance. pair_veh, vr_hat_mps, var_vr_m2ps2, los_cosine: (P,); returns (ϑ̂ (V,), var (V,)), 0 and +inf for
+    vehicles without a usable pair.
+    """
+    usable = np.abs(los_cosine) >= MIN_LOS_COSINE
+    w = np.where(usable, los_cosine**2 / var_vr_m2ps2, 0.0)
+    s = np.where(usable, -vr_hat_mps / np.where(usable, los_cosine, 1.0), 0.0)
+    wsum = np.bincount(pair_veh, weights=w, minlength=n_vehicles)
+    speed = np.bincount(pair_veh, weights=w * s, minlength=n_vehicles) / np.maximum(wsum, 1e-300)
+    has = wsum > 0
+    return np.where(has, speed, 0.0), np.where(has, 1.0 / np.maximum(wsum, 1e-300), np.inf)
+
+
+def fused_bound(pair_veh: np.ndarray, crb: np.ndarray, n_vehicles: int) -> np.ndarray:
+    """The bound of the inverse-variance fusion of a vehicle's pairs, 1/Σ_p 1/CRB_p (MODEL 6); (V,), +inf where
+    a vehicle has no pair. pair_veh, crb: (P,)."""
+    with np.errstate(divide="ignore"):
+        return 1.0 / np.bincount(pair_veh, weights=1.0 / crb, minlength=n_vehicles)

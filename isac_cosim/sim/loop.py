@@ -1,63 +1,53 @@
 """The two-time-scale co-simulation of one scenario (MODEL 1; paper Algorithm 1). It composes, it holds no physics.
 
 Per long-term slot τ (one SUMO step Δ):
-  snapshot → departures/arrivals → each CAV's leader view (perception) → serving clusters (radio) → candidate
-  sets and VoI update (voi) → CAV controls from the policy → MODEL 7 integration (traffic/kinematics) → V2X
-  broadcasts queued to the CAVs that subscribed.
+  snapshot → departures/arrivals → each CAV's leader view (``perception``) → serving clusters (``radio``) →
+  candidate sets and VoI samples (``selection``, ``voi``) → CAV controls from the policy → MODEL 7 integration
+  (``traffic/kinematics``) → V2X broadcasts queued to the CAVs that subscribed.
 Per short-term slot t = 0 … T−1 (δ = Δ/T):
-  extrapolated positions p(τ) + ṗ(τ)·tδ → requests β → radio plan (RU demand, beams) → OFDMA schedule →
-  ``evaluate_slot`` → network tracks of the sensed vehicles → deliveries (MODEL 5 delivery test) into each CAV's
-  knowledge → safety metrics from the ground truth and from each CAV's own view.
+  extrapolated positions p(τ) + ṗ(τ)·tδ → requests β → radio plan → the plan's radio procedure
+  (``radio/procedures``: schedule and evaluate) → network tracks of the sensed vehicles (``perception``) →
+  deliveries (MODEL 5 delivery test) into each CAV's knowledge → safety metrics from the ground truth and from
+  each CAV's own view (``safety``).
 Then the CAV motion is applied and SUMO steps.
 
-Decisions come from a :class:`isac_cosim.sim.types.Policy`; the co-simulation knows no RL. Observers (the MCAP
-recorder) receive one :class:`LongSlotRecord` and T :class:`ShortSlotRecord` per long-term slot.
+Decisions come from a :class:`isac_cosim.sim.types.Policy`; the co-simulation knows no RL. Drivers that act
+between the phases (the RL environment) call :meth:`CoSimulation.prepare_long`, :meth:`~CoSimulation.commit_long`,
+:meth:`~CoSimulation.prepare_short`, :meth:`~CoSimulation.commit_short` and :meth:`~CoSimulation.finish_long`, and
+read the public state: :attr:`~CoSimulation.long_state` (:class:`~isac_cosim.sim.state.LongSlotState`),
+:attr:`~CoSimulation.short_view` and :attr:`~CoSimulation.last_short` (the slot's
+:class:`~isac_cosim.sim.records.ShortSlotRecord`). Observers (the MCAP recorder) receive one
+:class:`LongSlotRecord` and T :class:`ShortSlotRecord` per long-term slot.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 
 from isac_cosim import safety
-from isac_cosim.radio import procedures as radio_modes
 from isac_cosim.config import Config
-from isac_cosim.sim.types import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
 from isac_cosim.errors import NumericalError
-from isac_cosim.sim.perception import Estimates, Perception, v2x_estimates
-from isac_cosim.radio.allocation import Allocation, make_scheduler, serving_clusters
-from isac_cosim.radio.beams import Beams
+from isac_cosim.growable import IndexedValues
+from isac_cosim.radio.allocation import make_scheduler, serving_clusters
+from isac_cosim.radio.beams import planned_beams, serving_subset
 from isac_cosim.radio.comms import delivers
-from isac_cosim.radio.geometry import SlotGeometry
-from isac_cosim.radio.slot import RadioOutcome, evaluate_slot
+from isac_cosim.radio.geometry import distance_and_cosine
+from isac_cosim.radio.procedures import Ofdma, SlotRequest, make_procedure
+from isac_cosim.radio.sensing import fused_bound
+from isac_cosim.sim.perception import Perception, v2x_estimates
+from isac_cosim.sim.records import LongSlotRecord, Observer, RunStats, ShortSlotRecord, Timers, run_summary
 from isac_cosim.sim.registry import VehicleRegistry
+from isac_cosim.sim.selection import Selection, SelectionInputs
+from isac_cosim.sim.state import Broadcasts, LongSlotState
+from isac_cosim.sim.types import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
 from isac_cosim.traffic.backend import TrafficBackend
 from isac_cosim.traffic.kinematics import CavDynamics
 from isac_cosim.traffic.rsus import RsuSite
 from isac_cosim.traffic.snapshot import TrafficSnapshot
-from isac_cosim.sim.records import (IndexedValues, LongSlotRecord, Observer, RunStats, ShortSlotRecord, Timers,  # noqa: F401
-                                run_summary)
-from isac_cosim.sim.selection import Selection, SelectionInputs
-MIN_LOS_COSINE = 0.05
-"""Radial velocities whose line of sight is this close to perpendicular to the road give no speed estimate."""
 
-
-
-@dataclass
-class _LongSlot:
-    """State shared by the phases of one long-term slot."""
-
-    view: LongTermView
-    antenna: np.ndarray
-    vel: np.ndarray
-    clusters: np.ndarray
-    v_end: np.ndarray | None = None
-    dq: np.ndarray | None = None
-    pending: dict | None = None
-    short: ShortTermView | None = None
-    last: tuple | None = None
+__all__ = ["CoSimulation", "LongSlotRecord", "Observer", "RunStats", "ShortSlotRecord", "run_summary"]
 
 
 class CoSimulation:
@@ -78,12 +68,12 @@ class CoSimulation:
         seeds = np.random.SeedSequence(config.seed).spawn(4)
         self.rng_radio = np.random.default_rng(seeds[0])
         self.rng_probe = np.random.default_rng(seeds[3])
-        """Noise of the first pass of the two-pass benchmark radio modes (``radio_modes.py``)."""
+        """Noise of the first passes of the two-pass radio procedures (``radio/procedures.py``)."""
         self.perception = Perception(config.perception, np.random.default_rng(seeds[1]))
         self.policy.reset(int(seeds[2].generate_state(1)[0]))
         self.dynamics = CavDynamics(config.traffic.dynamics)
         self.scheduler = make_scheduler(config.radio.scheduler, config.radio.ru_pattern)
-        self._liu_rr = radio_modes.LiuRoundRobin(len(rsus))
+        self._procedures: dict[str, Ofdma] = {}
         self.registry = VehicleRegistry()
         self.truth = safety.SafetyAccumulator(self.short_slot_s)
         self.own_view = safety.SafetyAccumulator(self.short_slot_s)
@@ -95,12 +85,17 @@ class CoSimulation:
         self._crb_theta = IndexedValues(np.nan)
         self._crb_d = IndexedValues(np.nan)
         self._last_u = IndexedValues(0.0)
-        self._vidx = np.zeros(0, np.int64)
-        self._rate_rows = np.zeros(0)
         self.snapshot: TrafficSnapshot | None = None
+        self.long_state: LongSlotState | None = None
+        """The current long-term slot's state (public; see :class:`~isac_cosim.sim.state.LongSlotState`)."""
+        self.short_view: ShortTermView | None = None
+        """The view of the current short-term slot (set by :meth:`prepare_short`)."""
+        self.last_short: ShortSlotRecord | None = None
+        """What the last :meth:`commit_short` did (the record observers also get)."""
         self.start_time_s = 0.0
         self.long_slots = 0
         self.stop_when_empty = True
+        self._kinematics: tuple[np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def start(self) -> TrafficSnapshot:
@@ -136,9 +131,8 @@ class CoSimulation:
     def step(self) -> bool:
         """Run one long-term slot (T short-term slots) with ``self.policy`` and step SUMO.
 
-        Returns False when the demand is exhausted. The same slot can be driven from outside, phase by phase,
-        with :meth:`prepare_long`, :meth:`commit_long`, :meth:`prepare_short`, :meth:`commit_short` and
-        :meth:`finish_long` (the RL environment does that).
+        Returns False when the demand is exhausted. The same slot can be driven from outside, phase by phase
+        (module docstring).
         """
         view = self.prepare_long()
         if view is None:
@@ -166,8 +160,7 @@ class CoSimulation:
         self._stats_mark = self.stats.counters()
         self._handle_events(snap)
         vehicle_index = self.registry.indices(snap.ids.tolist())
-        self._vidx = vehicle_index
-        self._rate_rows = self._rate.get(vehicle_index)
+        rate_rows = self._rate.get(vehicle_index)
         cav_rows = np.flatnonzero(snap.is_cav)
         cav_ids = tuple(snap.ids[cav_rows].tolist())
         with self.timers("perception"):
@@ -177,39 +170,43 @@ class CoSimulation:
             antenna[:, 2] += self.config.radio.vehicle_antenna_height_m
             clusters = (serving_clusters(self.rsu_pos_m, antenna, self.config.radio.cluster_size)
                         if len(self.rsu_ids) else np.zeros((snap.n_vehicles, 0), np.int64))
+        heading_rel = self.dynamics.heading_of(list(cav_ids))
         with self.timers("voi"):
             candidates, bc_rows, bc_voi = self.selection.update(snap, cav_rows, cav_ids, leader, SelectionInputs(
-                vehicle_index, self._rate_rows, self._last_u, self.dynamics.heading_of(list(cav_ids)),
-                self.perception.knowledge_age_s, self.stats, self.long_slots))
-        view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, self.dynamics.heading_of(list(cav_ids)),
-                            candidates, bc_rows, bc_voi, self.config)
-        self._slot = _LongSlot(view=view, antenna=antenna, vel=snap.velocity_mps, clusters=clusters)
+                vehicle_index, rate_rows, self._last_u, heading_rel, self.perception.knowledge_age_s, self.stats,
+                self.long_slots))
+        view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, heading_rel, candidates, bc_rows, bc_voi,
+                            self.config)
+        self.long_state = LongSlotState(view, vehicle_index, antenna, snap.velocity_mps, clusters, rate_rows)
         return view
 
-    def commit_long(self, controls: Controls) -> None:
+    def commit_long(self, controls: Controls) -> LongSlotRecord:
         """Apply the long-term decision: MODEL 7 integration and the V2X broadcasts of this slot."""
-        slot = self._slot
-        view = slot.view
+        state = self.long_state
+        view = state.view
         snap, cav_rows, cav_ids = view.snapshot, view.cav_rows, view.cav_ids
         self._check_controls(controls, cav_ids, snap.time_s)
         with self.timers("traffic"):
-            _, slot.v_end, slot.dq = self.dynamics.advance(
+            _, v_end, dq = self.dynamics.advance(
                 list(cav_ids), snap.speed_mps[cav_rows], snap.lateral_offset_m[cav_rows], snap.accel_mps2[cav_rows],
                 controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short)
-        self._last_u.set(self._vidx[cav_rows], np.asarray(controls.u_mps2, float))
-        slot.pending = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
-        record = LongSlotRecord(snap.time_s, snap, self._vidx, cav_rows, controls, view.leader, view.candidates,
-                                self.registry.take_new(), view.cav_broadcast_rows, view.cav_broadcast_voi_bits)
+        self._kinematics = (v_end, dq)
+        self._last_u.set(state.vehicle_index[cav_rows], np.asarray(controls.u_mps2, float))
+        state.broadcasts = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
+        record = LongSlotRecord(snap.time_s, snap, state.vehicle_index, cav_rows, controls, view.leader,
+                                view.candidates, self.registry.take_new(), view.cav_broadcast_rows,
+                                view.cav_broadcast_voi_bits)
         if self.observers:
             with self.timers("observers"):
                 for obs in self.observers:
                     obs.on_long_slot(record)
+        return record
 
     def finish_long(self) -> None:
         """Hand the CAV motion to SUMO and step it (the end of long-term slot τ)."""
-        slot = self._slot
+        v_end, dq = self._kinematics
         with self.timers("traffic"):
-            self.backend.apply(slot.view.cav_ids, slot.v_end, slot.dq)
+            self.backend.apply(self.long_state.view.cav_ids, v_end, dq)
             self.snapshot = self.backend.step()
         self._check_snapshot(self.snapshot)
         self.long_slots += 1
@@ -228,213 +225,162 @@ class CoSimulation:
         self.stats.teleports += len(ev.teleport_start)
 
     def _queue_broadcasts(self, snap: TrafficSnapshot, cav_rows: np.ndarray, controls: Controls,
-                          bc_rows: np.ndarray) -> dict:
+                          bc_rows: np.ndarray) -> Broadcasts:
         """V2X items each CAV receives during this slot: the subscribed CAVs' states at τ (MODEL 5 items)."""
         if controls.subscribe is None or not np.any(controls.subscribe):
-            return {"cav": np.zeros(0, np.int64), "rows": np.zeros(0, np.int64), "open": np.zeros(0, bool),
-                    "count": np.zeros(cav_rows.size, np.int64), "est": None}
+            return Broadcasts.none(cav_rows.size)
         sub = np.asarray(controls.subscribe, bool) & (bc_rows >= 0)
         pc, pk = np.nonzero(sub)
         b_rows = bc_rows[pc, pk]
-        cav_pos = {r: i for i, r in enumerate(cav_rows.tolist())}
-        u_b = np.asarray(controls.u_mps2, float)[[cav_pos[r] for r in b_rows.tolist()]]
-        est = v2x_estimates(snap, b_rows, u_b)
-        return {"cav": pc, "rows": b_rows, "open": np.ones(pc.size, bool),
-                "count": np.bincount(pc, minlength=cav_rows.size), "est": est}
+        u_b = np.asarray(controls.u_mps2, float)[np.searchsorted(cav_rows, b_rows)]
+        return Broadcasts(pc, b_rows, np.ones(pc.size, bool), np.bincount(pc, minlength=cav_rows.size),
+                          v2x_estimates(snap, b_rows, u_b))
 
     # ------------------------------------------------------------------------------------------ slot t
     def prepare_short(self, t: int) -> ShortTermView:
         """The view of short-term slot t: extrapolated positions p(τ) + ṗ(τ)·tδ (MODEL 1) and radio state."""
         cfg = self.config
-        slot = self._slot
-        view = slot.view
+        state = self.long_state
+        view = state.view
         snap = view.snapshot
         elapsed = t * self.short_slot_s
-        pos = slot.antenna + slot.vel * elapsed
+        pos = state.antenna_at(elapsed)
         budget = int(cfg.radio.n_resource_units * max(len(self.rsu_ids), 1)
                      // (max(cfg.radio.cluster_size, 1) * cfg.radio.sense_rus))
-        short = ShortTermView(snap.time_s + elapsed, t, self.short_slot_s, snap, pos, slot.vel, view.cav_rows,
-                              view.cav_ids, view.leader, view.candidates, slot.pending["count"], self.rsu_pos_m,
-                              self.rsu_axis, slot.clusters, self._rate_rows, budget, cfg,
+        short = ShortTermView(snap.time_s + elapsed, t, self.short_slot_s, snap, pos, state.velocity_mps,
+                              view.cav_rows, view.cav_ids, view.leader, view.candidates, state.broadcasts.count,
+                              self.rsu_pos_m, self.rsu_axis, state.clusters, state.rate_bps, budget, cfg,
                               predict_u=lambda rows: self._predicted_u(snap, pos, rows, elapsed),
-                              age_fn=lambda: self._candidate_age(view, snap.time_s + elapsed))
-        slot.short = short
+                              age_fn=lambda: self._candidate_age(view, snap.time_s + elapsed),
+                              predict_pos=lambda rows: self.predicted_position(snap, pos, rows, elapsed))
+        self.short_view = short
         return short
 
-    def commit_short(self, requests: np.ndarray, plan: RadioPlan) -> None:
+    def commit_short(self, requests: np.ndarray, plan: RadioPlan) -> ShortSlotRecord:
         """Run short-term slot t with these requests β (n_cav, C) and this radio plan."""
-        slot = self._slot
-        short = slot.short
-        snap, cav_rows, cav_ids = short.snapshot, short.cav_rows, short.cav_ids
+        state = self.long_state
+        short = self.short_view
+        snap, cav_rows = short.snapshot, short.cav_rows
         candidates = short.candidates
         req = np.asarray(requests, bool) & (candidates.rows >= 0)
         rc, rk = np.nonzero(req)
         n_req = np.bincount(rc, minlength=cav_rows.size)
         with self.timers("radio"):
-            outcome, active, alloc = self._radio(snap, short, slot.clusters, plan)
+            outcome, active, alloc = self._radio(snap, short, state, plan)
         with self.timers("perception"):
-            delivered, failed = self._deliver(snap, short.time_s, cav_rows, cav_ids, candidates, rc, rk, n_req,
-                                              slot.pending, outcome, active)
+            delivered, failed = self._deliver(short.time_s, cav_rows, candidates, rc, rk, n_req, state, outcome,
+                                              active)
         with self.timers("safety"):
             truth, truth_rows, own, own_rows = self._safety(snap, cav_rows, short.leader,
                                                             short.slot_index * self.short_slot_s)
-        slot.last = (outcome, active, alloc, truth, truth_rows, delivered, failed)
+        now = self.stats.counters()
+        delta = {k: v - self._stats_mark[k] for k, v in now.items()}
+        self._stats_mark = now
+        record = ShortSlotRecord(short.time_s, short.slot_index, active, alloc, outcome, cav_rows[rc],
+                                 candidates.rows[rc, rk], cav_rows[delivered], cav_rows[failed], truth, truth_rows,
+                                 own, own_rows, int(cav_rows.size), delta)
+        self.last_short = record
         if self.observers:
             with self.timers("observers"):
-                now = self.stats.counters()
-                delta = {k: v - self._stats_mark[k] for k, v in now.items()}
-                self._stats_mark = now
-                rec = ShortSlotRecord(short.time_s, short.slot_index, active, alloc, outcome, cav_rows[rc],
-                                      candidates.rows[rc, rk], cav_rows[delivered], cav_rows[failed], truth,
-                                      truth_rows, own, own_rows, int(cav_rows.size), delta)
                 for obs in self.observers:
-                    obs.on_short_slot(rec)
+                    obs.on_short_slot(record)
+        return record
 
     def _candidate_age(self, view: LongTermView, time_s: float) -> np.ndarray:
         cand = view.candidates.rows
+        vidx = self.long_state.vehicle_index
         pc, pk = np.nonzero(cand >= 0)
         age = np.full(cand.shape, np.inf)
         if pc.size:
-            age[pc, pk] = self.perception.knowledge_age_s(time_s, self._vidx[view.cav_rows[pc]],
-                                                          self._vidx[cand[pc, pk]])
+            age[pc, pk] = self.perception.knowledge_age_s(time_s, vidx[view.cav_rows[pc]], vidx[cand[pc, pk]])
         return age
 
     def predicted_position(self, snap: TrafficSnapshot, pos: np.ndarray, rows: np.ndarray, elapsed: float
                            ) -> np.ndarray:
         """Positions (n, 3) the RSUs' trackers predict for snapshot ``rows``: CAVs from their broadcasts (exact at τ,
-        extrapolated), HDVs from the network's track when it is fresh, else the extrapolated position (initial
-        acquisition is not modelled)."""
+        extrapolated), HDVs from the network's track when it is fresh (``NetworkTracks.predict_xy``), else the
+        extrapolated position (initial acquisition is not modelled)."""
         target = pos[rows].copy()
         hdv = np.flatnonzero(~snap.is_cav[rows])
         if hdv.size:
-            found, est = self.perception.tracks.lookup(self._vidx[rows[hdv]])
-            age = snap.time_s + elapsed - est.time_s
-            fresh = found & (age <= self.config.perception.max_age_s)
-            if fresh.any():
-                heading = snap.heading_rad[rows[hdv[fresh]]]
-                h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
-                target[hdv[fresh], :2] = est.xy_m[fresh] + (est.speed_mps[fresh] * age[fresh])[:, None] * h
+            hdv_rows = rows[hdv]
+            fresh, xy = self.perception.tracks.predict_xy(self.long_state.vehicle_index[hdv_rows],
+                                                          snap.time_s + elapsed, snap.heading_rad[hdv_rows],
+                                                          self.config.perception.max_age_s)
+            target[hdv[fresh], :2] = xy[fresh]
         return target
 
     def _predicted_u(self, snap: TrafficSnapshot, pos: np.ndarray, rows: np.ndarray, elapsed: float) -> np.ndarray:
         """Direction cosines (R, n) toward :meth:`predicted_position` of snapshot ``rows``."""
         target = self.predicted_position(snap, pos, rows, elapsed)
-        diff = target[None, :, :] - self.rsu_pos_m[:, None, :]
-        d = np.sqrt(np.einsum("rvi,rvi->rv", diff, diff))
-        return np.clip(np.einsum("rvi,ri->rv", diff, self.rsu_axis) / np.maximum(d, 1e-9), -1.0, 1.0)
+        _, u = distance_and_cosine(target[None, :, :] - self.rsu_pos_m[:, None, :], self.rsu_axis[:, None, :])
+        return u
 
-    def _radio(self, snap: TrafficSnapshot, short: ShortTermView, clusters: np.ndarray, plan: RadioPlan
-               ) -> tuple[RadioOutcome, np.ndarray, Allocation]:
-        cfg = self.config.radio
-        pos, vel = short.veh_pos_m, short.veh_vel_mps
+    def _procedure(self, name: str) -> Ofdma:
+        proc = self._procedures.get(name)
+        if proc is None:
+            proc = self._procedures[name] = make_procedure(name, self.scheduler, self.config.radio,
+                                                           len(self.rsu_ids), self.short_slot_s)
+        return proc
+
+    def _radio(self, snap: TrafficSnapshot, short: ShortTermView, state: LongSlotState, plan: RadioPlan):  # noqa: ANN202
+        """The plan's radio procedure over the vehicles with demand (and overlay targets); returns (outcome,
+        snapshot rows of the vehicles that took part, allocation)."""
         demand = np.asarray(plan.demand_ru, np.int64)
-        active = np.flatnonzero(demand > 0)
-        targets = None
-        if plan.mode == "liu" and plan.overlay_targets is not None and len(plan.overlay_targets):
-            active = np.union1d(active, np.asarray(plan.overlay_targets, np.int64))
-            targets = np.searchsorted(active, np.asarray(plan.overlay_targets, np.int64))
-        keys = self._vidx[active]
-        cl = clusters[active][:, :1] if plan.beam == "single_rsu" else clusters[active]
-        weight = np.asarray(plan.weight, float)[active]
-        items = np.zeros(active.size) if plan.items is None else np.asarray(plan.items, float)[active]
-        if plan.mode == "dou":
-            geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
-            outcome, alloc = radio_modes.dou_slot(geom, self._beams(plan, short, active), demand[active],
-                                                  self.scheduler.schedule, items, cl, weight, keys,
-                                                  self.short_slot_s, cfg, self.rng_radio, self.rng_probe)
-        else:
-            alloc = self.scheduler.schedule(demand[active], cl, len(self.rsu_ids), cfg.n_resource_units,
-                                            weight=weight, veh_keys=keys)
-            keep = alloc.rho.any(axis=1)
-            if targets is not None:
-                keep[targets] = True
-            if not keep.all():
-                # only vehicles with RUs (or overlay targets) take part in the slot's radio
-                kept = np.flatnonzero(keep)
-                alloc = Allocation(alloc.clusters[kept], alloc.rho[kept])
-                if targets is not None:
-                    targets = np.searchsorted(kept, targets)
-                active, items = active[kept], items[kept]
-            geom = SlotGeometry(self.rsu_pos_m, self.rsu_axis, pos[active], vel[active], snap.is_cav[active])
-            beams = self._beams(plan, short, active)
-            if targets is not None:
-                outcome = radio_modes.liu_slot(geom, beams, alloc, targets, items, self.short_slot_s, cfg,
-                                               self.rng_radio, self.rng_probe, self._liu_rr)
-            else:
-                outcome = evaluate_slot(geom, beams, alloc, cfg, self.rng_radio)
+        candidates = np.flatnonzero(demand > 0)
+        overlay = np.zeros(0, np.int64)
+        if plan.overlay_targets is not None and len(plan.overlay_targets):
+            candidates = np.union1d(candidates, np.asarray(plan.overlay_targets, np.int64))
+            overlay = np.searchsorted(candidates, np.asarray(plan.overlay_targets, np.int64))
+        n_veh = snap.n_vehicles
+        request = SlotRequest(
+            self.rsu_pos_m, self.rsu_axis, short.veh_pos_m[candidates], short.veh_vel_mps[candidates],
+            snap.is_cav[candidates], serving_subset(plan.beam, state.clusters[candidates]),
+            state.vehicle_index[candidates], demand[candidates], np.asarray(plan.weight, float)[candidates],
+            np.zeros(candidates.size) if plan.items is None else np.asarray(plan.items, float)[candidates], overlay,
+            lambda rows: planned_beams(plan.beam, candidates[rows], short.predict_u, plan.steer_offset_u,
+                                       plan.power_scale))
+        result = self._procedure(plan.mode).run(request, self.rng_radio, self.rng_probe)
+        active, outcome = candidates[result.rows], result.outcome
         bad = ~np.isfinite(outcome.rate_bps)
         if bad.any():
             vid = snap.ids[active[np.flatnonzero(bad)[0]]]
             raise NumericalError(f"vehicle {vid!r} at t = {snap.time_s:.3f} s: non-finite rate from the radio layer")
-        self._rate_rows = np.zeros(snap.n_vehicles)
-        self._rate_rows[active] = outcome.rate_bps
-        self._rate.set(self._vidx, self._rate_rows)
+        state.rate_bps = np.zeros(n_veh)
+        state.rate_bps[active] = outcome.rate_bps
+        self._rate.set(state.vehicle_index, state.rate_bps)
         self.stats.sum_rate_bps_total += float(outcome.rate_bps.sum())
         self.stats.short_slots += 1
         self.stats.sensed_pairs += int(outcome.detected.size)
         self.stats.detected_pairs += int(np.count_nonzero(outcome.detected))
-        self._update_tracks(snap, short.time_s, pos, active, outcome, plan.doppler)
-        return outcome, active, alloc
+        self._update_tracks(snap, short.time_s, short.veh_pos_m, state.vehicle_index, active, outcome, plan.doppler)
+        return outcome, active, result.allocation
 
-    def _beams(self, plan: RadioPlan, short: ShortTermView, active: np.ndarray) -> Beams:
-        scale = None if plan.power_scale is None else np.clip(np.asarray(plan.power_scale)[:, active], 0.0, 1.0)
-        if plan.beam == "angle_mrt":
-            steer = short.predict_u(active)
-            if plan.steer_offset_u is not None:
-                steer = np.clip(steer + np.asarray(plan.steer_offset_u)[:, active], -1.0, 1.0)
-            return Beams("angle_mrt", steer_u=steer, power_scale=scale)
-        kind = "csi_mrt" if plan.beam == "single_rsu" else plan.beam
-        return Beams(kind, power_scale=scale)
+    def _update_tracks(self, snap: TrafficSnapshot, time_s: float, pos: np.ndarray, vehicle_index: np.ndarray,
+                       active: np.ndarray, outcome, doppler: bool) -> None:  # noqa: ANN001 - RadioOutcome
+        """This slot's detections into the network's tracks, and the fused CRBs of each sensed vehicle (for the
+        run's CRB statistics of delivered reports)."""
+        index = vehicle_index[active]
+        valid = self.perception.tracks.ingest(time_s, outcome, index, snap.heading_rad[active], pos[active],
+                                              self.rsu_pos_m, doppler)
+        if valid.size:
+            det = np.flatnonzero(outcome.detected)
+            pv = outcome.pair_veh[det]
+            self._crb_theta.set(index[valid], fused_bound(pv, outcome.crb_theta_rad2[det], active.size)[valid])
+            self._crb_d.set(index[valid], fused_bound(pv, outcome.crb_d_m2[det], active.size)[valid])
 
-    def _update_tracks(self, snap: TrafficSnapshot, time_s: float, pos: np.ndarray, active: np.ndarray,
-                       outcome: RadioOutcome, doppler: bool = True) -> None:
-        """Fuse this slot's detections into the network's tracks (``perception.NetworkTracks``): the position from
-        the radio's fusion; the speed measurement from the radial speeds projected on the lane direction,
-        inverse-variance fused over RSUs (none without Doppler: the track filter then runs on positions)."""
-        det = np.flatnonzero(outcome.detected)
-        if det.size == 0:
-            return
-        pv = outcome.pair_veh[det]
-        n_a = active.size
-        valid = np.flatnonzero(outcome.est_valid)
-        index = self._vidx[active[valid]]
-        tracks = self.perception.tracks
-        speed_val = np.zeros(valid.size)
-        speed_var = np.full(valid.size, np.inf)
-        if doppler:
-            pr = outcome.pair_rsu[det]
-            rows = active[pv]
-            los = pos[rows] - self.rsu_pos_m[pr]
-            los /= np.linalg.norm(los, axis=1, keepdims=True)
-            heading = snap.heading_rad[rows]
-            cosine = np.cos(heading) * los[:, 0] + np.sin(heading) * los[:, 1]
-            usable = np.abs(cosine) >= MIN_LOS_COSINE
-            w = np.where(usable, cosine**2 / outcome.var_vr_m2ps2[det], 0.0)
-            s = np.where(usable, -outcome.vr_hat_mps[det] / np.where(usable, cosine, 1.0), 0.0)
-            wsum = np.bincount(pv, weights=w, minlength=n_a)
-            speed = np.bincount(pv, weights=w * s, minlength=n_a) / np.maximum(wsum, 1e-300)
-            speed_var = np.where(wsum[valid] > 0, 1.0 / np.maximum(wsum[valid], 1e-300), np.inf)
-            speed_val = np.where(wsum[valid] > 0, speed[valid], 0.0)
-        inv_th = np.bincount(pv, weights=1.0 / outcome.crb_theta_rad2[det], minlength=n_a)
-        inv_d = np.bincount(pv, weights=1.0 / outcome.crb_d_m2[det], minlength=n_a)
-        tracks.update(index, time_s, outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid],
-                      snap.heading_rad[active[valid]], speed_val, speed_var)
-        self._crb_theta.set(index, 1.0 / inv_th[valid])
-        self._crb_d.set(index, 1.0 / inv_d[valid])
-
-    def _deliver(self, snap: TrafficSnapshot, time_s: float, cav_rows: np.ndarray, cav_ids: tuple[str, ...],
-                 candidates: Candidates, rc: np.ndarray, rk: np.ndarray, n_req: np.ndarray, pending: dict,
-                 outcome: RadioOutcome, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """MODEL 5 delivery test per CAV: its bundle (open broadcasts + requested reports) arrives iff δ·R ≥ 8000·n."""
-        open_count = (np.bincount(pending["cav"][pending["open"]], minlength=cav_rows.size)
-                      if pending["cav"].size else np.zeros(cav_rows.size, np.int64))
-        n_items = open_count + n_req
+    def _deliver(self, time_s: float, cav_rows: np.ndarray, candidates: Candidates, rc: np.ndarray, rk: np.ndarray,
+                 n_req: np.ndarray, state: LongSlotState, outcome, active: np.ndarray  # noqa: ANN001
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """MODEL 5 delivery test per CAV: its bundle (open broadcasts + requested reports) arrives iff δ·R ≥ 8000·n.
+        Returns the CAVs (positions in the view's CAV order) whose bundle was delivered and failed."""
+        pending = state.broadcasts
+        vidx = state.vehicle_index
+        n_items = pending.open_count + n_req
         want = np.flatnonzero(n_items > 0)
         if want.size == 0:
             return want, want
-        rate_by_row = np.zeros(snap.n_vehicles)
-        rate_by_row[active] = outcome.rate_bps
-        ok = delivers(rate_by_row[cav_rows[want]], n_items[want], self.short_slot_s, self.config.radio.bsm_bytes)
+        ok = delivers(state.rate_bps[cav_rows[want]], n_items[want], self.short_slot_s, self.config.radio.bsm_bytes)
         delivered, failed = want[ok], want[~ok]
         st = self.stats
         st.deliveries_attempted += want.size
@@ -442,32 +388,31 @@ class CoSimulation:
         st.items_requested += int(n_items[want].sum())
         got = np.zeros(cav_rows.size, bool)
         got[delivered] = True
-        if pending["cav"].size:
-            sel = np.flatnonzero(pending["open"] & got[pending["cav"]])
+        if pending.cav.size:
+            sel = np.flatnonzero(pending.open & got[pending.cav])
             if sel.size:
-                est = pending["est"]
-                self.perception.receive(self._vidx[cav_rows[pending["cav"][sel]]],
-                                        self._vidx[pending["rows"][sel]], _take(est, sel))
-                pending["open"][sel] = False
+                self.perception.receive(vidx[cav_rows[pending.cav[sel]]], vidx[pending.rows[sel]],
+                                        pending.estimates.take(sel))
+                pending.open[sel] = False
                 st.items_delivered += sel.size
         rsel = np.flatnonzero(got[rc])
         if rsel.size:
             tgt_rows = candidates.rows[rc[rsel], rk[rsel]]
-            tgt_index = self._vidx[tgt_rows]
+            tgt_index = vidx[tgt_rows]
             found, est = self.perception.tracks.lookup(tgt_index)
             fresh = found & (time_s - est.time_s <= self.config.perception.max_age_s)
             st.items_delivered += int(rsel.size)
             st.items_empty += int(np.count_nonzero(~fresh))
             keep = np.flatnonzero(fresh)
             if keep.size:
-                self.perception.receive(self._vidx[cav_rows[rc[rsel][keep]]], tgt_index[keep], _take(est, keep))
+                self.perception.receive(vidx[cav_rows[rc[rsel][keep]]], tgt_index[keep], est.take(keep))
                 st.crb_theta_sum_rad2 += float(self._crb_theta.get(tgt_index[keep]).sum())
                 st.crb_d_sum_m2 += float(self._crb_d.get(tgt_index[keep]).sum())
                 st.hdv_estimates_delivered += keep.size
         return delivered, failed
 
     def _safety(self, snap: TrafficSnapshot, cav_rows: np.ndarray, leader: LeaderView, elapsed: float
-                ) -> tuple[safety.SlotSafety, np.ndarray]:
+                ) -> tuple[safety.SlotSafety, np.ndarray, safety.SlotSafety, np.ndarray]:
         cfg = self.config.safety
         lead = snap.leader_index[cav_rows]
         has = lead >= 0
@@ -503,11 +448,3 @@ class CoSimulation:
                 vid = cav_ids[int(np.flatnonzero(bad)[0])]
                 raise NumericalError(f"vehicle {vid!r} at t = {time_s:.3f} s: policy {self.policy.name} returned a "
                                      f"non-finite {name}")
-
-
-def _take(est: Estimates, sel: np.ndarray) -> Estimates:
-    return Estimates(est.xy_m[sel], est.cov_xy_m2[sel], est.speed_mps[sel], est.speed_var_m2ps2[sel],
-                     est.accel_mps2[sel], est.time_s[sel], est.source,
-                     None if est.accel_var_m2ps4 is None else est.accel_var_m2ps4[sel])
-
-

@@ -23,9 +23,14 @@ ISAC report carries and what the RSUs steer their beams at.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 
 from isac_cosim.config import PerceptionConfig
+from isac_cosim.growable import Column, GrowableColumns
+from isac_cosim.radio.geometry import travel_cosine
+from isac_cosim.radio.sensing import speed_along
+from isac_cosim.radio.slot import RadioOutcome
 from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, LeaderView
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 
@@ -104,8 +109,14 @@ class Estimates:
     accel_var_m2ps4: np.ndarray | None = None
     """Variance of ``accel_mps2`` (None: exact where given, e.g. a V2X broadcast)."""
 
+    def take(self, sel: np.ndarray) -> "Estimates":
+        """The estimates at positions ``sel``."""
+        return Estimates(self.xy_m[sel], self.cov_xy_m2[sel], self.speed_mps[sel], self.speed_var_m2ps2[sel],
+                         self.accel_mps2[sel], self.time_s[sel], self.source,
+                         None if self.accel_var_m2ps4 is None else self.accel_var_m2ps4[sel])
 
-class NetworkTracks:
+
+class NetworkTracks(GrowableColumns):
     """The RSUs' track of each sensed vehicle: what ISAC reports carry and what beams steer at.
 
     Horizontal position: the latest fused ISAC estimate (MODEL 6 fusion, with its covariance). Motion along the
@@ -119,28 +130,8 @@ class NetworkTracks:
     loop are array gathers. Time is −inf for a vehicle never sensed.
     """
 
-    _FIELDS = ("t", "xy", "cov", "heading", "x0", "x1", "x2", "p00", "p01", "p02", "p11", "p12", "p22")
-
     def __init__(self, capacity: int = 1024) -> None:
-        self._alloc(capacity)
-
-    def _alloc(self, n: int) -> None:
-        self.t = np.full(n, -np.inf)
-        self.xy = np.full((n, 2), np.nan)
-        self.cov = np.full((n, 2, 2), np.nan)
-        self.heading = np.zeros(n)
-        # filter state (s, ϑ, z) as x0, x1, x2 and the upper triangle of its covariance as p00 … p22
-        for name in self._FIELDS[4:]:
-            setattr(self, name, np.zeros(n))
-
-    def _ensure(self, max_index: int) -> None:
-        n = self.t.size
-        if max_index < n:
-            return
-        old = [getattr(self, f) for f in self._FIELDS]
-        self._alloc(max(2 * n, max_index + 1))
-        for name, a in zip(self._FIELDS, old):
-            getattr(self, name)[:n] = a
+        super().__init__(TRACK_COLUMNS, capacity)
 
     def update(self, index: np.ndarray, t_s: float, xy_m: np.ndarray, cov_m2: np.ndarray, heading_rad: np.ndarray,
                speed_mps: np.ndarray, speed_var: np.ndarray) -> None:
@@ -148,7 +139,7 @@ class NetworkTracks:
         headings (n,) (the lane direction), and radial-speed-based speeds with variances (n,) (inf: none)."""
         if index.size == 0:
             return
-        self._ensure(int(index.max()))
+        self.ensure(index)
         c, sn = np.cos(heading_rad), np.sin(heading_rad)
         s_meas = xy_m[:, 0] * c + xy_m[:, 1] * sn
         s_var = c * c * cov_m2[:, 0, 0] + 2 * c * sn * cov_m2[:, 0, 1] + sn * sn * cov_m2[:, 1, 1]
@@ -190,23 +181,61 @@ class NetworkTracks:
         use_v = has_v & fresh
         if use_v.any():
             _kf_scalar_update(state, cov, 1, np.where(use_v, speed_mps, 0.0), np.where(use_v, speed_var, 1.0), use_v)
-        for name, value in zip(self._FIELDS[4:], state + cov):
+        for name, value in zip(FILTER_FIELDS, state + cov):
             getattr(self, name)[index] = value
         self.t[index] = t_s
         self.xy[index] = xy_m
         self.cov[index] = cov_m2
         self.heading[index] = heading_rad
 
+    def ingest(self, time_s: float, outcome: RadioOutcome, index: np.ndarray, heading_rad: np.ndarray,
+               antenna_pos_m: np.ndarray, rsu_pos_m: np.ndarray, doppler: bool = True) -> np.ndarray:
+        """Fuse one short-term slot's detections into the tracks (MODEL 6): the radio layer's fused position and,
+        with ``doppler``, the speed along each vehicle's heading from its radial speeds (``sensing.speed_along``;
+        without Doppler the filter runs on positions alone, as the benchmarks that report no speed).
+
+        ``outcome`` is over the slot's V_a vehicles; ``index``, ``heading_rad`` (V_a,) and ``antenna_pos_m``
+        (V_a, 3) are theirs. Returns the positions (into the V_a vehicles) whose estimate was valid."""
+        valid = np.flatnonzero(outcome.est_valid)
+        det = np.flatnonzero(outcome.detected)
+        if det.size == 0 or valid.size == 0:
+            return valid[:0]
+        n_a = index.size
+        speed = np.zeros(n_a)
+        speed_var = np.full(n_a, np.inf)
+        if doppler:
+            pv = outcome.pair_veh[det]
+            offset = antenna_pos_m[pv] - rsu_pos_m[outcome.pair_rsu[det]]
+            cosine = travel_cosine(offset, heading_rad[pv])
+            speed, speed_var = speed_along(pv, outcome.vr_hat_mps[det], outcome.var_vr_m2ps2[det], cosine, n_a)
+        self.update(index[valid], time_s, outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid], heading_rad[valid],
+                    speed[valid], speed_var[valid])
+        return valid
+
     def lookup(self, index: np.ndarray) -> tuple[np.ndarray, Estimates]:
         """(found (n,) bool, estimates in order: latest position, filtered speed and acceleration with their
         variances; vehicles never sensed hold NaN and time −inf)."""
-        if index.size:
-            self._ensure(int(index.max()))
+        self.ensure(index)
         t = self.t[index]
         found = np.isfinite(t)
         nan = np.where(found, 1.0, np.nan)
         return found, Estimates(self.xy[index], self.cov[index], self.x1[index] * nan, self.p11[index] * nan,
                                 self.x2[index] * nan, t, SOURCE_ISAC, self.p22[index] * nan)
+
+
+    def predict_xy(self, index: np.ndarray, time_s: float, heading_rad: np.ndarray, max_age_s: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Where the RSUs expect the vehicles ``index`` (n,) at ``time_s``: the latest fused position moved on at the
+        filtered speed along ``heading_rad`` (n,) (the lane direction, known from the map). Returns (fresh (n,)
+        bool: a track updated within ``max_age_s``, xy (n, 2), NaN where not fresh)."""
+        found, est = self.lookup(index)
+        age = time_s - est.time_s
+        fresh = found & (age <= max_age_s)
+        xy = np.full((index.size, 2), np.nan)
+        if fresh.any():
+            h = np.stack([np.cos(heading_rad[fresh]), np.sin(heading_rad[fresh])], axis=1)
+            xy[fresh] = est.xy_m[fresh] + (est.speed_mps[fresh] * age[fresh])[:, None] * h
+        return fresh, xy
 
 
 _COV_INDEX = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
@@ -238,8 +267,18 @@ TRACK_INIT_SPEED_VAR = 100.0
 TRACK_INIT_ACCEL_VAR = 4.0
 """Prior acceleration variance of a new track [m²/s⁴]."""
 
+FILTER_FIELDS = ("x0", "x1", "x2", "p00", "p01", "p02", "p11", "p12", "p22")
+"""The track filter's state (s, ϑ, z) as x0, x1, x2 and the upper triangle of its covariance as p00 … p22."""
+TRACK_COLUMNS = {"t": Column(fill=-np.inf), "xy": Column((2,), fill=np.nan), "cov": Column((2, 2), fill=np.nan),
+                 "heading": Column(), **{name: Column() for name in FILTER_FIELDS}}
+"""Per-vehicle columns of :class:`NetworkTracks` (time −inf: never sensed)."""
+KNOWLEDGE_COLUMNS = {"t": Column(fill=-np.inf), "xy": Column((2,)), "var_pos": Column(fill=np.inf), "speed": Column(),
+                     "speed_var": Column(fill=np.inf), "accel": Column(fill=np.nan), "accel_var": Column(fill=np.inf),
+                     "source": Column(dtype=np.int8, fill=0)}
+"""Per-(CAV, target) columns of :class:`Perception` (time −inf: nothing known)."""
 
-class Perception:
+
+class Perception(GrowableColumns):
     """Per-CAV knowledge store, on-board sensor and leader view (module docstring).
 
     Vehicles are identified by their stable run index (``registry.VehicleRegistry``) so that every lookup is an
@@ -250,30 +289,9 @@ class Perception:
         self.cfg = cfg
         self.rng = rng
         self._pairs = PairIndex()
-        self._alloc(capacity)
+        super().__init__(KNOWLEDGE_COLUMNS, capacity)
         self.tracks = NetworkTracks()
         self.delivered_items = 0
-
-    # --------------------------------------------------------------------------------------------- storage
-    def _alloc(self, n: int) -> None:
-        self.t = np.full(n, -np.inf)
-        self.xy = np.zeros((n, 2))
-        self.var_pos = np.full(n, np.inf)
-        self.speed = np.zeros(n)
-        self.speed_var = np.full(n, np.inf)
-        self.accel = np.full(n, np.nan)
-        self.accel_var = np.full(n, np.inf)
-        self.source = np.zeros(n, np.int8)
-
-    def _ensure_capacity(self, n: int) -> None:
-        old = self.t.size
-        if n <= old:
-            return
-        names = ("t", "xy", "var_pos", "speed", "speed_var", "accel", "accel_var", "source")
-        saved = [getattr(self, k) for k in names]
-        self._alloc(max(2 * old, n))
-        for name, a in zip(names, saved):
-            getattr(self, name)[:old] = a
 
     def receive(self, cav_index: np.ndarray, target_index: np.ndarray, est: Estimates) -> None:
         """Store delivered items: CAV ``cav_index[i]`` now knows ``est[i]`` about ``target_index[i]``.
@@ -284,7 +302,7 @@ class Perception:
             return
         keys = PairIndex.key(cav_index, target_index)
         rows, used = self._pairs.ensure(keys)
-        self._ensure_capacity(used)
+        self.ensure(used - 1)
         newer = est.time_s >= self.t[rows]
         rows, sel = rows[newer], np.flatnonzero(newer)
         self.t[rows] = est.time_s[sel]

@@ -1,5 +1,5 @@
 """What the co-simulation hands out besides decisions: per-slot records for observers, run counters and the
-run summary (shared by the run and by ``isac-cosim replay``), per-component timers, per-vehicle value stores."""
+run summary (shared by the run and by ``isac-cosim replay``) and per-component timers."""
 
 from __future__ import annotations
 
@@ -145,25 +145,3 @@ class Timers:
             yield
         finally:
             self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
-
-
-class IndexedValues:
-    """A float per stable vehicle index (``registry.VehicleRegistry``), grown on demand; ``fill`` where unset."""
-
-    def __init__(self, fill: float = 0.0, capacity: int = 1024) -> None:
-        self.fill = fill
-        self.values = np.full(capacity, fill)
-
-    def _ensure(self, index: np.ndarray) -> None:
-        if index.size and int(index.max()) >= self.values.size:
-            grown = np.full(max(2 * self.values.size, int(index.max()) + 1), self.fill)
-            grown[: self.values.size] = self.values
-            self.values = grown
-
-    def get(self, index: np.ndarray) -> np.ndarray:
-        self._ensure(index)
-        return self.values[index]
-
-    def set(self, index: np.ndarray, values: np.ndarray) -> None:
-        self._ensure(index)
-        self.values[index] = values

@@ -15,7 +15,8 @@ import numpy as np
 from isac_cosim import safety
 from isac_cosim.config import Config
 from isac_cosim.sim.types import Candidates, LeaderView
-from isac_cosim.sim.records import IndexedValues, RunStats
+from isac_cosim.growable import IndexedValues
+from isac_cosim.sim.records import RunStats
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 from isac_cosim.voi import VoITracker
 
@@ -88,9 +89,7 @@ class Selection:
         lateral = np.einsum("ncj,nj->nc", rel, np.stack([-h[cav_rows, 1], h[cav_rows, 0]], axis=1))
         own_speed = snap.speed_mps[cav_rows]
         cand_speed = snap.speed_mps[np.maximum(cand_rows, 0)]
-        closing = own_speed[:, None] - cand_speed
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ttc = np.where(valid & (closing > 0), np.maximum(dist, 0.0) / closing, np.inf)
+        ttc = np.where(valid, safety.time_to_collision_s(dist, own_speed[:, None], cand_speed), np.inf)
         gap = snap.gap_m[cav_rows]
         lead = snap.leader_index[cav_rows]
         lead_speed = np.where(lead >= 0, snap.speed_mps[np.maximum(lead, 0)], own_speed)

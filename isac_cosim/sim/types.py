@@ -137,6 +137,10 @@ class ShortTermView:
     age_fn: Callable[[], np.ndarray] = field(repr=False, compare=False, default=None)
     """() → (n_cav, C) age of each CAV's information about each candidate now (inf if none)."""
 
+    predict_pos: Callable[[np.ndarray], np.ndarray] = field(repr=False, compare=False, default=None)
+    """rows (n,) → (n, 3) antenna positions the RSUs' trackers predict for these vehicles now (what ``predict_u``
+    steers at)."""
+
     @cached_property
     def candidate_age_s(self) -> np.ndarray:
         """(n_cav, C) age of information at this short-term slot (deliveries of earlier slots included)."""

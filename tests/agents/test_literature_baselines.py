@@ -26,7 +26,8 @@ def run_slot(policy_name, vehicles, overrides=()):
     req = policy.requests(short)
     plan = policy.radio_plan(short, req)
     sim.commit_short(req, plan)
-    return sim, short, req, plan, sim._slot.last
+    rec = sim.last_short
+    return sim, short, req, plan, (rec.outcome, rec.veh_rows, rec.allocation)
 
 
 def test_liu_lite_holds_the_users_sinr_at_its_target_when_the_constraint_binds():
