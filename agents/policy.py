@@ -13,7 +13,11 @@ re-exported here for policy authors. :func:`make_policy` builds a policy by name
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
+from agents.baselines import BASELINES
 from isac_cosim.config import Config
+from isac_cosim.env.core import layout_dims
 from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan,  # noqa: F401
                                   ShortTermView)
 from isac_cosim.errors import UserError
@@ -23,21 +27,15 @@ __all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "Ra
 
 
 def policy_names() -> list[str]:
-    from agents.baselines import BASELINES
-
     return sorted(BASELINES)
 
 
 def make_policy(name: str, config: Config) -> Policy:
-    """A policy by name: a baseline of MODEL 12 (``none``, ``nearest``, ...) or ``ckpt:PATH`` (a trained agent)."""
-    from agents.baselines import BASELINES
+    """A policy by name: a baseline of MODEL 12 (``none``, ``nearest``, ...) or ``ckpt:PATH`` (a trained agent).
 
+    Checkpoints need torch (about a second to import), so ``agents.checkpoint`` is imported only for them."""
     if name.startswith("ckpt:"):
         from agents.checkpoint import CheckpointPolicy, load_checkpoint
-
-        from types import SimpleNamespace
-
-        from isac_cosim.env.core import layout_dims
 
         checkpoint = load_checkpoint(name[len("ckpt:"):])
         checkpoint.check_layout(SimpleNamespace(**layout_dims(config)))

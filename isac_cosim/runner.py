@@ -26,6 +26,8 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
+import numpy
+
 from isac_cosim import __version__
 from isac_cosim.config import Config, dump_config, to_dict
 from isac_cosim.env.core import EnvCore
@@ -51,8 +53,6 @@ def default_out_dir(run: PreparedRun) -> Path:
 
 
 def manifest(run: PreparedRun, argv: Sequence[str]) -> dict:
-    import numpy
-
     return {
         "package": "isac-cosim", "version": __version__, "seed": run.config.seed, "policy": run.policy_name,
         "command": list(argv), "started_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence
 
@@ -60,6 +60,7 @@ from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, Contro
 from isac_cosim.errors import UserError
 from isac_cosim.radio.geometry import distance_and_cosine
 from isac_cosim.safety import desired_gap_m, spacing_error_m
+from isac_cosim.voi import compact_state
 from isac_cosim.control.planning import budgeted, default_radio_plan, leader_subscription
 from isac_cosim.traffic.scenario import Scenario
 from isac_cosim.traffic.setup import PreparedRun, make_backend, prepare
@@ -208,8 +209,6 @@ class EnvCore:
         self._seed = int(seed)
         self._episode += 1
         cfg = self.config
-        from dataclasses import replace
-
         run = replace(self.run, config=replace(cfg, seed=self._seed))
         backend = make_backend(run, isolate=self.isolate)
         self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers)
@@ -361,8 +360,6 @@ class EnvCore:
         return out
 
     def _beams(self, plan, short, rsu_action: np.ndarray):  # noqa: ANN001, ANN202 - RadioPlan
-        from dataclasses import replace
-
         n_veh = short.snapshot.n_vehicles
         offset = np.zeros((self.layout.n_rsu, n_veh))
         power = np.ones((self.layout.n_rsu, n_veh))
@@ -481,8 +478,6 @@ class EnvCore:
 
     def _compact(self, view: LongTermView) -> np.ndarray:
         """MODEL 8 compact augmented state: selected candidates by VoI, from the CAV's own knowledge (n_cav, K·6)."""
-        from isac_cosim.voi import compact_state
-
         sim = self.sim
         cand = view.candidates
         snap, rows = view.snapshot, view.cav_rows

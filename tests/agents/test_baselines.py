@@ -10,6 +10,7 @@ from agents.policy import make_policy, policy_names
 from isac_cosim.config import load_config
 from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.errors import UserError
+from isac_cosim.control.controller import cth_acceleration
 from isac_cosim.control.planning import budgeted, stream_capacity
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
 from isac_cosim.traffic.rsus import RsuSite
@@ -92,18 +93,38 @@ def test_all_requests_every_candidate_and_random_is_seeded():
     for seed in (1, 1, 2):
         p = BASELINES["random"](cfg)
         p.reset(seed)
-        draws.append(tuple(requested_ids(short, p.requests(short))))
-    assert draws[0] == draws[1] and len(draws[0]) == 1
+        draws.append(tuple(tuple(requested_ids(short, p.requests(short))) for _ in range(12)))
+    assert all(len(d) == 1 for d in draws[0]), "one random pair per CAV and slot (equal split)"
+    assert draws[0] == draws[1], "same seed, same sequence of requests"
+    assert draws[2] != draws[0], "another seed, another sequence (12 draws of 4 candidates: equal with p = 6e-8)"
+    assert len(set(draws[0])) > 1, "redrawn every short-term slot"
 
 
 def test_none_and_genie_make_no_requests_and_genie_sees_the_truth():
-    sim, lv, cfg = views("genie", hdv_x=(30.0,), hdv_speed=(5.0,))
-    genie = BASELINES["genie"](cfg)
-    none = BASELINES["none"](cfg)
-    assert lv.leader.gap_m[0] != lv.snapshot.gap_m[0] or np.isnan(lv.leader.gap_m[0])
+    """An HDV 26 m ahead in the CAV's lane, slower and braking, beyond a 20 m on-board range: ``none`` does not know
+    it and cruises, while ``genie`` applies the CTH law to the true gap, speed and acceleration."""
+    cfg = load_config(None, ["radio.n_resource_units=8", "radio.cluster_size=1", "perception.onboard_range_m=20"])
+    vehicles = [FakeVehicle("cav", True, x_m=0.0, speed_mps=10.0, length_m=4.0),
+                FakeVehicle("lead", False, x_m=30.0, speed_mps=6.0, length_m=4.0,
+                            speed_profile=lambda t: max(6.0 - 2.0 * t, 0.0))]
+    sim = CoSimulation(FakeBackend(vehicles, road_m=10_000), RSU, cfg, make_policy("genie", cfg))
+    sim.start()
+    sim.step()
+    lv = sim.prepare_long()
+    snap, row = lv.snapshot, lv.cav_rows
+    lead = snap.leader_index[row[0]]
+    assert lead >= 0 and snap.gap_m[row[0]] > cfg.perception.onboard_range_m and np.isnan(lv.leader.gap_m[0])
+    genie, none = BASELINES["genie"](cfg), BASELINES["none"](cfg)
     u_genie = genie.long_term(lv).u_mps2
     u_none = none.long_term(lv).u_mps2
-    assert u_genie.shape == u_none.shape == (1,)
+    expected = cth_acceleration(snap.gap_m[row], snap.speed_mps[row], snap.speed_mps[[lead]], snap.accel_mps2[[lead]],
+                                snap.allowed_speed_mps[row], cfg.safety, cfg.traffic.dynamics)
+    assert snap.accel_mps2[lead] == pytest.approx(-2.0), "the truth the genie reads includes the braking"
+    np.testing.assert_allclose(u_genie, expected, rtol=0, atol=1e-12)
+    cruise = cfg.safety.cruise_gain * (snap.allowed_speed_mps[row] - snap.speed_mps[row])
+    np.testing.assert_allclose(u_none, np.clip(cruise, cfg.traffic.dynamics.accel_min_mps2,
+                                               cfg.traffic.dynamics.accel_max_mps2), atol=1e-12)
+    assert u_genie[0] < u_none[0], "knowing the slower leader, the genie accelerates less"
     sim.commit_long(none.long_term(lv))
     short = sim.prepare_short(0)
     assert not genie.requests(short).any() and not none.requests(short).any()

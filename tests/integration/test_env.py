@@ -83,25 +83,50 @@ def test_time_scales_are_explicit_and_actions_are_checked():
     env.close()
 
 
-def test_rewards_follow_the_documented_bounds():
+def test_rewards_equal_the_documented_formula_on_the_ground_truth():
+    """Every CAV reward of every step recomputed from SUMO's truth of that slot (env/core.py docstring):
+    w_ttc·min(Ξ, cap)/cap − w_risk·1[Ξ < Ξ_th] − w_spacing·|e|/d − w_velocity·|ẽ|/10, w_ttc without a leader;
+    RSUs pay a non-positive CRB/outage cost."""
     env = parallel_env(TINY, time__duration_s=10, time__warmup_s=3)
     env.reset(seed=2)
-    w = env.core.config.agents.reward
-    cav_r, rsu_r = [], []
+    core = env.core
+    cfg = core.config
+    w, sc = cfg.agents.reward, cfg.safety
+
     def action(agent):
         a = np.zeros(env.action_space(agent).shape, np.float32)
         if agent.startswith("cav"):
             a[2:] = 1.0  # request every candidate
         return a
 
+    checked, rsu_r, with_leader = 0, [], 0
     while env.agents:
+        slot = core.t
+        view = core.view
         _, rew, _, _, _ = env.step({a: action(a) for a in env.agents})
-        cav_r += [r for a, r in rew.items() if a.startswith("cav")]
+        snap = view.snapshot
+        elapsed = slot * core.sim.short_slot_s
+        for row, vid in zip(view.cav_rows.tolist(), view.cav_ids):
+            name = f"cav_{core.slot_of[vid]}" if vid in core.slot_of else None
+            if name not in rew:
+                continue
+            lead = snap.leader_index[row]
+            expected = w.w_ttc
+            if lead >= 0:
+                v, v_l = snap.speed_mps[row], snap.speed_mps[lead]
+                gap = snap.gap_m[row] - (v - v_l) * elapsed
+                ttc = 0.0 if gap <= 0 else (gap / (v - v_l) if v > v_l else np.inf)
+                d = sc.standstill_gap_m + sc.time_headway_s * v
+                risky = ttc < sc.react_s + v / sc.brake_mps2
+                expected = (w.w_ttc * min(ttc, w.ttc_cap_s) / w.ttc_cap_s - w.w_risk * risky
+                            - w.w_spacing * abs(gap - d) / d - w.w_velocity * abs(v - v_l) / 10.0)
+                with_leader += 1
+            assert rew[name] == pytest.approx(expected, rel=1e-5, abs=1e-5), (name, slot)
+            checked += 1
         rsu_r += [r for a, r in rew.items() if a.startswith("rsu")]
     env.close()
-    cav_r, rsu_r = np.array(cav_r), np.array(rsu_r)
-    assert cav_r.max() <= w.w_ttc + 1e-6 and cav_r.min() >= -(w.w_risk + w.collision_penalty + 10)
-    assert (cav_r < w.w_ttc).any(), "closing CAVs earn less than the TTC cap"
+    assert checked > 500 and with_leader > 100, "the formula was checked on many CAV rewards, with leaders"
+    rsu_r = np.array(rsu_r)
     assert rsu_r.max() <= 0.0 and (rsu_r < 0).any(), "RSUs pay for CRBs"
 
 

@@ -82,8 +82,9 @@ def test_hdv_beyond_sensor_range_is_known_only_after_a_delivered_report():
     after = leader_source(sim)
     assert sim.stats.hdv_estimates_delivered > 0
     assert after.source[0] & SOURCE_ISAC
-    assert after.gap_m[0] == pytest.approx(145.5 - 4.0 + 2.5 - 4.5 + 2.0, abs=3.0) or np.isfinite(after.gap_m[0])
+    assert np.isfinite(after.gap_m[0]) and np.isfinite(after.gap_var_m2[0]), "the leader is known now"
     truth = sim.snapshot.gap_m[np.flatnonzero(sim.snapshot.is_cav)[0]]
+    assert 100.0 < truth < 160.0, "still beyond the on-board range: the estimate comes from the report"
     assert abs(after.gap_m[0] - truth) < 5 * np.sqrt(after.gap_var_m2[0]) + 1.0
 
 
