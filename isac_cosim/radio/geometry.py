@@ -118,8 +118,9 @@ def distance_and_cosine(offset_m: np.ndarray, axis: np.ndarray) -> tuple[np.ndar
     offset_m: (..., 3) float64; axis: (..., 3) unit horizontal ULA axes, broadcastable against it (e.g. offsets
     (R, n, 3) with axes (R, 1, 3) for every RSU–point pair, or (n, 3) with (n, 3) for one RSU per point).
     Returns (d_m, u), each of the broadcast shape without the last axis; u is clipped to [−1, 1] and d floored at
-    1e-9 m in its division, so a point at the array gives u = 0. The RSUs' steering at predicted positions and the
-    RSU observations of the RL environment use it.
+    1e-9 m in its division, so a point at the array gives u = 0. The one direction-cosine formula of the project:
+    the slot geometry (:func:`pair_geometry`), the RSUs' steering at predicted positions and the RL environment's
+    RSU observations use it.
     """
     d = np.sqrt(np.einsum("...i,...i->...", offset_m, offset_m))
     u = np.clip(np.einsum("...i,...i->...", offset_m, axis) / np.maximum(d, 1e-9), -1.0, 1.0)
@@ -129,16 +130,12 @@ def distance_and_cosine(offset_m: np.ndarray, axis: np.ndarray) -> tuple[np.ndar
 def pair_geometry(geom: SlotGeometry) -> PairGeometry:
     """d, u and v_r for all (R, V) pairs (MODEL 2). Raises NumericalError at zero distance."""
     rsu, axis, pos, vel = geom.rsu_pos_m, geom.rsu_axis, geom.veh_pos_m, geom.veh_vel_mps
-    dx = pos[:, 0] - rsu[:, 0:1]
-    dy = pos[:, 1] - rsu[:, 1:2]
-    dz = pos[:, 2] - rsu[:, 2:3]
-    d = np.sqrt(dx * dx + dy * dy + dz * dz)
+    offset = pos[None, :, :] - rsu[:, None, :]
+    d, u = distance_and_cosine(offset, axis[:, None, :])
     if not d.all():
         r, v = np.argwhere(d == 0.0)[0]
         raise NumericalError(f"vehicle index {v}: at distance 0 from RSU {r}")
-    inv = 1.0 / d
-    u = (dx * axis[:, 0:1] + dy * axis[:, 1:2]) * inv
-    v_r = (dx * vel[:, 0] + dy * vel[:, 1] + dz * vel[:, 2]) * -inv
+    v_r = -np.einsum("rvi,vi->rv", offset, vel) / d
     return PairGeometry(d_m=d, u=u, v_r_mps=v_r)
 
 
