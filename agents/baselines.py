@@ -30,11 +30,15 @@ within Δq_th in the CAV's and the neighbouring lanes, smallest gap first (``dec
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from isac_cosim.config import Config
-from isac_cosim.control.controller import cth_acceleration, heuristic_controls, lane_keeping_steer
-from isac_cosim.sim.types import Controls, LongTermView, RadioPlan, ShortTermView
+from isac_cosim.control.controller import heuristic_controls
+from isac_cosim.sim.perception import relative_to
+from isac_cosim.sim.neighbours import nearest
+from isac_cosim.sim.types import Controls, KnownVehicles, LongTermView, RadioPlan, ShortTermView
 from isac_cosim.control.planning import budgeted, default_radio_plan, items_per_ru, leader_subscription
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi
 from isac_cosim.radio.sensing import echo_beta2, echo_snr_tot
@@ -64,7 +68,13 @@ class HeuristicPolicy:
 
     # ------------------------------------------------------------------------------------ long term
     def long_term(self, view: LongTermView) -> Controls:
-        return Controls(*heuristic_controls(view, self.config), self.subscribe(view))
+        u, alpha, emergency = heuristic_controls(self.knowledge(view), self.config)
+        return Controls(u, alpha, self.subscribe(view), emergency)
+
+    def knowledge(self, view: LongTermView) -> LongTermView:
+        """The view the controller acts on: the CAVs' own knowledge (the upper-bound baselines substitute the
+        truth)."""
+        return view
 
     def subscribe(self, view: LongTermView) -> np.ndarray | None:
         """Default: the leader's broadcast when the leader is a CAV (``planning.leader_subscription``)."""
@@ -125,17 +135,26 @@ class Nearest(HeuristicPolicy):
 
 
 class ValueOfInformation(HeuristicPolicy):
-    """MODEL 8 heuristic ``voi``: request ŝ_v = {c : VoI(c→v) ≥ DL_th}, highest VoI first."""
+    """MODEL 8 heuristic ``voi``: request ŝ_v = {c : VoI(c→v) ≥ DL_th}, highest VoI first. Candidates without enough
+    samples for a VoI yet are ranked by the fallback rule, smallest estimated TTC first (then smallest gap), ahead of
+    the scored ones, so that a new candidate (a cut-in) is never ignored for want of data (MODEL 8). Broadcasts: VoI ≥
+    DL_th; the nearest CAV ahead in the lane also while its VoI is not yet estimated."""
 
     name = "voi"
+    FALLBACK_TIER = 1e6
+    """Fallback priorities sit above any VoI (which is bounded by a few tens of bits)."""
 
     def priority(self, view: ShortTermView) -> np.ndarray:
         c = view.candidates
-        return np.where(c.selected, np.nan_to_num(c.voi_bits, nan=-np.inf), -np.inf)
+        unscored = (c.rows >= 0) & np.isnan(c.voi_bits)
+        fallback = np.where(np.isfinite(c.ttc_s), c.ttc_s, 1e4 + np.clip(c.distance_m, 0.0, 1e4))
+        return np.where(unscored, 2 * self.FALLBACK_TIER - fallback,
+                        np.where(c.selected, np.nan_to_num(c.voi_bits, nan=-np.inf), -np.inf))
 
     def subscribe(self, view: LongTermView) -> np.ndarray | None:
-        voi = np.nan_to_num(view.cav_broadcast_voi_bits, nan=-np.inf)
-        return (view.cav_broadcast_rows >= 0) & (voi >= self.config.voi.threshold_bits)
+        bits = view.cav_broadcast_voi_bits
+        sub = (view.cav_broadcast_rows >= 0) & (np.nan_to_num(bits, nan=-np.inf) >= self.config.voi.threshold_bits)
+        return sub | (leader_subscription(view) & np.isnan(bits))
 
 
 class ShareAll(HeuristicPolicy):
@@ -196,25 +215,65 @@ class GreedyTTC(HeuristicPolicy):
 
 
 class Genie(HeuristicPolicy):
-    """MODEL 12 ``genie``: perfect HDV (and CAV) states at every CAV — the leader's true gap, speed and acceleration
-    feed the same CTH law; no requests are needed. An upper bound on what information can buy."""
+    """MODEL 12 ``genie``: the true state of every vehicle within Δq_th at every CAV, fed to the same controller
+    (MODEL 7.4); no requests, no V2X. The upper bound of what information can buy this controller."""
 
     name = "genie"
     uses_v2x = False
 
-    def long_term(self, view: LongTermView) -> Controls:
-        cfg = self.config
+    def knowledge(self, view: LongTermView) -> LongTermView:
+        known = truth_knowledge(view, self.config.perception.share_range_m)
+        return replace(view, known=known, relative=relative_to(known, view.observers))
+
+
+class GenieLeader(HeuristicPolicy):
+    """MODEL 12 ``genie_leader``: the true state of the in-lane predecessor only (SUMO's leader); everything else as
+    the CAV's on-board sensors see it. Separates knowing the leader from anticipating the others."""
+
+    name = "genie_leader"
+    uses_v2x = False
+
+    def knowledge(self, view: LongTermView) -> LongTermView:
         snap, rows = view.snapshot, view.cav_rows
         lead = snap.leader_index[rows]
-        has = lead >= 0
-        lr = np.maximum(lead, 0)
-        gap = np.where(has, snap.gap_m[rows], np.nan)
-        u = cth_acceleration(gap, snap.speed_mps[rows], np.where(has, snap.speed_mps[lr], np.nan),
-                             np.where(has, snap.accel_mps2[lr], np.nan), snap.allowed_speed_mps[rows], cfg.safety,
-                             cfg.traffic.dynamics)
-        alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
-                                   cfg.safety, cfg.traffic.dynamics)
-        return Controls(u, alpha, None)
+        has = np.flatnonzero(lead >= 0)
+        truth = truth_knowledge(view, np.inf, pairs=(has, lead[has]))
+        own = view.known
+        lead_index = np.full(rows.size, -1, np.int64)
+        lead_index[has] = view.vehicle_index[lead[has]]
+        others = own.take(np.flatnonzero(own.target_index != lead_index[own.cav]))
+        known = concat_known(others, truth)
+        return replace(view, known=known, relative=relative_to(known, view.observers))
+
+
+def truth_knowledge(view: LongTermView, radius_m: float,
+                    pairs: tuple[np.ndarray, np.ndarray] | None = None) -> KnownVehicles:
+    """Exact tracks (zero covariance) from SUMO's truth: every vehicle within ``radius_m`` of each CAV, or the given
+    (CAV position, snapshot row) ``pairs``. For the upper-bound baselines only (MODEL 12)."""
+    snap, rows = view.snapshot, view.cav_rows
+    if pairs is None:
+        idx, _ = nearest(snap.pos_m[rows, :2], snap.pos_m[:, :2], snap.n_vehicles, radius_m)
+        idx = np.where(idx == rows[:, None], -1, idx)
+        cav, col = np.nonzero(idx >= 0)
+        target = idx[cav, col]
+    else:
+        cav, target = pairs
+    order = np.lexsort((target, cav))
+    cav, target = cav[order], target[order]
+    h = np.stack([np.cos(snap.heading_rad[target]), np.sin(snap.heading_rad[target])], axis=1)
+    x = np.concatenate([snap.pos_m[target, :2], snap.velocity_mps[target, :2], snap.accel_mps2[target, None] * h],
+                       axis=1)
+    n = cav.size
+    return KnownVehicles(cav, view.vehicle_index[target], x, np.zeros((n, 6, 6)), snap.length_m[target],
+                         snap.width_m[target], np.zeros(n, np.int8), np.zeros(n))
+
+
+def concat_known(a: KnownVehicles, b: KnownVehicles) -> KnownVehicles:
+    """Two sets of tracks as one, sorted by (CAV, target)."""
+    fields = [np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+              ("cav", "target_index", "x", "p", "length_m", "width_m", "source", "age_s")]
+    order = np.lexsort((fields[1], fields[0]))
+    return KnownVehicles(*[f[order] for f in fields])
 
 
 class LiuLite(HeuristicPolicy):
@@ -316,5 +375,5 @@ def one_ru_echo_snr(view: ShortTermView, rows: np.ndarray) -> np.ndarray:
 
 BASELINES: dict[str, type[HeuristicPolicy]] = {
     cls.name: cls for cls in (NoSharing, Nearest, ValueOfInformation, ShareAll, RandomPairs, AgeOfInformation,
-                              GreedyTTC, Genie, LiuLite, DouLite)
+                              GreedyTTC, Genie, GenieLeader, LiuLite, DouLite)
 }

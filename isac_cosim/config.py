@@ -112,6 +112,8 @@ class DynamicsConfig:
     speed_max_mps: float = _pos(40.0, "upper bound of the longitudinal speed ϑ cos θ [m/s]")
     steer_max_rad: float = _knob(0.1, "steering bound α_max [rad]", lambda v: 0 < v < math.pi / 2,
                                  "a number in (0, π/2)")
+    emergency_accel_mps2: float = _knob(-8.0, "z_emerg, the tyre-limit braking the emergency rule of MODEL 7.4 may "
+                                        "command (and nothing else) [m/s²]", lambda v: v < 0, "a negative number")
 
 
 @dataclass(frozen=True)
@@ -138,8 +140,11 @@ class TrafficConfig:
         "per lane keeps SUMO's step cost low: 2.7 ms vs 4.4 ms at 0.8 m with 300 vehicles); 0 = keep the "
         ".sumocfg's (no lateral motion unless it enables the sublane model)")
     cav_speed_mode: int = _knob(
-        25, "SUMO speed mode for CAVs (bits: 1 safe speed, 8 right of way, 16 red lights; MODEL 7 bounds are "
-        "applied by the kinematic model, not by SUMO)", lambda v: 0 <= v <= 127, "an integer in [0, 127]")
+        24, "SUMO speed mode for CAVs (bits: 1 safe speed, 2 max accel, 4 max decel, 8 right of way, 16 red lights). "
+        "MODEL 7.2: 24 keeps only right of way and red lights, so SUMO executes a CAV's command and never corrects it "
+        "from the ground truth (the MODEL 7 bounds are the kinematic model's); 25 adds SUMO's safe-speed check, a "
+        "perfect-knowledge brake that hides what information is worth", lambda v: 0 <= v <= 127,
+        "an integer in [0, 127]")
     collision_action: str = _one_of("warn", "SUMO --collision.action", "warn", "teleport", "remove", "none")
     car_following: str = _one_of("", "HDV car-following model for vTypes that set none ('' = SUMO default Krauss)",
                                  "", "Krauss", "IDM")
@@ -213,48 +218,82 @@ class RadioConfig:
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    """What a CAV knows (ARCHITECTURE perception.py; MODEL 12 'none')."""
+    """What a CAV knows (MODEL 7.3): on-board sensors, tracks, and the candidates the network offers (MODEL 8)."""
 
-    onboard_range_m: float = _pos(100.0, "range of the on-board sensor (leader only) [m]")
-    onboard_sigma_pos_m: float = _nonneg(0.5, "on-board gap noise σ [m]")
-    onboard_sigma_speed_mps: float = _nonneg(0.1, "on-board speed noise σ [m/s]")
-    share_range_m: float = _pos(100.0, "Δq_th: vehicles ahead within this gap are a CAV's candidates [m]")
+    fov_long_half_deg: float = _knob(10.0, "half-angle of the long-range forward sector about the heading [deg]",
+                                     lambda v: 0 < v <= 180, "a number in (0, 180]")
+    range_long_m: float = _pos(150.0, "range of the long-range forward sector [m]")
+    fov_short_half_deg: float = _knob(50.0, "half-angle of the short-range sector about the heading [deg]",
+                                      lambda v: 0 < v <= 180, "a number in (0, 180]")
+    range_short_m: float = _pos(40.0, "range of the short-range sector [m]")
+    visible_fraction: float = _knob(0.3, "a target is seen iff at least this share of its angular extent, from the "
+                                    "front-bumper centre, is inside the field of view and not covered by nearer "
+                                    "vehicles", lambda v: 0 < v <= 1, "a number in (0, 1]")
+    sigma_pos_base_m: float = _nonneg(0.2, "on-board relative position noise σ = base + per_m · range, per axis [m]")
+    sigma_pos_per_m: float = _nonneg(0.005, "range-proportional part of the on-board position noise [m per m]")
+    sigma_speed_mps: float = _nonneg(0.1, "on-board velocity noise σ per axis [m/s]")
+    confirm_slots: int = _pos(2, "a target is reported after it has been visible in this many consecutive long-term "
+                              "slots (track confirmation)")
+    track_timeout_s: float = _pos(1.0, "a CAV's track of a vehicle without an update for this long is dropped [s]")
+    track_jerk_psd: float = _pos(2.0, "white-jerk spectral density of every track filter (CA model) [m²/s⁵]")
+    share_range_m: float = _pos(200.0, "Δq_th: HDVs ahead or alongside within this gap are a CAV's candidates, "
+                                "beyond the on-board range [m]")
     candidate_lateral_m: float = _pos(6.0, "candidates lie within this distance of the CAV's axis (its lane and "
                                       "the neighbouring ones) [m]")
-    max_age_s: float = _pos(1.0, "estimates older than this are dropped [s]")
+    max_age_s: float = _pos(1.0, "network tracks and reports older than this carry no information [s]")
 
 
 @dataclass(frozen=True)
 class VoIConfig:
-    """MODEL 8: value of information."""
+    """MODEL 8: value of information (plug-in Gaussian conditional MI with a resolution floor)."""
 
-    threshold_bits: float = _nonneg(0.05, "DL_th: items with VoI ≥ this are selected [bit]")
+    threshold_bits: float = _nonneg(
+        0.05, "DL_th: candidates with VoI ≥ this are selected [bit] (see the README for how it was chosen)")
+    horizon_s: float = _pos(1.0, "H_voi: the targets are the CAV's (e, ẽ) (short term) and its predecessor's (a, "
+                            "lateral speed) (long term) this long after the features [s]")
     window: int = _knob(200, "F, most recent samples per (CAV, candidate) pair", lambda v: v >= 8,
                         "an integer ≥ 8")
-    holdout: float = _knob(0.5, "share of the window held out for averaging the log-likelihood ratio",
-                           _open_unit_interval, "a number in (0, 1)")
-    ridge: float = _nonneg(1e-3, "ridge regularisation of the conditional Gaussian fits")
+    floor_gap_m: float = _pos(0.1, "Φ: resolution of the spacing-error target [m]")
+    floor_speed_mps: float = _pos(0.1, "Φ: resolution of the velocity-error target [m/s]")
+    floor_accel_mps2: float = _pos(0.1, "Φ: resolution of the predecessor-acceleration target [m/s²]")
+    floor_lateral_mps: float = _pos(0.05, "Φ: resolution of the predecessor-lateral-speed target [m/s]")
     estimator: str = _one_of("mi", "conditional MI (MODEL 8) or the paper's simplified ratio", "mi", "ratio")
     n_slots: int = _pos(4, "slots of the compact augmented state")
     rescore_every_s: float = _pos(1.0, "VoI estimates are recomputed from the windows this often (samples are "
                                   "added every long-term slot) [s]")
-    min_samples: int = _knob(16, "pairs with fewer samples get no estimate", lambda v: v >= 4, "an integer ≥ 4")
+    min_samples: int = _knob(16, "pairs with fewer samples get no estimate and are ranked by the policy's fallback "
+                             "rule", lambda v: v >= 4, "an integer ≥ 4")
 
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """MODEL 7: constant time headway, TTC, risk threshold."""
+    """MODEL 7.5: constant time headway, TTC, risk threshold (the truth side; the controller uses d_0 and T_v too)."""
 
     standstill_gap_m: float = _nonneg(2.0, "d_0 of the desired gap d = d_0 + T_v ϑ [m]")
     time_headway_s: float = _pos(1.0, "T_v of the desired gap [s]")
     react_s: float = _nonneg(1.0, "δ_react of the risk threshold Ξ_th = δ_react + ϑ/|z_min| [s]")
     brake_mps2: float = _pos(3.0, "braking capability |z_min| [m/s²]")
-    cth_gain_gap: float = _pos(0.45, "CTH controller gain on the spacing error [1/s²]")
-    cth_gain_speed: float = _pos(1.0, "CTH controller gain on the velocity error [1/s]")
-    cth_gain_accel: float = _nonneg(0.5, "CTH feed-forward gain on the leader's acceleration, used when it is known "
-                                    "from V2X or ISAC tracks [-]")
-    cruise_gain: float = _pos(0.5, "gain towards the allowed speed when no leader is known [1/s]")
-    lane_keep_omega_rps: float = _pos(0.5, "natural frequency of the lane-keeping steering loop [rad/s]")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """MODEL 7.4: the anticipative controller every heuristic baseline drives with, on the CAV's own knowledge."""
+
+    gain_gap: float = _pos(0.45, "k_e, CTH gain on the spacing error [1/s²]")
+    gain_speed: float = _pos(1.0, "k_v, CTH gain on the velocity difference [1/s]")
+    gain_accel: float = _nonneg(0.5, "k_a, feed-forward gain on a relevant vehicle's estimated acceleration "
+                                "(shrunk by its variance: â = a/(1 + var)) [-]")
+    cruise_gain: float = _pos(0.5, "gain toward the free speed when nothing relevant is ahead [1/s]")
+    lane_keep_omega_rps: float = _pos(0.5, "natural frequency of the critically damped lane-keeping loop [rad/s]")
+    lookahead_vehicles: int = _pos(3, "k, known vehicles ahead in the lane that the CTH law follows (k-th: desired "
+                                   "gap k·(d_0 + T_v ϑ) + the lengths in between)")
+    cutin_horizon_s: float = _pos(3.0, "H_cut: adjacent-lane vehicles predicted to enter the lane within this time "
+                                  "are followed from their predicted entry [s]")
+    react_s: float = _nonneg(0.3, "δ_react_cav of the emergency rule: estimated TTC < δ_react_cav + ϑ/|z_emerg| "
+                             "brakes at z_emerg [s]")
+    stop_at_signals: bool = _knob(True, "treat a red (or a yellow the CAV can stop for at |z_min|) traffic light "
+                                  "ahead as a stopped vehicle at its stop line (signal phase and timing over V2X, "
+                                  "MODEL 7.2)")
 
 
 @dataclass(frozen=True)
@@ -320,7 +359,8 @@ class Config:
     radio: RadioConfig = field(default_factory=RadioConfig, metadata={"help": "radio layer"})
     perception: PerceptionConfig = field(default_factory=PerceptionConfig, metadata={"help": "CAV perception"})
     voi: VoIConfig = field(default_factory=VoIConfig, metadata={"help": "value of information"})
-    safety: SafetyConfig = field(default_factory=SafetyConfig, metadata={"help": "safety and control"})
+    safety: SafetyConfig = field(default_factory=SafetyConfig, metadata={"help": "safety metrics"})
+    control: ControlConfig = field(default_factory=ControlConfig, metadata={"help": "the heuristic controller"})
     agents: AgentsConfig = field(default_factory=AgentsConfig, metadata={"help": "policies and learning"})
     recording: RecordingConfig = field(default_factory=RecordingConfig, metadata={"help": "MCAP logging"})
 

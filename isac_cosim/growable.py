@@ -1,7 +1,7 @@
 """Per-row NumPy columns that grow on demand: the one store behind every per-vehicle and per-pair table.
 
 Vehicles get stable integer indices (``sim.registry.VehicleRegistry``) and (CAV, target) pairs get rows
-(``sim.perception.PairIndex``); the tables indexed by them only ever grow. :class:`GrowableColumns` holds named
+(:class:`PairIndex`); the tables indexed by them only ever grow. :class:`GrowableColumns` holds named
 columns of a common length, each with its own trailing shape, dtype and fill value, and doubles them when an index
 beyond the end is used, so reads and writes stay array gathers and scatters.
 """
@@ -71,3 +71,58 @@ class IndexedValues:
     def set(self, index: np.ndarray, values: np.ndarray) -> None:
         self._table.ensure(index)
         self._table.values[index] = values
+
+
+class PairIndex:
+    """Rows of (observer, target) pairs of stable vehicle indices, found with vectorised binary search.
+
+    A pair is the int64 key ``observer << 32 | target``; ``keys`` is kept sorted so that :meth:`find` is one
+    ``searchsorted`` for any number of pairs. Rows of dropped pairs are recycled.
+    """
+
+    def __init__(self) -> None:
+        self.keys = np.empty(0, np.int64)
+        self.rows = np.empty(0, np.int64)
+        self.free: list[int] = []
+        self.size = 0
+
+    @staticmethod
+    def key(observer: np.ndarray, target: np.ndarray) -> np.ndarray:
+        return (np.asarray(observer, np.int64) << 32) | np.asarray(target, np.int64)
+
+    def find(self, keys: np.ndarray) -> np.ndarray:
+        """Row of each key (−1 where absent)."""
+        if self.keys.size == 0:
+            return np.full(np.shape(keys), -1, np.int64)
+        pos = np.minimum(np.searchsorted(self.keys, keys), self.keys.size - 1)
+        return np.where(self.keys[pos] == keys, self.rows[pos], -1)
+
+    def ensure(self, keys: np.ndarray) -> tuple[np.ndarray, int]:
+        """Rows of the keys, creating missing ones; returns (rows, number of rows in use)."""
+        rows = self.find(keys)
+        missing = np.unique(keys[rows < 0])
+        if missing.size:
+            n_reuse = min(len(self.free), missing.size)
+            new = np.array(self.free[len(self.free) - n_reuse:][::-1] + list(range(self.size, self.size + missing.size
+                                                                                     - n_reuse)), np.int64)
+            del self.free[len(self.free) - n_reuse:]
+            self.size += missing.size - n_reuse
+            keys_all = np.concatenate([self.keys, missing])
+            rows_all = np.concatenate([self.rows, new])
+            order = np.argsort(keys_all, kind="stable")
+            self.keys, self.rows = keys_all[order], rows_all[order]
+            rows = self.find(keys)
+        return rows, self.size
+
+    def drop(self, gone: np.ndarray) -> np.ndarray:
+        """Remove the pairs where ``gone`` (aligned with ``keys``) is True; returns their rows."""
+        rows = self.rows[gone]
+        self.free.extend(rows.tolist())
+        self.keys, self.rows = self.keys[~gone], self.rows[~gone]
+        return rows
+
+    def drop_vehicles(self, index: np.ndarray) -> np.ndarray:
+        """Remove every pair whose observer or target is in ``index``; returns their rows."""
+        if self.keys.size == 0 or index.size == 0:
+            return np.empty(0, np.int64)
+        return self.drop(np.isin(self.keys >> 32, index) | np.isin(self.keys & 0xFFFFFFFF, index))

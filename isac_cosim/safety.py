@@ -1,4 +1,5 @@
-"""Safety metrics (MODEL 7): spacing and velocity errors, time to collision, risk, CR ratio and TET.
+"""Safety metrics (MODEL 7.5): spacing and velocity errors, time to collision, risk, CR ratio and TET, rear risk,
+cut-in conflicts and collision events.
 
 Pure and batched: arrays in, arrays out. An *instance* is one (CAV, leader, short-term slot) triple; a CAV
 without a leader contributes exposure time (for TET's vehicle-hours) but no instance.
@@ -9,7 +10,13 @@ without a leader contributes exposure time (for TET's vehicle-hours) but no inst
 * CR ratio = risky instances / all instances;
 * TTC statistics over closing instances: mean (each TTC clipped to ``ttc_clip_s`` first, because an unclipped
   mean is dominated by nearly-parallel pairs with TTC of hours), median and 5th percentile (unclipped);
-* TET = seconds spent in risky instances per vehicle-hour of CAV exposure.
+* TET = seconds spent in risky instances per vehicle-hour of CAV exposure;
+* rear risk: the same test on (follower, CAV) pairs, with the follower's speed in Ξ_th (:func:`evaluate` on the
+  follower's gap to the CAV), so that needless braking shows its cost to the traffic behind;
+* cut-in conflict: a vehicle becomes a CAV's predecessor with Ξ < Ξ_th at that moment (:func:`cutin_conflicts`);
+* collision events: SUMO reports an overlapping pair in every step it lasts; a pair counts once per event, i.e. when
+  it collides in a step after a step in which it did not (:class:`CollisionEvents`), by type and by who is
+  involved.
 """
 
 from __future__ import annotations
@@ -57,6 +64,43 @@ def extrapolate_gap_m(gap_m: np.ndarray, speed_mps: np.ndarray, leader_speed_mps
                       elapsed_s: np.ndarray | float) -> np.ndarray:
     """Gap after ``elapsed_s`` under MODEL 1's constant-velocity extrapolation within a long-term slot."""
     return np.asarray(gap_m, float) - (np.asarray(speed_mps, float) - np.asarray(leader_speed_mps, float)) * elapsed_s
+
+
+def cutin_conflicts(prev_leader_id: np.ndarray, leader_id: np.ndarray, ttc_s: np.ndarray, threshold_s: np.ndarray
+                    ) -> np.ndarray:
+    """(n,) bool: CAVs whose predecessor is a new vehicle now (not the one of the previous long-term slot, and not
+    none) with Ξ < Ξ_th at that moment (MODEL 7.5). Arrays (n,) over the same CAVs; ids '' for none."""
+    new = (leader_id != prev_leader_id) & (leader_id != "")
+    return new & (np.asarray(ttc_s) < np.asarray(threshold_s))
+
+
+COLLISION_TYPES = {"collision": "rear_end", "side": "lateral", "swap": "lateral", "junction": "junction",
+                   "frontal": "other"}
+"""SUMO's collision types → the classes of MODEL 7.5 (rear-end, lateral/lane change, junction; 'other' else)."""
+COLLISION_CLASSES = ("rear_end", "lateral", "junction", "other")
+INVOLVEMENT = ("cav_hdv", "cav_cav", "hdv_hdv")
+
+
+class CollisionEvents:
+    """Counts SUMO's collisions once per event (module docstring). :meth:`step` takes one step's reports."""
+
+    def __init__(self) -> None:
+        self._active: set[frozenset[str]] = set()
+
+    def step(self, collisions: tuple[tuple[str, str, str], ...], is_cav: dict[str, bool]) -> list[tuple[str, str]]:
+        """New events of one step: [(class, involvement)], from (collider, victim, SUMO type) reports and the role of
+        each vehicle id (ids missing from ``is_cav`` count as HDVs, e.g. persons)."""
+        now: dict[frozenset[str], str] = {}
+        for collider, victim, kind in collisions:
+            now.setdefault(frozenset((collider, victim)), kind)
+        events = []
+        for pair, kind in now.items():
+            if pair in self._active:
+                continue
+            n_cav = sum(bool(is_cav.get(v, False)) for v in pair)
+            events.append((COLLISION_TYPES.get(kind, "other"), ("hdv_hdv", "cav_hdv", "cav_cav")[n_cav]))
+        self._active = set(now)
+        return events
 
 
 @dataclass(frozen=True)

@@ -1,71 +1,196 @@
-"""Heuristic CAV control laws (MODEL 7): constant-time-headway car following and lane keeping.
+"""The anticipative controller of MODEL 7.4 and lane keeping: the CAV control every heuristic baseline drives with.
 
-These are the default long-term decisions of the heuristic policies; learned policies replace them. Pure and
-batched over CAVs, arrays of shape (n,).
+It acts on a CAV's own knowledge (``perception.KnownVehicles`` in its lane frame, ``perception.Relative``), never on
+the truth; fed with the truth (``genie``) it is the upper bound of the same law. Batched over CAVs and known pairs,
+arrays (n,) per CAV and (P,) per pair.
 
-* CTH following: u = k_e·e + k_v·(ϑ_{v−1} − ϑ_v) + k_a·ẑ_{v−1}, with e = Δq − (d_0 + T_v ϑ_v) and the leader's
-  acceleration ẑ_{v−1} only where it is known (a V2X broadcast, or an ISAC track weighed by its variance), else 0;
-* cruise: u = k_c·(ϑ_free − ϑ_v) towards the speed SUMO would drive freely;
-* u = min(cruise, following), clipped to [accel_min, accel_max];
-* lane keeping: the linearised lateral dynamics q̈ ≈ ϑ² α / D_v are closed with a critically damped loop of
-  natural frequency ω: α = −D_v (ω² q + 2ω ϑ ψ) / ϑ², clipped to ±α_max.
+* Relevant vehicles: the first k ≤ ``control.lookahead_vehicles`` known vehicles ahead in the CAV's lane, and every
+  known vehicle in an adjacent lane, ahead or alongside, predicted to enter the lane within H_cut (its lateral
+  distance to the lane edge closed at its lateral speed, less :data:`CUTIN_CONFIDENCE` standard deviations).
+* Per relevant vehicle j the CTH law u_j = k_e·(Δq_j − d_j) + k_v·(ϑ_j − ϑ_v) + k_a·â_j: Δq_j the estimated gap (for a
+  cut-in, at its predicted entry), d_j = k·(d_0 + T_v·ϑ_v) + the lengths of the k − 1 vehicles in between
+  (d_0 + T_v·ϑ_v for a cut-in), â_j = a_j/(1 + var(a_j)).
+* A red light, or a yellow the CAV can stop for at |z_min|, is a stopped vehicle at its stop line (signal phase and
+  timing over V2X, MODEL 7.2).
+* u = min(u_cruise, min_j u_j) clipped to [z_min, z_max], u_cruise = k_c·(ϑ_free − ϑ_v).
+* Emergency rule: an estimated TTC to any relevant vehicle below δ_react_cav + ϑ_v/|z_emerg| commands u = z_emerg.
+* Lane keeping: the linearised lateral dynamics q̈ ≈ ϑ² α / D_v closed with a critically damped loop of natural
+  frequency ω: α = −D_v (ω² q + 2ω ϑ ψ) / ϑ², clipped to ±α_max.
+
+:func:`cth_acceleration` is the single-leader law (k = 1, no anticipation), kept as the building block and for
+tests.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from isac_cosim.config import Config, DynamicsConfig, SafetyConfig
+from isac_cosim.config import Config, ControlConfig, DynamicsConfig, SafetyConfig
 from isac_cosim.safety import spacing_error_m
-from isac_cosim.sim.types import LongTermView
+from isac_cosim.sim.perception import in_lane_ahead
+from isac_cosim.sim.types import KnownVehicles, LongTermView, Observers, Relative
 
 ACCEL_PRIOR_STD_MPS2 = 1.0
-"""Prior spread of a leader's acceleration, used to weigh an uncertain estimate in the feed-forward [m/s²]."""
+"""Prior spread of a vehicle's acceleration: an estimate with variance var is shrunk by 1/(1 + var/σ₀²)
+(MODEL 7.4's â = a/(1 + var(a)) with σ₀ = 1 m/s²)."""
+MIN_LATERAL_SPEED_MPS = 0.1
+"""Slower lateral motion toward the lane is drift, not a cut-in."""
+CUTIN_CONFIDENCE = 2.0
+"""A cut-in is predicted from the lateral speed toward the lane less this many standard deviations of its estimate:
+a vehicle the CAV knows only coarsely (e.g. from a network track whose lateral speed the RSUs' radial speeds barely
+observe) is not braked for on noise."""
+STOP_STATES = frozenset("ryu")
+"""SUMO signal states that mean stop: red, yellow, red-yellow."""
+
+
+def shrunk_accel(accel_mps2: np.ndarray, var_m2ps4: np.ndarray) -> np.ndarray:
+    """â = a/(1 + var/σ₀²); unknown (NaN) accelerations and infinite variances give 0."""
+    a = np.nan_to_num(np.asarray(accel_mps2, float))
+    var = np.where(np.isfinite(var_m2ps4), var_m2ps4, np.inf)
+    return a / (1.0 + var / ACCEL_PRIOR_STD_MPS2**2)
 
 
 def cth_acceleration(gap_m: np.ndarray, speed_mps: np.ndarray, leader_speed_mps: np.ndarray,
                      leader_accel_mps2: np.ndarray, free_speed_mps: np.ndarray, safety: SafetyConfig,
-                     dyn: DynamicsConfig, leader_accel_var: np.ndarray | None = None) -> np.ndarray:
-    """Acceleration command u (n,). ``gap_m``/``leader_speed_mps`` NaN = no leader known; accel NaN = unknown.
-
-    An uncertain leader acceleration (variance ``leader_accel_var``) is shrunk towards 0 by the Bayes factor
-    σ₀²/(σ₀² + var) with the prior σ₀ = :data:`ACCEL_PRIOR_STD_MPS2` (exact values, e.g. V2X, pass unchanged)."""
+                     control: ControlConfig, dyn: DynamicsConfig, leader_accel_var: np.ndarray | None = None
+                     ) -> np.ndarray:
+    """The single-leader CTH law with cruise (n,): ``gap_m``/``leader_speed_mps`` NaN = no leader; accel NaN = unknown;
+    ``leader_accel_var`` None = exact."""
     speed = np.asarray(speed_mps, float)
     free = np.where(np.isfinite(free_speed_mps), free_speed_mps, dyn.speed_max_mps)
-    cruise = safety.cruise_gain * (free - speed)
+    cruise = control.cruise_gain * (free - speed)
     known = np.isfinite(gap_m) & np.isfinite(leader_speed_mps)
     gap = np.where(known, gap_m, 0.0)
     lead_v = np.where(known, leader_speed_mps, speed)
-    lead_a = np.where(known & np.isfinite(leader_accel_mps2), leader_accel_mps2, 0.0)
-    if leader_accel_var is not None:
-        prior = ACCEL_PRIOR_STD_MPS2**2
-        var = np.where(np.isfinite(leader_accel_var), leader_accel_var, np.inf)
-        lead_a = lead_a * prior / (prior + var)
-    follow = (safety.cth_gain_gap * spacing_error_m(gap, speed, safety)
-              + safety.cth_gain_speed * (lead_v - speed) + safety.cth_gain_accel * lead_a)
+    var = np.zeros(speed.shape) if leader_accel_var is None else leader_accel_var
+    lead_a = np.where(known, shrunk_accel(leader_accel_mps2, var), 0.0)
+    follow = (control.gain_gap * spacing_error_m(gap, speed, safety) + control.gain_speed * (lead_v - speed)
+              + control.gain_accel * lead_a)
     u = np.where(known, np.minimum(cruise, follow), cruise)
     return np.clip(u, dyn.accel_min_mps2, dyn.accel_max_mps2)
 
 
 def lane_keeping_steer(lateral_offset_m: np.ndarray, heading_rel_rad: np.ndarray, speed_mps: np.ndarray,
-                       safety: SafetyConfig, dyn: DynamicsConfig) -> np.ndarray:
+                       control: ControlConfig, dyn: DynamicsConfig) -> np.ndarray:
     """Steering α (n,) that returns the CAV to its lane centre (critically damped)."""
-    w = safety.lane_keep_omega_rps
+    w = control.lane_keep_omega_rps
     v = np.maximum(np.asarray(speed_mps, float), 1.0)
     alpha = -dyn.length_m * (w * w * np.asarray(lateral_offset_m) + 2.0 * w * v * np.asarray(heading_rel_rad)) / v**2
     return np.clip(alpha, -dyn.steer_max_rad, dyn.steer_max_rad)
 
 
-def heuristic_controls(view: LongTermView, config: Config) -> tuple[np.ndarray, np.ndarray]:
-    """(u, α) of every CAV of the view (n_cav,) each: CTH following on the CAV's own leader view and lane keeping
-    (module docstring). The controls every heuristic baseline drives with, and the base of the RL environment's
-    residual actions. Only the CAV's own state and its knowledge enter (``view.leader``), never another vehicle's
-    truth."""
+@dataclass(frozen=True)
+class Relevance:
+    """The relevant vehicles of MODEL 7.4 among P known pairs: ``rank`` (P,) k of in-lane vehicles ahead (0: not),
+    ``cutin`` (P,) bool, ``entry_s`` (P,) predicted time to enter the lane (inf: never), ``gap_m`` (P,) the gap the
+    law uses (at entry for cut-ins), ``desired_m`` (P,) d_j, ``ttc_s`` (P,) estimated TTC (inf: not closing)."""
+
+    rank: np.ndarray
+    cutin: np.ndarray
+    entry_s: np.ndarray
+    gap_m: np.ndarray
+    desired_m: np.ndarray
+    ttc_s: np.ndarray
+
+    @property
+    def relevant(self) -> np.ndarray:
+        return (self.rank > 0) | self.cutin
+
+
+def relevance(known: KnownVehicles, rel: Relative, obs: Observers, safety: SafetyConfig, control: ControlConfig
+              ) -> Relevance:
+    """Which known vehicles the law follows, with their gaps, desired gaps and TTCs (module docstring)."""
+    c = known.cav
+    v = obs.speed_mps[c]
+    p = c.size
+    rank = np.zeros(p, np.int64)
+    desired = np.full(p, np.inf)
+    ahead = np.flatnonzero(in_lane_ahead(rel, known, obs))
+    if ahead.size:
+        order = ahead[np.lexsort((rel.gap_m[ahead], c[ahead]))]
+        group = c[order]
+        first = np.searchsorted(group, group, side="left")
+        k = np.arange(order.size) - first + 1
+        lengths = np.cumsum(known.length_m[order])
+        before = lengths - known.length_m[order] - np.where(first > 0, lengths[np.maximum(first - 1, 0)], 0.0)
+        keep = k <= control.lookahead_vehicles
+        rank[order[keep]] = k[keep]
+        desired[order[keep]] = (k[keep] * (safety.standstill_gap_m + safety.time_headway_s * v[order[keep]])
+                                + before[keep])
+    half_lane = 0.5 * obs.lane_width_m[c]
+    q = rel.lane_offset_m
+    near_side = np.abs(q) - 0.5 * known.width_m
+    to_edge = near_side - half_lane
+    toward = -np.sign(q) * rel.lateral_speed_mps - CUTIN_CONFIDENCE * np.sqrt(rel.lateral_speed_var_m2ps2)
+    adjacent = (np.abs(q) >= half_lane) & (near_side <= 3.0 * half_lane)
+    alongside_or_ahead = rel.gap_m > -(known.length_m + obs.length_m[c])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        entry = np.where(to_edge <= 0.0, 0.0, np.where(toward > MIN_LATERAL_SPEED_MPS, to_edge / toward, np.inf))
+    closing = v - rel.speed_mps
+    gap = rel.gap_m.copy()
+    cut = adjacent & alongside_or_ahead & (entry <= control.cutin_horizon_s) & (rank == 0)
+    gap_entry = rel.gap_m + (rel.speed_mps - v) * np.where(np.isfinite(entry), entry, 0.0)
+    cut &= gap_entry > -known.length_m
+    gap[cut] = gap_entry[cut]
+    desired[cut] = safety.standstill_gap_m + safety.time_headway_s * v[cut]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ttc = np.where(closing > 0, np.maximum(gap, 0.0) / closing, np.inf)
+    ttc = np.where(cut, np.where(gap_entry <= 0.0, entry, entry + ttc), ttc)
+    return Relevance(rank, cut, np.where(cut, entry, np.inf), gap, desired, ttc)
+
+
+def anticipative_acceleration(known: KnownVehicles, rel: Relative, obs: Observers, free_speed_mps: np.ndarray,
+                              signal_gap_m: np.ndarray, signal_stop: np.ndarray, cfg: Config
+                              ) -> tuple[np.ndarray, np.ndarray]:
+    """u (n,) and the emergency flag (n,) of MODEL 7.4 for n CAVs. ``signal_gap_m`` (n,) distance to the next stop
+    line (inf: none), ``signal_stop`` (n,) bool: the signal there means stop (only used with
+    ``control.stop_at_signals``)."""
+    safety, control, dyn = cfg.safety, cfg.control, cfg.traffic.dynamics
+    n = obs.speed_mps.size
+    v = obs.speed_mps
+    free = np.where(np.isfinite(free_speed_mps), free_speed_mps, dyn.speed_max_mps)
+    u = control.cruise_gain * (free - v)
+    r = relevance(known, rel, obs, safety, control)
+    sel = np.flatnonzero(r.relevant)
+    emergency = np.zeros(n, bool)
+    if sel.size:
+        c = known.cav[sel]
+        law = (control.gain_gap * (r.gap_m[sel] - r.desired_m[sel]) + control.gain_speed * (rel.speed_mps[sel] - v[c])
+               + control.gain_accel * shrunk_accel(rel.accel_mps2[sel], rel.accel_var_m2ps4[sel]))
+        np.minimum.at(u, c, law)
+        limit = control.react_s + v[c] / abs(dyn.emergency_accel_mps2)
+        emergency[c[r.ttc_s[sel] < limit]] = True
+    if control.stop_at_signals:
+        stop = np.asarray(signal_stop, bool) & np.isfinite(signal_gap_m)
+        if stop.any():
+            law = (control.gain_gap * (signal_gap_m[stop] - safety.standstill_gap_m - safety.time_headway_s * v[stop])
+                   - control.gain_speed * v[stop])
+            u[stop] = np.minimum(u[stop], law)
+    u = np.clip(u, dyn.accel_min_mps2, dyn.accel_max_mps2)
+    return np.where(emergency, dyn.emergency_accel_mps2, u), emergency
+
+
+def signal_stop(tls_state: np.ndarray, tls_distance_m: np.ndarray, speed_mps: np.ndarray, safety: SafetyConfig
+                ) -> np.ndarray:
+    """(n,) bool: the next signal means stop for this CAV: red, or yellow with room to stop at |z_min|
+    (ϑ²/(2|z_min|) ≤ distance)."""
+    state = np.array([s[:1] for s in np.asarray(tls_state).tolist()], dtype=object)
+    red = np.isin(state, sorted(STOP_STATES - {"y"}))
+    yellow = state == "y"
+    room = np.asarray(speed_mps) ** 2 / (2.0 * safety.brake_mps2) <= np.asarray(tls_distance_m)
+    return red | (yellow & room)
+
+
+def heuristic_controls(view: LongTermView, config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u, α, emergency) of every CAV of the view (n_cav,) each: the anticipative controller on the CAV's own
+    knowledge (``view.known``) and lane keeping. The controls of every heuristic baseline and the base of the RL
+    environment's residual actions."""
     snap, rows = view.snapshot, view.cav_rows
-    dyn = config.traffic.dynamics
-    lead = view.leader
-    u = cth_acceleration(lead.gap_m, snap.speed_mps[rows], lead.speed_mps, lead.accel_mps2,
-                         snap.allowed_speed_mps[rows], config.safety, dyn, lead.accel_var_m2ps4)
+    stop = signal_stop(snap.tls_state[rows], snap.tls_distance_m[rows], snap.speed_mps[rows], config.safety)
+    u, emergency = anticipative_acceleration(view.known, view.relative, view.observers, snap.allowed_speed_mps[rows],
+                                             snap.tls_distance_m[rows], stop, config)
     alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
-                               config.safety, dyn)
-    return u, alpha
+                               config.control, config.traffic.dynamics)
+    return u, alpha, emergency

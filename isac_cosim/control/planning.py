@@ -1,6 +1,6 @@
 """Short-term planning rules shared by heuristic and learned policies (MODEL 5, 12).
 
-* :func:`leader_subscription` subscribes each CAV to its leader's V2X broadcast when the leader is a CAV;
+* :func:`leader_subscription` subscribes each CAV to the V2X broadcast of the nearest CAV ahead in its lane;
 * :func:`budgeted` turns request priorities into requests β that fit the slot's RU-streams;
 * :func:`items_per_ru` estimates how many items one RU carries to a CAV;
 * :func:`default_radio_plan` derives RU demand and scheduler weights from the items each CAV expects and the
@@ -18,12 +18,12 @@ from isac_cosim.sim.types import LongTermView, RadioPlan, ShortTermView
 
 
 def leader_subscription(view: LongTermView) -> np.ndarray:
-    """(n_cav, B) bool: each CAV receives its leader's broadcast when the leader is a CAV (the broadcast
-    candidates put the leader in column 0, ``sim.types.LongTermView.cav_broadcast_rows``)."""
+    """(n_cav, B) bool: each CAV receives the broadcast of the nearest CAV ahead in its lane, if there is one (column
+    0 of ``LongTermView.cav_broadcast_rows``)."""
     bc = view.cav_broadcast_rows
     sub = np.zeros(bc.shape, bool)
     if bc.shape[1]:
-        sub[:, 0] = (bc[:, 0] >= 0) & (bc[:, 0] == view.snapshot.leader_index[view.cav_rows])
+        sub[:, 0] = bc[:, 0] >= 0
     return sub
 
 

@@ -27,7 +27,7 @@ Actions (float32 ``Box(−1, 1)``, rescaled inside; values outside are clipped a
   The S vehicles are those the RSU served in the previous short-term slot (most RUs first); a vehicle it serves
   now without having listed it gets the default beam (no offset, full power).
 
-Observations (float32; all features scaled to O(1), VoI as sign(b)·ln(1 + |b|)/5 (:func:`voi_feature`); see
+Observations (float32; all features scaled to O(1), VoI as bits/10 (:func:`voi_feature`); see
 :func:`cav_feature_names`, :func:`rsu_feature_names`):
 
 * CAV: own state and its spacing/velocity errors from its own view; its leader estimate with uncertainty and
@@ -79,10 +79,9 @@ RSU_SLOT_FEATURES = ("mask", "u_pred", "distance", "is_cav", "last_sinr", "rus")
 
 
 def voi_feature(bits: np.ndarray) -> np.ndarray:
-    """VoI in an observation: sign(b)·ln(1 + |b|)/5 (NaN → 0). The estimator's values are heavy-tailed (median a
-    few bits, a few pairs with near-deterministic windows up to ~1e12), so a linear scale would swamp the rest."""
-    b = np.nan_to_num(np.asarray(bits, float), nan=0.0, posinf=1e300, neginf=-1e300)
-    return np.sign(b) * np.log1p(np.abs(b)) / 5.0
+    """VoI in an observation: bits / 10 (NaN, not yet estimated → 0). The MODEL 8 estimator is bounded (a few tens of
+    bits at most), so no squashing is needed."""
+    return np.nan_to_num(np.asarray(bits, float), nan=0.0, posinf=0.0, neginf=0.0) / 10.0
 
 
 def cav_feature_names(n_slots: int, n_candidates: int) -> list[str]:
@@ -322,20 +321,23 @@ class EnvCore:
 
     def _controls(self, view: LongTermView, action: np.ndarray | None) -> Controls:
         """(u, α) of every CAV: the action of bound slots (residual on, or instead of, the heuristic controller,
-        ``agents.cav_action``), the heuristic controller elsewhere (everywhere if ``action`` is None)."""
+        ``agents.cav_action``), the heuristic controller elsewhere (everywhere if ``action`` is None). The controller's
+        emergency braking (MODEL 7.4) overrides a residual; a direct action cannot brake beyond ``accel_min``."""
         cfg = self.config
         dyn = cfg.traffic.dynamics
-        u, alpha = heuristic_controls(view, cfg)
+        u, alpha, emergency = heuristic_controls(view, cfg)
         bound = self._cav_slot >= 0 if action is not None else np.zeros(view.cav_rows.size, bool)
         a = action[self._cav_slot[bound]] if action is not None else np.zeros((0, 2))
         if cfg.agents.cav_action == "residual":
-            u[bound] = np.clip(u[bound] + a[:, 0] * cfg.agents.residual_accel_mps2, dyn.accel_min_mps2,
+            residual = np.clip(u[bound] + a[:, 0] * cfg.agents.residual_accel_mps2, dyn.accel_min_mps2,
                                dyn.accel_max_mps2)
+            u[bound] = np.where(emergency[bound], u[bound], residual)
             alpha[bound] = np.clip(alpha[bound] + a[:, 1] * dyn.steer_max_rad, -dyn.steer_max_rad, dyn.steer_max_rad)
         else:
             u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
             alpha[bound] = a[:, 1] * dyn.steer_max_rad
-        return Controls(u, alpha, leader_subscription(view))
+            emergency = emergency & ~bound
+        return Controls(u, alpha, leader_subscription(view), emergency)
 
     def heuristic_cav_action(self) -> np.ndarray:
         """The CAV actions (N, 2 + C) that reproduce the heuristic controller: (u, α) of the CTH controller and lane
@@ -486,14 +488,15 @@ class EnvCore:
         vidx = sim.long_state.vehicle_index
         cav_idx = np.repeat(vidx[rows], c)
         tgt_idx = vidx[np.maximum(cand.rows, 0)].ravel()
-        found, est = sim.perception.knowledge(cav_idx, tgt_idx)
-        h = np.stack([np.cos(snap.heading_rad[rows]), np.sin(snap.heading_rad[rows])], axis=1)
-        rel = est.xy_m.reshape(n, c, 2) - snap.pos_m[rows, None, :2]
+        found, x, _, age = sim.perception.knowledge.lookup(cav_idx, tgt_idx, snap.time_s)
+        lane = view.observers.lane_heading_rad
+        h = np.stack([np.cos(lane), np.sin(lane)], axis=1)
+        rel = x[:, :2].reshape(n, c, 2) - snap.pos_m[rows, None, :2]
         along = np.einsum("ncj,nj->nc", rel, h)
         lateral = np.einsum("ncj,nj->nc", rel, np.stack([-h[:, 1], h[:, 0]], axis=1))
-        age = np.minimum(snap.time_s - est.time_s.reshape(n, c), 1.0)
-        feat = np.stack([found.reshape(n, c), along / 100.0, lateral / 10.0, est.speed_mps.reshape(n, c) / 40.0, age,
-                         voi_feature(cand.voi_bits)], axis=2)
+        speed = np.einsum("ncj,nj->nc", x[:, 2:4].reshape(n, c, 2), h)
+        feat = np.stack([found.reshape(n, c), along / 100.0, lateral / 10.0, speed / 40.0,
+                         np.minimum(age.reshape(n, c), 1.0), voi_feature(cand.voi_bits)], axis=2)
         feat = np.nan_to_num(feat, nan=0.0, posinf=1.0, neginf=-1.0)
         score = np.where(cand.selected, np.nan_to_num(cand.voi_bits, nan=-np.inf), -np.inf)
         state, mask, _ = compact_state(score, feat[..., 1:], cand.selected & (cand.rows >= 0), k)

@@ -179,3 +179,12 @@ def fused_bound(pair_veh: np.ndarray, crb: np.ndarray, n_vehicles: int) -> np.nd
     a vehicle has no pair. pair_veh, crb: (P,)."""
     with np.errstate(divide="ignore"):
         return 1.0 / np.bincount(pair_veh, weights=1.0 / crb, minlength=n_vehicles)
+
+
+def detection_range_m(config: RadioConfig, n_rus: int) -> float:
+    """The largest 3-D distance at which a matched angle-MRT beam at full per-RU power P_r/K on ``n_rus`` RUs still
+    detects a target (SNR_tot ≥ the detection threshold, MODEL 6): SNR_tot ∝ d⁻⁴, so
+    d = (SNR_tot(1 m)/threshold)^{1/4}. The RSUs' coverage for acquiring and sensing HDVs."""
+    gain = n_rus * config.rsu_power_w / config.n_resource_units * config.n_antennas
+    snr_at_1m = float(echo_snr_tot(echo_beta2(1.0, config.wavelength_m, config.rcs_m2), gain, config))
+    return (snr_at_1m / detection_threshold(config)) ** 0.25

@@ -22,6 +22,7 @@ read the public state: :attr:`~CoSimulation.long_state` (:class:`~isac_cosim.sim
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -36,18 +37,40 @@ from isac_cosim.radio.comms import delivers
 from isac_cosim.radio.geometry import distance_and_cosine
 from isac_cosim.radio.procedures import Ofdma, SlotRequest, make_procedure
 from isac_cosim.radio.sensing import fused_bound
-from isac_cosim.sim.perception import Perception, v2x_estimates
+from isac_cosim.sim.perception import Perception, leader_view, relative_to, v2x_states
 from isac_cosim.sim.records import LongSlotRecord, Observer, RunStats, ShortSlotRecord, Timers, run_summary
 from isac_cosim.sim.registry import VehicleRegistry
 from isac_cosim.sim.selection import Selection, SelectionInputs
 from isac_cosim.sim.state import Broadcasts, LongSlotState
-from isac_cosim.sim.types import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
+from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView, Observers, Policy, RadioPlan,
+                                  ShortTermView)
 from isac_cosim.traffic.backend import TrafficBackend
 from isac_cosim.traffic.kinematics import CavDynamics
 from isac_cosim.traffic.rsus import RsuSite
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 
 __all__ = ["CoSimulation", "LongSlotRecord", "Observer", "RunStats", "ShortSlotRecord", "run_summary"]
+
+OVERRIDE_SPEED_MPS = 0.1
+"""A realised speed this far from the commanded one counts as SUMO overriding the CAV (MODEL 7.2) [m/s]."""
+OVERRIDE_LATERAL_M = 0.1
+"""A realised lateral position this far from the commanded one counts as an override (MODEL 7.2) [m]."""
+
+
+@dataclass(frozen=True)
+class _Commanded:
+    """What the CAVs commanded in the last long-term slot, for the override check: ids (n,), end speed, lateral road
+    position (lane centre + offset + commanded shift) and edge (n,)."""
+
+    cav_ids: tuple[str, ...]
+    speed_mps: np.ndarray
+    lateral_m: np.ndarray
+    edge: np.ndarray
+
+
+def _edges(lane_ids: np.ndarray) -> np.ndarray:
+    """Edge of each SUMO lane id ('E_2' → 'E'; internal lanes ':J_0_1' → ':J_0')."""
+    return np.array([lane.rpartition("_")[0] for lane in lane_ids.tolist()], dtype=object)
 
 
 class CoSimulation:
@@ -69,7 +92,8 @@ class CoSimulation:
         self.rng_radio = np.random.default_rng(seeds[0])
         self.rng_probe = np.random.default_rng(seeds[3])
         """Noise of the first passes of the two-pass radio procedures (``radio/procedures.py``)."""
-        self.perception = Perception(config.perception, np.random.default_rng(seeds[1]))
+        self.perception = Perception(config.perception, np.random.default_rng(seeds[1]),
+                                     config.radio.vehicle_antenna_height_m)
         self.policy.reset(int(seeds[2].generate_state(1)[0]))
         self.dynamics = CavDynamics(config.traffic.dynamics)
         self.scheduler = make_scheduler(config.radio.scheduler, config.radio.ru_pattern)
@@ -96,6 +120,9 @@ class CoSimulation:
         self.long_slots = 0
         self.stop_when_empty = True
         self._kinematics: tuple[np.ndarray, np.ndarray] | None = None
+        self._collisions = safety.CollisionEvents()
+        self._commanded: _Commanded | None = None
+        self._leader_before: dict[str, str] = {}
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def start(self) -> TrafficSnapshot:
@@ -159,24 +186,30 @@ class CoSimulation:
             return None
         self._stats_mark = self.stats.counters()
         self._handle_events(snap)
+        self._check_overrides(snap)
+        self._count_cutins(snap)
         vehicle_index = self.registry.indices(snap.ids.tolist())
         rate_rows = self._rate.get(vehicle_index)
         cav_rows = np.flatnonzero(snap.is_cav)
         cav_ids = tuple(snap.ids[cav_rows].tolist())
+        heading_rel = self.dynamics.heading_of(list(cav_ids))
         with self.timers("perception"):
-            leader = self.perception.leader_view(snap, cav_rows, vehicle_index)
+            self.perception.observe(snap, cav_rows, vehicle_index)
+            known = self.perception.known(snap, cav_rows, vehicle_index)
+            observers = Observers.of(snap, cav_rows, heading_rel)
+            relative = relative_to(known, observers)
+            leader = leader_view(known, relative, observers, cav_rows.size)
         with self.timers("radio"):
             antenna = snap.pos_m.copy()
             antenna[:, 2] += self.config.radio.vehicle_antenna_height_m
             clusters = (serving_clusters(self.rsu_pos_m, antenna, self.config.radio.cluster_size)
                         if len(self.rsu_ids) else np.zeros((snap.n_vehicles, 0), np.int64))
-        heading_rel = self.dynamics.heading_of(list(cav_ids))
         with self.timers("voi"):
-            candidates, bc_rows, bc_voi = self.selection.update(snap, cav_rows, cav_ids, leader, SelectionInputs(
-                vehicle_index, rate_rows, self._last_u, heading_rel, self.perception.knowledge_age_s, self.stats,
-                self.long_slots))
+            candidates, bc_rows, bc_voi = self.selection.update(snap, cav_rows, leader, SelectionInputs(
+                vehicle_index, rate_rows, self._last_u, heading_rel, self.perception.knowledge_age_s,
+                self.perception.tracks, observers, self.rsu_pos_m, self.stats, self.long_slots))
         view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, heading_rel, candidates, bc_rows, bc_voi,
-                            self.config)
+                            self.config, known, relative, observers, vehicle_index)
         self.long_state = LongSlotState(view, vehicle_index, antenna, snap.velocity_mps, clusters, rate_rows)
         return view
 
@@ -189,8 +222,10 @@ class CoSimulation:
         with self.timers("traffic"):
             _, v_end, dq = self.dynamics.advance(
                 list(cav_ids), snap.speed_mps[cav_rows], snap.lateral_offset_m[cav_rows], snap.accel_mps2[cav_rows],
-                controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short)
+                controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short, controls.emergency)
         self._kinematics = (v_end, dq)
+        self._commanded = _Commanded(cav_ids, v_end, snap.lane_center_m[cav_rows] + snap.lateral_offset_m[cav_rows] + dq,
+                                     _edges(snap.lane_id[cav_rows]))
         self._last_u.set(state.vehicle_index[cav_rows], np.asarray(controls.u_mps2, float))
         state.broadcasts = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
         record = LongSlotRecord(snap.time_s, snap, state.vehicle_index, cav_rows, controls, view.leader,
@@ -218,11 +253,49 @@ class CoSimulation:
             self._roles.update(zip(new, snap.is_cav[snap.index_of(new)].tolist()))
         if ev.arrived:
             gone = list(ev.arrived)
-            self.perception.forget(self.registry.indices(gone))
+            index = self.registry.indices(gone)
+            self.perception.forget(index)
             self.dynamics.forget(gone)
-            self.selection.forget(gone)
-        self.stats.collisions += len(ev.collisions)
+            self.selection.forget(index)
+        self.stats.add_collisions(self._collisions.step(ev.collisions, self._roles))
         self.stats.teleports += len(ev.teleport_start)
+        self.stats.vehicle_seconds += snap.n_vehicles * self.long_slot_s
+
+    def _check_overrides(self, snap: TrafficSnapshot) -> None:
+        """MODEL 7.2 ``sumo_override_ratio``: CAVs whose realised speed or lateral road position after the step
+        differs from what the model gave for their command by more than :data:`OVERRIDE_SPEED_MPS` /
+        :data:`OVERRIDE_LATERAL_M`. The lateral position is compared while the CAV stays on one edge (across
+        junctions lanes are not comparable)."""
+        cmd = self._commanded
+        if cmd is None or not cmd.cav_ids:
+            return
+        rows = snap.index_of(list(cmd.cav_ids))
+        here = rows >= 0
+        if not here.any():
+            return
+        r = rows[here]
+        speed_off = np.abs(snap.speed_mps[r] - cmd.speed_mps[here]) > OVERRIDE_SPEED_MPS
+        same_edge = _edges(snap.lane_id[r]) == cmd.edge[here]
+        lateral = snap.lane_center_m[r] + snap.lateral_offset_m[r]
+        lateral_off = same_edge & (np.abs(lateral - cmd.lateral_m[here]) > OVERRIDE_LATERAL_M)
+        self.stats.override_checked += int(r.size)
+        self.stats.override_slots += int(np.count_nonzero(speed_off | lateral_off))
+
+    def _count_cutins(self, snap: TrafficSnapshot) -> None:
+        """MODEL 7.5 ``cutin_conflicts``: a CAV's predecessor is a new vehicle with Ξ < Ξ_th at that moment."""
+        cav_rows = np.flatnonzero(snap.is_cav)
+        ids = snap.ids[cav_rows]
+        lead = snap.leader_index[cav_rows]
+        before = np.array([self._leader_before.get(v, "") for v in ids.tolist()], dtype=object)
+        known = np.array([v in self._leader_before for v in ids.tolist()], bool)
+        has = lead >= 0
+        ttc = np.full(cav_rows.size, np.inf)
+        v = snap.speed_mps[cav_rows]
+        ttc[has] = safety.time_to_collision_s(snap.gap_m[cav_rows[has]], v[has], snap.speed_mps[lead[has]])
+        conflict = known & safety.cutin_conflicts(before, snap.leader_id[cav_rows], ttc,
+                                                  safety.risk_threshold_s(v, self.config.safety))
+        self.stats.cutin_conflicts += int(np.count_nonzero(conflict))
+        self._leader_before = dict(zip(ids.tolist(), snap.leader_id[cav_rows].tolist()))
 
     def _queue_broadcasts(self, snap: TrafficSnapshot, cav_rows: np.ndarray, controls: Controls,
                           bc_rows: np.ndarray) -> Broadcasts:
@@ -234,7 +307,7 @@ class CoSimulation:
         b_rows = bc_rows[pc, pk]
         u_b = np.asarray(controls.u_mps2, float)[np.searchsorted(cav_rows, b_rows)]
         return Broadcasts(pc, b_rows, np.ones(pc.size, bool), np.bincount(pc, minlength=cav_rows.size),
-                          v2x_estimates(snap, b_rows, u_b))
+                          v2x_states(snap, b_rows, u_b))
 
     # ------------------------------------------------------------------------------------------ slot t
     def prepare_short(self, t: int) -> ShortTermView:
@@ -303,10 +376,8 @@ class CoSimulation:
         target = pos[rows].copy()
         hdv = np.flatnonzero(~snap.is_cav[rows])
         if hdv.size:
-            hdv_rows = rows[hdv]
-            fresh, xy = self.perception.tracks.predict_xy(self.long_state.vehicle_index[hdv_rows],
-                                                          snap.time_s + elapsed, snap.heading_rad[hdv_rows],
-                                                          self.config.perception.max_age_s)
+            fresh, xy = self.perception.tracks.predict_position(self.long_state.vehicle_index[rows[hdv]],
+                                                                snap.time_s + elapsed, self.config.perception.max_age_s)
             target[hdv[fresh], :2] = xy[fresh]
         return target
 
@@ -361,7 +432,7 @@ class CoSimulation:
         """This slot's detections into the network's tracks, and the fused CRBs of each sensed vehicle (for the
         run's CRB statistics of delivered reports)."""
         index = vehicle_index[active]
-        valid = self.perception.tracks.ingest(time_s, outcome, index, snap.heading_rad[active], pos[active],
+        valid = self.perception.tracks.ingest(time_s, outcome, index, snap.length_m[active], snap.width_m[active],
                                               self.rsu_pos_m, doppler)
         if valid.size:
             det = np.flatnonzero(outcome.detected)
@@ -391,21 +462,22 @@ class CoSimulation:
         if pending.cav.size:
             sel = np.flatnonzero(pending.open & got[pending.cav])
             if sel.size:
-                self.perception.receive(vidx[cav_rows[pending.cav[sel]]], vidx[pending.rows[sel]],
-                                        pending.estimates.take(sel))
+                snap = self.long_state.view.snapshot
+                senders = pending.rows[sel]
+                self.perception.receive_broadcasts(vidx[cav_rows[pending.cav[sel]]], vidx[senders],
+                                                   pending.estimates[sel], snap.time_s, time_s,
+                                                   snap.length_m[senders], snap.width_m[senders])
                 pending.open[sel] = False
                 st.items_delivered += sel.size
         rsel = np.flatnonzero(got[rc])
         if rsel.size:
-            tgt_rows = candidates.rows[rc[rsel], rk[rsel]]
-            tgt_index = vidx[tgt_rows]
-            found, est = self.perception.tracks.lookup(tgt_index)
-            fresh = found & (time_s - est.time_s <= self.config.perception.max_age_s)
+            tgt_index = vidx[candidates.rows[rc[rsel], rk[rsel]]]
+            fresh = self.perception.receive_reports(vidx[cav_rows[rc[rsel]]], tgt_index, time_s,
+                                                    self.config.perception.max_age_s)
             st.items_delivered += int(rsel.size)
             st.items_empty += int(np.count_nonzero(~fresh))
             keep = np.flatnonzero(fresh)
             if keep.size:
-                self.perception.receive(vidx[cav_rows[rc[rsel][keep]]], tgt_index[keep], est.take(keep))
                 st.crb_theta_sum_rad2 += float(self._crb_theta.get(tgt_index[keep]).sum())
                 st.crb_d_sum_m2 += float(self._crb_d.get(tgt_index[keep]).sum())
                 st.hdv_estimates_delivered += keep.size
@@ -422,6 +494,15 @@ class CoSimulation:
         gap = safety.extrapolate_gap_m(snap.gap_m[rows], v, v_l, elapsed)
         truth = safety.evaluate(gap, v, v_l, cfg)
         self.truth.add(truth, cav_rows.size)
+        follower = snap.follower_index[cav_rows]
+        behind = follower >= 0
+        if behind.any():
+            v_f = snap.speed_mps[follower[behind]]
+            v_c = snap.speed_mps[cav_rows[behind]]
+            rear = safety.evaluate(safety.extrapolate_gap_m(snap.follower_gap_m[cav_rows[behind]], v_f, v_c, elapsed),
+                                   v_f, v_c, cfg)
+            self.stats.rear_instances += int(rear.risky.size)
+            self.stats.rear_risky += int(np.count_nonzero(rear.risky))
         own_speed = snap.speed_mps[cav_rows]
         known = np.isfinite(leader.gap_m) & np.isfinite(leader.speed_mps)
         gap_own = safety.extrapolate_gap_m(leader.gap_m[known], own_speed[known], leader.speed_mps[known], elapsed)

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Iterator, Protocol, Sequence
 
 import numpy as np
 
 from isac_cosim import safety
+from isac_cosim.safety import COLLISION_CLASSES, INVOLVEMENT
 from isac_cosim.sim.types import Candidates, Controls, LeaderView
 from isac_cosim.radio.allocation import Allocation
 from isac_cosim.radio.slot import RadioOutcome
@@ -103,10 +104,48 @@ class RunStats:
     voi_selected_sum_bits: float = 0.0
     voi_selected_count: int = 0
     collisions: int = 0
+    """Collision events (a colliding pair counts once per event, MODEL 7.5), split below by class and involvement."""
+    collisions_rear_end: int = 0
+    collisions_lateral: int = 0
+    collisions_junction: int = 0
+    collisions_other: int = 0
+    collisions_cav_hdv: int = 0
+    collisions_cav_cav: int = 0
+    collisions_hdv_hdv: int = 0
+    vehicle_seconds: float = 0.0
+    """Σ over long-term slots of (vehicles in the network) × Δ: the exposure behind collisions per vehicle-hour."""
     teleports: int = 0
+    cutin_conflicts: int = 0
+    rear_instances: int = 0
+    """(follower, CAV, short-term slot) instances with a follower (MODEL 7.5 rear CR)."""
+    rear_risky: int = 0
+    override_checked: int = 0
+    """CAV long-term slots in which SUMO's realisation could be compared with the commanded motion (MODEL 7.2)."""
+    override_slots: int = 0
+    """... of which SUMO's speed or lateral position differed from the model's by more than the tolerance."""
+
+    def __post_init__(self) -> None:
+        self._voi_chunks: list[np.ndarray] = []
 
     def counters(self) -> dict[str, float]:
-        return dict(self.__dict__)
+        """The counters (every field), by name."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def add_voi(self, bits: np.ndarray) -> None:
+        """Count the VoI of the items selected in one long-term slot (MODEL 8 ŝ_v). Values are kept at float32, the
+        precision of the log's ``/voi/scores``, so that replay recomputes the same distribution."""
+        values = np.asarray(bits, np.float32).ravel()
+        self._voi_chunks.append(values)
+        self.voi_selected_sum_bits += float(values.astype(np.float64).sum())
+        self.voi_selected_count += int(values.size)
+
+    def voi_distribution(self) -> dict[str, float]:
+        """Median, 90th and 99th percentile and maximum of the selected VoI [bit] (NaN without selections)."""
+        values = np.concatenate(self._voi_chunks).astype(np.float64) if self._voi_chunks else np.empty(0)
+        if values.size == 0:
+            return {k: float("nan") for k in ("median", "p90", "p99", "max")}
+        p50, p90, p99 = np.percentile(values, [50, 90, 99])
+        return {"median": float(p50), "p90": float(p90), "p99": float(p99), "max": float(values.max())}
 
     def add(self, delta: dict) -> None:
         for k, v in delta.items():
@@ -127,9 +166,24 @@ class RunStats:
             "detection_ratio": self.detected_pairs / self.sensed_pairs if self.sensed_pairs else nan,
             "voi_selected_mean_bits": (self.voi_selected_sum_bits / self.voi_selected_count
                                        if self.voi_selected_count else nan),
+            **{f"voi_selected_{k}_bits": v for k, v in self.voi_distribution().items()},
+            "voi_selected_count": self.voi_selected_count,
             "collisions": self.collisions,
+            "collisions_per_veh_h": self.collisions / (self.vehicle_seconds / 3600.0) if self.vehicle_seconds else 0.0,
+            **{f"collisions_{k}": getattr(self, f"collisions_{k}") for k in (*COLLISION_CLASSES, *INVOLVEMENT)},
+            "cutin_conflicts": self.cutin_conflicts,
+            "rear_cr_ratio": self.rear_risky / self.rear_instances if self.rear_instances else 0.0,
+            "rear_instances": self.rear_instances,
+            "sumo_override_ratio": self.override_slots / self.override_checked if self.override_checked else 0.0,
             "teleports": self.teleports,
         }
+
+    def add_collisions(self, events: list[tuple[str, str]]) -> None:
+        """Count collision events [(class, involvement)] (``safety.CollisionEvents``)."""
+        self.collisions += len(events)
+        for cls, who in events:
+            setattr(self, f"collisions_{cls}", getattr(self, f"collisions_{cls}") + 1)
+            setattr(self, f"collisions_{who}", getattr(self, f"collisions_{who}") + 1)
 
 
 @dataclass

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from isac_cosim.sim.perception import Estimates
 from isac_cosim.sim.types import LongTermView
 
 
@@ -22,15 +21,16 @@ class Broadcasts:
     for subscriber ``cav[q]`` (a position in the view's CAV order). An item stays ``open`` until a short-term slot
     delivers its subscriber's bundle.
 
-    cav, rows: (Q,) int64; open: (Q,) bool; count: (n_cav,) int64 items queued per CAV; estimates: the Q broadcast
-    states (exact, with the sender's acceleration command), None when Q = 0.
+    cav, rows: (Q,) int64; open: (Q,) bool; count: (n_cav,) int64 items queued per CAV; estimates: (Q, 6) the
+    broadcast states at τ (exact position and velocity, the sender's acceleration command; ``perception.v2x_states``),
+    None when Q = 0.
     """
 
     cav: np.ndarray
     rows: np.ndarray
     open: np.ndarray
     count: np.ndarray
-    estimates: Estimates | None = None
+    estimates: np.ndarray | None = None
 
     @classmethod
     def none(cls, n_cav: int) -> "Broadcasts":

@@ -24,15 +24,18 @@ from isac_cosim.traffic.snapshot import TrafficSnapshot
 
 @dataclass(frozen=True)
 class LeaderView:
-    """What each CAV believes about its predecessor (MODEL 7); arrays (n_cav,), NaN where unknown.
+    """What each CAV believes about its predecessor (MODEL 7.3): the nearest known vehicle ahead in its lane, from its
+    tracks; arrays (n_cav,), NaN (values) / inf (variances, age) where it knows none.
 
-    gap_m, gap_var_m2:         bumper-to-bumper gap estimate and its variance
-    speed_mps, speed_var_m2ps2: the leader's speed estimate and its variance
-    accel_mps2, accel_var_m2ps4: the leader's acceleration and its variance: exact from a V2X broadcast, from the
-                               network's track in an ISAC report; NaN/inf where neither reached the CAV (the
-                               on-board sensor measures gap and speed only)
-    age_s:                     age of the newest information used
-    source:                    (n_cav,) int8, bit 1 on-board, bit 2 V2X broadcast, bit 4 ISAC report
+    gap_m, gap_var_m2:           bumper-to-bumper gap estimate and its variance
+    speed_mps, speed_var_m2ps2:  the predecessor's speed along the lane and its variance
+    accel_mps2, accel_var_m2ps4: its acceleration along the lane and its variance (exact from a V2X broadcast, from
+                                 the track filter otherwise)
+    age_s:                       age of the newest information in the track
+    source:                      (n_cav,) int8, bit 1 on-board, bit 2 V2X broadcast, bit 4 ISAC report
+    lateral_speed_mps:           its speed across the lane (left positive)
+    index:                       (n_cav,) int64 stable vehicle index of the believed predecessor (−1: none); an
+                                 association by id (MODEL 7.3), so analyses can compare belief and truth
     """
 
     gap_m: np.ndarray
@@ -43,6 +46,8 @@ class LeaderView:
     age_s: np.ndarray
     source: np.ndarray
     accel_var_m2ps4: np.ndarray | None = None
+    lateral_speed_mps: np.ndarray | None = None
+    index: np.ndarray | None = None
 
 
 SOURCE_ONBOARD = 1
@@ -51,23 +56,118 @@ SOURCE_ISAC = 4
 
 
 @dataclass(frozen=True)
+class KnownVehicles:
+    """The tracks of a set of CAVs at one time, packed by pair and sorted by (CAV, target).
+
+    cav:          (P,) int64 position of the observing CAV in the caller's CAV order
+    target_index: (P,) int64 stable index of the tracked vehicle
+    x:            (P, 6) float64 state (x, y, ẋ, ẏ, ẍ, ÿ) predicted to the time asked for
+    p:            (P, 6, 6) float64 its covariance
+    length_m, width_m: (P,) float64 the vehicle's dimensions (measured with it)
+    source:       (P,) int8 bits of the sources that updated the track within the timeout (1 on-board, 2 V2X,
+                  4 ISAC)
+    age_s:        (P,) float64 time since the last update
+    """
+
+    cav: np.ndarray
+    target_index: np.ndarray
+    x: np.ndarray
+    p: np.ndarray
+    length_m: np.ndarray
+    width_m: np.ndarray
+    source: np.ndarray
+    age_s: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.cav.size)
+
+    def take(self, sel: np.ndarray) -> "KnownVehicles":
+        return KnownVehicles(self.cav[sel], self.target_index[sel], self.x[sel], self.p[sel], self.length_m[sel],
+                             self.width_m[sel], self.source[sel], self.age_s[sel])
+
+    @classmethod
+    def empty(cls) -> "KnownVehicles":
+        z, f = np.zeros(0, np.int64), np.zeros(0)
+        return cls(z, z, np.zeros((0, 6)), np.zeros((0, 6, 6)), f, f, np.zeros(0, np.int8), f)
+
+
+@dataclass(frozen=True)
+class Observers:
+    """The pose of n observing CAVs (their own state: exact), arrays (n,): centre ``xy_m`` (n, 2), lane direction
+    ``lane_heading_rad`` (heading minus the heading relative to the lane), ``lateral_offset_m`` from the lane centre,
+    ``lane_width_m``, ``length_m``, ``speed_mps`` (along the lane)."""
+
+    xy_m: np.ndarray
+    lane_heading_rad: np.ndarray
+    lateral_offset_m: np.ndarray
+    lane_width_m: np.ndarray
+    length_m: np.ndarray
+    speed_mps: np.ndarray
+
+    @classmethod
+    def of(cls, snap: TrafficSnapshot, cav_rows: np.ndarray, heading_rel_rad: np.ndarray) -> "Observers":
+        return cls(snap.pos_m[cav_rows, :2], snap.heading_rad[cav_rows] - heading_rel_rad,
+                   snap.lateral_offset_m[cav_rows], snap.lane_width_m[cav_rows], snap.length_m[cav_rows],
+                   snap.speed_mps[cav_rows])
+
+
+@dataclass(frozen=True)
+class Relative:
+    """Known vehicles in their observer's lane frame (MODEL 7.4), arrays (P,) aligned with ``KnownVehicles``.
+
+    gap_m:          bumper-to-bumper gap along the lane (target rear − observer front; negative when overlapping)
+    gap_var_m2:     its variance
+    lane_offset_m:  lateral offset of the target's centre from the observer's lane centre (left positive)
+    speed_mps:      the target's speed along the observer's lane; speed_var_m2ps2 its variance
+    lateral_speed_mps: its speed across the lane (left positive); lateral_speed_var_m2ps2
+    accel_mps2:     its acceleration along the lane; accel_var_m2ps4
+    """
+
+    gap_m: np.ndarray
+    gap_var_m2: np.ndarray
+    lane_offset_m: np.ndarray
+    speed_mps: np.ndarray
+    speed_var_m2ps2: np.ndarray
+    lateral_speed_mps: np.ndarray
+    lateral_speed_var_m2ps2: np.ndarray
+    accel_mps2: np.ndarray
+    accel_var_m2ps4: np.ndarray
+
+
+@dataclass(frozen=True)
 class Candidates:
-    """The HDVs a CAV may ask the RSUs to sense and report (MODEL 8), fixed for one long-term slot: the HDVs
-    ahead of it within Δq_th (``perception.share_range_m``) and ``perception.candidate_lateral_m`` of its axis
-    (its lane and the neighbouring ones: leaders and would-be cut-ins), smallest gap first.
+    """The HDVs the network offers each CAV to sense and report (MODEL 8), fixed for one long-term slot: the HDVs
+    in RSU coverage ahead of it or alongside within Δq_th (``perception.share_range_m``) and
+    ``perception.candidate_lateral_m`` of its axis (its lane and the neighbouring ones: predecessors and would-be
+    cut-ins), smallest gap first.
+
+    Which HDVs these are is the RSUs' acquisition (every vehicle in coverage is detected, MODEL 1: initial
+    acquisition is not modelled) and orders them by the network's estimate of the gap where it has a fresh track,
+    else by the acquisition's. Every other value is the network's knowledge: its fresh tracks (NaN / inf where it has
+    none), never the truth.
 
     rows:       (n_cav, C) int64, snapshot rows of candidate HDVs, smallest gap first, −1 where empty
-    distance_m: (n_cav, C) float64, bumper-to-bumper gap along the CAV's heading (inf where empty)
-    ahead:      (n_cav, C) bool, a candidate is present (every candidate is ahead)
-    voi_bits:   (n_cav, C) float64, short-term VoI estimate (NaN where not estimated)
+    distance_m: (n_cav, C) float64, bumper-to-bumper gap along the CAV's lane (negative alongside; inf where empty)
+    ahead:      (n_cav, C) bool, the candidate is ahead (gap ≥ 0), not alongside
+    tracked:    (n_cav, C) bool, the network has a fresh track of it
+    lateral_m:  (n_cav, C) float64, its offset from the CAV's lane centre (network track; NaN untracked)
+    speed_mps:  (n_cav, C) float64, its speed along the CAV's lane (network track; NaN untracked)
+    lateral_speed_mps: (n_cav, C) float64, toward the left (network track; NaN untracked)
+    voi_bits:   (n_cav, C) float64, short-term VoI estimate (NaN where not estimated: fallback rule)
     selected:   (n_cav, C) bool, VoI ≥ DL_th (MODEL 8 ŝ_v)
     age_s:      (n_cav, C) float64, age of the CAV's information about the candidate (inf if none)
-    ttc_s:      (n_cav, C) float64, ground-truth-free TTC estimate from the CAV's view (inf if not closing)
+    ttc_s:      (n_cav, C) float64, TTC from the CAV's own speed and the network's track (inf: not closing or
+                untracked)
     """
 
     rows: np.ndarray
     distance_m: np.ndarray
     ahead: np.ndarray
+    tracked: np.ndarray
+    lateral_m: np.ndarray
+    speed_mps: np.ndarray
+    lateral_speed_mps: np.ndarray
     voi_bits: np.ndarray
     selected: np.ndarray
     age_s: np.ndarray
@@ -88,10 +188,19 @@ class LongTermView:
     """(n_cav,) heading of each CAV relative to its lane (the actuation state ψ of MODEL 7)."""
     candidates: Candidates
     cav_broadcast_rows: np.ndarray
-    """(n_cav, B) int64 rows of CAVs whose broadcasts are candidates (leader first), −1 where empty."""
+    """(n_cav, B) int64 rows of CAVs whose broadcasts are candidates, −1 where empty: column 0 the nearest CAV ahead
+    in the CAV's lane (the network knows CAV states exactly), columns 1… the other nearest CAVs ahead or alongside."""
     cav_broadcast_voi_bits: np.ndarray
     """(n_cav, B) long-term VoI of those broadcasts (NaN where not estimated)."""
     config: Config
+    known: KnownVehicles = field(default=None)  # type: ignore[assignment]
+    """Each CAV's tracks at τ (MODEL 7.3): what its decisions may use about other vehicles."""
+    relative: Relative = field(default=None)  # type: ignore[assignment]
+    """``known`` in each CAV's lane frame (gaps, lane offsets, speeds along the lane)."""
+    observers: Observers = field(default=None)  # type: ignore[assignment]
+    """The CAVs' own poses (exact: a CAV knows itself)."""
+    vehicle_index: np.ndarray = field(default=None)  # type: ignore[assignment]
+    """(V,) int64 stable index of every snapshot row (``KnownVehicles.target_index`` refers to it)."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +211,9 @@ class Controls:
     alpha_rad: np.ndarray
     subscribe: np.ndarray | None = None
     """(n_cav, B) bool: which candidate CAV broadcasts each CAV receives this long-term slot (None = none)."""
+    emergency: np.ndarray | None = None
+    """(n_cav,) bool: the emergency rule of MODEL 7.4 fired; only these CAVs may brake beyond ``accel_min`` (down to
+    ``traffic.dynamics.emergency_accel_mps2``). None = none."""
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ class FakeVehicle:
     x_m: float = 0.0
     speed_mps: float = 10.0
     length_m: float = 4.5
+    width_m: float = 1.8
     desired_speed_mps: float = 13.89
     speed_profile: Callable[[float], float] | None = None
 
@@ -68,6 +69,9 @@ class FakeBackend:
 
     def step(self) -> TrafficSnapshot:
         return self._advance(first=False)
+
+    def _followers(self) -> dict[str, tuple[str, float]]:
+        return {front: (back, gap) for back, (front, gap) in self._leaders().items()}
 
     def _leaders(self) -> dict[str, tuple[str, float]]:
         out: dict[str, tuple[str, float]] = {}
@@ -115,7 +119,8 @@ class FakeBackend:
             fv = self._pending.pop(0)
             self._active[fv.vehicle_id] = dict(
                 id=fv.vehicle_id, cav=fv.is_cav, lane=fv.lane, x=fv.x_m + fv.length_m, lat=0.0,
-                speed=fv.speed_mps, length=fv.length_m, desired=fv.desired_speed_mps, profile=fv.speed_profile)
+                speed=fv.speed_mps, length=fv.length_m, width=fv.width_m, desired=fv.desired_speed_mps,
+                profile=fv.speed_profile)
             departed.append(fv.vehicle_id)
         return self._snapshot(TrafficEvents(tuple(departed), tuple(arrived)), accel)
 
@@ -124,6 +129,7 @@ class FakeBackend:
         n = len(states)
         ids = np.array([s["id"] for s in states], dtype=object)
         leaders = self._leaders()
+        followers = self._followers()
         leader_id = np.array([leaders.get(s["id"], ("", math.inf))[0] for s in states], dtype=object)
         gap = np.array([leaders.get(s["id"], ("", math.inf))[1] for s in states], float)
         lookup = {vid: i for i, vid in enumerate(ids.tolist())}
@@ -141,4 +147,11 @@ class FakeBackend:
             lane_index=np.array([s["lane"] for s in states], np.int64),
             lateral_offset_m=np.array([s["lat"] for s in states], float), length_m=length,
             leader_index=np.array([lookup.get(l, -1) for l in leader_id.tolist()], np.int64), leader_id=leader_id,
-            gap_m=gap, allowed_speed_mps=np.array([s["desired"] for s in states], float), events=events)
+            gap_m=gap, allowed_speed_mps=np.array([s["desired"] for s in states], float),
+            width_m=np.array([s["width"] for s in states], float),
+            lane_center_m=(np.array([s["lane"] for s in states], float) + 0.5) * self.lane_width_m,
+            lane_width_m=np.full(n, self.lane_width_m),
+            tls_distance_m=np.full(n, math.inf), tls_state=np.full(n, "", dtype=object),
+            follower_index=np.array([lookup.get(followers.get(s["id"], ("", 0.0))[0], -1) for s in states], np.int64),
+            follower_gap_m=np.array([followers.get(s["id"], ("", math.inf))[1] for s in states], float),
+            events=events)

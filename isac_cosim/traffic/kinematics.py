@@ -51,10 +51,12 @@ class Trajectory:
         return KinematicState(self.x_m[-1], self.y_m[-1], self.psi_rad[-1], self.speed_mps[-1], self.accel_mps2[-1])
 
 
-def clip_controls(u_mps2: np.ndarray, alpha_rad: np.ndarray, dyn: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Project commands onto MODEL 7's bounds. Shapes (n,)."""
-    return (np.clip(u_mps2, dyn.accel_min_mps2, dyn.accel_max_mps2),
-            np.clip(alpha_rad, -dyn.steer_max_rad, dyn.steer_max_rad))
+def clip_controls(u_mps2: np.ndarray, alpha_rad: np.ndarray, dyn: DynamicsConfig,
+                  emergency: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Project commands onto MODEL 7.1's bounds: u ∈ [accel_min, accel_max], or down to ``emergency_accel_mps2``
+    where ``emergency`` (n,) is set (the rule of MODEL 7.4); |α| ≤ α_max. Shapes (n,)."""
+    low = dyn.accel_min_mps2 if emergency is None else np.where(emergency, dyn.emergency_accel_mps2, dyn.accel_min_mps2)
+    return (np.clip(u_mps2, low, dyn.accel_max_mps2), np.clip(alpha_rad, -dyn.steer_max_rad, dyn.steer_max_rad))
 
 
 def _speed_and_integral(speed: np.ndarray, accel: np.ndarray, u: np.ndarray, tau_s: float | np.ndarray, lag_s: float
@@ -69,7 +71,7 @@ def _speed_and_integral(speed: np.ndarray, accel: np.ndarray, u: np.ndarray, tau
 
 
 def integrate(start: KinematicState, u_mps2: np.ndarray, alpha_rad: np.ndarray, slot_s: float, n_short: int,
-              dyn: DynamicsConfig) -> Trajectory:
+              dyn: DynamicsConfig, emergency: np.ndarray | None = None) -> Trajectory:
     """Integrate MODEL 7 for one long-term slot of ``n_short`` short-term slots of ``slot_s``/``n_short`` each.
 
     ``u_mps2`` and ``alpha_rad`` (n,) are clipped to their bounds and held constant. The longitudinal part
@@ -77,14 +79,15 @@ def integrate(start: KinematicState, u_mps2: np.ndarray, alpha_rad: np.ndarray, 
     uses Simpson's rule on the exact ϑ and ψ. The speed bounds are applied at the end of each short-term slot.
     Returns the state at the end of every short-term slot, shape (T, n) per quantity.
     """
-    u, alpha = clip_controls(np.asarray(u_mps2, float), np.asarray(alpha_rad, float), dyn)
+    u, alpha = clip_controls(np.asarray(u_mps2, float), np.asarray(alpha_rad, float), dyn, emergency)
     k = np.tan(alpha) / dyn.length_m
     h = slot_s / n_short
     x = np.asarray(start.x_m, float).copy()
     y = np.asarray(start.y_m, float).copy()
     psi = np.asarray(start.psi_rad, float).copy()
     speed = np.asarray(start.speed_mps, float).copy()
-    accel = np.clip(np.asarray(start.accel_mps2, float), dyn.accel_min_mps2, dyn.accel_max_mps2)
+    accel = np.clip(np.asarray(start.accel_mps2, float), min(dyn.emergency_accel_mps2, dyn.accel_min_mps2),
+                    dyn.accel_max_mps2)
     out = np.empty((5, n_short) + x.shape)
     for t in range(n_short):
         v_mid, _, s_mid = _speed_and_integral(speed, accel, u, 0.5 * h, dyn.lag_s)
@@ -135,10 +138,10 @@ class CavDynamics:
 
     def advance(self, vehicle_ids: list[str], speed_mps: np.ndarray, lateral_offset_m: np.ndarray,
                 realised_accel_mps2: np.ndarray, u_mps2: np.ndarray, alpha_rad: np.ndarray, slot_s: float,
-                n_short: int) -> tuple[Trajectory, np.ndarray, np.ndarray]:
+                n_short: int, emergency: np.ndarray | None = None) -> tuple[Trajectory, np.ndarray, np.ndarray]:
         """Integrate one long-term slot. Returns (trajectory (T, n), target speed (n,), lateral shift (n,))."""
         start = self.state_of(vehicle_ids, speed_mps, lateral_offset_m, realised_accel_mps2)
-        traj = integrate(start, u_mps2, alpha_rad, slot_s, n_short, self.dyn)
+        traj = integrate(start, u_mps2, alpha_rad, slot_s, n_short, self.dyn, emergency)
         end = traj.final()
         self._accel.update(zip(vehicle_ids, end.accel_mps2.tolist()))
         self._psi.update(zip(vehicle_ids, end.psi_rad.tolist()))

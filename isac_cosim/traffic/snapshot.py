@@ -47,9 +47,19 @@ class TrafficSnapshot:
     * ``gap_m``: (V,) float64, bumper-to-bumper gap to the leader Δq (MODEL 7), +inf if none.
     * ``allowed_speed_mps``: (V,) float64, the speed SUMO would drive freely (lane limit × speed factor, vType
       maximum); NaN where not queried.
+    * ``width_m``: (V,) float64, vehicle width (with ``length_m`` the rectangle that occludes, MODEL 7.3).
+    * ``lane_center_m``: (V,) float64, lateral coordinate of the centre of the vehicle's lane, measured from the
+      right edge of its edge (lane 0); ``lane_center_m + lateral_offset_m`` is the vehicle's lateral position on
+      the road, continuous across lane changes. ``lane_width_m``: (V,) float64, the width of its lane (map data).
+    * ``tls_distance_m``: (V,) float64, distance to the stop line of the next traffic light on the route, +inf if
+      none; ``tls_state``: (V,) object, its signal ('r', 'y', 'g', 'G', ...; '' if none). Signal phase and timing
+      reach CAVs over V2X (MODEL 7.2); HDV rows hold +inf / ''.
+    * ``follower_index``: (V,) int64, row of the nearest vehicle behind in the same lane (−1 if none);
+      ``follower_gap_m``: (V,) float64, its bumper-to-bumper gap (+inf if none). Queried for CAVs (the rear CR ratio
+      of MODEL 7.5).
 
-    Leaders and allowed speeds are queried for CAVs (the vehicles whose safety is measured, MODEL 7); HDV rows
-    hold −1 / '' / +inf / NaN there.
+    Leaders, followers, allowed speeds and traffic lights are queried for CAVs (the vehicles whose safety is
+    measured, MODEL 7); HDV rows hold −1 / '' / +inf / NaN there.
     """
 
     time_s: float
@@ -68,6 +78,13 @@ class TrafficSnapshot:
     leader_id: np.ndarray
     gap_m: np.ndarray
     allowed_speed_mps: np.ndarray
+    width_m: np.ndarray
+    lane_center_m: np.ndarray
+    lane_width_m: np.ndarray
+    tls_distance_m: np.ndarray
+    tls_state: np.ndarray
+    follower_index: np.ndarray
+    follower_gap_m: np.ndarray
     events: TrafficEvents = field(default_factory=TrafficEvents)
 
     @property
@@ -92,8 +109,9 @@ def empty_snapshot(time_s: float = 0.0) -> TrafficSnapshot:
     """A snapshot with no vehicles."""
     o = np.empty(0, dtype=object)
     f = np.empty(0)
-    return TrafficSnapshot(time_s, o, np.empty(0, bool), o, np.empty((0, 3)), f, f, f, o, np.empty(0, np.int64), f, f,
-                           np.empty(0, np.int64), o, f, f)
+    i = np.empty(0, np.int64)
+    return TrafficSnapshot(time_s, o, np.empty(0, bool), o, np.empty((0, 3)), f, f, f, o, i, f, f, i, o, f, f, f, f, f,
+                           f, o, i, f)
 
 
 def leader_rows(ids: np.ndarray, leader_id: np.ndarray) -> np.ndarray:

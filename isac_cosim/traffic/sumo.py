@@ -22,9 +22,11 @@ from isac_cosim.traffic.roles import RoleMarker
 from isac_cosim.traffic.scenario import Scenario
 from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot, leader_rows
 
-CAV_LANE_CHANGE_MODE = 0b0101_0000_0001
-"""Strategic lane changes only (the route must be followed), no cooperative/speed-gain/keep-right changes, and
-TraCI's sublane requests are executed while avoiding immediate collisions (SUMO lane-change-mode bits)."""
+CAV_LANE_CHANGE_MODE = 0b0000_0000_0001
+"""SUMO lane-change-mode bits for CAVs (MODEL 7.2): strategic lane changes only where the route needs them and they
+do not conflict with TraCI (counted by ``sumo_override_ratio`` when they happen), no cooperative, speed-gain,
+keep-right or sublane-alignment changes of SUMO's own, and TraCI's sublane requests executed without SUMO's
+collision avoidance (bits 8-9 = 0): SUMO does not veto a CAV's lateral command from the ground truth."""
 
 _ACTIVE: list["SumoBackend"] = []
 
@@ -46,6 +48,7 @@ class SumoBackend:
     def __init__(self, scenario: Scenario, roles: RoleMarker, *, seed: int, step_length_s: float,
                  lateral_resolution_m: float | None, cav_speed_mode: int = 25, collision_action: str = "warn",
                  car_following: str = "", warmup_s: float = 0.0, leader_lookahead_m: float = 200.0,
+                 follower_lookback_m: float = 100.0,
                  cav_max_speed_lat_mps: float = 5.0, extra_args: Sequence[str] = (), log_file: Path | None = None):
         self.scenario = scenario
         self.roles = roles
@@ -58,12 +61,14 @@ class SumoBackend:
         self.car_following = car_following
         self.warmup_s = warmup_s
         self.leader_lookahead_m = leader_lookahead_m
+        self.follower_lookback_m = follower_lookback_m
         self.cav_max_speed_lat_mps = cav_max_speed_lat_mps
         self.extra_args = tuple(extra_args)
         self.log_file = log_file
         self._cav: dict[str, bool] = {}
         self._vtype: dict[str, str] = {}
         self._min_gap: dict[str, float] = {}
+        self._lane_centre: dict[str, tuple[float, float]] = {}
         self._running = False
         self.time_s = scenario.begin_s
 
@@ -76,7 +81,8 @@ class SumoBackend:
                "--route-files", ",".join(str(p) for p in self.scenario.route_files),
                "--seed", str(self.seed), "--step-length", repr(self.step_length_s),
                "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
-               "--collision.action", self.collision_action]
+               "--collision.action", self.collision_action, "--collision.check-junctions", "true",
+               "--collision.mingap-factor", "0"]
         if self.lateral_resolution_m:
             cmd += ["--lateral-resolution", repr(self.lateral_resolution_m)]
         if self.car_following:
@@ -98,7 +104,7 @@ class SumoBackend:
         self._running = True
         c = ls.constants if hasattr(ls, "constants") else ls
         self._vars = [c.VAR_POSITION3D, c.VAR_SPEED, c.VAR_ACCELERATION, c.VAR_ANGLE, c.VAR_LANE_ID,
-                      c.VAR_LANE_INDEX, c.VAR_LANEPOSITION_LAT, c.VAR_LENGTH]
+                      c.VAR_LANE_INDEX, c.VAR_LANEPOSITION_LAT, c.VAR_LENGTH, c.VAR_WIDTH]
         self._cav_vars = self._vars + [c.VAR_ALLOWED_SPEED]
         self._c = c
         ls.simulation.subscribe([c.VAR_DEPARTED_VEHICLES_IDS, c.VAR_ARRIVED_VEHICLES_IDS,
@@ -136,10 +142,10 @@ class SumoBackend:
             cav = self.roles.is_cav(vid, vtype)
             self._cav[vid] = cav
             self._vtype[vid] = vtype
+            self._min_gap[vid] = veh.getMinGap(vid)
             if cav:
                 veh.subscribe(vid, self._cav_vars)
                 veh.subscribeLeader(vid, self.leader_lookahead_m)
-                self._min_gap[vid] = veh.getMinGap(vid)
                 veh.setSpeedMode(vid, self.cav_speed_mode)
                 if self.lateral_enabled:
                     veh.setLaneChangeMode(vid, CAV_LANE_CHANGE_MODE)
@@ -183,13 +189,28 @@ class SumoBackend:
         leader_id = np.full(n, "", dtype=object)
         gap = np.full(n, math.inf)
         allowed = np.full(n, math.nan)
+        follower_id = np.full(n, "", dtype=object)
+        follower_gap = np.full(n, math.inf)
+        tls_dist = np.full(n, math.inf)
+        tls_state = np.full(n, "", dtype=object)
+        veh = _libsumo().vehicle
         for i in np.flatnonzero(is_cav):
             r = rows[i]
+            vid = ids_list[i]
             lead = r.get(c.VAR_LEADER)
             if lead and lead[0]:
                 leader_id[i] = lead[0]
-                gap[i] = lead[1] + self._min_gap.get(ids_list[i], 0.0)
+                gap[i] = lead[1] + self._min_gap.get(vid, 0.0)
             allowed[i] = r[c.VAR_ALLOWED_SPEED]
+            follower, f_gap = veh.getFollower(vid, self.follower_lookback_m)
+            if follower:
+                follower_id[i] = follower
+                follower_gap[i] = f_gap + self._min_gap.get(follower, 0.0)
+            tls = veh.getNextTLS(vid)
+            if tls:
+                tls_dist[i] = tls[0][2]
+                tls_state[i] = tls[0][3]
+        lane_ids = [r[c.VAR_LANE_ID] for r in rows]
         return TrafficSnapshot(
             time_s=self.time_s, ids=ids, is_cav=is_cav,
             vtype=np.array([self._vtype.get(v, "") for v in ids_list], dtype=object),
@@ -197,12 +218,29 @@ class SumoBackend:
             speed_mps=np.fromiter((r[c.VAR_SPEED] for r in rows), float, n),
             accel_mps2=np.fromiter((r[c.VAR_ACCELERATION] for r in rows), float, n),
             heading_rad=heading,
-            lane_id=np.array([r[c.VAR_LANE_ID] for r in rows], dtype=object),
+            lane_id=np.array(lane_ids, dtype=object),
             lane_index=np.fromiter((r[c.VAR_LANE_INDEX] for r in rows), np.int64, n),
             lateral_offset_m=np.fromiter((r[c.VAR_LANEPOSITION_LAT] for r in rows), float, n),
             length_m=length,
             leader_index=leader_rows(ids, leader_id),
-            leader_id=leader_id, gap_m=gap, allowed_speed_mps=allowed, events=events)
+            leader_id=leader_id, gap_m=gap, allowed_speed_mps=allowed,
+            width_m=np.fromiter((r[c.VAR_WIDTH] for r in rows), float, n),
+            lane_center_m=np.fromiter((self._lane_geometry(k)[0] for k in lane_ids), float, n),
+            lane_width_m=np.fromiter((self._lane_geometry(k)[1] for k in lane_ids), float, n),
+            tls_distance_m=tls_dist, tls_state=tls_state, follower_index=leader_rows(ids, follower_id),
+            follower_gap_m=follower_gap, events=events)
+
+    def _lane_geometry(self, lane_id: str) -> tuple[float, float]:
+        """(lateral coordinate of a lane's centre from the right edge of its edge, lane width), cached per lane."""
+        geometry = self._lane_centre.get(lane_id)
+        if geometry is None:
+            lane = _libsumo().lane
+            edge = lane.getEdgeID(lane_id)
+            index = int(lane_id.rsplit("_", 1)[1]) if "_" in lane_id else 0
+            below = sum(lane.getWidth(f"{edge}_{k}") for k in range(index))
+            width = lane.getWidth(lane_id)
+            geometry = self._lane_centre[lane_id] = (below + 0.5 * width, width)
+        return geometry
 
     def apply(self, vehicle_ids: Sequence[str], speed_mps: np.ndarray, lateral_shift_m: np.ndarray) -> None:
         veh = _libsumo().vehicle

@@ -1,11 +1,12 @@
-"""Candidate searches of ``selection.py`` against brute force over every pair."""
+"""Candidate and neighbour searches (``selection.py``, ``neighbours.py``) against brute force over every pair."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from isac_cosim.sim.selection import ahead_candidates, nearest, x_window
+from isac_cosim.sim.neighbours import nearest, x_window
+from isac_cosim.sim.selection import candidate_hdvs
 
 
 def _brute_ahead(cav_xy, h, cav_len, hdv_xy, hdv_len, k, max_gap, max_lat):
@@ -17,7 +18,7 @@ def _brute_ahead(cav_xy, h, cav_len, hdv_xy, hdv_len, k, max_gap, max_lat):
             along = d @ h[i]
             lateral = d[1] * h[i, 0] - d[0] * h[i, 1]
             gap = along - 0.5 * (cav_len[i] + hdv_len[j])
-            if 0 <= gap <= max_gap and abs(lateral) <= max_lat:
+            if -(cav_len[i] + hdv_len[j]) <= gap <= max_gap and abs(lateral) <= max_lat:
                 found.append((gap, j))
         found.sort()
         found = found[:k] + [(np.inf, -1)] * (k - min(k, len(found)))
@@ -27,7 +28,7 @@ def _brute_ahead(cav_xy, h, cav_len, hdv_xy, hdv_len, k, max_gap, max_lat):
 
 
 @pytest.mark.parametrize("seed, n_cav, n_hdv, k", [(0, 40, 60, 8), (1, 5, 3, 8), (2, 30, 200, 2), (3, 1, 0, 4)])
-def test_ahead_candidates_equal_brute_force(seed, n_cav, n_hdv, k):
+def test_candidates_ahead_or_alongside_equal_brute_force(seed, n_cav, n_hdv, k):
     rng = np.random.default_rng(seed)
     # a 600 m road along x with lanes 4 m apart, plus a crossing road along y (junction traffic)
     def place(n):
@@ -39,10 +40,11 @@ def test_ahead_candidates_equal_brute_force(seed, n_cav, n_hdv, k):
         return xy, np.stack([np.cos(ang), np.sin(ang)], axis=1), rng.uniform(4, 14, n)
     cav_xy, h, cav_len = place(n_cav)
     hdv_xy, _, hdv_len = place(n_hdv)
-    idx, gap = ahead_candidates(cav_xy, h, cav_len, hdv_xy, hdv_len, k, 100.0, 6.0)
+    idx, gap = candidate_hdvs(cav_xy, h, cav_len, hdv_xy, hdv_len, k, 100.0, 6.0)
     ref_idx, ref_gap = _brute_ahead(cav_xy, h, cav_len, hdv_xy, hdv_len, k, 100.0, 6.0)
     np.testing.assert_array_equal(idx, ref_idx)
     np.testing.assert_allclose(gap, ref_gap, rtol=1e-12)
+    assert (gap[np.isfinite(gap)] < 0).any() or n_hdv < 10, "vehicles alongside are candidates"
 
 
 @pytest.mark.parametrize("seed, n, m, k", [(0, 50, 50, 5), (1, 20, 300, 3), (2, 4, 2, 5)])

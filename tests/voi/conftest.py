@@ -52,18 +52,21 @@ class LinearGaussian:
         cross = joint[np.ix_(y, given)]
         return joint[np.ix_(y, y)] - cross @ np.linalg.solve(joint[np.ix_(given, given)], cross.T)
 
-    def mutual_information_bits(self) -> float:
-        """I(y; x_c | x_v) = ½ log₂(det Σ_{y|x_v} / det Σ_{y|x_v,x_c})."""
-        dx, dc, _ = self.dims
-        own = self.conditional_cov(np.arange(dx))
-        both = self.conditional_cov(np.arange(dx + dc))
+    def mutual_information_bits(self, floor: np.ndarray | None = None) -> float:
+        """I(y; x_c | x_v) = ½ log₂(det Σ_{y|x_v} / det Σ_{y|x_v,x_c}); with ``floor`` φ, the MODEL 8 closed form
+        ½ log₂(det(Σ_{y|x_v} + Φ) / det(Σ_{y|x_v,x_c} + Φ)), Φ = diag(φ²)."""
+        dx, dc, dy = self.dims
+        phi = np.zeros((dy, dy)) if floor is None else np.diag(np.asarray(floor) ** 2)
+        own = self.conditional_cov(np.arange(dx)) + phi
+        both = self.conditional_cov(np.arange(dx + dc)) + phi
         return 0.5 * np.log2(np.linalg.det(own) / np.linalg.det(both))
 
-    def ratio_bits(self) -> float:
-        """E[log₂ p(y|x_c) − log₂ p(y|x_v)] = ½ log₂(det Σ_{y|x_v} / det Σ_{y|x_c})."""
-        dx, dc, _ = self.dims
-        own = self.conditional_cov(np.arange(dx))
-        cand = self.conditional_cov(np.arange(dx, dx + dc))
+    def ratio_bits(self, floor: np.ndarray | None = None) -> float:
+        """½ log₂(det(Σ_{y|x_v} + Φ) / det(Σ_{y|x_c} + Φ)) (the paper's ratio variant; Φ = 0 without a floor)."""
+        dx, dc, dy = self.dims
+        phi = np.zeros((dy, dy)) if floor is None else np.diag(np.asarray(floor) ** 2)
+        own = self.conditional_cov(np.arange(dx)) + phi
+        cand = self.conditional_cov(np.arange(dx, dx + dc)) + phi
         return 0.5 * np.log2(np.linalg.det(own) / np.linalg.det(cand))
 
     def sample(self, rng: np.random.Generator, n_windows: int, window: int):

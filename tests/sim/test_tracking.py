@@ -1,0 +1,160 @@
+"""The batched Kalman tracks (``sim/tracking.py``) and the network's tracks (``sim/network.py``) against closed forms,
+batch least squares and Monte Carlo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from isac_cosim.sim import tracking
+from isac_cosim.sim.network import NetworkTracks
+
+
+def test_prediction_is_constant_acceleration_motion_with_white_jerk_noise():
+    x = np.array([[1.0, -2.0, 3.0, 0.5, -0.4, 0.2]])
+    p = np.zeros((1, 6, 6))
+    dt = np.array([2.0])
+    xp, pp = tracking.predict(x, p, dt, jerk_psd=0.7)
+    np.testing.assert_allclose(xp[0, :2], x[0, :2] + 2.0 * x[0, 2:4] + 0.5 * 4.0 * x[0, 4:6])
+    np.testing.assert_allclose(xp[0, 2:4], x[0, 2:4] + 2.0 * x[0, 4:6])
+    np.testing.assert_allclose(pp[0, 0, 0], 0.7 * 2.0**5 / 20)
+    np.testing.assert_allclose(pp[0, 4, 4], 0.7 * 2.0)
+    np.testing.assert_allclose(pp[0, 0, 1], 0.0, atol=1e-15)
+    f = tracking.transition(dt)
+    full = f @ np.eye(6)[None] @ f.transpose(0, 2, 1) + tracking.process_noise(dt, 0.7)
+    np.testing.assert_allclose(tracking.predict(x, np.eye(6)[None], dt, 0.7)[1], full, atol=1e-12)
+
+
+def test_white_jerk_noise_matches_monte_carlo():
+    """Q of MODEL 7.3's CA model: integrate white jerk of spectral density q over 1 s in fine steps."""
+    rng = np.random.default_rng(0)
+    q, n, steps = 2.0, 4000, 400
+    h = 1.0 / steps
+    state = np.zeros((n, 3))
+    for _ in range(steps):
+        jerk = rng.normal(0.0, np.sqrt(q / h), n)
+        state[:, 0] += state[:, 1] * h + 0.5 * state[:, 2] * h * h
+        state[:, 1] += state[:, 2] * h
+        state[:, 2] += jerk * h
+    expect = tracking.process_noise(np.array([1.0]), q)[0][0::2, 0::2]
+    np.testing.assert_allclose(np.cov(state.T), expect, rtol=0.1, atol=0.01)
+
+
+def test_kalman_update_equals_batch_least_squares_for_a_static_state():
+    """Many position-velocity measurements of a constant-velocity target, no process noise: the filter's estimate
+    equals the weighted least-squares fit of all measurements at once."""
+    rng = np.random.default_rng(1)
+    truth = np.array([10.0, -5.0, 2.0, 1.0, 0.0, 0.0])
+    times = np.arange(0.0, 2.0, 0.1)
+    x, p = tracking.initial(np.array([[0.0, 0.0]]), np.eye(2)[None] * 1e6, np.zeros((1, 2)),
+                            np.eye(2)[None] * 1e6, 0.0, 1e-12)
+    t_prev = 0.0
+    rows, zs, ws = [], [], []
+    for t in times:
+        x, p = tracking.predict(x, p, np.array([t - t_prev]), 1e-12)
+        t_prev = t
+        pos = truth[:2] + truth[2:4] * t
+        z = np.concatenate([pos, truth[2:4]]) + rng.normal(0, [0.5, 0.5, 0.1, 0.1])
+        r = np.diag([0.25, 0.25, 0.01, 0.01])[None]
+        x, p = tracking.update(x, p, z[None], tracking.H_POSITION_VELOCITY, r)
+        rows += [[1, 0, t, 0], [0, 1, 0, t], [0, 0, 1, 0], [0, 0, 0, 1]]
+        zs += list(z)
+        ws += [1 / 0.25, 1 / 0.25, 1 / 0.01, 1 / 0.01]
+    a, w = np.array(rows, float), np.array(ws)
+    theta = np.linalg.solve(a.T @ (w[:, None] * a), a.T @ (w * np.array(zs)))
+    t_end = times[-1]
+    np.testing.assert_allclose(x[0, :2], theta[:2] + theta[2:4] * t_end, atol=1e-4)
+    np.testing.assert_allclose(x[0, 2:4], theta[2:4], atol=1e-5)
+
+
+def test_the_filter_is_consistent_on_simulated_ca_motion():
+    """NEES of the position over many independent tracks ≈ its dimension (2) when the model is right."""
+    rng = np.random.default_rng(2)
+    n, q, dt = 2000, 2.0, 0.1
+    truth = np.zeros((n, 6))
+    truth[:, 2] = 10.0
+    x, p = tracking.initial(truth[:, :2] + rng.normal(0, 0.3, (n, 2)), np.eye(2)[None].repeat(n, 0) * 0.09,
+                            None, None, 4.0, 4.0)
+    x[:, 2] = 10.0
+    for _ in range(50):
+        fine = 20
+        for _ in range(fine):
+            h = dt / fine
+            jerk = rng.normal(0.0, np.sqrt(q / h), (n, 2))
+            truth[:, 0:2] += truth[:, 2:4] * h + 0.5 * truth[:, 4:6] * h * h
+            truth[:, 2:4] += truth[:, 4:6] * h
+            truth[:, 4:6] += jerk * h
+        x, p = tracking.predict(x, p, np.full(n, dt), q)
+        z = truth[:, :2] + rng.normal(0, 0.3, (n, 2))
+        x, p = tracking.update(x, p, z, tracking.H_POSITION, np.eye(2)[None].repeat(n, 0) * 0.09)
+    err = x[:, :2] - truth[:, :2]
+    nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(p[:, :2, :2]), err)
+    assert nees.mean() == pytest.approx(2.0, rel=0.12)
+    err_v = x[:, 2:4] - truth[:, 2:4]
+    nees_v = np.einsum("ni,nij,nj->n", err_v, np.linalg.inv(p[:, 2:4, 2:4]), err_v)
+    assert nees_v.mean() == pytest.approx(2.0, rel=0.15)
+
+
+def test_scalar_update_equals_the_general_update():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(20, 6, 6))
+    p = a @ a.transpose(0, 2, 1) + np.eye(6)
+    x, h, z, r = rng.normal(size=(20, 6)), rng.normal(size=(20, 6)), rng.normal(size=20), rng.uniform(0.5, 2, 20)
+    x1, p1 = tracking.update(x, p, z[:, None], h[:, None, :], r[:, None, None])
+    x2, p2 = tracking.update_scalar(x, p, z, h, r)
+    np.testing.assert_allclose(x1, x2, atol=1e-10)
+    np.testing.assert_allclose(p1, p2, atol=1e-10)
+
+
+def test_along_track_projection():
+    x = np.array([[3.0, 4.0, 1.0, 0.0, 0.0, 2.0]])
+    p = np.diag([1.0, 4.0, 1.0, 1.0, 1.0, 1.0])[None]
+    f = tracking.along_track(x, p, np.array([np.pi / 2]))
+    assert f["s_m"][0] == pytest.approx(4.0) and f["q_m"][0] == pytest.approx(-3.0)
+    assert f["vs_mps"][0] == pytest.approx(0.0, abs=1e-12) and f["aq_mps2"][0] == pytest.approx(0.0, abs=1e-12)
+    assert f["as_mps2"][0] == pytest.approx(2.0)
+    assert f["s_m_var"][0] == pytest.approx(4.0) and f["q_m_var"][0] == pytest.approx(1.0)
+
+
+class _Outcome:
+    """The fields of a RadioOutcome the network tracks read, for one vehicle sensed by two RSUs."""
+
+    def __init__(self, xy, cov, rsu, vr, var_vr):
+        self.est_valid = np.array([True])
+        self.est_xy_m = xy[None]
+        self.est_cov_xy_m2 = cov[None]
+        self.detected = np.array([True, True])
+        self.pair_veh = np.array([0, 0])
+        self.pair_rsu = np.array(rsu)
+        self.vr_hat_mps = np.array(vr)
+        self.var_vr_m2ps2 = np.array(var_vr)
+
+
+def test_network_tracks_recover_the_velocity_from_two_rsus_radial_speeds():
+    """A vehicle at 12 m/s along x, 20 m beside the road, sensed every 10 ms by two RSUs at ±60 m: the radial speeds
+    v_r = −ℓᵀv of both lines of sight determine the 2-D velocity; the track converges to it, consistently."""
+    rng = np.random.default_rng(4)
+    rsu = np.array([[-60.0, 0.0, 15.0], [60.0, 0.0, 15.0]])
+    tracks = NetworkTracks(jerk_psd=2.0, reset_s=1.0, antenna_height_m=1.5)
+    v = np.array([12.0, 0.0])
+    errs = []
+    for k in range(200):
+        t = 0.01 * k
+        pos = np.array([-20.0 + 12.0 * t, 20.0])
+        los = np.concatenate([pos, [1.5]])[None] - rsu
+        los /= np.linalg.norm(los, axis=1, keepdims=True)
+        vr = -(los[:, :2] @ v) + rng.normal(0, 0.1, 2)
+        cov = np.diag([0.5, 0.5])
+        out = _Outcome(pos + rng.normal(0, np.sqrt(0.5), 2), cov, [0, 1], vr, [0.01, 0.01])
+        tracks.ingest(t, out, np.array([7]), np.array([4.5]), np.array([1.8]), rsu)
+        if k > 100:
+            fresh, x, p = tracks.predict(np.array([7]), t, 1.0)
+            errs.append((x[0, 2:4] - v, p[0, 2:4, 2:4]))
+    err = np.array([e for e, _ in errs])
+    assert np.abs(err.mean(axis=0)).max() < 0.1 and np.sqrt((err**2).mean(axis=0)).max() < 0.3
+    nees = np.mean([e @ np.linalg.solve(c, e) for e, c in errs])
+    assert nees < 4.0, "the covariance is not overconfident"
+    fresh, _, _ = tracks.predict(np.array([7, 8]), 2.5, 1.0)
+    assert fresh.tolist() == [True, False]
+    tracks.forget(np.array([7]))
+    assert not tracks.predict(np.array([7]), 2.5, 1.0)[0][0]
