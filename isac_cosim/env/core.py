@@ -62,8 +62,7 @@ from isac_cosim.radio.geometry import distance_and_cosine
 from isac_cosim.safety import desired_gap_m, spacing_error_m
 from isac_cosim.voi import compact_state
 from isac_cosim.control.planning import budgeted, default_radio_plan, leader_subscription
-from isac_cosim.traffic.scenario import Scenario
-from isac_cosim.traffic.setup import PreparedRun, make_backend, prepare
+from isac_cosim.traffic.setup import PreparedRun, expected_cav_departures, make_backend, prepare
 
 SERVED_SLOTS = 8
 """S, vehicles per RSU observation/action."""
@@ -130,44 +129,7 @@ class StepResult:
 
 def estimate_cav_slots(run: PreparedRun) -> int:
     """An upper estimate of the CAVs that depart before the episode ends (warm-up included), from the demand."""
-    scenario: Scenario = run.scenario
-    cfg = run.config
-    horizon = scenario.begin_s + cfg.time.warmup_s + (run.duration_s or 3600.0)
-    from isac_cosim.traffic.roles import make_role_marker
-    from isac_cosim.traffic.rsus import _flow_count
-
-    marker, _ = make_role_marker(cfg.traffic, cfg.seed, scenario.vtype_params())
-    dists: dict[str, list[tuple[str, float]]] = {}
-    for path in scenario.route_files:
-        from isac_cosim.traffic.scenario import parse_xml
-
-        for d in parse_xml(path, "route file").iter("vTypeDistribution"):
-            members = d.attrib.get("vTypes", "").split()
-            probs = [float(p) for p in d.attrib.get("probabilities", "").split()] or [1.0] * len(members)
-            total = sum(probs) or 1.0
-            dists[d.attrib.get("id", "")] = [(m, p / total) for m, p in zip(members, probs)]
-
-    def cav_share(vtype: str, vid: str) -> float:
-        if marker.mode == "random":
-            return cfg.traffic.cav_share
-        if vtype in dists:
-            return sum(p for m, p in dists[vtype] if marker.is_cav(vid, m))
-        return 1.0 if marker.is_cav(vid, vtype) else 0.0
-
-    expected = 0.0
-    for _, _, el in scenario.demand_elements():
-        a = el.attrib
-        vtype = a.get("type", "DEFAULT_VEHTYPE")
-        if el.tag == "flow":
-            begin = float(a.get("begin", 0.0))
-            end = min(float(a.get("end", horizon)), horizon)
-            if end <= begin:
-                continue
-            count = _flow_count(el.__class__(el.tag, {**a, "begin": str(begin), "end": str(end)}), horizon)
-            expected += count * cav_share(vtype, a.get("id", ""))
-        elif float(a.get("depart", "0").replace("triggered", "0") or 0.0) <= horizon:
-            expected += cav_share(vtype, a.get("id", ""))
-    return max(1, int(math.ceil(1.1 * expected)) + 4)
+    return max(1, int(math.ceil(1.1 * expected_cav_departures(run))) + 4)
 
 
 class EnvCore:

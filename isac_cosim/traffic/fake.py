@@ -16,6 +16,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from isac_cosim.traffic.roles import DEFAULT_VCLASS, is_road_vehicle
 from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot
 
 
@@ -32,6 +33,13 @@ class FakeVehicle:
     length_m: float = 4.5
     desired_speed_mps: float = 13.89
     speed_profile: Callable[[float], float] | None = None
+    vclass: str = DEFAULT_VCLASS
+    """SUMO vClass; one that is not a road vehicle (``traffic/roles.py``) makes it other traffic, never a CAV."""
+
+    def __post_init__(self) -> None:
+        if self.is_cav and not is_road_vehicle(self.vclass):
+            raise ValueError(f"fake vehicle {self.vehicle_id!r}: a CAV must be a road vehicle, got vClass "
+                             f"{self.vclass!r}")
 
 
 class FakeBackend:
@@ -115,7 +123,8 @@ class FakeBackend:
             fv = self._pending.pop(0)
             self._active[fv.vehicle_id] = dict(
                 id=fv.vehicle_id, cav=fv.is_cav, lane=fv.lane, x=fv.x_m + fv.length_m, lat=0.0,
-                speed=fv.speed_mps, length=fv.length_m, desired=fv.desired_speed_mps, profile=fv.speed_profile)
+                speed=fv.speed_mps, length=fv.length_m, desired=fv.desired_speed_mps, profile=fv.speed_profile,
+                vclass=fv.vclass)
             departed.append(fv.vehicle_id)
         return self._snapshot(TrafficEvents(tuple(departed), tuple(arrived)), accel)
 
@@ -140,5 +149,6 @@ class FakeBackend:
             heading_rad=np.zeros(n), lane_id=np.array([f"road_{s['lane']}" for s in states], dtype=object),
             lane_index=np.array([s["lane"] for s in states], np.int64),
             lateral_offset_m=np.array([s["lat"] for s in states], float), length_m=length,
-            leader_index=np.array([lookup.get(l, -1) for l in leader_id.tolist()], np.int64), leader_id=leader_id,
-            gap_m=gap, allowed_speed_mps=np.array([s["desired"] for s in states], float), events=events)
+            leader_index=np.array([lookup.get(lead, -1) for lead in leader_id.tolist()], np.int64), leader_id=leader_id,
+            gap_m=gap, allowed_speed_mps=np.array([s["desired"] for s in states], float), events=events,
+            vclass=np.array([s["vclass"] for s in states], dtype=object))

@@ -6,9 +6,12 @@ Three sources, chosen by ``traffic.rsu_mode``:
 * ``poi``: POIs of type ``rsu`` in the additional files. Optional ``<param>`` keys ``isac.axis_deg`` (axis,
   counter-clockwise from +x) and ``isac.height_m``; without an axis the array is aligned with the nearest edge;
 * ``busiest``: along the busiest multi-lane edges of the demand, every ``rsu_spacing_m`` metres, alternating
-  between the two kerbs, ``rsu_setback_m`` beyond the outermost lane, axis along the road. Edge volumes come from
-  the route files (vehicles, trips and flows; trips and flows without a route are routed on the shortest path).
-  This is what a user with a plain SUMO scenario gets.
+  between the two kerbs, ``rsu_setback_m`` beyond the outermost lane, axis along the road. Edge volumes are the
+  expected road-vehicle passages of the demand (``traffic/demand.py``: route and additional files; trips, flows
+  and persons' rides without a route on the shortest path). When the demand names no edges (trips between
+  junctions or TAZs, taxis dispatched at run time), the network itself ranks the edges: road lanes × length, so
+  the RSUs line the longest multi-lane roads (and the run says so). This is what a user with a plain SUMO scenario
+  gets.
 
 ``auto`` takes POIs if there are any, else ``traffic.rsus`` if given, else ``busiest``.
 """
@@ -17,14 +20,16 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
 
 from isac_cosim.config import TrafficConfig
 from isac_cosim.errors import ScenarioError
-from isac_cosim.traffic.scenario import Scenario, parse_xml
+from isac_cosim.traffic import demand as demand_stats
+from isac_cosim.traffic.roles import DEFAULT_VCLASS
+from isac_cosim.traffic.scenario import Scenario
+from isac_cosim.traffic.xmlio import iter_top_level
 
 BUSY_SHARE = 0.5
 """Edges carrying at least this share of the busiest edge's volume are candidates for automatic RSUs."""
@@ -67,9 +72,8 @@ def _edge_angle_deg(shape: list[tuple[float, float]], offset_m: float) -> float:
 def from_pois(scenario: Scenario, traffic: TrafficConfig) -> list[RsuSite]:
     sites: list[RsuSite] = []
     for path in scenario.additional_files:
-        root = parse_xml(path, "additional file")
-        for poi in root.iter("poi"):
-            if poi.attrib.get("type") != "rsu":
+        for poi in iter_top_level(path, "additional file"):
+            if poi.tag != "poi" or poi.attrib.get("type") != "rsu":
                 continue
             sites.append(_poi_site(scenario, traffic, path, poi, len(sites)))
     return sites
@@ -109,70 +113,45 @@ def _poi_site(scenario: Scenario, traffic: TrafficConfig, path, poi: ET.Element,
     return _site(pid, x, y, height, axis_deg, "poi")
 
 
-def _flow_count(el: ET.Element, default_end_s: float) -> float:
-    a = el.attrib
-    if el.tag != "flow":
-        return 1.0
-    begin = float(a.get("begin", 0.0))
-    end = float(a.get("end", default_end_s))
-    span = max(end - begin, 0.0)
-    if "number" in a:
-        return float(a["number"])
-    for key in ("vehsPerHour", "perHour"):
-        if key in a:
-            return float(a[key]) * span / 3600.0
-    if "period" in a:
-        period = a["period"].removeprefix("exp(").removesuffix(")")
-        value = float(period)
-        return span / value if not a["period"].startswith("exp(") else span * value
-    if "probability" in a:
-        return float(a["probability"]) * span
-    return 1.0
+DEFAULT_HORIZON_S = 3600.0
+"""Horizon of the edge volumes when the .sumocfg sets no <end>."""
 
 
 def edge_volumes(scenario: Scenario) -> dict[str, float]:
-    """Expected vehicles per edge over the demand (MODEL-free traffic statistic used for auto placement)."""
+    """Expected road-vehicle passages per edge from the scenario's begin to its end (or one hour)."""
+    until_s = scenario.end_s if scenario.end_s is not None else scenario.begin_s + DEFAULT_HORIZON_S
+    return demand_stats.edge_volumes(scenario.demand, scenario.net, until_s, scenario.begin_s)
+
+
+def network_volumes(scenario: Scenario) -> dict[str, float]:
+    """A volume proxy from the network alone: lanes open to road vehicles × edge length [lane·m], per edge."""
+    out: dict[str, float] = {}
+    for edge in scenario.net.getEdges():
+        if edge.getFunction() == "internal":
+            continue
+        lanes = sum(1 for ln in edge.getLanes() if ln.allows(DEFAULT_VCLASS))
+        if lanes:
+            out[edge.getID()] = lanes * edge.getLength()
+    return out
+
+
+def placement_volumes(scenario: Scenario) -> tuple[dict[str, float], str]:
+    """Edge volumes for automatic placement and where they come from: ``demand``, else ``network``."""
     net = scenario.net
-    volumes: dict[str, float] = defaultdict(float)
-    named_routes: dict[str, list[str]] = {}
-    for path in scenario.route_files:
-        for r in parse_xml(path, "route file").iter("route"):
-            if "id" in r.attrib:
-                named_routes[r.attrib["id"]] = r.attrib.get("edges", "").split()
-    paths: dict[tuple[str, str], list[str]] = {}
-    end_s = scenario.end_s or 3600.0
-    for path, _, el in scenario.demand_elements():
-        try:
-            weight = _flow_count(el, end_s)
-        except ValueError:
-            raise ScenarioError(f"{path}: {el.tag} {el.attrib.get('id', '')!r}: unreadable count/rate") from None
-        child = el.find("route")
-        if child is not None:
-            edges = child.attrib.get("edges", "").split()
-        elif "route" in el.attrib:
-            edges = named_routes.get(el.attrib["route"], [])
-        elif "from" in el.attrib and "to" in el.attrib:
-            key = (el.attrib["from"], el.attrib["to"])
-            if key not in paths:
-                try:
-                    found, _ = net.getShortestPath(net.getEdge(key[0]), net.getEdge(key[1]))
-                except KeyError:
-                    raise ScenarioError(f"{path}: {el.tag} {el.attrib.get('id', '')!r}: edge {key} not in the "
-                                        "network") from None
-                paths[key] = [e.getID() for e in found] if found else [key[0], key[1]]
-            edges = paths[key]
-        else:
-            edges = []
-        for e in edges:
-            volumes[e] += weight
-    return dict(volumes)
+    volumes = {e: v for e, v in edge_volumes(scenario).items() if v > 0 and net.hasEdge(e)}
+    if volumes:
+        return volumes, "demand"
+    return network_volumes(scenario), "network"
 
 
-def along_busiest_edges(scenario: Scenario, traffic: TrafficConfig) -> list[RsuSite]:
+def along_busiest_edges(scenario: Scenario, traffic: TrafficConfig,
+                        volumes: dict[str, float] | None = None) -> list[RsuSite]:
+    """RSUs along the busiest edges by ``volumes`` (default: :func:`placement_volumes`)."""
     from sumolib import geomhelper
 
     net = scenario.net
-    volumes = edge_volumes(scenario)
+    if volumes is None:
+        volumes, _ = placement_volumes(scenario)
     multi = {e: v for e, v in volumes.items() if net.hasEdge(e) and net.getEdge(e).getLaneNumber() >= 2 and v > 0}
     if not multi:
         multi = {e: v for e, v in volumes.items() if net.hasEdge(e) and v > 0}
@@ -223,28 +202,33 @@ def along_busiest_edges(scenario: Scenario, traffic: TrafficConfig) -> list[RsuS
     return sites
 
 
+NETWORK_RANKING_NOTE = ("ranked by the network (lanes × length): the demand names no edges (trips between "
+                        "junctions or TAZs, or vehicles routed at run time)")
+
+
 def place_rsus(scenario: Scenario, traffic: TrafficConfig) -> tuple[list[RsuSite], str | None]:
     """RSUs for the configured mode. Returns (sites, note about a default applied or None). Raises on zero RSUs."""
     mode = traffic.rsu_mode
     note = None
-    if mode == "auto":
+    sites: list[RsuSite] = []
+    if mode in ("auto", "poi"):
         sites = from_pois(scenario, traffic)
-        if sites:
-            mode = "poi"
-        elif traffic.rsus:
-            mode, sites = "yaml", from_config(traffic)
-        else:
-            mode, sites = "busiest", along_busiest_edges(scenario, traffic)
+        mode = "poi" if sites or mode == "poi" else "auto"
+    if mode == "yaml" or (mode == "auto" and traffic.rsus):
+        mode, sites = "yaml", from_config(traffic)
+    if mode in ("auto", "busiest"):
+        volumes, source = placement_volumes(scenario)
+        sites = along_busiest_edges(scenario, traffic, volumes)
+        ranking = f", {NETWORK_RANKING_NOTE}" if sites and source == "network" else ""
+        if mode == "auto":
             note = (f"no POIs of type 'rsu' and no traffic.rsus: placed {len(sites)} RSU(s) along the busiest "
-                    f"multi-lane edges every {traffic.rsu_spacing_m:g} m (traffic.rsu_spacing_m)")
-    elif mode == "yaml":
-        sites = from_config(traffic)
-    elif mode == "poi":
-        sites = from_pois(scenario, traffic)
-    else:
-        sites = along_busiest_edges(scenario, traffic)
+                    f"multi-lane edges every {traffic.rsu_spacing_m:g} m (traffic.rsu_spacing_m){ranking}")
+        elif ranking:
+            note = f"RSUs along the busiest edges {NETWORK_RANKING_NOTE}"
+        mode = "busiest"
     if not sites:
         hints = {"yaml": "add entries to traffic.rsus", "poi": "add <poi type=\"rsu\" x=.. y=../> to an additional "
-                 "file", "busiest": "the demand uses no edges of the network"}
+                 "file", "busiest": "the demand uses no edges of the network and no edge is open to road vehicles; "
+                 "add <poi type=\"rsu\" x=.. y=../> to an additional file or set traffic.rsus"}
         raise ScenarioError(f"{scenario.sumocfg}: zero RSUs (traffic.rsu_mode = {mode}): {hints[mode]}")
     return sites, note

@@ -1,10 +1,13 @@
-"""Read a user's SUMO scenario: the ``.sumocfg``, its files, a demand swap, RSU placement and CAV/HDV marking.
+"""Read a user's SUMO scenario: the ``.sumocfg``, its files and a demand swap.
 
 :func:`load_scenario` works on any valid ``.sumocfg``: it resolves the net, route and additional files relative
-to the configuration, validates that each exists and parses as XML, applies ``--route-files`` (which replaces the
-demand), and places the RSUs (``traffic/rsus.py``) and the role marking (``traffic/roles.py``). What it decided on
-the user's behalf (automatic RSUs, a random CAV share) is listed in ``Scenario.notes``, which the CLI prints.
-Errors are :class:`ScenarioError` with one line naming the file and what to fix.
+to the configuration (comma-separated, as SUMO reads them), checks that each exists and is well-formed XML, plain
+or gzipped (``traffic/xmlio.py``), applies ``--route-files`` (which replaces the route files, as in SUMO), and
+finds the demand wherever SUMO finds it: route files and additional files (``traffic/demand.py``). Options for
+sumo-gui (the ``gui_only`` section) are dropped: SUMO runs headless from a copy without them
+(``traffic/headless.py``). What it decided on the user's behalf is listed in ``Scenario.notes``, which the run
+prints at start-up and writes into its manifest. Errors are :class:`ScenarioError` with one line naming the file
+and what to fix. RSU placement and role marking build on it (``traffic/rsus.py``, ``traffic/roles.py``).
 """
 
 from __future__ import annotations
@@ -13,30 +16,22 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Sequence
 
 from isac_cosim.config import TrafficConfig
 from isac_cosim.errors import ScenarioError
-
-DEMAND_TAGS = ("vehicle", "flow", "trip")
-
-
-def parse_xml(path: Path, what: str) -> ET.Element:
-    """Parse an XML file or raise a one-line ScenarioError naming it."""
-    if not path.is_file():
-        raise ScenarioError(f"{path}: {what} not found")
-    try:
-        return ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise ScenarioError(f"{path}: malformed XML ({exc}); fix the file or regenerate it") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read the {what} ({exc.strerror})") from None
+from isac_cosim.traffic.demand import Demand, read_demand
+from isac_cosim.traffic.headless import GUI_SECTION, gui_options
+from isac_cosim.traffic.xmlio import check_xml, parse_xml
 
 
 def _options(root: ET.Element) -> dict[str, str]:
-    """Flatten a SUMO configuration: ``<section><option value=.../></section>`` → {option: value}."""
+    """Flatten a SUMO configuration: ``<section><option value=.../></section>`` → {option: value} (gui_only
+    excluded)."""
     out: dict[str, str] = {}
     for section in root:
+        if section.tag == GUI_SECTION:
+            continue
         for opt in section:
             if "value" in opt.attrib:
                 out[opt.tag] = opt.attrib["value"]
@@ -46,7 +41,8 @@ def _options(root: ET.Element) -> dict[str, str]:
 
 
 def _split_files(value: str, base: Path) -> tuple[Path, ...]:
-    return tuple((base / p.strip()).resolve() for p in value.replace(" ", ",").split(",") if p.strip())
+    """A SUMO file list (comma-separated; a name may contain spaces) resolved against the configuration's folder."""
+    return tuple((base / p.strip()).resolve() for p in value.split(",") if p.strip())
 
 
 def _as_float(options: dict[str, str], key: str, cfg: Path) -> float | None:
@@ -71,12 +67,15 @@ class Scenario:
     begin_s: float
     end_s: float | None
     sumocfg_lateral_resolution_m: float | None
+    gui_options: tuple[str, ...] = ()
+    """Options of the .sumocfg's gui_only section, dropped: SUMO starts from a headless copy (traffic/headless.py)."""
     notes: list[str] = field(default_factory=list, compare=False)
 
     @property
     def input_files(self) -> tuple[Path, ...]:
-        """Every file the run reads (hashed into the manifest)."""
-        return (self.sumocfg, self.net_file, *self.route_files, *self.additional_files)
+        """Every file the run reads (hashed into the manifest): files included by the demand files too."""
+        listed = (self.sumocfg, self.net_file, *self.route_files, *self.additional_files)
+        return listed + tuple(p for p in self.demand.files if p not in listed)
 
     @cached_property
     def net(self):  # noqa: ANN201 - sumolib.net.Net
@@ -88,23 +87,14 @@ class Scenario:
         except Exception as exc:  # sumolib raises bare Exceptions for bad networks
             raise ScenarioError(f"{self.net_file}: not a readable SUMO network ({exc})") from None
 
-    def demand_elements(self) -> Iterator[tuple[Path, ET.Element, ET.Element]]:
-        """(file, root, element) for each vehicle, flow or trip in the route files (top level)."""
-        for path in self.route_files:
-            root = parse_xml(path, "route file")
-            for el in root:
-                if el.tag in DEMAND_TAGS:
-                    yield path, root, el
+    @cached_property
+    def demand(self) -> Demand:
+        """The demand of the route and additional files (``traffic/demand.py``), read once."""
+        return read_demand(self.route_files, self.additional_files)
 
     def vtype_params(self) -> dict[str, dict[str, str]]:
         """vType id → its ``<param>`` key/values, from route and additional files."""
-        out: dict[str, dict[str, str]] = {}
-        for path in (*self.route_files, *self.additional_files):
-            root = parse_xml(path, "route file" if path in self.route_files else "additional file")
-            for vt in root.iter("vType"):
-                out[vt.attrib.get("id", "")] = {p.attrib.get("key", ""): p.attrib.get("value", "")
-                                                for p in vt.findall("param")}
-        return out
+        return {vid: dict(vt.params) for vid, vt in self.demand.vtypes.items()}
 
 
 def load_scenario(sumocfg: str | Path, route_files: Sequence[str | Path] | None = None) -> Scenario:
@@ -125,26 +115,27 @@ def load_scenario(sumocfg: str | Path, route_files: Sequence[str | Path] | None 
     else:
         routes = _split_files(options.get("route-files", ""), base)
     additional = _split_files(options.get("additional-files", ""), base)
-    parse_xml(net_file, "network file")
-    for p in routes:
-        parse_xml(p, "route file")
-    for p in additional:
-        parse_xml(p, "additional file")
+    check_xml(net_file, "network file")
+    dropped = gui_options(root)
     scenario = Scenario(
         sumocfg=cfg, net_file=net_file, route_files=routes, additional_files=additional,
         step_length_s=_as_float(options, "step-length", cfg),
         begin_s=_as_float(options, "begin", cfg) or 0.0,
         end_s=_as_float(options, "end", cfg),
         sumocfg_lateral_resolution_m=_as_float(options, "lateral-resolution", cfg),
+        gui_options=dropped,
+        notes=[f"dropped the sumo-gui option <{name}> of the .sumocfg's gui_only section: SUMO runs headless "
+               "(from a copy of the configuration without that section)" for name in dropped],
     )
     if scenario.step_length_s is not None and scenario.step_length_s <= 0:
         raise ScenarioError(f"{cfg}: <step-length> must be positive")
-    if not routes:
-        raise ScenarioError(f"{cfg}: no demand: the configuration has no <route-files>; pass --route-files A.rou.xml")
-    if next(scenario.demand_elements(), None) is None:
+    if not scenario.demand.entries:
+        if not routes:
+            raise ScenarioError(f"{cfg}: no demand: the configuration has no <route-files> and its additional files "
+                                "hold no vehicles, trips, flows or persons; pass --route-files A.rou.xml")
         names = ",".join(p.name for p in routes)
-        raise ScenarioError(f"{names}: empty demand (no <vehicle>, <flow> or <trip>); add vehicles or pass "
-                            "--route-files with a non-empty demand file")
+        raise ScenarioError(f"{names}: empty demand (no <vehicle>, <trip>, <flow>, <person> or <personFlow>, also "
+                            "not in the additional files); add some or pass --route-files with a non-empty demand file")
     return scenario
 
 

@@ -15,6 +15,7 @@ from typing import Sequence
 
 from isac_cosim.config import Config
 from isac_cosim.traffic import sumo
+from isac_cosim.traffic.demand import expected_departures, other_traffic_notes
 from isac_cosim.traffic.remote import ProcessBackend
 from isac_cosim.traffic.roles import make_role_marker
 from isac_cosim.traffic.rsus import RsuSite, place_rsus
@@ -23,7 +24,8 @@ from isac_cosim.traffic.scenario import Scenario, effective_lateral_resolution, 
 
 @dataclass
 class PreparedRun:
-    """Everything resolved before the first SUMO step."""
+    """Everything resolved before the first SUMO step. ``notes``: one line per default applied, option dropped
+    or vehicle class left out of the roles (printed at start-up, copied into manifest.json)."""
 
     scenario: Scenario
     config: Config
@@ -38,13 +40,14 @@ def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | No
             policy: str | None = None, duration_s: float | None = None) -> PreparedRun:
     """Resolve the scenario and configuration (raises ScenarioError/ConfigError with one-line messages)."""
     scenario = load_scenario(sumocfg, route_files)
-    notes: list[str] = []
+    notes: list[str] = list(scenario.notes)
     rsus, note = place_rsus(scenario, config.traffic)
     if note:
         notes.append(note)
     _, note = make_role_marker(config.traffic, config.seed, scenario.vtype_params())
     if note:
         notes.append(note)
+    notes += other_traffic_notes(scenario.demand)
     slot = long_slot_s(scenario, config.time.long_slot_s)
     if config.time.long_slot_s is None and scenario.step_length_s is None:
         notes.append(f"the .sumocfg sets no <step-length>: using Δ = {slot:g} s (time.long_slot_s)")
@@ -77,3 +80,17 @@ def make_backend(run: PreparedRun, log_file: Path | None = None, isolate: bool |
 
 def _backend_in_child(sumocfg: str, route_files: list[str], config: Config, policy: str, log_file: Path | None):
     return make_backend(prepare(sumocfg, config, route_files, policy), log_file, isolate=False)
+
+
+DEFAULT_EPISODE_S = 3600.0
+"""Horizon of :func:`expected_cav_departures` for a run without a duration."""
+
+
+def expected_cav_departures(run: PreparedRun) -> float:
+    """Expected CAV departures from the scenario's begin to the end of the run (warm-up included), from the demand
+    (``traffic/demand.py``) and the run's role marking."""
+    cfg = run.config
+    scenario = run.scenario
+    marker, _ = make_role_marker(cfg.traffic, cfg.seed, scenario.vtype_params())
+    until_s = scenario.begin_s + cfg.time.warmup_s + (run.duration_s or DEFAULT_EPISODE_S)
+    return expected_departures(scenario.demand, marker, until_s, scenario.begin_s).cav

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from isac_cosim.traffic.roles import DEFAULT_VCLASS
+
 HDV = 0
 CAV = 1
 
@@ -48,6 +50,11 @@ class TrafficSnapshot:
     * ``allowed_speed_mps``: (V,) float64, the speed SUMO would drive freely (lane limit × speed factor, vType
       maximum); NaN where not queried.
 
+    * ``vclass``: (V,) object, SUMO vehicle classes (``passenger``, ``bus``, ``rail``, ``bicycle``, ...). Rows whose
+      class is not a road vehicle (``traffic/roles.py``) are other traffic: never CAVs, and not HDVs either,
+      though they move, occlude and can be sensed. Backends that know no classes leave it out: every row is then
+      ``passenger``.
+
     Leaders and allowed speeds are queried for CAVs (the vehicles whose safety is measured, MODEL 7); HDV rows
     hold −1 / '' / +inf / NaN there.
     """
@@ -69,6 +76,11 @@ class TrafficSnapshot:
     gap_m: np.ndarray
     allowed_speed_mps: np.ndarray
     events: TrafficEvents = field(default_factory=TrafficEvents)
+    vclass: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
+
+    def __post_init__(self) -> None:
+        if self.vclass is None:
+            object.__setattr__(self, "vclass", np.full(self.ids.shape[0], DEFAULT_VCLASS, dtype=object))
 
     @property
     def n_vehicles(self) -> int:
@@ -99,4 +111,4 @@ def empty_snapshot(time_s: float = 0.0) -> TrafficSnapshot:
 def leader_rows(ids: np.ndarray, leader_id: np.ndarray) -> np.ndarray:
     """Map leader ids to rows of ``ids`` (−1 for '' or for a leader not in the snapshot). Shapes (V,)."""
     lookup = {vid: i for i, vid in enumerate(ids.tolist())}
-    return np.fromiter((lookup.get(l, -1) for l in leader_id.tolist()), dtype=np.int64, count=len(leader_id))
+    return np.fromiter((lookup.get(lead, -1) for lead in leader_id.tolist()), dtype=np.int64, count=len(leader_id))

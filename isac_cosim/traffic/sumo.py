@@ -3,7 +3,9 @@
 SUMO is started from the real binary found by ``sumolib.checkBinary("sumo")`` with a fixed seed. Vehicle state is
 read through libsumo variable subscriptions set up once per vehicle at departure, so a step costs one
 ``simulationStep`` plus one ``getAllSubscriptionResults``; leaders and allowed speeds are subscribed for CAVs
-only. CAVs get their motion from :class:`isac_cosim.traffic.kinematics.CavDynamics` through ``setSpeed`` and
+only; each vehicle's vType and vClass are read once, at departure, and only road vehicles can be CAVs
+(``traffic/roles.py``). A ``.sumocfg`` with sumo-gui options starts from a headless copy (``traffic/headless.py``).
+CAVs get their motion from :class:`isac_cosim.traffic.kinematics.CavDynamics` through ``setSpeed`` and
 ``changeSublane`` (the choice is explained in ``kinematics.py``); HDVs are SUMO's own and react to the CAVs.
 
 libsumo supports one simulation per process; :class:`SumoBackend` refuses to start a second one.
@@ -18,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from isac_cosim.errors import ScenarioError
+from isac_cosim.traffic.headless import headless_config
 from isac_cosim.traffic.roles import RoleMarker
 from isac_cosim.traffic.scenario import Scenario
 from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot, leader_rows
@@ -62,19 +65,22 @@ class SumoBackend:
         self.extra_args = tuple(extra_args)
         self.log_file = log_file
         self._cav: dict[str, bool] = {}
-        self._vtype: dict[str, str] = {}
+        self._kind: dict[str, tuple[str, str]] = {}
+        """SUMO id → (vType id, vClass), read once at departure."""
         self._min_gap: dict[str, float] = {}
         self._running = False
         self.time_s = scenario.begin_s
 
     # ------------------------------------------------------------------------------------------ lifecycle
-    def command(self) -> list[str]:
-        """The SUMO command line (the binary from sumolib.checkBinary)."""
+    def command(self, sumocfg: Path | None = None) -> list[str]:
+        """The SUMO command line (the binary from sumolib.checkBinary). ``sumocfg``: the configuration to start
+        from (default: the scenario's; :meth:`start` passes its headless copy, ``traffic/headless.py``)."""
         import sumolib
 
-        cmd = [sumolib.checkBinary("sumo"), "-c", str(self.scenario.sumocfg),
-               "--route-files", ",".join(str(p) for p in self.scenario.route_files),
-               "--seed", str(self.seed), "--step-length", repr(self.step_length_s),
+        cmd = [sumolib.checkBinary("sumo"), "-c", str(sumocfg or self.scenario.sumocfg)]
+        if self.scenario.route_files:
+            cmd += ["--route-files", ",".join(str(p) for p in self.scenario.route_files)]
+        cmd += ["--seed", str(self.seed), "--step-length", repr(self.step_length_s),
                "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
                "--collision.action", self.collision_action]
         if self.lateral_resolution_m:
@@ -89,11 +95,12 @@ class SumoBackend:
         if _ACTIVE:
             raise RuntimeError("libsumo runs one simulation per process; close the running one first")
         ls = _libsumo()
-        try:
-            ls.start(self.command())
-        except Exception as exc:  # libsumo raises TraCIException / FatalTraCIError with SUMO's message
-            message = " ".join(str(exc).split()) or type(exc).__name__
-            raise ScenarioError(f"{self.scenario.sumocfg}: SUMO refused to start: {message}") from None
+        with headless_config(self.scenario.sumocfg, self.scenario.gui_options) as sumocfg:
+            try:
+                ls.start(self.command(sumocfg))
+            except Exception as exc:  # libsumo raises TraCIException / FatalTraCIError with SUMO's message
+                message = " ".join(str(exc).split()) or type(exc).__name__
+                raise ScenarioError(f"{self.scenario.sumocfg}: SUMO refused to start: {message}") from None
         _ACTIVE.append(self)
         self._running = True
         c = ls.constants if hasattr(ls, "constants") else ls
@@ -133,9 +140,10 @@ class SumoBackend:
         veh = ls.vehicle
         for vid in departed:
             vtype = veh.getTypeID(vid)
-            cav = self.roles.is_cav(vid, vtype)
+            vclass = veh.getVehicleClass(vid)
+            cav = self.roles.is_cav(vid, vtype, vclass)
             self._cav[vid] = cav
-            self._vtype[vid] = vtype
+            self._kind[vid] = (vtype, vclass)
             if cav:
                 veh.subscribe(vid, self._cav_vars)
                 veh.subscribeLeader(vid, self.leader_lookahead_m)
@@ -159,7 +167,7 @@ class SumoBackend:
         self._on_depart(departed)
         for vid in arrived:
             self._cav.pop(vid, None)
-            self._vtype.pop(vid, None)
+            self._kind.pop(vid, None)
             self._min_gap.pop(vid, None)
         collisions = tuple((col.collider, col.victim, col.type) for col in ls.simulation.getCollisions())
         events = TrafficEvents(departed, arrived, tuple(sim[c.VAR_TELEPORT_STARTING_VEHICLES_IDS]),
@@ -173,6 +181,7 @@ class SumoBackend:
         n = len(rows)
         ids = np.array(ids_list, dtype=object)
         is_cav = np.fromiter((self._cav.get(v, False) for v in ids_list), bool, n)
+        kind = np.array([self._kind.get(v, ("", "")) for v in ids_list], dtype=object).reshape(n, 2)
         front = np.array([r[c.VAR_POSITION3D] for r in rows], float).reshape(n, 3)
         angle_deg = np.fromiter((r[c.VAR_ANGLE] for r in rows), float, n)
         length = np.fromiter((r[c.VAR_LENGTH] for r in rows), float, n)
@@ -192,7 +201,7 @@ class SumoBackend:
             allowed[i] = r[c.VAR_ALLOWED_SPEED]
         return TrafficSnapshot(
             time_s=self.time_s, ids=ids, is_cav=is_cav,
-            vtype=np.array([self._vtype.get(v, "") for v in ids_list], dtype=object),
+            vtype=kind[:, 0].copy(), vclass=kind[:, 1].copy(),
             pos_m=centre,
             speed_mps=np.fromiter((r[c.VAR_SPEED] for r in rows), float, n),
             accel_mps2=np.fromiter((r[c.VAR_ACCELERATION] for r in rows), float, n),

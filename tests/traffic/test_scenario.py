@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 
 import numpy as np
 import pytest
@@ -33,11 +35,15 @@ def test_demand_swap_replaces_route_files():
     low = URBAN.parent / "demand_low.rou.xml"
     sc = load_scenario(URBAN, [str(low)])
     assert sc.route_files == (low.resolve(),)
-    full = sum(1 for _ in load_scenario(URBAN).demand_elements())
-    assert sum(1 for _ in sc.demand_elements()) == full
-    vol_low = edge_volumes(sc)["WJ1"]
-    vol_high = edge_volumes(load_scenario(URBAN))["WJ1"]
-    assert vol_high / vol_low == pytest.approx(7000 / 1500, rel=1e-6)
+    full = len(load_scenario(URBAN).demand.entries)
+    assert len(sc.demand.entries) == full
+    def departures_from_wj1(path):  # flows of h veh/h over [0, 900 s): SUMO inserts ceil(900 h / 3600) of them
+        flows = re.findall(r'from="WJ1"[^>]*vehsPerHour="([0-9.]+)"', path.read_text())
+        assert flows
+        return sum(math.ceil(900 * float(h) / 3600 - 1e-9) for h in flows)
+
+    assert edge_volumes(sc)["WJ1"] == departures_from_wj1(low)
+    assert edge_volumes(load_scenario(URBAN))["WJ1"] == departures_from_wj1(URBAN.parent / "demand_high.rou.xml")
 
 
 def test_rsus_from_pois():
