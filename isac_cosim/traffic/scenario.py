@@ -20,7 +20,7 @@ from typing import Sequence
 
 from isac_cosim.config import TrafficConfig
 from isac_cosim.errors import ScenarioError
-from isac_cosim.traffic.demand import Demand, read_demand
+from isac_cosim.traffic.demand import Demand, parse_time_s, read_demand
 from isac_cosim.traffic.headless import GUI_SECTION, gui_options
 from isac_cosim.traffic.xmlio import check_xml, parse_xml
 
@@ -46,12 +46,13 @@ def _split_files(value: str, base: Path) -> tuple[Path, ...]:
 
 
 def _as_float(options: dict[str, str], key: str, cfg: Path) -> float | None:
+    """A number option of the configuration; times may also be written ``[[D:]H:]M:S``, as SUMO allows."""
     if key not in options:
         return None
-    try:
-        return float(options[key])
-    except ValueError:
-        raise ScenarioError(f"{cfg}: <{key} value={options[key]!r}> is not a number") from None
+    value = parse_time_s(options[key])
+    if value is None:
+        raise ScenarioError(f"{cfg}: <{key} value={options[key]!r}> is not a number")
+    return value
 
 
 @dataclass(frozen=True)

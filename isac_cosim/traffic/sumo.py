@@ -65,8 +65,8 @@ class SumoBackend:
         self.extra_args = tuple(extra_args)
         self.log_file = log_file
         self._cav: dict[str, bool] = {}
-        self._kind: dict[str, tuple[str, str]] = {}
-        """SUMO id → (vType id, vClass), read once at departure."""
+        self._vtype: dict[str, str] = {}
+        self._vclass: dict[str, str] = {}
         self._min_gap: dict[str, float] = {}
         self._running = False
         self.time_s = scenario.begin_s
@@ -143,7 +143,8 @@ class SumoBackend:
             vclass = veh.getVehicleClass(vid)
             cav = self.roles.is_cav(vid, vtype, vclass)
             self._cav[vid] = cav
-            self._kind[vid] = (vtype, vclass)
+            self._vtype[vid] = vtype
+            self._vclass[vid] = vclass
             if cav:
                 veh.subscribe(vid, self._cav_vars)
                 veh.subscribeLeader(vid, self.leader_lookahead_m)
@@ -167,7 +168,8 @@ class SumoBackend:
         self._on_depart(departed)
         for vid in arrived:
             self._cav.pop(vid, None)
-            self._kind.pop(vid, None)
+            self._vtype.pop(vid, None)
+            self._vclass.pop(vid, None)
             self._min_gap.pop(vid, None)
         collisions = tuple((col.collider, col.victim, col.type) for col in ls.simulation.getCollisions())
         events = TrafficEvents(departed, arrived, tuple(sim[c.VAR_TELEPORT_STARTING_VEHICLES_IDS]),
@@ -181,7 +183,6 @@ class SumoBackend:
         n = len(rows)
         ids = np.array(ids_list, dtype=object)
         is_cav = np.fromiter((self._cav.get(v, False) for v in ids_list), bool, n)
-        kind = np.array([self._kind.get(v, ("", "")) for v in ids_list], dtype=object).reshape(n, 2)
         front = np.array([r[c.VAR_POSITION3D] for r in rows], float).reshape(n, 3)
         angle_deg = np.fromiter((r[c.VAR_ANGLE] for r in rows), float, n)
         length = np.fromiter((r[c.VAR_LENGTH] for r in rows), float, n)
@@ -201,7 +202,8 @@ class SumoBackend:
             allowed[i] = r[c.VAR_ALLOWED_SPEED]
         return TrafficSnapshot(
             time_s=self.time_s, ids=ids, is_cav=is_cav,
-            vtype=kind[:, 0].copy(), vclass=kind[:, 1].copy(),
+            vtype=np.array([self._vtype.get(v, "") for v in ids_list], dtype=object),
+            vclass=np.array([self._vclass.get(v, "") for v in ids_list], dtype=object),
             pos_m=centre,
             speed_mps=np.fromiter((r[c.VAR_SPEED] for r in rows), float, n),
             accel_mps2=np.fromiter((r[c.VAR_ACCELERATION] for r in rows), float, n),
