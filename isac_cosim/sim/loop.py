@@ -207,7 +207,7 @@ class CoSimulation:
         with self.timers("voi"):
             candidates, bc_rows, bc_voi = self.selection.update(snap, cav_rows, leader, SelectionInputs(
                 vehicle_index, rate_rows, self._last_u, heading_rel, self.perception.knowledge_age_s,
-                self.perception.tracks, observers, self.rsu_pos_m, self.stats, self.long_slots))
+                self.perception.tracks, observers, known, relative, self.rsu_pos_m, self.stats, self.long_slots))
         view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, heading_rel, candidates, bc_rows, bc_voi,
                             self.config, known, relative, observers, vehicle_index)
         self.long_state = LongSlotState(view, vehicle_index, antenna, snap.velocity_mps, clusters, rate_rows)

@@ -34,7 +34,7 @@ from isac_cosim.sim.neighbours import smallest, lookup, x_window
 from isac_cosim.sim.network import NetworkTracks
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.records import RunStats
-from isac_cosim.sim.types import Candidates, KnownVehicles, LeaderView, Observers
+from isac_cosim.sim.types import Candidates, KnownVehicles, LeaderView, Observers, Relative
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 from isac_cosim.voi import VoITracker
 
@@ -61,6 +61,11 @@ class SelectionInputs:
     """The network's tracks (candidate features)."""
     observers: Observers
     """The CAVs' own poses."""
+    known: KnownVehicles
+    """The CAVs' own tracks (sorted by (CAV, target)): where a CAV knows a candidate, its own estimate orders the
+    candidate and gives its TTC."""
+    relative: Relative
+    """``known`` in the CAVs' lane frames."""
     rsu_pos_m: np.ndarray
     """(R, 3) RSU positions (the acquisition coverage)."""
     stats: RunStats
@@ -128,10 +133,15 @@ class Selection:
         for name, arr in (("gap", rel.gap_m), ("lat", rel.lane_offset_m), ("speed", rel.speed_mps),
                           ("lat_speed", rel.lateral_speed_mps)):
             field[name][pc, pk] = np.where(fresh, arr, np.nan)
-        distance = np.where(tracked, field["gap"], np.where(valid, acq_gap, np.inf))
+        own_gap, own_cand_speed = self._own_estimates(state, pc, pk, target_index, shape)
+        mine = np.isfinite(own_gap)
+        gap_est = np.where(mine, own_gap, field["gap"])
+        speed_est = np.where(mine, own_cand_speed, field["speed"])
+        estimated = mine | tracked
+        distance = np.where(estimated, gap_est, np.where(valid, acq_gap, np.inf))
         own_speed = obs.speed_mps
-        ttc = np.where(tracked, safety.time_to_collision_s(np.nan_to_num(field["gap"]), own_speed[:, None],
-                                                           np.nan_to_num(field["speed"])), np.inf)
+        ttc = np.where(estimated, safety.time_to_collision_s(np.nan_to_num(gap_est), own_speed[:, None],
+                                                             np.nan_to_num(speed_est)), np.inf)
         own_err = view_targets(leader, own_speed, cfg.perception.range_long_m, cfg)
         own = np.concatenate([own_speed[:, None], own_err], axis=1)
         rate = state.rate_rows[cav_rows]
@@ -157,6 +167,22 @@ class Selection:
                                 sort(selected), sort(age), sort(ttc))
         bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, leader, own_err, state)
         return candidates, bc_rows, bc_voi
+
+    @staticmethod
+    def _own_estimates(state: SelectionInputs, pc: np.ndarray, pk: np.ndarray, target_index: np.ndarray,
+                       shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """(gap, speed) (n_cav, C) of each candidate from the CAV's own live track of it (NaN where it has none)."""
+        gap = np.full(shape, np.nan)
+        speed = np.full(shape, np.nan)
+        known, rel = state.known, state.relative
+        if known.size and pc.size:
+            keys = PairIndex.key(known.cav, known.target_index)
+            want = PairIndex.key(pc, target_index)
+            pos = np.minimum(np.searchsorted(keys, want), keys.size - 1)
+            hit = keys[pos] == want
+            gap[pc[hit], pk[hit]] = rel.gap_m[pos[hit]]
+            speed[pc[hit], pk[hit]] = rel.speed_mps[pos[hit]]
+        return gap, speed
 
     def _broadcast_candidates(self, snap: TrafficSnapshot, cav_rows: np.ndarray, leader: LeaderView,
                               own_err: np.ndarray, state: SelectionInputs) -> tuple[np.ndarray, np.ndarray]:

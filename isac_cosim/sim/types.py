@@ -143,9 +143,9 @@ class Candidates:
     cut-ins), smallest gap first.
 
     Which HDVs these are is the RSUs' acquisition (every vehicle in coverage is detected, MODEL 1: initial
-    acquisition is not modelled) and orders them by the network's estimate of the gap where it has a fresh track,
-    else by the acquisition's. Every other value is the network's knowledge: its fresh tracks (NaN / inf where it has
-    none), never the truth.
+    acquisition is not modelled); they are ordered by the best available estimate of the gap (the CAV's own track,
+    else the network's, else the acquisition's). ``lateral_m``, ``speed_mps`` and ``lateral_speed_mps`` are the
+    network's knowledge (its fresh tracks; NaN where it has none), never the truth.
 
     rows:       (n_cav, C) int64, snapshot rows of candidate HDVs, smallest gap first, −1 where empty
     distance_m: (n_cav, C) float64, bumper-to-bumper gap along the CAV's lane (negative alongside; inf where empty)
@@ -157,8 +157,8 @@ class Candidates:
     voi_bits:   (n_cav, C) float64, short-term VoI estimate (NaN where not estimated: fallback rule)
     selected:   (n_cav, C) bool, VoI ≥ DL_th (MODEL 8 ŝ_v)
     age_s:      (n_cav, C) float64, age of the CAV's information about the candidate (inf if none)
-    ttc_s:      (n_cav, C) float64, TTC from the CAV's own speed and the network's track (inf: not closing or
-                untracked)
+    ttc_s:      (n_cav, C) float64, TTC from the CAV's own speed and its own track of the candidate, else the
+                network's (inf: not closing, or nobody tracks it)
     """
 
     rows: np.ndarray

@@ -8,7 +8,8 @@ import pytest
 from agents.baselines import Nearest
 from isac_cosim.config import load_config
 from isac_cosim.sim.loop import CoSimulation
-from isac_cosim.sim.types import Controls, RadioPlan, SOURCE_ISAC
+from isac_cosim.sim.perception import leader_view, relative_to
+from isac_cosim.sim.types import SOURCE_ISAC, Controls, Observers, RadioPlan
 from isac_cosim.errors import ConfigError, NumericalError
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
 from isac_cosim.traffic.rsus import RsuSite
@@ -60,16 +61,18 @@ def test_scripted_metrics_equal_hand_computed_values():
 
 
 def far_pair(cfg):
-    vehicles = [FakeVehicle("hdv", False, x_m=150.0, speed_mps=10.0, speed_profile=lambda t: 10.0),
+    vehicles = [FakeVehicle("hdv", False, x_m=175.0, speed_mps=10.0, speed_profile=lambda t: 10.0),
                 FakeVehicle("cav", True, x_m=0.0, speed_mps=10.0, length_m=4.0)]
-    return CoSimulation(FakeBackend(vehicles, road_m=10_000), rsus(40.0, 160.0), cfg, Nearest(cfg))
+    return CoSimulation(FakeBackend(vehicles, road_m=10_000), rsus(60.0, 180.0), cfg, Nearest(cfg))
 
 
 def leader_source(sim):
+    """What the CAVs believe about their predecessors now (their tracks; the loop's leader view of this snapshot)."""
     snap = sim.snapshot
     rows = np.flatnonzero(snap.is_cav)
-    view = sim.perception.leader_view(snap, rows, sim.registry.indices(snap.ids.tolist()))
-    return view
+    known = sim.perception.known(snap, rows, sim.registry.indices(snap.ids.tolist()))
+    obs = Observers.of(snap, rows, np.zeros(rows.size))
+    return leader_view(known, relative_to(known, obs), obs, rows.size)
 
 
 def test_hdv_beyond_sensor_range_is_known_only_after_a_delivered_report():
@@ -77,14 +80,14 @@ def test_hdv_beyond_sensor_range_is_known_only_after_a_delivered_report():
     sim = far_pair(cfg)
     sim.start()
     before = leader_source(sim)
-    assert np.isnan(before.gap_m[0]), "145 m ahead: beyond the 100 m on-board range"
+    assert np.isnan(before.gap_m[0]), "171 m ahead: beyond the 150 m on-board range"
     sim.run(0.5)
     after = leader_source(sim)
     assert sim.stats.hdv_estimates_delivered > 0
     assert after.source[0] & SOURCE_ISAC
     assert np.isfinite(after.gap_m[0]) and np.isfinite(after.gap_var_m2[0]), "the leader is known now"
     truth = sim.snapshot.gap_m[np.flatnonzero(sim.snapshot.is_cav)[0]]
-    assert 100.0 < truth < 160.0, "still beyond the on-board range: the estimate comes from the report"
+    assert 150.0 < truth < 200.0, "still beyond the on-board range: the estimate comes from the report"
     assert abs(after.gap_m[0] - truth) < 5 * np.sqrt(after.gap_var_m2[0]) + 1.0
 
 
