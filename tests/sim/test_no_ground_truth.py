@@ -1,0 +1,114 @@
+"""No ground truth reaches a decision (MODEL 7, 10): decisions depend on what the sensors, reports and broadcasts
+gave, and change with nothing else.
+
+* Two worlds that differ only in a vehicle no sensor can measure (hidden behind a truck from the CAV's sensors and
+  beyond every RSU's coverage) give identical decisions, slot after slot, for every heuristic baseline; ``genie``,
+  which reads the truth, does not.
+* Fed with (effectively) the truth, i.e. ideal on-board sensors seeing everything, the controller of the baselines
+  equals ``genie``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.baselines import BASELINES
+from isac_cosim.config import load_config
+from isac_cosim.sim.loop import CoSimulation
+from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
+from isac_cosim.traffic.rsus import RsuSite
+
+RSU = [RsuSite("rsu_0", np.array([-80.0, 10.0, 15.0]), np.array([1.0, 0.0, 0.0]), "test")]
+
+
+def world(hidden_speed_mps: float) -> list[FakeVehicle]:
+    """A CAV behind a 16 m truck; the 'hidden' car drives ahead of the truck in the same lane, where the truck covers
+    it from the CAV's sensors, and beyond the RSU's coverage (128 m), so the network cannot sense it either. The
+    truck and the other HDVs follow scripted speeds (they do not react to the hidden car); the hidden car is 14 m
+    ahead of the truck, slower (8 m/s) in one world and faster (14 m/s) in the other."""
+    return [FakeVehicle("cav", True, x_m=0.0, lane=0, speed_mps=10.0),
+            FakeVehicle("truck", False, x_m=20.0, lane=0, speed_mps=10.0, length_m=16.0, width_m=2.6,
+                        speed_profile=lambda t: 10.0 - 0.5 * np.sin(t)),
+            FakeVehicle("hidden", False, x_m=50.0, lane=0, speed_mps=hidden_speed_mps,
+                        speed_profile=lambda t, v=hidden_speed_mps: v + 2.0 * np.sin(3.0 * t)),
+            FakeVehicle("side", False, x_m=25.0, lane=1, speed_mps=10.0, speed_profile=lambda t: 10.0 + np.sin(t)),
+            FakeVehicle("cav_b", True, x_m=-130.0, lane=1, speed_mps=11.0)]
+
+
+def decisions(policy: str, hidden_speed_mps: float, slots: int = 25) -> list:
+    cfg = load_config(None, ["radio.n_resource_units=16", "radio.cluster_size=1"])
+    pol = BASELINES[policy](cfg)
+    sim = CoSimulation(FakeBackend(world(hidden_speed_mps), road_m=10_000, n_lanes=3), RSU, cfg, pol)
+    sim.selection.coverage_m = min(sim.selection.coverage_m, 128.5)
+    sim.start()
+    out = []
+    for _ in range(slots):
+        view = sim.prepare_long()
+        controls = pol.long_term(view)
+        sim.commit_long(controls)
+        out.append(("controls", controls.u_mps2.copy(), controls.alpha_rad.copy(),
+                    None if controls.subscribe is None else controls.subscribe.copy()))
+        for t in range(sim.n_short):
+            short = sim.prepare_short(t)
+            req = pol.requests(short)
+            plan = pol.radio_plan(short, req & (short.candidates.rows >= 0))
+            out.append(("requests", req.copy(), plan.demand_ru.copy()))
+            sim.commit_short(req, plan)
+        sim.finish_long()
+    hidden = int(np.flatnonzero(sim.snapshot.ids == "hidden")[0])
+    return out, sim.snapshot.speed_mps[hidden]
+
+
+@pytest.mark.parametrize("policy", ["none", "nearest", "voi", "all", "ttc", "aoi", "random", "dou_lite", "liu_lite"])
+def test_a_vehicle_no_sensor_can_measure_changes_no_decision(policy):
+    a, speed_a = decisions(policy, 8.0)
+    b, speed_b = decisions(policy, 14.0)
+    assert abs(speed_a - speed_b) > 3.0, "the two worlds do differ"
+    assert len(a) == len(b)
+    for da, db in zip(a, b):
+        assert da[0] == db[0]
+        for xa, xb in zip(da[1:], db[1:]):
+            if xa is None:
+                assert xb is None
+            else:
+                np.testing.assert_array_equal(xa, xb)
+
+
+def test_the_genie_sees_the_hidden_car_and_decides_differently():
+    """The same pair of worlds separates ``genie``, which reads the truth of every vehicle within Δq_th: the hidden car
+    is its CAV's second vehicle ahead, so its speed enters the genie's law. (This also shows the test above could
+    fail.)"""
+    a, _ = decisions("genie", 8.0, slots=10)
+    b, _ = decisions("genie", 14.0, slots=10)
+    controls = [(da[1], db[1]) for da, db in zip(a, b) if da[0] == "controls"]
+    assert any(not np.array_equal(ua, ub) for ua, ub in controls)
+
+
+def test_with_ideal_sensors_the_controller_equals_genie():
+    """On-board sensors that see everything, exactly and at once (no noise, full circle, no occlusion threshold, no
+    confirmation delay), on a scene of constant speeds: the CAV's knowledge is the truth, and ``none`` (the controller
+    on its own knowledge) commands what ``genie`` (the controller on the truth) commands."""
+    ideal = ["perception.fov_long_half_deg=180", "perception.range_long_m=300", "perception.visible_fraction=1e-9",
+             "perception.sigma_pos_base_m=0", "perception.sigma_pos_per_m=0", "perception.sigma_speed_mps=0",
+             "perception.confirm_slots=1", "radio.n_resource_units=8"]
+    cfg = load_config(None, ideal)
+    vehicles = [FakeVehicle("cav", True, x_m=0.0, lane=0, speed_mps=12.0),
+                FakeVehicle("lead", False, x_m=25.0, lane=0, speed_mps=10.0, speed_profile=lambda t: 10.0),
+                FakeVehicle("next", False, x_m=45.0, lane=0, speed_mps=10.0, speed_profile=lambda t: 10.0),
+                FakeVehicle("side", False, x_m=15.0, lane=1, speed_mps=12.0, speed_profile=lambda t: 12.0)]
+    sim = CoSimulation(FakeBackend(vehicles, road_m=10_000), RSU, cfg, BASELINES["none"](cfg))
+    sim.start()
+    none, genie = BASELINES["none"](cfg), BASELINES["genie"](cfg)
+    for _ in range(5):
+        view = sim.prepare_long()
+        u_none = none.long_term(view).u_mps2
+        u_genie = genie.long_term(view).u_mps2
+        np.testing.assert_allclose(u_none, u_genie, atol=1e-6)
+        sim.commit_long(none.long_term(view))
+        for t in range(sim.n_short):
+            short = sim.prepare_short(t)
+            sim.commit_short(np.zeros(short.candidates.rows.shape, bool), none.radio_plan(short, np.zeros(
+                short.candidates.rows.shape, bool)))
+        sim.finish_long()
+    assert np.isfinite(view.leader.gap_m).all()
