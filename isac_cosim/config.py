@@ -235,7 +235,11 @@ class PerceptionConfig:
     confirm_slots: int = _pos(2, "a target is reported after it has been visible in this many consecutive long-term "
                               "slots (track confirmation)")
     track_timeout_s: float = _pos(1.0, "a CAV's track of a vehicle without an update for this long is dropped [s]")
-    track_jerk_psd: float = _pos(2.0, "white-jerk spectral density of every track filter (CA model) [m²/s⁵]")
+    track_jerk_psd: float = _pos(2.0, "white-jerk spectral density of every track filter (CA model) along the road "
+                                 "[m²/s⁵]")
+    track_lateral_jerk_psd: float = _pos(0.1, "... across the road (road-constrained tracking: vehicles drift across "
+                                         "lanes slowly; the road direction comes from the map) [m²/s⁵]")
+    track_lateral_speed_std_mps: float = _pos(0.5, "prior spread of a new network track's lateral speed [m/s]")
     share_range_m: float = _pos(200.0, "Δq_th: HDVs ahead or alongside within this gap are a CAV's candidates, "
                                 "beyond the on-board range [m]")
     candidate_lateral_m: float = _pos(6.0, "candidates lie within this distance of the CAV's axis (its lane and "

@@ -133,7 +133,7 @@ class _CosimDriver:
     def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
         self.run_spec = run
         self.backend = make_backend(run, log_file=log_file)
-        self.sim = CoSimulation(self.backend, run.rsus, run.config, policy, observers)
+        self.sim = CoSimulation(self.backend, run.rsus, run.config, policy, observers, run.scenario.road_map)
 
     def run(self, on_progress: Callable[[float], None] | None) -> dict:
         self.sim.start()

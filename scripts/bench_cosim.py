@@ -77,7 +77,8 @@ def cosim(run, duration_s: float, record_dir: Path | None = None) -> dict:
 
         recorder = open_recorder(record_dir, run, runner.manifest(run, ["bench_cosim"]))
         observers.append(recorder)
-    sim = CoSimulation(backend, run.rsus, run.config, make_policy(run.policy_name, run.config), observers)
+    sim = CoSimulation(backend, run.rsus, run.config, make_policy(run.policy_name, run.config), observers,
+                      run.scenario.road_map)
     sim.start()
     sim.timers.seconds.clear()
     vehicles = []

@@ -52,7 +52,7 @@ def time_cosim(cfg, seconds: float, repeats: int) -> list[float]:
 
     run = runner.prepare(SCEN / "urban_4lane.sumocfg", cfg, policy="random")
     backend = runner.make_backend(run)
-    sim = CoSimulation(backend, run.rsus, cfg, make_policy("random", cfg))
+    sim = CoSimulation(backend, run.rsus, cfg, make_policy("random", cfg), road_map=run.scenario.road_map)
     sim.start()
     sim.run(seconds)  # the env paths discard their first window too
     out = []

@@ -6,14 +6,17 @@ arrays (n,) per CAV and (P,) per pair.
 
 * Relevant vehicles: the first k ≤ ``control.lookahead_vehicles`` known vehicles ahead in the CAV's lane, and every
   known vehicle in an adjacent lane, ahead or alongside, predicted to enter the lane within H_cut (its lateral
-  distance to the lane edge closed at its lateral speed, less :data:`CUTIN_CONFIDENCE` standard deviations).
+  distance to the lane edge closed at its lateral speed, both taken :data:`CUTIN_CONFIDENCE` standard deviations on
+  the safe side).
 * Per relevant vehicle j the CTH law u_j = k_e·(Δq_j − d_j) + k_v·(ϑ_j − ϑ_v) + k_a·â_j: Δq_j the estimated gap (for a
   cut-in, at its predicted entry), d_j = k·(d_0 + T_v·ϑ_v) + the lengths of the k − 1 vehicles in between
   (d_0 + T_v·ϑ_v for a cut-in), â_j = a_j/(1 + var(a_j)).
 * A red light, or a yellow the CAV can stop for at |z_min|, is a stopped vehicle at its stop line (signal phase and
   timing over V2X, MODEL 7.2).
 * u = min(u_cruise, min_j u_j) clipped to [z_min, z_max], u_cruise = k_c·(ϑ_free − ϑ_v).
-* Emergency rule: an estimated TTC to any relevant vehicle below δ_react_cav + ϑ_v/|z_emerg| commands u = z_emerg.
+* Emergency rule: an estimated TTC to any relevant vehicle below δ_react_cav + ϑ_v/|z_emerg| commands u = z_emerg;
+  for vehicles ahead in the lane only where the lane assignment is confident (``perception.confidently_in_lane``:
+  tyre-limit braking is not triggered by a neighbour whose lateral position is poorly known).
 * Lane keeping: the linearised lateral dynamics q̈ ≈ ϑ² α / D_v closed with a critically damped loop of natural
   frequency ω: α = −D_v (ω² q + 2ω ϑ ψ) / ϑ², clipped to ±α_max.
 
@@ -29,7 +32,7 @@ import numpy as np
 
 from isac_cosim.config import Config, ControlConfig, DynamicsConfig, SafetyConfig
 from isac_cosim.safety import spacing_error_m
-from isac_cosim.sim.perception import in_lane_ahead
+from isac_cosim.sim.perception import confidently_in_lane, in_lane_ahead
 from isac_cosim.sim.types import KnownVehicles, LongTermView, Observers, Relative
 
 ACCEL_PRIOR_STD_MPS2 = 1.0
@@ -38,9 +41,9 @@ ACCEL_PRIOR_STD_MPS2 = 1.0
 MIN_LATERAL_SPEED_MPS = 0.1
 """Slower lateral motion toward the lane is drift, not a cut-in."""
 CUTIN_CONFIDENCE = 2.0
-"""A cut-in is predicted from the lateral speed toward the lane less this many standard deviations of its estimate:
-a vehicle the CAV knows only coarsely (e.g. from a network track whose lateral speed the RSUs' radial speeds barely
-observe) is not braked for on noise."""
+"""A cut-in is predicted from the distance to the lane edge plus, and the lateral speed toward the lane less, this
+many standard deviations of their estimates: a vehicle the CAV knows only coarsely (e.g. from a network track, whose
+lateral position and speed the RSUs' geometry observes poorly) is not braked for on noise."""
 STOP_STATES = frozenset("ryu")
 """SUMO signal states that mean stop: red, yellow, red-yellow."""
 
@@ -122,7 +125,7 @@ def relevance(known: KnownVehicles, rel: Relative, obs: Observers, safety: Safet
     half_lane = 0.5 * obs.lane_width_m[c]
     q = rel.lane_offset_m
     near_side = np.abs(q) - 0.5 * known.width_m
-    to_edge = near_side - half_lane
+    to_edge = near_side - half_lane + CUTIN_CONFIDENCE * np.sqrt(np.maximum(rel.lane_offset_var_m2, 0.0))
     toward = -np.sign(q) * rel.lateral_speed_mps - CUTIN_CONFIDENCE * np.sqrt(rel.lateral_speed_var_m2ps2)
     adjacent = (np.abs(q) >= half_lane) & (near_side <= 3.0 * half_lane)
     alongside_or_ahead = rel.gap_m > -(known.length_m + obs.length_m[c])
@@ -161,7 +164,8 @@ def anticipative_acceleration(known: KnownVehicles, rel: Relative, obs: Observer
                + control.gain_accel * shrunk_accel(rel.accel_mps2[sel], rel.accel_var_m2ps4[sel]))
         np.minimum.at(u, c, law)
         limit = control.react_s + v[c] / abs(dyn.emergency_accel_mps2)
-        emergency[c[r.ttc_s[sel] < limit]] = True
+        sure = r.cutin[sel] | confidently_in_lane(rel, known, obs)[sel]
+        emergency[c[(r.ttc_s[sel] < limit) & sure]] = True
     if control.stop_at_signals:
         stop = np.asarray(signal_stop, bool) & np.isfinite(signal_gap_m)
         if stop.any():

@@ -172,7 +172,8 @@ class EnvCore:
         cfg = self.config
         run = replace(self.run, config=replace(cfg, seed=self._seed))
         backend = make_backend(run, isolate=self.isolate)
-        self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers)
+        self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers,
+                                road_map=self.run.scenario.road_map)
         self._finalizer = weakref.finalize(self, backend.close)
         self.sim.stop_when_empty = False  # an episode has a fixed length; empty slots count as steps
         self.sim.start()

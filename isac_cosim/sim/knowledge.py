@@ -18,12 +18,13 @@ import numpy as np
 from isac_cosim.growable import Column, GrowableColumns, PairIndex
 from isac_cosim.sim import tracking
 from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, KnownVehicles
+from isac_cosim.traffic.roadmap import RoadMap
 
 SOURCE_BITS = (SOURCE_ONBOARD, SOURCE_V2X, SOURCE_ISAC)
 
 
 KNOWLEDGE_COLUMNS = {"t_state": Column(fill=-np.inf), "x": Column((6,)), "p": Column((6, 6)),
-                     "length": Column(fill=np.nan), "width": Column(fill=np.nan),
+                     "length": Column(fill=np.nan), "width": Column(fill=np.nan), "road": Column(),
                      **{f"t_source{b}": Column(fill=-np.inf) for b in SOURCE_BITS}}
 """Per-pair columns: the track (state time, state, covariance), dimensions and the last update time per source."""
 
@@ -31,11 +32,21 @@ KNOWLEDGE_COLUMNS = {"t_state": Column(fill=-np.inf), "x": Column((6,)), "p": Co
 class Knowledge(GrowableColumns):
     """Every CAV's tracks (module docstring)."""
 
-    def __init__(self, jerk_psd: float, timeout_s: float, capacity: int = 4096) -> None:
+    def __init__(self, jerk_psd: float, timeout_s: float, capacity: int = 4096, road_map: RoadMap | None = None,
+                 lateral_psd: float | None = None) -> None:
         super().__init__(KNOWLEDGE_COLUMNS, capacity)
         self.jerk_psd = jerk_psd
+        self.lateral_psd = jerk_psd if lateral_psd is None else lateral_psd
         self.timeout_s = timeout_s
         self.pairs = PairIndex()
+        self.road_map = road_map
+
+    def psd(self, rows: np.ndarray) -> float | np.ndarray:
+        """Jerk density of the tracks in ``rows``: road-aligned with a map (the road direction at the last update,
+        from the CAV's navigation map), else isotropic."""
+        if self.road_map is None:
+            return self.jerk_psd
+        return tracking.road_psd(self.road[rows], self.jerk_psd, self.lateral_psd)
 
     def _last_update(self, rows: np.ndarray) -> np.ndarray:
         return np.max([getattr(self, f"t_source{b}")[rows] for b in SOURCE_BITS], axis=0)
@@ -54,7 +65,7 @@ class Knowledge(GrowableColumns):
         p = np.empty((rows.size, 6, 6))
         if known.any():
             k = rows[known]
-            xp, pp = tracking.predict(self.x[k], self.p[k], time_s - self.t_state[k], self.jerk_psd)
+            xp, pp = tracking.predict(self.x[k], self.p[k], time_s - self.t_state[k], self.psd(k))
             x[known], p[known] = tracking.update(xp, pp, z[known], h, r[known])
         new = ~known
         if new.any():
@@ -67,6 +78,8 @@ class Knowledge(GrowableColumns):
                 getattr(self, f"t_source{b}")[rows[new]] = -np.inf
         self.x[rows], self.p[rows], self.t_state[rows] = x, p, time_s
         self.length[rows], self.width[rows] = length_m, width_m
+        if self.road_map is not None:
+            self.road[rows] = self.road_map.heading_at(x[:, :2])
         getattr(self, f"t_source{source}")[rows] = time_s
 
     def drop_stale(self, time_s: float) -> int:
@@ -99,7 +112,7 @@ class Knowledge(GrowableColumns):
         cav = order[pos[sel]]
         by_cav = np.argsort(cav, kind="stable")
         r, cav, sel = r[by_cav], cav[by_cav], sel[by_cav]
-        x, p = tracking.predict(self.x[r], self.p[r], time_s - self.t_state[r], self.jerk_psd)
+        x, p = tracking.predict(self.x[r], self.p[r], time_s - self.t_state[r], self.psd(r))
         source = np.zeros(r.size, np.int8)
         for b in SOURCE_BITS:
             source |= np.where(getattr(self, f"t_source{b}")[r] >= time_s - self.timeout_s, b, 0).astype(np.int8)
@@ -133,7 +146,7 @@ class Knowledge(GrowableColumns):
             r = r[live]
             found[:] = False
             found[idx] = True
-            x[idx], p[idx] = tracking.predict(self.x[r], self.p[r], time_s - self.t_state[r], self.jerk_psd)
+            x[idx], p[idx] = tracking.predict(self.x[r], self.p[r], time_s - self.t_state[r], self.psd(r))
             age[idx] = time_s - last[live]
         return found, x, p, age
 

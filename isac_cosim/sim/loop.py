@@ -46,6 +46,7 @@ from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView
                                   ShortTermView)
 from isac_cosim.traffic.backend import TrafficBackend
 from isac_cosim.traffic.kinematics import CavDynamics
+from isac_cosim.traffic.roadmap import RoadMap
 from isac_cosim.traffic.rsus import RsuSite
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 
@@ -77,7 +78,9 @@ class CoSimulation:
     """MODEL 1 for one scenario; see the module docstring."""
 
     def __init__(self, backend: TrafficBackend, rsus: Sequence[RsuSite], config: Config, policy: Policy,
-                 observers: Sequence[Observer] = ()) -> None:
+                 observers: Sequence[Observer] = (), road_map: RoadMap | None = None) -> None:
+        """``road_map`` (the scenario's lanes, ``traffic/roadmap.py``) makes every track road-constrained; without one
+        (SUMO-free tests) tracks are isotropic."""
         self.backend = backend
         self.config = config
         self.policy = policy
@@ -93,7 +96,7 @@ class CoSimulation:
         self.rng_probe = np.random.default_rng(seeds[3])
         """Noise of the first passes of the two-pass radio procedures (``radio/procedures.py``)."""
         self.perception = Perception(config.perception, np.random.default_rng(seeds[1]),
-                                     config.radio.vehicle_antenna_height_m)
+                                     config.radio.vehicle_antenna_height_m, road_map)
         self.policy.reset(int(seeds[2].generate_state(1)[0]))
         self.dynamics = CavDynamics(config.traffic.dynamics)
         self.scheduler = make_scheduler(config.radio.scheduler, config.radio.ru_pattern)

@@ -21,6 +21,7 @@ import numpy as np
 from isac_cosim.growable import Column, GrowableColumns
 from isac_cosim.radio.slot import RadioOutcome
 from isac_cosim.sim import tracking
+from isac_cosim.traffic.roadmap import RoadMap
 
 INIT_SPEED_VAR_M2PS2 = 100.0
 """Prior variance of each velocity component of a new track without a speed measurement [m²/s²]."""
@@ -28,17 +29,32 @@ INIT_ACCEL_VAR_M2PS4 = 4.0
 """Prior variance of each acceleration component of a new track [m²/s⁴]."""
 
 NETWORK_COLUMNS = {"t": Column(fill=-np.inf), "x": Column((6,)), "p": Column((6, 6)),
-                   "length": Column(fill=np.nan), "width": Column(fill=np.nan)}
+                   "length": Column(fill=np.nan), "width": Column(fill=np.nan), "road": Column()}
 
 
 class NetworkTracks(GrowableColumns):
-    """Per-vehicle network tracks (module docstring); time −inf: never sensed."""
+    """Per-vehicle network tracks (module docstring); time −inf: never sensed.
 
-    def __init__(self, jerk_psd: float, reset_s: float, antenna_height_m: float = 1.5, capacity: int = 1024) -> None:
+    With a ``road_map`` the motion is road-constrained (``tracking.road_psd``): the road direction at each fix, from
+    the map, orients the process noise (``jerk_psd`` along, ``lateral_psd`` across) and a new track's velocity prior
+    (``INIT_SPEED_VAR_M2PS2`` along, ``lateral_speed_var`` across). Without one both are isotropic."""
+
+    def __init__(self, jerk_psd: float, reset_s: float, antenna_height_m: float = 1.5, capacity: int = 1024,
+                 road_map: RoadMap | None = None, lateral_psd: float | None = None,
+                 lateral_speed_var: float = INIT_SPEED_VAR_M2PS2) -> None:
         super().__init__(NETWORK_COLUMNS, capacity)
         self.jerk_psd = jerk_psd
+        self.lateral_psd = jerk_psd if lateral_psd is None else lateral_psd
+        self.lateral_speed_var = lateral_speed_var
         self.reset_s = reset_s
         self.antenna_height_m = antenna_height_m
+        self.road_map = road_map
+
+    def psd(self, index: np.ndarray) -> float | np.ndarray:
+        """Jerk density of the tracks ``index``: road-aligned with a map, else the isotropic ``jerk_psd``."""
+        if self.road_map is None:
+            return self.jerk_psd
+        return tracking.road_psd(self.road[index], self.jerk_psd, self.lateral_psd)
 
     def ingest(self, time_s: float, outcome: RadioOutcome, index: np.ndarray, length_m: np.ndarray,
                width_m: np.ndarray, rsu_pos_m: np.ndarray, doppler: bool = True) -> np.ndarray:
@@ -51,16 +67,20 @@ class NetworkTracks(GrowableColumns):
         idx = index[valid]
         self.ensure(idx)
         z, r = outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid]
+        if self.road_map is not None:
+            self.road[idx] = self.road_map.heading_at(z)
         fresh = time_s - self.t[idx] <= self.reset_s
         x = np.empty((idx.size, 6))
         p = np.empty((idx.size, 6, 6))
         if fresh.any():
             old = idx[fresh]
-            xp, pp = tracking.predict(self.x[old], self.p[old], time_s - self.t[old], self.jerk_psd)
+            xp, pp = tracking.predict(self.x[old], self.p[old], time_s - self.t[old], self.psd(old))
             x[fresh], p[fresh] = tracking.update(xp, pp, z[fresh], tracking.H_POSITION, r[fresh])
         if not fresh.all():
-            x[~fresh], p[~fresh] = tracking.initial(z[~fresh], r[~fresh], None, None, INIT_SPEED_VAR_M2PS2,
-                                                    INIT_ACCEL_VAR_M2PS4)
+            new = idx[~fresh]
+            prior = (INIT_SPEED_VAR_M2PS2 if self.road_map is None else
+                     tracking.road_psd(self.road[new], INIT_SPEED_VAR_M2PS2, self.lateral_speed_var))
+            x[~fresh], p[~fresh] = tracking.initial(z[~fresh], r[~fresh], None, None, prior, INIT_ACCEL_VAR_M2PS4)
         if doppler:
             x, p = self._radial_speeds(outcome, valid, x, p, rsu_pos_m)
         self.x[idx], self.p[idx], self.t[idx] = x, p, time_s
@@ -105,7 +125,7 @@ class NetworkTracks(GrowableColumns):
         p = np.full((index.size, 6, 6), np.nan)
         if fresh.any():
             f = index[fresh]
-            x[fresh], p[fresh] = tracking.predict(self.x[f], self.p[f], age[fresh], self.jerk_psd)
+            x[fresh], p[fresh] = tracking.predict(self.x[f], self.p[f], age[fresh], self.psd(f))
         return fresh, x, p
 
     def predict_position(self, index: np.ndarray, time_s: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -25,6 +25,7 @@ from isac_cosim.sim.knowledge import Knowledge
 from isac_cosim.sim.network import NetworkTracks
 from isac_cosim.sim.onboard import OnboardMeasurements, OnboardSensors
 from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, KnownVehicles, LeaderView, Observers, Relative
+from isac_cosim.traffic.roadmap import RoadMap
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 
 V2X_POSITION_STD_M = 0.01
@@ -37,11 +38,15 @@ V2X_ACCEL_STD_MPS2 = 0.05
 class Perception:
     """Per-CAV knowledge, on-board sensors and network tracks (module docstring)."""
 
-    def __init__(self, cfg: PerceptionConfig, rng: np.random.Generator, antenna_height_m: float = 1.5) -> None:
+    def __init__(self, cfg: PerceptionConfig, rng: np.random.Generator, antenna_height_m: float = 1.5,
+                 road_map: RoadMap | None = None) -> None:
         self.cfg = cfg
         self.onboard = OnboardSensors(cfg, rng)
-        self.knowledge = Knowledge(cfg.track_jerk_psd, cfg.track_timeout_s)
-        self.tracks = NetworkTracks(cfg.track_jerk_psd, cfg.track_timeout_s, antenna_height_m)
+        self.knowledge = Knowledge(cfg.track_jerk_psd, cfg.track_timeout_s, road_map=road_map,
+                                   lateral_psd=cfg.track_lateral_jerk_psd)
+        self.tracks = NetworkTracks(cfg.track_jerk_psd, cfg.track_timeout_s, antenna_height_m, road_map=road_map,
+                                    lateral_psd=cfg.track_lateral_jerk_psd,
+                                    lateral_speed_var=cfg.track_lateral_speed_std_mps**2)
         self.last_onboard: OnboardMeasurements | None = None
 
     def observe(self, snap: TrafficSnapshot, cav_rows: np.ndarray, vehicle_index: np.ndarray) -> None:
@@ -100,14 +105,28 @@ def relative_to(known: KnownVehicles, obs: Observers) -> Relative:
     rel_x[:, :2] -= obs.xy_m[c]
     f = tracking.along_track(rel_x, known.p, heading)
     gap = f["s_m"] - 0.5 * (known.length_m + obs.length_m[c])
-    return Relative(gap, f["s_m_var"], f["q_m"] + obs.lateral_offset_m[c], f["vs_mps"], f["vs_mps_var"],
-                    f["vq_mps"], f["vq_mps_var"], f["as_mps2"], f["as_mps2_var"])
+    return Relative(gap, f["s_m_var"], f["q_m"] + obs.lateral_offset_m[c], f["q_m_var"], f["vs_mps"],
+                    f["vs_mps_var"], f["vq_mps"], f["vq_mps_var"], f["as_mps2"], f["as_mps2_var"])
+
+
+OVERLAP_TOLERANCE_M = 1.0
+"""A vehicle estimated in the observer's lane counts as ahead while its gap exceeds −this: more overlap is physically
+a collision, and in practice a neighbour whose lateral position is poorly known."""
+CONFIDENT_IN_LANE = 1.2816
+"""A vehicle is confidently in the lane when its centre lies this many standard deviations inside the lane edge
+(a one-sided probability of 0.9)."""
 
 
 def in_lane_ahead(rel: Relative, known: KnownVehicles, obs: Observers) -> np.ndarray:
-    """(P,) bool: known vehicles ahead (gap > −their length, i.e. their front is ahead of the observer's front) in the
+    """(P,) bool: known vehicles ahead (gap > −:data:`OVERLAP_TOLERANCE_M`) whose estimated centre lies in the
     observer's lane (|lane offset| < half its width)."""
-    return (np.abs(rel.lane_offset_m) < 0.5 * obs.lane_width_m[known.cav]) & (rel.gap_m > -known.length_m)
+    return (np.abs(rel.lane_offset_m) < 0.5 * obs.lane_width_m[known.cav]) & (rel.gap_m > -OVERLAP_TOLERANCE_M)
+
+
+def confidently_in_lane(rel: Relative, known: KnownVehicles, obs: Observers) -> np.ndarray:
+    """(P,) bool: the lane assignment holds with probability ≥ 0.9 under the track's lateral variance."""
+    margin = 0.5 * obs.lane_width_m[known.cav] - np.abs(rel.lane_offset_m)
+    return margin >= CONFIDENT_IN_LANE * np.sqrt(np.maximum(rel.lane_offset_var_m2, 0.0))
 
 
 def leader_view(known: KnownVehicles, rel: Relative, obs: Observers, n_cav: int) -> LeaderView:
@@ -144,5 +163,6 @@ def v2x_states(snap: TrafficSnapshot, rows: np.ndarray, accel_cmd_mps2: np.ndarr
                            np.asarray(accel_cmd_mps2, float)[:, None] * h], axis=1)
 
 
-__all__ = ["KnownVehicles", "Observers", "Perception", "Relative", "SOURCE_ISAC", "SOURCE_ONBOARD", "SOURCE_V2X", "in_lane_ahead",
+__all__ = ["KnownVehicles", "Observers", "Perception", "Relative", "SOURCE_ISAC", "SOURCE_ONBOARD", "SOURCE_V2X",
+           "confidently_in_lane", "in_lane_ahead",
            "leader_view", "relative_to", "v2x_states"]

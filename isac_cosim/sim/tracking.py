@@ -6,6 +6,10 @@ updates is constant acceleration driven by white jerk of spectral density q per 
     F = [[I, dt·I, ½dt²·I], [0, I, dt·I], [0, 0, I]],
     Q = q·[[dt⁵/20, dt⁴/8, dt³/6], [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]] ⊗ I₂.
 
+Road-constrained motion (:func:`road_psd`): along the direction ψ of the road the jerk density is q, across it
+a much smaller q_lat, so a track's lateral velocity stays near zero unless the measurements insist (vehicles drift
+across lanes slowly); ψ comes from the map (``traffic/roadmap.py``), not from the vehicle.
+
 Every function works on n tracks at once (arrays (n, 6) and (n, 6, 6)); nothing loops over tracks in Python.
 Measurements are linear: z = H x + v, v ~ N(0, R), with H (m, 6) shared or (n, m, 6) per track. The network's tracks
 (``perception.NetworkTracks``) and each CAV's knowledge (``perception.Knowledge``) are built from these calls.
@@ -58,11 +62,25 @@ def predict_state(x: np.ndarray, dt_s: np.ndarray) -> np.ndarray:
     return out
 
 
-def predict(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float) -> tuple[np.ndarray, np.ndarray]:
+def road_psd(heading_rad: np.ndarray, along_psd: float, lateral_psd: float) -> np.ndarray:
+    """(n, 2, 2) spatial jerk density of road-constrained motion: ``along_psd`` along the road direction ψ (n,),
+    ``lateral_psd`` across it: q_a·h hᵀ + q_l·n nᵀ with h = (cos ψ, sin ψ), n = (−sin ψ, cos ψ)."""
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    m = np.empty(np.shape(heading_rad) + (2, 2))
+    m[..., 0, 0] = along_psd * c * c + lateral_psd * s * s
+    m[..., 1, 1] = along_psd * s * s + lateral_psd * c * c
+    m[..., 0, 1] = m[..., 1, 0] = (along_psd - lateral_psd) * c * s
+    return m
+
+
+def predict(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float | np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
     """States (n, 6) and covariances (n, 6, 6) ``dt_s`` (n,) later (dt = 0 leaves a track unchanged).
 
-    F P Fᵀ is computed block-wise (F = I + dt·S₂ + ½dt²·S₄ with S_k the shift by k), which is ~5× cheaper than
-    two batched 6 × 6 products; ``transition`` and ``process_noise`` give the matrices themselves."""
+    ``jerk_psd`` is the white-jerk spectral density: a scalar (the same on both axes) or (n, 2, 2) spatial
+    densities (:func:`road_psd` for road-constrained motion). F P Fᵀ is computed block-wise (F = I + dt·S₂ + ½dt²·S₄
+    with S_k the shift by k), ~5× cheaper than two batched 6 × 6 products; ``transition`` and ``process_noise`` give
+    the matrices themselves."""
     dt = np.asarray(dt_s, float)
     a = dt[:, None, None]
     b = 0.5 * a * a
@@ -72,14 +90,14 @@ def predict(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float) -> 
     out = fp.copy()
     out[:, :, 0:2] += a * fp[:, :, 2:4] + b * fp[:, :, 4:6]
     out[:, :, 2:4] += a * fp[:, :, 4:6]
-    q = jerk_psd
+    spatial = np.eye(2)[None] * float(jerk_psd) if np.ndim(jerk_psd) == 0 else np.asarray(jerk_psd, float)
     d2, d3, d4, d5 = dt**2, dt**3, dt**4, dt**5
-    for i in range(2):
-        for (r, c), v in (((0, 0), d5 / 20), ((0, 2), d4 / 8), ((0, 4), d3 / 6), ((2, 2), d3 / 3),
-                          ((2, 4), d2 / 2), ((4, 4), dt)):
-            out[:, r + i, c + i] += q * v
-            if r != c:
-                out[:, c + i, r + i] += q * v
+    for (r, c), v in (((0, 0), d5 / 20), ((0, 2), d4 / 8), ((0, 4), d3 / 6), ((2, 2), d3 / 3),
+                      ((2, 4), d2 / 2), ((4, 4), dt)):
+        block = v[:, None, None] * spatial
+        out[:, r:r + 2, c:c + 2] += block
+        if r != c:
+            out[:, c:c + 2, r:r + 2] += block
     return predict_state(x, dt), out
 
 
@@ -110,17 +128,17 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.nda
 
 
 def initial(z_pos: np.ndarray, r_pos: np.ndarray, vel: np.ndarray | None, r_vel: np.ndarray | None,
-            speed_var_m2ps2: float, accel_var_m2ps4: float) -> tuple[np.ndarray, np.ndarray]:
+            speed_var_m2ps2: float | np.ndarray, accel_var_m2ps4: float) -> tuple[np.ndarray, np.ndarray]:
     """New tracks from a first fix: position z_pos (n, 2) with covariance r_pos (n, 2, 2); velocity ``vel`` (n, 2)
-    with covariance ``r_vel`` (n, 2, 2) if measured, else 0 with variance ``speed_var_m2ps2``; acceleration 0 with
-    variance ``accel_var_m2ps4``."""
+    with covariance ``r_vel`` (n, 2, 2) if measured, else 0 with covariance ``speed_var_m2ps2`` (a variance per axis,
+    or (n, 2, 2), e.g. anisotropic along a road: ``road_psd``); acceleration 0 with variance ``accel_var_m2ps4``."""
     n = z_pos.shape[0]
     x = np.zeros((n, STATE_DIM))
     p = np.zeros((n, STATE_DIM, STATE_DIM))
     x[:, POS] = z_pos
     p[:, 0:2, 0:2] = r_pos
     if vel is None:
-        p[:, 2, 2] = p[:, 3, 3] = speed_var_m2ps2
+        p[:, 2:4, 2:4] = np.eye(2) * speed_var_m2ps2 if np.ndim(speed_var_m2ps2) == 0 else speed_var_m2ps2
     else:
         x[:, VEL] = vel
         p[:, 2:4, 2:4] = r_vel

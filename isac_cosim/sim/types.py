@@ -118,7 +118,8 @@ class Relative:
 
     gap_m:          bumper-to-bumper gap along the lane (target rear − observer front; negative when overlapping)
     gap_var_m2:     its variance
-    lane_offset_m:  lateral offset of the target's centre from the observer's lane centre (left positive)
+    lane_offset_m:  lateral offset of the target's centre from the observer's lane centre (left positive);
+                    lane_offset_var_m2 its variance
     speed_mps:      the target's speed along the observer's lane; speed_var_m2ps2 its variance
     lateral_speed_mps: its speed across the lane (left positive); lateral_speed_var_m2ps2
     accel_mps2:     its acceleration along the lane; accel_var_m2ps4
@@ -127,6 +128,7 @@ class Relative:
     gap_m: np.ndarray
     gap_var_m2: np.ndarray
     lane_offset_m: np.ndarray
+    lane_offset_var_m2: np.ndarray
     speed_mps: np.ndarray
     speed_var_m2ps2: np.ndarray
     lateral_speed_mps: np.ndarray

@@ -20,6 +20,7 @@ from typing import Sequence
 
 from isac_cosim.config import TrafficConfig
 from isac_cosim.errors import ScenarioError
+from isac_cosim.traffic.roadmap import RoadMap
 from isac_cosim.traffic.demand import Demand, parse_time_s, read_demand
 from isac_cosim.traffic.headless import GUI_SECTION, gui_options
 from isac_cosim.traffic.xmlio import check_xml, parse_xml
@@ -87,6 +88,17 @@ class Scenario:
             return sumolib.net.readNet(str(self.net_file), withInternal=False)
         except Exception as exc:  # sumolib raises bare Exceptions for bad networks
             raise ScenarioError(f"{self.net_file}: not a readable SUMO network ({exc})") from None
+
+    @cached_property
+    def road_map(self) -> RoadMap:
+        """Lane directions by position (``traffic/roadmap.py``), from the network with its junction lanes."""
+        import sumolib
+
+        try:
+            net = sumolib.net.readNet(str(self.net_file), withInternal=True)
+        except Exception as exc:  # sumolib raises bare Exceptions for bad networks
+            raise ScenarioError(f"{self.net_file}: not a readable SUMO network ({exc})") from None
+        return RoadMap.from_net(net)
 
     @cached_property
     def demand(self) -> Demand:

@@ -2,12 +2,14 @@
     <node id="W" x="0" y="0" type="priority"/>
     <node id="E" x="1000" y="0" type="priority"/>
     <node id="J1" x="250" y="0" type="priority"/>
+    <node id="J2" x="500" y="0" type="traffic_light"/>
+    <node id="J3" x="750" y="0" type="priority"/>
+    <node id="ME" x="400" y="0" type="priority"/>
+    <node id="MW" x="600" y="0" type="priority"/>
     <node id="N1" x="250" y="150" type="priority"/>
     <node id="S1" x="250" y="-150" type="priority"/>
-    <node id="J2" x="500" y="0" type="traffic_light"/>
     <node id="N2" x="500" y="150" type="priority"/>
     <node id="S2" x="500" y="-150" type="priority"/>
-    <node id="J3" x="750" y="0" type="priority"/>
     <node id="N3" x="750" y="150" type="priority"/>
     <node id="S3" x="750" y="-150" type="priority"/>
 </nodes>
