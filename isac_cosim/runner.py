@@ -20,7 +20,6 @@ import json
 import math
 import os
 import platform
-import signal
 import sys
 import time
 from pathlib import Path
@@ -30,6 +29,7 @@ from isac_cosim import __version__
 from isac_cosim.config import Config, dump_config, to_dict
 from isac_cosim.env.core import EnvCore
 from isac_cosim.recording import open_recorder
+from isac_cosim.signals import SigtermAsInterrupt
 from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.traffic.setup import PreparedRun, make_backend, prepare
 
@@ -66,27 +66,6 @@ def manifest(run: PreparedRun, argv: Sequence[str]) -> dict:
     }
 
 
-class _SigtermAsInterrupt:
-    """Turn SIGTERM into KeyboardInterrupt inside the block (main thread only)."""
-
-    def __enter__(self):
-        self._old = None
-        try:
-            self._old = signal.signal(signal.SIGTERM, self._raise)
-        except ValueError:
-            pass
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):  # noqa: ANN001
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGTERM, self._old)
-        return False
-
-
 def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record: bool | None = None,
             on_progress: Callable[[float], None] | None = None, observers: Sequence = ()) -> dict:
     """Run the co-simulation and write the run directory. Returns the metrics (also in metrics.json)."""
@@ -109,7 +88,7 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
     interrupted = False
     metrics: dict = {}
     try:
-        with _SigtermAsInterrupt():
+        with SigtermAsInterrupt():
             try:
                 metrics = driver.run(on_progress)
             except KeyboardInterrupt:

@@ -109,7 +109,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     _warn(log)
     metrics = summarize(log)
     if args.json:
-        from isac_cosim.recording.mcapfile import json_text
+        from isac_cosim.recording.jsontext import json_text
 
         print(json.dumps(json.loads(json_text(metrics)), indent=2))
         return 0

@@ -44,7 +44,8 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from isac_cosim.recording.mcapfile import McapFile, json_text, json_values
+from isac_cosim.recording.jsontext import json_text, json_values
+from isac_cosim.recording.mcapfile import McapFile
 from isac_cosim.recording.reader import LogError, RunLog
 
 WORLD_FRAME = "world"
@@ -149,7 +150,7 @@ def to_foxglove(source: str | Path, output: str | Path, rate_hz: float = 10.0) -
                 put("/scene/beams", t_ns, _beam_scene(beams, veh, rsus, t_ns).SerializeToString())
         w.close()
     except BaseException:
-        w.abort()
+        w.discard()
         raise
     return counts
 

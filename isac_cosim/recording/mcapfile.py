@@ -1,13 +1,20 @@
-"""A crash-safe MCAP file: written as ``NAME.part``, renamed to ``NAME`` once ``finish()`` has run.
+"""One crash-safe MCAP file: written as ``NAME.part``, renamed to ``NAME`` once it is finished.
 
-mcap 1.6's ``Writer`` (zstd, 1 MiB chunks, every index) has no context manager and cannot append, and a
-torn file keeps only its complete chunks (research note §3). :class:`McapFile` adds:
+The file is written by mcap's own ``Writer`` with public options only: zstd chunks of 1 MiB (mcap's default
+zstd level; mcap 1.6 offers no level option), every index, chunk CRCs. That ``Writer`` has no context manager
+and cannot append, and a torn file keeps only its complete chunks (research note mcap-logging-study §3).
+:class:`McapFile` adds:
 
-* the ``.part`` → final rename, after an fsync, so a complete file can be told from a crashed one by its name;
-* zstd level 1 chunks instead of 3 (:data:`ZSTD_LEVEL`);
-* ``flush()``, which closes the open chunk and hands it to the OS: a SIGKILL loses only what came after;
-* registration of the log's channels (protobuf with the embedded descriptor set, or JSON with a JSON Schema);
-* a context manager and an idempotent :meth:`close`.
+* :meth:`~McapFile.close`: summary and footer, fsync, then the ``.part`` → final rename, so a complete file can
+  be told from a crashed one by its name; idempotent;
+* :meth:`~McapFile.abort`: stop *without* finishing: what was written is handed to the OS and the ``.part``
+  stays, readable by scanning and by ``isac-cosim log recover``; :meth:`~McapFile.discard` deletes it instead
+  (a failed conversion);
+* as a context manager: :meth:`~McapFile.close` on a normal exit and on a clean shutdown (``KeyboardInterrupt``,
+  ``SystemExit``), :meth:`~McapFile.abort` when an exception escapes the block;
+* :meth:`~McapFile.flush`: close the open chunk and hand it to the OS (a SIGKILL then loses only what came after);
+* registration of the log's channels (:mod:`schemas`: protobuf with the embedded descriptor set, or JSON with a
+  JSON Schema).
 
 File naming of a run directory (:func:`segment_name`): ``run.mcap`` for an unsegmented run, else ``run-0001.mcap``,
 ``run-0002.mcap``, … (``recording.segment_s``).
@@ -16,15 +23,11 @@ File naming of a run directory (:func:`segment_name`): ``run.mcap`` for an unseg
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
+from types import TracebackType
 from typing import Mapping
 
-import zlib
-
-import zstandard
-from mcap.records import Chunk, ChunkIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
 from isac_cosim import __version__
@@ -37,63 +40,18 @@ PART_SUFFIX = ".part"
 RUN_STEM = "run"
 
 
-ZSTD_LEVEL = 1
-"""zstd level of the chunks. mcap's Writer uses level 3; level 1 writes ~6 % larger files but, measured at paper
-scale, cut the recording overhead of the co-simulation from ~12.5 % to ~9 % of its wall time (mostly fewer cache
-misses for the co-simulation)."""
-
-
-class _Writer(Writer):
-    """mcap's ``Writer`` compressing chunks with zstd level :data:`ZSTD_LEVEL` (the file format is unchanged).
-
-    Overrides the private ``Writer.__finalize_chunk`` with the same steps as mcap 1.6 but a reusable
-    ``ZstdCompressor``. If a future mcap changes those internals, it falls back to mcap's own method.
-    """
-
-    _compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-
-    def _Writer__finalize_chunk(self) -> None:  # noqa: N802  (the name-mangled private method of Writer)
-        try:
-            builder = self._Writer__chunk_builder
-            if not builder or builder.num_messages == 0 or self._Writer__compression != CompressionType.ZSTD:
-                return super()._Writer__finalize_chunk()
-            stats = self._Writer__statistics
-            record_builder = self._Writer__record_builder
-            stream = self._Writer__stream
-            index_types = self._Writer__index_types
-            enable_crcs = self._Writer__enable_crcs
-            chunk_indices = self._Writer__chunk_indices
-        except AttributeError:
-            return super()._Writer__finalize_chunk()
-        stats.chunk_count += 1
-        chunk_data = builder.end()
-        compressed = self._compressor.compress(chunk_data)
-        chunk = Chunk(compression="zstd", data=compressed, message_start_time=builder.message_start_time,
-                      message_end_time=builder.message_end_time,
-                      uncompressed_crc=zlib.crc32(chunk_data) if enable_crcs else 0,
-                      uncompressed_size=len(chunk_data))
-        self._Writer__flush()
-        chunk_start_offset = stream.tell()
-        chunk.write(record_builder)
-        chunk_index = ChunkIndex(message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
-                                 chunk_start_offset=chunk_start_offset, chunk_length=record_builder.count,
-                                 message_index_offsets={}, message_index_length=0, compression=chunk.compression,
-                                 compressed_size=len(compressed), uncompressed_size=chunk.uncompressed_size)
-        self._Writer__flush()
-        message_index_start_offset = stream.tell()
-        if index_types & IndexType.MESSAGE:
-            for channel_id, index in builder.message_indices.items():
-                chunk_index.message_index_offsets[channel_id] = message_index_start_offset + record_builder.count
-                index.write(record_builder)
-        chunk_index.message_index_length = record_builder.count
-        self._Writer__flush()
-        chunk_indices.append(chunk_index)
-        builder.reset()
-
-
 def segment_name(index: int | None) -> str:
     """``run.mcap`` (index None) or ``run-0001.mcap`` for segment 1, …"""
     return f"{RUN_STEM}.mcap" if index is None else f"{RUN_STEM}-{index:04d}.mcap"
+
+
+def segment_number(name: str) -> int | None:
+    """The segment number of ``run-0001.mcap`` (or its ``.part``), else None."""
+    base = name.removesuffix(PART_SUFFIX)
+    stem = f"{RUN_STEM}-"
+    if base.startswith(stem) and base.endswith(".mcap") and base[len(stem):-5].isdigit():
+        return int(base[len(stem):-5])
+    return None
 
 
 class McapFile:
@@ -104,12 +62,13 @@ class McapFile:
         self.path = Path(path)
         self.part_path = Path(part_path) if part_path is not None else self.path.with_name(self.path.name + PART_SUFFIX)
         self._stream = open(self.part_path, "wb")
-        self.writer = _Writer(self._stream, chunk_size=chunk_bytes, compression=compression,
-                              index_types=IndexType.ALL)
+        self.writer = Writer(self._stream, chunk_size=chunk_bytes, compression=compression,
+                             index_types=IndexType.ALL)
         self.writer.start(profile="", library=library)
         self.channels: dict[str, int] = {}
         self._schemas: dict[tuple[str, str], int] = {}
         self.closed = False
+        self.finished = False
 
     # ------------------------------------------------------------------------------------------ registration
     def schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -138,21 +97,27 @@ class McapFile:
         return cid
 
     # ------------------------------------------------------------------------------------------ data
-    def write(self, channel_id: int, time_ns: int, data: bytes, sequence: int = 0) -> None:
-        self.writer.add_message(channel_id=channel_id, log_time=time_ns, data=data, publish_time=time_ns,
+    def write(self, channel_id: int, time_ns: int, data: bytes, sequence: int = 0,
+              publish_time_ns: int | None = None) -> None:
+        self.writer.add_message(channel_id=channel_id, log_time=time_ns, data=data,
+                                publish_time=time_ns if publish_time_ns is None else publish_time_ns,
                                 sequence=sequence)
 
     def metadata(self, name: str, data: Mapping[str, str]) -> None:
         self.writer.add_metadata(name, dict(data))
 
+    def attachment(self, create_time_ns: int, log_time_ns: int, name: str, media_type: str, data: bytes) -> None:
+        self.writer.add_attachment(create_time_ns, log_time_ns, name, media_type, data)
+
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS (no fsync)."""
         self.writer.flush()
 
+    # ------------------------------------------------------------------------------------------ ending
     def close(self, rename: bool = True) -> Path:
         """Write the summary and footer, fsync, close and rename ``.part`` → final. Idempotent."""
         if self.closed:
-            return self.path if rename else self.part_path
+            return self.path if self.finished and rename else self.part_path
         self.closed = True
         try:
             self.writer.finish()
@@ -160,13 +125,32 @@ class McapFile:
             os.fsync(self._stream.fileno())
         finally:
             self._stream.close()
+        self.finished = True
         if rename:
             os.replace(self.part_path, self.path)
             return self.path
         return self.part_path
 
-    def abort(self) -> None:
-        """Stop without finishing: close the stream and delete the ``.part`` file (a failed conversion)."""
+    def abort(self) -> Path:
+        """Stop without finishing: hand what was written (complete records) to the OS and keep the ``.part``.
+
+        No summary or footer is written, so readers see an incomplete file (read by scanning; ``log recover``
+        rewrites it). Errors while flushing (the writer may be what failed) are ignored. Idempotent.
+        """
+        if not self.closed:
+            self.closed = True
+            try:
+                self.writer.flush()
+                self._stream.flush()
+                os.fsync(self._stream.fileno())
+            except Exception:  # noqa: BLE001  (keep whatever reached the file; the original error is what matters)
+                pass
+            finally:
+                self._stream.close()
+        return self.part_path
+
+    def discard(self) -> None:
+        """Stop without finishing and delete the ``.part`` file (a failed conversion)."""
         if not self.closed:
             self.closed = True
             self._stream.close()
@@ -175,56 +159,12 @@ class McapFile:
     def __enter__(self) -> McapFile:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc is None or not isinstance(exc, Exception):
+            self.close()
+        else:
+            self.abort()
 
 
-def json_text(value: object) -> str:
-    """Strict JSON (non-finite floats become null, as in metrics.json); anything else unknown becomes a string."""
-    try:
-        return json.dumps(value, allow_nan=False, default=str)
-    except ValueError:
-        return json.dumps(_finite(value), allow_nan=False, default=str)
-
-
-def _finite(value: object) -> object:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, Mapping):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
-def json_values(data: Mapping[str, object]) -> dict[str, str]:
-    """One metadata entry per top-level key, the value as JSON (manifest, metrics)."""
-    return {str(k): json_text(v) for k, v in data.items()}
-
-
-def flatten(prefix: str, value: object, out: dict[str, str]) -> dict[str, str]:
-    """Flatten nested mappings to dotted keys with JSON values (the config; its keys hold no dots)."""
-    if isinstance(value, Mapping) and value:
-        for k, v in value.items():
-            flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
-    else:
-        out[prefix] = json_text(value)
-    return out
-
-
-def unflatten(data: Mapping[str, str]) -> dict:
-    """Inverse of :func:`flatten` (values parsed as JSON)."""
-    out: dict = {}
-    for key, text in data.items():
-        node = out
-        parts = key.split(".")
-        for p in parts[:-1]:
-            nxt = node.setdefault(p, {})
-            if not isinstance(nxt, dict):
-                nxt = node[p] = {}
-            node = nxt
-        try:
-            node[parts[-1]] = json.loads(text)
-        except ValueError:
-            node[parts[-1]] = text
-    return out
+__all__ = ["CHUNK_BYTES", "LIBRARY", "PART_SUFFIX", "RUN_STEM", "McapFile", "segment_name", "segment_number"]

@@ -1,11 +1,12 @@
-"""Reading a run's log: :class:`RunLog` (issue 5).
+"""Reading a run's log: :class:`RunLog` (issue 5), on the ``mcap`` library's readers and decoder factories.
 
 ``RunLog(path)`` accepts a run directory, a ``run.mcap``, the first segment ``run-0001.mcap`` (the other
 segments are found next to it), or any single ``.mcap``/``.part`` file. Complete files are read through their
-index (the official ``mcap`` reader). A file without a valid summary — a crashed run's ``.part``, a file cut
-short — is read by *scanning*: records in file order until the first broken one, which keeps every complete
-chunk (research note §3). ``recovered_by_scan`` says that this happened, and ``warnings`` says where the scan
-stopped.
+index (mcap's ``SeekingReader``). A file without a valid summary — a crashed run's ``.part``, a file cut
+short — is read by *scanning* (mcap's ``StreamReader`` / ``NonSeekingReader`` in file order) until the first
+broken record, which keeps every complete chunk (research note mcap-logging-study §3). ``recovered_by_scan``
+says that this happened, and ``warnings`` says where the scan stopped. Messages are decoded by the library's
+decoder factories: ``mcap_protobuf``'s for protobuf channels, :class:`JsonDecoderFactory` for JSON ones.
 
 ``columns(topic)`` returns NumPy columns: per-message scalars as (M,) arrays, the MCAP log time as
 ``log_time_s`` (M,), and each column group (see ``schemas.py``) concatenated over the messages, with
@@ -17,18 +18,23 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 from google.protobuf.descriptor import FieldDescriptor
-from mcap.reader import make_reader
-from mcap.records import Channel, Header, Message, MessageIndex, Metadata, Schema
+from google.protobuf.message import DecodeError
+from mcap.decoder import DecoderFactory
+from mcap.exceptions import DecoderNotFoundError
+from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap_protobuf.decoder import DecoderFactory
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from isac_cosim.errors import UserError
-from isac_cosim.recording.mcapfile import PART_SUFFIX, RUN_STEM, segment_name, unflatten
+from isac_cosim.recording.jsontext import unflatten
+from isac_cosim.recording.mcapfile import PART_SUFFIX, RUN_STEM, segment_name, segment_number
 
 MAGIC = b"\x89MCAP0\r\n"
 NS = 1e9
@@ -37,6 +43,22 @@ LIBRARY_PREFIX = "isac-cosim/"
 
 class LogError(UserError):
     """A log file is missing, not MCAP, not written by isac-cosim, or unreadable (one-line message)."""
+
+
+class JsonDecoderFactory(DecoderFactory):
+    """Decodes messages of encoding ``json`` (the log's low-rate channels) to Python objects."""
+
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
+        return json.loads if message_encoding == "json" else None
+
+
+def decoder_factories() -> list[DecoderFactory]:
+    """Fresh factories for one reader (mcap_protobuf's caches message classes by schema id, which is per file)."""
+    return [ProtobufDecoderFactory(), JsonDecoderFactory()]
+
+
+DECODE_ERRORS = (DecodeError, json.JSONDecodeError, DecoderNotFoundError)
+"""Errors of a message's content (not of the file's structure): raised, never taken for the end of a scan."""
 
 
 # ---------------------------------------------------------------------------------------------- files
@@ -58,23 +80,15 @@ def log_files(path: str | Path) -> list[Path]:
         raise LogError(f"{p}: no such file{hint}")
     if not p.is_file():
         raise LogError(f"{p}: not a regular file")
-    if _segment_number(p.name) == 1:
+    if segment_number(p.name) == 1:
         return _segments(p.parent)
     return [p]
-
-
-def _segment_number(name: str) -> int | None:
-    base = name.removesuffix(PART_SUFFIX)
-    stem = f"{RUN_STEM}-"
-    if base.startswith(stem) and base.endswith(".mcap") and base[len(stem):-5].isdigit():
-        return int(base[len(stem):-5])
-    return None
 
 
 def _segments(folder: Path) -> list[Path]:
     found: dict[int, Path] = {}
     for p in folder.iterdir():
-        n = _segment_number(p.name)
+        n = segment_number(p.name)
         if n is not None and p.is_file() and (n not in found or not p.name.endswith(PART_SUFFIX)):
             found[n] = p
     return [found[n] for n in sorted(found)]
@@ -82,16 +96,30 @@ def _segments(folder: Path) -> list[Path]:
 
 @dataclass
 class ChannelInfo:
-    """One channel of the log (over all its files)."""
+    """One channel of the log (over all its files). Its first and last log time are looked up on first use."""
 
     topic: str
     message_encoding: str
     schema_name: str
     schema_encoding: str
     message_count: int = 0
-    start_ns: int | None = None
-    end_ns: int | None = None
     groups: dict[str, list[str]] = field(default_factory=dict)
+    occurrences: list[tuple[LogFile, int]] = field(default_factory=list, repr=False, compare=False)
+    """(file, channel id) of every file that has the channel."""
+
+    @cached_property
+    def span_ns(self) -> tuple[int, int] | None:
+        """(first, last) log time [ns] of the channel's messages, None if it has none."""
+        spans = [f.times[cid] for f, cid in self.occurrences if cid in f.times]
+        return (min(a for a, _ in spans), max(b for _, b in spans)) if spans else None
+
+    @property
+    def start_ns(self) -> int | None:
+        return None if self.span_ns is None else self.span_ns[0]
+
+    @property
+    def end_ns(self) -> int | None:
+        return None if self.span_ns is None else self.span_ns[1]
 
     @property
     def start_s(self) -> float | None:
@@ -117,7 +145,7 @@ class LogFile:
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.counts: dict[int, int] = {}
-        self.times: dict[int, tuple[int, int]] = {}
+        self._scanned_times: dict[int, tuple[int, int]] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.chunk_count = 0
         self.scan_error: str | None = None
@@ -135,61 +163,75 @@ class LogFile:
     def library(self) -> str:
         return self.header.library if self.header is not None else ""
 
+    def topics(self) -> set[str]:
+        return {c.topic for c in self.channels.values()}
+
     def _open_indexed(self) -> bool:
+        """Header, summary, metadata and per-channel time range through the index; False if there is none."""
         try:
             with open(self.path, "rb") as f:
-                reader = make_reader(f)
-                self.header = reader.get_header()
+                reader = SeekingReader(f)
+                header = reader.get_header()
                 summary = reader.get_summary()
                 if summary is None or summary.statistics is None:
                     return False
+                self.header = header
                 self.schemas = dict(summary.schemas)
                 self.channels = dict(summary.channels)
                 stats = summary.statistics
                 self.counts = dict(stats.channel_message_counts)
                 self.chunk_count = stats.chunk_count
-                self._channel_times(f, summary)
                 self.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         except Exception:  # noqa: BLE001  (any failure of the footer/summary path means: scan instead)
+            self.header, self.schemas, self.channels, self.counts, self.metadata = None, {}, {}, {}, {}
             return False
         return True
 
-    def topics(self) -> set[str]:
-        return {c.topic for c in self.channels.values()}
+    @cached_property
+    def times(self) -> dict[int, tuple[int, int]]:
+        """(first, last) log time [ns] per channel id with messages. Indexed files: the first and the last message
+        of each channel, through the chunk index (two chunks read per channel); scanned files: seen in the scan."""
+        if not self.indexed:
+            return self._scanned_times
+        out: dict[int, tuple[int, int]] = {}
+        with open(self.path, "rb") as f:
+            reader = SeekingReader(f)
+            for cid, ch in self.channels.items():
+                if self.counts.get(cid):
+                    first = next(reader.iter_messages(topics=[ch.topic]))[2].log_time
+                    last = next(reader.iter_messages(topics=[ch.topic], reverse=True))[2].log_time
+                    out[cid] = (first, last)
+        return out
 
-    def _channel_times(self, stream: Any, summary: Any) -> None:
-        """First/last log time per channel from the message indexes (no message data is read)."""
-        for ci in summary.chunk_indexes:
-            if not ci.message_index_offsets:
-                continue
-            stream.seek(min(ci.message_index_offsets.values()))
-            remaining = ci.message_index_length
-            records = StreamReader(stream, skip_magic=True).records
-            while remaining > 0:
-                start = stream.tell()
-                rec = next(records)
-                remaining -= stream.tell() - start
-                if isinstance(rec, MessageIndex) and rec.records:
-                    ts = [t for t, _ in rec.records]
-                    lo, hi = min(ts), max(ts)
-                    old = self.times.get(rec.channel_id)
-                    self.times[rec.channel_id] = (lo, hi) if old is None else (min(old[0], lo), max(old[1], hi))
+    def _record_size_limit(self) -> int:
+        """No record of this file can be longer than the file: a torn length field then ends the scan at once."""
+        return max(self.size, 1 << 16)
+
+    def _until_broken(self, items: Iterator[Any], stream: Any = None) -> Iterator[Any]:
+        """``items`` until the first one that cannot be read (the scan stops there and notes why).
+
+        Errors of a message's content (:data:`DECODE_ERRORS`) are raised: the file's structure is intact there.
+        """
+        while True:
+            try:
+                item = next(items)
+            except StopIteration:
+                return
+            except DECODE_ERRORS:
+                raise
+            except Exception as exc:  # noqa: BLE001  (a torn or corrupt tail ends the scan)
+                self.scan_error = _describe(exc)
+                return
+            if stream is not None:
+                self.scanned_bytes = stream.tell()
+            yield item
 
     def records(self) -> Iterator[Any]:
-        """Every record in file order (chunks opened), stopping quietly at the first broken one."""
+        """Every record in file order (chunks opened, CRCs checked), stopping quietly at the first broken one."""
         with open(self.path, "rb") as f:
-            reader = StreamReader(f, skip_magic=False, record_size_limit=max(self.size, 1 << 16))
-            it = reader.records
-            while True:
-                try:
-                    rec = next(it)
-                except StopIteration:
-                    return
-                except Exception as exc:  # noqa: BLE001  (a torn or corrupt tail ends the scan)
-                    self.scan_error = _describe(exc)
-                    return
-                self.scanned_bytes = f.tell()
-                yield rec
+            reader = StreamReader(f, skip_magic=False, validate_crcs=True,
+                                  record_size_limit=self._record_size_limit())
+            yield from self._until_broken(iter(reader.records), f)
 
     def _scan_summary(self) -> None:
         for rec in self.records():
@@ -202,38 +244,27 @@ class LogFile:
             elif isinstance(rec, Message):
                 cid = rec.channel_id
                 self.counts[cid] = self.counts.get(cid, 0) + 1
-                old = self.times.get(cid)
+                old = self._scanned_times.get(cid)
                 t = rec.log_time
-                self.times[cid] = (t, t) if old is None else (min(old[0], t), max(old[1], t))
+                self._scanned_times[cid] = (t, t) if old is None else (min(old[0], t), max(old[1], t))
             elif isinstance(rec, Metadata):
                 self.metadata[rec.name] = dict(rec.metadata)
         if self.header is None:
             raise LogError(f"{self.path}: truncated before the MCAP header; nothing to read")
 
-    def iter_messages(self, topics: set[str] | None = None, start_ns: int | None = None,
-                      end_ns: int | None = None) -> Iterator[tuple[Schema | None, Channel, Message]]:
-        """Messages of ``topics`` with start_ns ≤ log time < end_ns: log-time order if indexed, else file order."""
-        if self.indexed:
-            with open(self.path, "rb") as f:
-                reader = make_reader(f)
-                yield from reader.iter_messages(topics=sorted(topics) if topics else None, log_time_order=True,
-                                                starting_at=start_ns, ending_before=end_ns)
-            return
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        for rec in self.records():
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                channels[rec.id] = rec
-            elif isinstance(rec, Message):
-                ch = channels.get(rec.channel_id)
-                if ch is None or (topics and ch.topic not in topics):
-                    continue
-                if (start_ns is not None and rec.log_time < start_ns) or (end_ns is not None
-                                                                          and rec.log_time >= end_ns):
-                    continue
-                yield schemas.get(ch.schema_id), ch, rec
+    def iter_decoded(self, topics: set[str] | None = None, start_ns: int | None = None, end_ns: int | None = None
+                     ) -> Iterator[tuple[Schema | None, Channel, Message, Any]]:
+        """Decoded messages of ``topics`` with start_ns ≤ log time < end_ns: in log-time order through the index,
+        else in file order by scanning up to the first broken record."""
+        window = {"topics": sorted(topics) if topics else None, "starting_at": start_ns, "ending_before": end_ns}
+        with open(self.path, "rb") as f:
+            if self.indexed:
+                reader = SeekingReader(f, decoder_factories=decoder_factories())
+                yield from reader.iter_decoded_messages(log_time_order=True, **window)
+                return
+            scan = NonSeekingReader(f, validate_crcs=True, decoder_factories=decoder_factories(),
+                                    record_size_limit=self._record_size_limit())
+            yield from self._until_broken(iter(scan.iter_decoded_messages(log_time_order=False, **window)))
 
 
 def _describe(exc: Exception) -> str:
@@ -262,7 +293,6 @@ class RunLog:
                 if "view" in f.metadata:
                     raise LogError(f"{f.path}: a Foxglove view written by isac-cosim, not a run log")
                 raise LogError(f"{f.path}: an isac-cosim log cut before its channels were written; nothing to read")
-        self._decoders: dict[tuple[int, int], Any] = {}
         self.channels = self._channels()
         self.metadata = self._metadata()
 
@@ -311,10 +341,7 @@ class RunLog:
                                                        sch.name if sch else "", sch.encoding if sch else "",
                                                        groups=groups if isinstance(groups, dict) else {})
                 info.message_count += f.counts.get(cid, 0)
-                if cid in f.times:
-                    lo, hi = f.times[cid]
-                    info.start_ns = lo if info.start_ns is None else min(info.start_ns, lo)
-                    info.end_ns = hi if info.end_ns is None else max(info.end_ns, hi)
+                info.occurrences.append((f, cid))
         return out
 
     def _metadata(self) -> dict[str, dict]:
@@ -338,7 +365,7 @@ class RunLog:
     def messages(self, topic: str, start_s: float | None = None, end_s: float | None = None
                  ) -> Iterator[tuple[float, Any]]:
         """(log time [s], decoded message) of one channel: protobuf messages, or dicts for JSON channels."""
-        for _, ch, msg, decoded in self._decoded(topic, start_s, end_s):
+        for _, _, msg, decoded in self._decoded(topic, start_s, end_s):
             yield msg.log_time / NS, decoded
 
     def _decoded(self, topic: str, start_s: float | None, end_s: float | None) -> Iterator[tuple]:
@@ -347,22 +374,9 @@ class RunLog:
             raise LogError(f"{self.path}: no channel {topic!r} (channels: {known})")
         start_ns = None if start_s is None else int(round(start_s * NS))
         end_ns = None if end_s is None else int(round(end_s * NS))
-        for k, f in enumerate(self.files):
-            for schema, ch, msg in f.iter_messages({topic}, start_ns, end_ns):
-                yield schema, ch, msg, self._decode(k, schema, ch, msg)
-
-    def _decode(self, file_index: int, schema: Schema | None, ch: Channel, msg: Message) -> Any:
-        if ch.message_encoding == "json":
-            return json.loads(msg.data)
-        key = (file_index, ch.id)
-        dec = self._decoders.get(key)
-        if dec is None:
-            dec = DecoderFactory().decoder_for(ch.message_encoding, schema)
-            if dec is None:
-                raise LogError(f"{self.files[file_index].path}: cannot decode {ch.topic!r} "
-                               f"(encoding {ch.message_encoding!r})")
-            self._decoders[key] = dec
-        return dec(msg.data)
+        for f in self.files:
+            if topic in f.topics():
+                yield from f.iter_decoded({topic}, start_ns, end_ns)
 
     def columns(self, topic: str, start_s: float | None = None, end_s: float | None = None
                 ) -> dict[str, np.ndarray]:
@@ -375,7 +389,7 @@ class RunLog:
         cols: dict[str, list] = {}
         lengths: dict[str, list[int]] = {g: [] for g in groups}
         dtypes: dict[str, Any] = {}
-        for _, ch, msg, decoded in self._decoded(topic, start_s, end_s):
+        for _, _, msg, decoded in self._decoded(topic, start_s, end_s):
             times.append(msg.log_time)
             row = _as_row(decoded, dtypes)
             seen: set[str] = set()
@@ -472,4 +486,4 @@ def _stack_scalars(values: list, n: int) -> np.ndarray:
     return arr if arr.dtype != object or not values else np.asarray(values, dtype=object)
 
 
-__all__ = ["ChannelInfo", "LogError", "LogFile", "RunLog", "log_files"]
+__all__ = ["ChannelInfo", "JsonDecoderFactory", "LogError", "LogFile", "RunLog", "decoder_factories", "log_files"]

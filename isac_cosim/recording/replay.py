@@ -1,11 +1,12 @@
 """The run summary recomputed from a log alone (``isac-cosim replay``; issue 5).
 
-The summary of :meth:`isac_cosim.sim.loop.CoSimulation.summary` is rebuilt from
+The summary of :meth:`isac_cosim.sim.loop.CoSimulation.summary` (:func:`isac_cosim.sim.records.run_summary`)
+is rebuilt from
 
 * ``/safety/metrics`` (one message per long-term slot): for each of its short-term slots, in order, the
   ground-truth and own-view :class:`~isac_cosim.safety.SlotSafety` rows and the CAV count, fed to two
   :class:`~isac_cosim.safety.SafetyAccumulator` exactly as the run does, and the
-  :class:`~isac_cosim.sim.loop.RunStats` increments, summed into a fresh ``RunStats``;
+  :class:`~isac_cosim.sim.records.RunStats` increments, summed into a fresh ``RunStats``;
 * ``/vehicles/registry``: the vehicles seen in a snapshot and their roles (role "?" rows — indices the run
   handed out for vehicles it never saw — do not count);
 * the number of complete long-term slots (T safety messages each) × Δ, and the RSUs of the ``manifest``.
@@ -22,13 +23,12 @@ import dataclasses
 import numpy as np
 
 from isac_cosim.recording.reader import LogError, RunLog
+from isac_cosim.safety import SafetyAccumulator, SlotSafety
+from isac_cosim.sim.records import RunStats, run_summary
 
 
 def summarize(log: RunLog) -> dict:
     """The run summary (the keys of ``metrics.json`` but ``wall_seconds``) from ``log``."""
-    from isac_cosim.sim.loop import RunStats, run_summary
-    from isac_cosim.safety import SafetyAccumulator, SlotSafety
-
     rec = log.metadata.get("recording")
     manifest = log.metadata.get("manifest", {})
     if not rec or "long_slot_s" not in rec or "short_slots" not in rec:

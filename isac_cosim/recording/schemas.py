@@ -24,6 +24,7 @@ import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from isac_cosim.recording import wire
+from isac_cosim.sim.records import RunStats
 
 PACKAGE = "isac_cosim.log"
 FORMAT_VERSION = "1"
@@ -235,14 +236,17 @@ RADIO = MessageSpec(
 """``geom`` (every RSU × active vehicle) is written with ``recording.radio: all`` only."""
 
 
-def _stats_cols() -> tuple[Col, ...]:
-    from isac_cosim.sim.loop import RunStats
-
-    return tuple(Col(f"stats_{f.name}", "sfixed64" if isinstance(f.default, int) else "double",
-                     "increment of the RunStats counter during the slot") for f in dataclasses.fields(RunStats))
-
-
 STATS_PREFIX = "stats_"
+STATS_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(RunStats))
+"""The run counters of ``/safety/metrics``: one ``stats_<name>`` column per :class:`RunStats` field (automatic)."""
+
+
+def _stats_cols() -> tuple[Col, ...]:
+    kinds = {f.name: "sfixed64" if isinstance(f.default, int) else "double" for f in dataclasses.fields(RunStats)}
+    return tuple(Col(STATS_PREFIX + name, kinds[name], "increment of the RunStats counter during the slot")
+                 for name in STATS_KEYS)
+
+
 _SAFETY_COLS = (("cav", "fixed32", "vehicle index"), ("ttc_s", "float", "+inf when not closing"),
                 ("threshold_s", "float", ""), ("risky", "bool", ""),
                 ("spacing_error_m", "double", ""), ("velocity_error_mps", "double", ""))

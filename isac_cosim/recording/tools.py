@@ -15,7 +15,8 @@ from pathlib import Path
 
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 
-from isac_cosim.recording.mcapfile import McapFile, json_values
+from isac_cosim.recording.jsontext import json_values
+from isac_cosim.recording.mcapfile import McapFile
 from isac_cosim.recording.reader import NS, LogError, LogFile, RunLog
 
 
@@ -132,8 +133,7 @@ def recover(source: str | Path, output: str | Path, force: bool = False) -> Reco
                 cid = channel_ids.get(rec.channel_id)
                 if cid is None:
                     continue
-                w.writer.add_message(channel_id=cid, log_time=rec.log_time, data=rec.data,
-                                     publish_time=rec.publish_time, sequence=rec.sequence)
+                w.write(cid, rec.log_time, rec.data, rec.sequence, publish_time_ns=rec.publish_time)
                 n += 1
                 first = rec.log_time if first is None else min(first, rec.log_time)
                 last = rec.log_time if last is None else max(last, rec.log_time)
@@ -141,13 +141,13 @@ def recover(source: str | Path, output: str | Path, force: bool = False) -> Reco
                 if rec.name != "recovery":
                     w.metadata(rec.name, rec.metadata)
             elif isinstance(rec, Attachment):
-                w.writer.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
+                w.attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
         w.metadata("recovery", json_values({
             "source": src.name, "source_complete": f.complete, "messages": n,
             "stopped": f.scan_error or "", "scanned_bytes": f.scanned_bytes, "source_bytes": f.size}))
         w.close()
     except BaseException:
-        w.abort()
+        w.discard()
         raise
     return Recovery(n, len(channel_ids), None if first is None else first / NS, None if last is None else last / NS,
                     f.complete, f.scan_error, f.scanned_bytes, f.size)

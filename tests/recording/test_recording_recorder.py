@@ -53,7 +53,7 @@ def test_radio_modes_and_decimation_control_what_is_written(tmp_path) -> None:
                                                          alloc["vehicle"]))}
         for m, v in zip(cols["entry.msg"] * 100 + cols["entry_sub_slot"], cols["entry_vehicle"]):
             n_ru[key[(m, v)]] += 1
-        np.testing.assert_array_equal(n_ru, alloc["vehicle_n_ru"]), "RU counts agree with the assigned entries"
+        np.testing.assert_array_equal(n_ru, alloc["vehicle_n_ru"], err_msg="RU counts agree with the assigned entries")
         assert alloc["cluster_rsu"].size == 2 * alloc["vehicle"].size
         for group in ("slot", "vehicle", "entry", "pair"):
             short_index = cols["long_slot"][cols[f"{group}.msg"]] * 10 + cols[f"{group}_sub_slot"]
@@ -100,7 +100,8 @@ def test_official_reader_opens_the_log_and_counts_match(fake_log) -> None:
         for schema, channel, message, decoded in reader.iter_decoded_messages(
                 topics=[c.topic for c in summary.channels.values() if c.message_encoding == "protobuf"]):
             counted[channel.id] = counted.get(channel.id, 0) + 1
-            assert decoded.ListFields() is not None
+            assert decoded.DESCRIPTOR.full_name == schema.name
+            assert decoded.SerializeToString() == message.data, "protobuf re-encodes the message to the same bytes"
         names = {m.name for m in reader.iter_metadata()}
     protobuf_ids = {i for i, c in summary.channels.items() if c.message_encoding == "protobuf"}
     assert counted == {i: n for i, n in summary.statistics.channel_message_counts.items() if i in protobuf_ids}
@@ -142,7 +143,22 @@ def test_segments_are_complete_files_that_replay_together(tmp_path) -> None:
     assert "metrics" in RunLog(paths[-1]).metadata
 
 
-def test_an_exception_inside_the_context_manager_leaves_a_complete_file(tmp_path) -> None:
+class _StopAt:
+    """An observer after the recorder that raises ``error`` at the long-term slot starting at ``time_s``."""
+
+    def __init__(self, time_s: float, error: BaseException) -> None:
+        self.time_s = time_s
+        self.error = error
+
+    def on_long_slot(self, record) -> None:  # noqa: ANN001
+        if record.time_s >= self.time_s - 1e-9:
+            raise self.error
+
+    def on_short_slot(self, record) -> None:  # noqa: ANN001
+        pass
+
+
+def _run_until(tmp_path, error: BaseException):  # noqa: ANN001, ANN202
     from agents.policy import make_policy
     from recording_support import fake_rsus, fake_vehicles
 
@@ -150,27 +166,63 @@ def test_an_exception_inside_the_context_manager_leaves_a_complete_file(tmp_path
     from isac_cosim.traffic.fake import FakeBackend
 
     config = fake_config()
+    with pytest.raises(type(error)):
+        with Recorder(tmp_path, config, {"rsus": []}, 0.1) as rec:
+            sim = CoSimulation(FakeBackend(fake_vehicles(8)), fake_rsus(), config, make_policy("none", config),
+                               [rec, _StopAt(1.5, error)])
+            sim.run(5.0)
+    return rec
+
+
+def test_an_exception_inside_the_context_manager_aborts_and_leaves_a_recoverable_part(tmp_path) -> None:
+    from isac_cosim.recording.tools import recover
 
     class Boom(RuntimeError):
         pass
 
-    class Stop:
-        def on_long_slot(self, record) -> None:  # noqa: ANN001
-            if record.time_s >= 1.5:
-                raise Boom
-
-        def on_short_slot(self, record) -> None:  # noqa: ANN001
-            pass
-
-    with pytest.raises(Boom):
-        with Recorder(tmp_path, config, {"rsus": []}, 0.1) as rec:
-            sim = CoSimulation(FakeBackend(fake_vehicles(8)), fake_rsus(), config, make_policy("none", config),
-                               [rec, Stop()])
-            sim.run(5.0)
-    assert rec.closed and (tmp_path / "run.mcap").is_file() and not (tmp_path / "run.mcap.part").exists()
+    rec = _run_until(tmp_path, Boom())
+    part = tmp_path / "run.mcap.part"
+    assert rec.closed and rec.paths == [part]
+    assert part.is_file() and not (tmp_path / "run.mcap").exists(), "a failed run is not finished as if complete"
     log = RunLog(tmp_path)
-    assert log.complete and log.columns("/safety/metrics")["slot_sub_slot"].size == 150
-    rec.close()  # idempotent
+    assert log.recovered_by_scan and not log.complete and log.warnings
+    # the recorder saw the slot at 1.5 s (Boom came from the observer after it): slots 0 … 1.4 s are all on disk
+    assert log.columns("/safety/metrics")["slot_sub_slot"].size == 150
+    assert log.columns("/traffic/vehicles")["time_s"][-1] == pytest.approx(1.5)
+    assert "metrics" not in log.metadata and summarize(log)["interrupted"] is True
+    r = recover(part, tmp_path / "run.mcap")
+    assert r.messages == sum(c.message_count for c in log.channels.values())
+    assert RunLog(tmp_path / "run.mcap").complete
+    rec.close()  # idempotent: does not finish the aborted file afterwards
+    assert part.is_file()
+
+
+def test_a_keyboard_interrupt_inside_the_context_manager_finishes_the_log(tmp_path) -> None:
+    rec = _run_until(tmp_path, KeyboardInterrupt())
+    assert rec.paths == [tmp_path / "run.mcap"] and not (tmp_path / "run.mcap.part").exists()
+    log = RunLog(tmp_path)
+    assert log.complete and not log.recovered_by_scan
+    assert log.columns("/safety/metrics")["slot_sub_slot"].size == 150
+    assert summarize(log)["interrupted"] is True, "no metrics were stored: the run did not end normally"
+
+
+def test_every_channel_has_exactly_one_encoder() -> None:
+    from isac_cosim.recording import encoders, schemas
+
+    classes = [*encoders.LONG_SLOT_ENCODERS, *encoders.SHORT_SLOT_ENCODERS, encoders.VehicleRegistry,
+               encoders.LaneRegistry, encoders.RunConfig]
+    topics = [c.topic for c in classes]
+    assert sorted(topics) == sorted([*schemas.PROTOBUF_CHANNELS, *schemas.JSON_CHANNELS])
+
+
+def test_the_safety_channel_has_one_counter_column_per_run_stats_field() -> None:
+    import dataclasses
+
+    from isac_cosim.recording import schemas
+    from isac_cosim.sim.records import RunStats
+
+    slot_cols = [c.name for c in dict(schemas.SAFETY.groups)["slot"]]
+    assert [c for c in slot_cols if c.startswith("stats_")] == [f"stats_{f.name}" for f in dataclasses.fields(RunStats)]
 
 
 def test_atexit_finishes_a_log_that_nobody_closed(tmp_path) -> None:
