@@ -11,8 +11,8 @@ Time is simulated time in ns, given by the caller at the start of every long-ter
 began, and the open chunk is flushed to the OS every ``flush_every_s``, so a SIGKILL loses at most that much.
 Sequence numbers count per channel over the whole run.
 
-On a previous run's log files in ``OUT_DIR`` (``run.mcap``, ``run-NNNN.mcap`` and their ``.part``): they are
-deleted when the writer starts, since they would mix with this run's segments.
+A previous run's log files in ``OUT_DIR`` (``run.mcap``, ``run-NNNN.mcap`` and their ``.part``) are deleted when
+the writer starts, since they would mix with this run's segments.
 """
 
 from __future__ import annotations

@@ -91,3 +91,21 @@ def test_a_complete_file_recovers_to_an_equivalent_file(fake_log, tmp_path) -> N
     assert r.source_complete and r.messages == len(_messages(intact))
     assert _messages(tmp_path / "copy.mcap") == _messages(intact)
     assert RunLog(tmp_path / "copy.mcap").metadata["metrics"] == RunLog(intact).metadata["metrics"]
+
+
+def test_a_corrupt_chunk_ends_the_scan_there_and_keeps_the_chunks_before_it(fake_log, tmp_path) -> None:
+    _, intact = fake_log
+    chunks = _chunks(intact)
+    data = bytearray(intact.read_bytes()[: chunks[-1][0]])
+    third_start = chunks[1][0]
+    flipped = third_start + (chunks[2][0] - third_start) // 2
+    data[flipped] ^= 0xFF  # a byte in the middle of the third chunk
+    part = tmp_path / "corrupt.mcap.part"
+    part.write_bytes(bytes(data))
+    log = RunLog(part)
+    kept = chunks[0][1] + chunks[1][1]
+    assert log.recovered_by_scan and sum(c.message_count for c in log.channels.values()) == kept
+    assert "CRCValidationError" in log.warnings[0], log.warnings
+    assert third_start <= log.files[0].scanned_bytes < flipped, "the scan kept the second chunk's message indexes"
+    assert sum(log.columns(t)["log_time_s"].size for t in log.channels) == kept
+    assert recover(part, tmp_path / "corrupt.mcap").messages == kept
