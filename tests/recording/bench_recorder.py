@@ -127,7 +127,7 @@ def synthetic_slots(n_long: int, seed: int = 0):
             outcome = RadioOutcome(**{f.name: _outcome_field(f.name, sinr, rng)
                                       for f in dataclasses.fields(RadioOutcome)})
 
-            def view(base):  # noqa: ANN001, ANN202
+            def view(base, t=t):  # noqa: ANN001, ANN202
                 """MODEL 7 at sub-slot t from the long slot's gap and speeds (the structure real data have)."""
                 gap0, v, v_l = base
                 gap = gap0 - (v - v_l) * t * DT / T

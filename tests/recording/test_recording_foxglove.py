@@ -66,7 +66,7 @@ def test_view_opens_in_the_official_reader_and_validates_against_foxglove_schema
                for n in ("foxglove.SceneUpdate", "foxglove.FrameTransform")}
     validators = {n: jsonschema.Draft7Validator(s) for n, s in schemas.items()}
     seen: dict[str, int] = {}
-    for topic, schema, msg, dec in _decoded(path):
+    for topic, schema, _msg, dec in _decoded(path):
         seen[topic] = seen.get(topic, 0) + 1
         if schema.encoding == "protobuf":
             errors = list(validators[schema.name].iter_errors(foxglove_json(dec)))

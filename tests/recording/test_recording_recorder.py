@@ -307,3 +307,23 @@ def test_a_vehicle_that_arrived_before_the_first_slot_is_not_counted(tmp_path) -
     replayed = summarize(log)
     assert replayed["vehicles_seen"] == summary["vehicles_seen"] == len(reg["index"]) - 1
     assert same_metrics(replayed, summary) == []
+
+
+def test_a_close_that_fails_leaves_the_part_unfinished(tmp_path, monkeypatch) -> None:
+    from bench_recorder import N_RSU, synthetic_slots
+
+    rec = Recorder(tmp_path, fake_config(), {"rsus": [{"id": f"r{i}"} for i in range(N_RSU)]}, 0.1)
+    for long, shorts in synthetic_slots(12):
+        rec.on_long_slot(long)
+        for s in shorts:
+            rec.on_short_slot(s)
+
+    def broken(batch):  # noqa: ANN001, ANN202
+        raise RuntimeError("encoder failed")
+
+    monkeypatch.setattr(rec._short_encoders[0], "encode", broken)
+    with pytest.raises(RuntimeError, match="encoder failed"):
+        rec.close({"interrupted": False})
+    assert rec.paths == [tmp_path / "run.mcap.part"] and not (tmp_path / "run.mcap").exists()
+    log = RunLog(tmp_path)
+    assert not log.complete and log.channels["/safety/metrics"].message_count == 11, "slots 0 … 10 were written"
