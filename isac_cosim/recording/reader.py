@@ -167,7 +167,7 @@ class LogFile:
         return {c.topic for c in self.channels.values()}
 
     def _open_indexed(self) -> bool:
-        """Header, summary, metadata and per-channel time range through the index; False if there is none."""
+        """Header, summary and metadata through the index (footer and summary section); False if there is none."""
         try:
             with open(self.path, "rb") as f:
                 reader = SeekingReader(f)

@@ -245,7 +245,7 @@ def bench_cosim(duration_s: float, radio: str, repeats: int, decimation: int = 1
     rows: dict[str, list] = {"off": [], "on": []}
     per_slot: dict[str, list] = {"off": [], "on": []}
     size = sim_s = 0.0
-    recording.open_recorder = timed_open
+    recording.open_recorder = runner.open_recorder = timed_open  # runner binds the name at import
     try:
         for _ in range(repeats):
             for mode in ("off", "on"):
@@ -259,7 +259,7 @@ def bench_cosim(duration_s: float, radio: str, repeats: int, decimation: int = 1
                 rows[mode].append(((clock.last[0] - clock.first[0]) / sim_s, (clock.last[1] - clock.first[1]) / sim_s))
                 per_slot[mode].append(np.diff(clock.stamps))
     finally:
-        recording.open_recorder = real
+        recording.open_recorder = runner.open_recorder = real
     off_wall = statistics.median(r[0] for r in rows["off"])
     on_wall = statistics.median(r[0] for r in rows["on"])
     paired = [100.0 * (b[0] / a[0] - 1.0) for a, b in zip(rows["off"], rows["on"])]
