@@ -4,6 +4,7 @@
                    [--duration S] [--seed N] [--out RUN_DIR] [--set key=value ...] [--record-radio all|served|none]
     isac-cosim radio probe FILE.json
     isac-cosim evaluate --scenario X.sumocfg --policies a,b,c --seeds N [--duration S] --out DIR
+    isac-cosim train --scenario X.sumocfg [--config Y.yaml] --steps N --out DIR [--resume] [--device cpu|cuda]
     isac-cosim replay RUN.mcap
     isac-cosim log info|recover|foxglove ...
     isac-cosim config [--config X.yaml]        (print the resolved configuration / key reference)
@@ -123,6 +124,17 @@ def _add_optional_commands(sub) -> None:  # noqa: ANN001
         add_experiments = None
     if add_experiments is not None:
         add_experiments(sub, _Parser)
+    _add_agent_commands(sub)
+
+
+def _add_agent_commands(sub) -> None:  # noqa: ANN001
+    """``train`` from the ``agents`` package (ARCHITECTURE: the CLI imports agents lazily; ``agents.training.cli``
+    imports nothing heavy until the command runs)."""
+    try:
+        from agents.training.cli import add_commands as add_training
+    except ImportError:
+        return
+    add_training(sub, _Parser)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -295,6 +295,49 @@ class AgentsConfig:
     buffer_short: int = _pos(100_000, "replay buffer, short-term transitions")
     tau: float = _knob(0.01, "soft target update rate", _open_unit_interval, "a number in (0, 1)")
     reward: RewardConfig = field(default_factory=RewardConfig, metadata={"help": "reward weights"})
+    critic_neighbours: int = _nonneg(4, "K, the nearest CAVs (by position at the long-term slot) whose observations "
+                                     "and actions a CAV critic sees besides its own (cost O(N·K), input size "
+                                     "independent of N)")
+    target_update: str = _one_of("hard", "target networks of the bootstrapped learners: 'hard' copies every "
+                                 "target_update_every updates (the paper's table: 1000), 'soft' moves them by tau "
+                                 "every update", "hard", "soft")
+    target_update_every: int = _pos(1000, "updates between hard target copies (target_update: hard)")
+    noise_std_start: float = _nonneg(0.2, "exploration: std of the Gaussian noise on actions in [−1, 1] at the start")
+    noise_std_end: float = _nonneg(0.05, "exploration: std after noise_decay_steps (linear decay; ≤ noise_std_start)")
+    noise_decay_steps: int = _pos(100_000, "exploration: environment steps of the linear noise decay")
+    twin_critics: bool = _knob(False, "learning aid (TD3): two critics, the target takes their minimum "
+                               "(bootstrapped learners only)")
+    target_noise: float = _nonneg(0.0, "learning aid (TD3 target smoothing): std of the clipped noise on the target "
+                                  "actions; 0 = off (bootstrapped learners only)")
+    target_noise_clip: float = _pos(0.5, "clip of the target smoothing noise")
+    actor_delay: int = _pos(1, "learning aid (TD3 delayed actor updates): one actor update every this many critic "
+                            "updates; 1 = every update")
+    critic_warmup_updates: int = _nonneg(0, "learning aid: critic-only updates of each learner before its actor "
+                                         "starts to learn")
+    normalize_rewards: bool = _knob(False, "learning aid: divide each learner's rewards by their running standard "
+                                    "deviation (from the transitions stored so far)")
+    normalize_observations: bool = _knob(False, "learning aid: standardise observations with running means and "
+                                         "standard deviations (from the observations collected so far; stored in "
+                                         "the checkpoint and applied at evaluation)")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """``isac-cosim train``: collection, update schedule, checkpoints (two-time-scale MADDPG, paper Algorithm 1)."""
+
+    workers: int = _pos(1, "environment worker processes (one libsumo each); 1 = in the trainer's process")
+    warmup_steps: int = _nonneg(1000, "environment steps (all workers) collected before the first update")
+    update_every: int = _pos(10, "iterations (one step of every worker) between update rounds")
+    short_updates: int = _nonneg(1, "updates of each short-term learner (CAV requests, RSU beams) per round")
+    long_updates: int = _nonneg(1, "updates of the long-term learner (CAV u, α) per round")
+    checkpoint_every: int = _pos(10_000, "environment steps (all workers) between checkpoints")
+    keep_checkpoints: int = _pos(3, "most recent checkpoints kept on disk")
+    save_buffers: bool = _knob(True, "store the replay buffers in checkpoints (needed for a bit-for-bit --resume)")
+    buffer_storage: str = _one_of("memory", "replay storage: torch tensors in memory, or memory-mapped files in "
+                                  "OUT/buffers (for buffers larger than RAM)", "memory", "memmap")
+    log_every: int = _pos(1000, "environment steps (all workers) between rows of the learning curves")
+    episode_seed_base: int = _nonneg(100_000, "training episode e of worker w uses seed episode_seed_base + "
+                                     "e·workers + w (far from the evaluation seeds 0, 1, …)")
 
 
 @dataclass(frozen=True)
@@ -322,6 +365,7 @@ class Config:
     voi: VoIConfig = field(default_factory=VoIConfig, metadata={"help": "value of information"})
     safety: SafetyConfig = field(default_factory=SafetyConfig, metadata={"help": "safety and control"})
     agents: AgentsConfig = field(default_factory=AgentsConfig, metadata={"help": "policies and learning"})
+    train: TrainConfig = field(default_factory=TrainConfig, metadata={"help": "MADDPG training (isac-cosim train)"})
     recording: RecordingConfig = field(default_factory=RecordingConfig, metadata={"help": "MCAP logging"})
 
 

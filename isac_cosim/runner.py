@@ -156,7 +156,9 @@ class _EnvDriver:
     def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
         self.run_spec = run
         self.policy = policy
-        self.core = EnvCore(run.scenario.sumocfg, run.config, route_files=[str(p) for p in run.scenario.route_files],
+        config = policy.checkpoint.apply_action_mode(run.config)  # the mode the policy was trained with wins
+        self.action_source = "config" if config is run.config else "checkpoint"
+        self.core = EnvCore(run.scenario.sumocfg, config, route_files=[str(p) for p in run.scenario.route_files],
                             duration_s=run.duration_s, observers=observers)
         policy.checkpoint.check_layout(self.core.layout)
 
@@ -176,7 +178,9 @@ class _EnvDriver:
         self.core.close()
 
     def extra(self) -> dict:
-        return {"clipped_actions": self.core.clipped_total}
+        agents = self.core.config.agents
+        return {"clipped_actions": self.core.clipped_total, "cav_action": agents.cav_action,
+                "cav_action_source": self.action_source, "residual_accel_mps2": agents.residual_accel_mps2}
 
 
 def _json_safe(d: dict) -> dict:

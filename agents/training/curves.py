@@ -1,0 +1,110 @@
+"""Learning curves of a training run: ``curves.csv`` and ``episodes.csv``, mirrored to ``train.mcap``.
+
+Two row kinds, each a CSV file (flushed after every row, so a killed run leaves complete rows) and an MCAP
+channel (JSON messages with a JSON Schema, written unchunked so every message reaches the file at once):
+
+* ``/train/progress`` (``curves.csv``): every ``train.log_every`` environment steps: counters, the mean reward per
+  live agent and step in the window, the exploration noise, each learner's updates, buffer size, last losses and
+  mean Q, and the metrics of the last finished episode;
+* ``/train/episode`` (``episodes.csv``): one row per worker and episode: seed, mean CAV and RSU reward, and the
+  run summary's safety and radio metrics (TTC, CR ratio, collisions, CRB, delivery ratio).
+
+The MCAP log time is the training experience in simulated time: environment steps × δ. On ``--resume`` both CSV
+files are cut back to the checkpoint and ``train.mcap`` is rewritten from them, so the files always agree.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Sequence
+
+from isac_cosim import __version__
+
+EPISODE_METRICS = ("ttc_mean_s", "ttc_p05_s", "cr_ratio", "collisions", "crb_theta_mean_rad2", "crb_d_mean_m2",
+                   "delivery_ratio")
+"""Run-summary keys copied into each episode row."""
+
+
+def progress_columns(learners: Sequence[str]) -> list[str]:
+    cols = ["step", "iteration", "episode", "wall_s", "steps_per_s", "noise_std", "cav_reward", "rsu_reward"]
+    for name in learners:
+        cols += [f"{name}_updates", f"{name}_buffer", f"{name}_loss_value", f"{name}_loss_actor", f"{name}_q"]
+    return cols + ["last_ttc_mean_s", "last_cr_ratio", "last_collisions"]
+
+
+EPISODE_COLUMNS = ["step", "episode", "worker", "seed", "cav_reward", "rsu_reward", *EPISODE_METRICS]
+
+
+def _schema(title: str, columns: Sequence[str]) -> bytes:
+    props = {c: {"type": ["number", "null"]} for c in columns}
+    return json.dumps({"title": title, "type": "object", "properties": props}).encode()
+
+
+def _clean(row: dict) -> dict:
+    out = {}
+    for k, v in row.items():
+        v = float(v) if v is not None and not isinstance(v, (int, float)) else v
+        out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
+    return out
+
+
+class CurveLog:
+    """The two CSV files and ``train.mcap`` of a run directory (module docstring)."""
+
+    TOPICS = {"progress": ("/train/progress", "curves.csv"), "episode": ("/train/episode", "episodes.csv")}
+
+    def __init__(self, out_dir: Path, learners: Sequence[str], short_slot_s: float, resume_step: int | None) -> None:
+        self.out_dir = out_dir
+        self.columns = {"progress": progress_columns(learners), "episode": list(EPISODE_COLUMNS)}
+        self.slot_ns = int(round(short_slot_s * 1e9))
+        kept: dict[str, list[dict]] = {}
+        for kind, (_, name) in self.TOPICS.items():
+            path = out_dir / name
+            rows = []
+            if resume_step is not None and path.is_file():
+                with open(path, newline="") as f:
+                    rows = [r for r in csv.DictReader(f) if int(float(r["step"])) <= resume_step]
+            kept[kind] = rows
+            with open(path, "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=self.columns[kind])
+                writer.writeheader()
+                writer.writerows(rows)
+        self._files = {kind: open(out_dir / name, "a", newline="") for kind, (_, name) in self.TOPICS.items()}
+        self._writers = {kind: csv.DictWriter(f, fieldnames=self.columns[kind]) for kind, f in self._files.items()}
+        self._open_mcap()
+        for kind, rows in kept.items():
+            for r in rows:
+                self._mcap_row(kind, {k: (float(v) if v not in ("", None) else None) for k, v in r.items()})
+
+    def _open_mcap(self) -> None:
+        from mcap.writer import Writer
+
+        self._stream = open(self.out_dir / "train.mcap", "wb")
+        self._mcap = Writer(self._stream, use_chunking=False)
+        self._mcap.start(profile="", library=f"isac-cosim/{__version__}")
+        self._channels = {}
+        for kind, (topic, _) in self.TOPICS.items():
+            schema = self._mcap.register_schema(topic.strip("/").replace("/", "."), "jsonschema",
+                                                _schema(topic, self.columns[kind]))
+            self._channels[kind] = self._mcap.register_channel(topic, "json", schema)
+
+    def _mcap_row(self, kind: str, row: dict) -> None:
+        t = int(row.get("step") or 0) * self.slot_ns
+        self._mcap.add_message(self._channels[kind], t, json.dumps(_clean(row)).encode(), t)
+
+    def write(self, kind: str, row: dict) -> None:
+        """Append one row (missing columns stay empty) to the CSV and the MCAP log, and flush both."""
+        row = {k: row.get(k) for k in self.columns[kind]}
+        self._writers[kind].writerow({k: ("" if v is None else v) for k, v in row.items()})
+        self._files[kind].flush()
+        self._mcap_row(kind, row)
+        self._stream.flush()
+
+    def close(self) -> None:
+        for f in self._files.values():
+            f.close()
+        self._mcap.finish()
+        self._stream.close()

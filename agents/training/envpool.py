@@ -1,0 +1,186 @@
+"""W copies of :class:`isac_cosim.env.torchrl.IsacTorchEnv` stepped in lockstep (the trainer's data collection).
+
+``workers = 1`` steps the environment in the trainer's process; ``workers > 1`` runs one environment per child
+process (``spawn``; libsumo holds one simulation per process) behind a pipe. Each call sends every worker its
+command, then collects the answers in worker order, so the result does not depend on timing: the same seeds and
+actions give the same batch with any number of processes.
+
+Batches are TensorDicts of batch size [W] with the environment's keys: ``("cav", "observation"|"mask"|"position")``
+(W, N, …), ``("rsu", "observation")`` (W, R, e), ``"phase_long"`` (W,) and, after a step, ``("cav"|"rsu",
+"reward")`` (W, ·, 1), ``("cav", "terminated")`` (W, N, 1) and ``"truncated"`` (W,).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from isac_cosim.config import Config
+from isac_cosim.errors import UserError
+
+_OBS_KEYS = (("cav", "observation"), ("cav", "mask"), ("cav", "position"), ("rsu", "observation"), ("phase_long",))
+_STEP_KEYS = _OBS_KEYS + (("cav", "reward"), ("cav", "terminated"), ("rsu", "reward"), ("truncated",))
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What a worker needs to build its environment (picklable)."""
+
+    scenario: str
+    config: Config
+    route_files: tuple[str, ...] | None
+    n_cav_slots: int
+
+
+class _LocalEnv:
+    """One environment and the conversion of its TensorDicts to the arrays the pool exchanges."""
+
+    def __init__(self, spec: EnvSpec) -> None:
+        from isac_cosim.env.torchrl import IsacTorchEnv
+
+        self.env = IsacTorchEnv(spec.scenario, spec.config, route_files=spec.route_files,
+                                n_cav_slots=spec.n_cav_slots)
+        self.layout = self.env.core.layout
+
+    @staticmethod
+    def _arrays(td, keys) -> dict:  # noqa: ANN001 - TensorDict
+        return {k: td.get(k if len(k) > 1 else k[0]).numpy() for k in keys}
+
+    def reset(self, seed: int) -> dict:
+        self.env.set_seed(int(seed))
+        return self._arrays(self.env.reset(), _OBS_KEYS)
+
+    def step(self, cav_action: np.ndarray, rsu_action: np.ndarray) -> dict:
+        td = TensorDict({"cav": TensorDict({"action": torch.from_numpy(cav_action)}, [cav_action.shape[0]]),
+                         "rsu": TensorDict({"action": torch.from_numpy(rsu_action)}, [rsu_action.shape[0]])}, [])
+        return self._arrays(self.env.step(td).get("next"), _STEP_KEYS)
+
+    def summary(self) -> dict:
+        sim = self.env.core.sim
+        return sim.summary() if sim is not None else {}
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _worker(spec: EnvSpec, conn) -> None:  # noqa: ANN001 - multiprocessing Connection
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    torch.set_num_threads(1)
+    env = None
+    try:
+        env = _LocalEnv(spec)
+        conn.send(("ok", env.layout))
+        while True:
+            cmd, *args = conn.recv()
+            if cmd == "close":
+                break
+            conn.send(("ok", getattr(env, cmd)(*args)))
+    except EOFError:
+        pass
+    except Exception as exc:  # report to the trainer, which raises it there
+        message = str(exc) if isinstance(exc, UserError) else traceback.format_exc(limit=4)
+        try:
+            conn.send(("error", (type(exc).__name__, isinstance(exc, UserError), message)))
+        except (BrokenPipeError, OSError):
+            pass
+    finally:
+        if env is not None:
+            env.close()
+        conn.close()
+
+
+class EnvPool:
+    """See the module docstring."""
+
+    def __init__(self, scenario: str | Path, config: Config, n_workers: int, *, n_cav_slots: int,
+                 route_files: Sequence[str] | None = None) -> None:
+        self.spec = EnvSpec(str(scenario), config, tuple(route_files) if route_files else None, int(n_cav_slots))
+        self.n = int(n_workers)
+        self._local: _LocalEnv | None = None
+        self._procs: list = []
+        self._conns: list = []
+        if self.n == 1:
+            self._local = _LocalEnv(self.spec)
+            self.layout = self._local.layout
+            return
+        ctx = mp.get_context("spawn")
+        for _ in range(self.n):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_worker, args=(self.spec, child), daemon=True)
+            proc.start()
+            child.close()
+            self._procs.append(proc)
+            self._conns.append(parent)
+        layouts = self._gather()
+        if any(lay != layouts[0] for lay in layouts):
+            self.close()
+            raise UserError(f"{scenario}: the worker environments disagree on their layout: {layouts}")
+        self.layout = layouts[0]
+
+    def _gather(self) -> list:
+        out = []
+        for conn in self._conns:
+            try:
+                status, value = conn.recv()
+            except EOFError:
+                raise RuntimeError("an environment worker died") from None
+            if status == "error":
+                kind, user, message = value
+                if user:
+                    raise UserError(message)
+                raise RuntimeError(f"environment worker failed ({kind}):\n{message}")
+            out.append(value)
+        return out
+
+    def _call(self, cmd: str, per_worker: list[tuple]) -> list:
+        if self._local is not None:
+            return [getattr(self._local, cmd)(*per_worker[0])]
+        for conn, args in zip(self._conns, per_worker):
+            conn.send((cmd, *args))
+        return self._gather()
+
+    @staticmethod
+    def _stack(results: list[dict]) -> TensorDict:
+        data = {k if len(k) > 1 else k[0]: torch.from_numpy(np.stack([r[k] for r in results])) for k in results[0]}
+        td = TensorDict(data, batch_size=[len(results)])
+        td.set("phase_long", td.get("phase_long").reshape(len(results)))
+        if "truncated" in td.keys():
+            td.set("truncated", td.get("truncated").reshape(len(results)))
+        return td
+
+    def reset(self, seeds: Sequence[int]) -> TensorDict:
+        """Start an episode on every worker with its seed."""
+        return self._stack(self._call("reset", [(int(s),) for s in seeds]))
+
+    def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor) -> TensorDict:
+        """One short-term slot on every worker: actions (W, N, 2 + C), (W, R, 2·S)."""
+        cav = cav_action.detach().cpu().numpy().astype(np.float32, copy=False)
+        rsu = rsu_action.detach().cpu().numpy().astype(np.float32, copy=False)
+        return self._stack(self._call("step", [(cav[w], rsu[w]) for w in range(self.n)]))
+
+    def summaries(self) -> list[dict]:
+        """Each worker's run summary of its current episode (``CoSimulation.summary``)."""
+        return self._call("summary", [()] * self.n)
+
+    def close(self) -> None:
+        if self._local is not None:
+            self._local.close()
+            self._local = None
+        for conn in self._conns:
+            try:
+                conn.send(("close",))
+            except (BrokenPipeError, OSError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+        self._procs, self._conns = [], []
