@@ -142,21 +142,35 @@ class Learner:
                    if scratch_dir else LazyTensorStorage(spec.capacity, device="cpu"))
         self.buffer = TensorDictReplayBuffer(storage=storage, sampler=RandomSampler(), batch_size=cfg.batch_size)
         self.reward_norm = RunningNorm(1).to(device)
+        self._staged, self._n_staged = [], 0
         self.updates = 0
         self.actor_updates = 0
         self.last: dict[str, float] = {}
 
     # ------------------------------------------------------------------------------------------ data
     def add(self, transitions: TensorDict) -> None:
-        """Store per-agent transitions (n,) and update the reward statistics."""
+        """Store per-agent transitions (n,) and update the reward statistics. Insertions are staged and written in
+        batches (``TensorDictReplayBuffer.extend`` costs ~1 ms a call); everything that reads the buffer flushes."""
         if transitions.batch_size[0] == 0:
             return
-        self.buffer.extend(transitions)
+        self._staged.append(transitions)
+        self._n_staged += transitions.batch_size[0]
         if self.cfg.normalize_rewards:
             self.reward_norm.update(transitions.get(("next", "reward")).to(self.device))
+        if len(self._staged) >= 16:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the staged transitions into the replay buffer."""
+        if self._staged:
+            self.buffer.extend(torch.cat(self._staged) if len(self._staged) > 1 else self._staged[0])
+            self._staged, self._n_staged = [], 0
+
+    _staged: list = []
+    _n_staged = 0
 
     def __len__(self) -> int:
-        return len(self.buffer)
+        return len(self.buffer) + self._n_staged
 
     # ------------------------------------------------------------------------------------------ update
     def prepare(self, batch: TensorDict, obs_norm: RunningNorm | None) -> TensorDict:
@@ -174,6 +188,7 @@ class Learner:
 
     def update(self, obs_norm: RunningNorm | None = None) -> dict[str, float]:
         """One minibatch update: critic, then (delayed, after the critic warm-up) actor, then target networks."""
+        self.flush()
         batch = self.prepare(self.buffer.sample(), obs_norm)
         value_loss, meta = self._value_loss(batch)
         self.critic_opt.zero_grad(set_to_none=True)
@@ -195,7 +210,8 @@ class Learner:
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        """Everything but the buffer contents (saved separately with ``buffer.dumps``)."""
+        """Everything but the buffer contents (saved separately with ``buffer.dumps``; flushed first)."""
+        self.flush()
         return {"loss": self.loss.state_dict(), "actor_opt": self.actor_opt.state_dict(),
                 "critic_opt": self.critic_opt.state_dict(), "reward_norm": self.reward_norm.state_dict(),
                 "updates": self.updates, "actor_updates": self.actor_updates, "last": dict(self.last),
@@ -261,10 +277,10 @@ class Maddpg:
                          "rsu": RunningNorm(lay.rsu_obs_dim).to(self.device)}
         decay = {"sigma_init": float(cfg.noise_std_start), "sigma_end": float(cfg.noise_std_end),
                  "annealing_num_steps": int(cfg.noise_decay_steps)}
-        self.noise = {name: AdditiveGaussianModule(spec=Bounded(-1.0, 1.0, (net[-2].out_features,),
-                                                                device=self.device),
-                                                   action_key="action", device=self.device, **decay)
-                      for name, net in self.actors.items()}
+        widths = {"cav": lay.cav_act_dim, "rsu": lay.rsu_act_dim}
+        self.noise = {group: AdditiveGaussianModule(spec=Bounded(-1.0, 1.0, (widths[group],), device=self.device),
+                                                    action_key="action", device=self.device, **decay)
+                      for group in (("cav", "rsu") if lay.n_rsu else ("cav",))}
 
     # ------------------------------------------------------------------------------------------ acting
     def _norm(self, group: str, x: torch.Tensor) -> torch.Tensor:
@@ -284,22 +300,20 @@ class Maddpg:
         """Actions of every slot: (W, N, d), (W, N) bool, (W, R, e) → (W, N, 2 + C), (W, R, 2·S) in [−1, 1].
 
         The actors run on live CAV slots only (free slots get 0; the environment ignores them); the long-term actor
-        only when ``phase_long`` (elsewhere its columns are 0: the environment applies (u, α) on that phase only).
-        ``explore`` adds the decaying Gaussian noise (drawn for every slot, so the random stream does not depend
-        on which slots are alive)."""
+        only when ``phase_long`` (elsewhere its columns are 0 plus noise: the environment applies (u, α) on that
+        phase only). ``explore`` adds the decaying Gaussian noise, one ``AdditiveGaussianModule`` per group, drawn
+        for every slot, so the random stream does not depend on which slots are alive."""
         dev = self.device
         w, n = cav_mask.shape
         x = self._norm("cav", cav_obs.to(dev))
         live = cav_mask.to(dev)
-        parts = []
-        for name, width in (("cav_long", LONG_ACTION_DIM), ("cav_short", self.lay.cav_act_dim - LONG_ACTION_DIM)):
-            out = torch.zeros(w, n, width, device=dev)
-            if name == "cav_short" or phase_long:
-                out[live] = self.actors[name](x[live])
-                if explore:
-                    out = self._explore(name, out)
-            parts.append(out)
-        cav = torch.cat(parts, dim=-1)
+        cav = torch.zeros(w, n, self.lay.cav_act_dim, device=dev)
+        x_live = x[live]
+        if phase_long:
+            cav[..., :LONG_ACTION_DIM][live] = self.actors["cav_long"](x_live)
+        cav[..., LONG_ACTION_DIM:][live] = self.actors["cav_short"](x_live)
+        if explore:
+            cav = self._explore("cav", cav)
         if self.lay.n_rsu:
             rsu = self.actors["rsu"](self._norm("rsu", rsu_obs.to(dev)))
             if explore:
@@ -308,9 +322,9 @@ class Maddpg:
             rsu = torch.zeros(w, 0, self.lay.rsu_act_dim, device=dev)
         return cav.cpu(), rsu.cpu()
 
-    def _explore(self, name: str, action: torch.Tensor) -> torch.Tensor:
+    def _explore(self, group: str, action: torch.Tensor) -> torch.Tensor:
         td = TensorDict({"action": action}, batch_size=action.shape[:-1])
-        return self.noise[name](td).get("action")
+        return self.noise[group](td).get("action")
 
     def step_noise(self) -> None:
         """Advance the exploration-noise decay by one iteration."""
@@ -319,7 +333,7 @@ class Maddpg:
 
     @property
     def noise_std(self) -> float:
-        return float(self.noise["cav_short"].sigma)
+        return float(self.noise["cav"].sigma)
 
     # ------------------------------------------------------------------------------------------ learning
     def update(self, names: list[str]) -> dict[str, dict[str, float]]:

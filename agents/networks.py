@@ -45,7 +45,12 @@ class ContextActor(nn.Module):
         self.net = net
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs[..., CONTEXT_CHANNELS:])
+        x = obs[..., CONTEXT_CHANNELS:]
+        if not torch.is_grad_enabled() or x.shape[-2] == 1:
+            return self.net(x)
+        with torch.no_grad():  # the critic detaches the context agents' actions: no graph for their rows
+            others = self.net(x[..., 1:, :])
+        return torch.cat([self.net(x[..., :1, :]), others], dim=-2)
 
 
 class ContextCritic(nn.Module):

@@ -1,4 +1,5 @@
-"""W copies of :class:`isac_cosim.env.torchrl.IsacTorchEnv` stepped in lockstep (the trainer's data collection).
+"""W environments stepped in lockstep: the trainer's data collection (the batches of
+:class:`isac_cosim.env.torchrl.IsacTorchEnv`, W at a time).
 
 ``workers = 1`` steps the environment in the trainer's process; ``workers > 1`` runs one environment per child
 process (``spawn``; libsumo holds one simulation per process) behind a pipe. Each call sends every worker its
@@ -26,8 +27,6 @@ from tensordict import TensorDict
 from isac_cosim.config import Config
 from isac_cosim.errors import UserError
 
-_OBS_KEYS = (("cav", "observation"), ("cav", "mask"), ("cav", "position"), ("rsu", "observation"), ("phase_long",))
-_STEP_KEYS = _OBS_KEYS + (("cav", "reward"), ("cav", "terminated"), ("rsu", "reward"), ("truncated",))
 
 
 @dataclass(frozen=True)
@@ -41,34 +40,43 @@ class EnvSpec:
 
 
 class _LocalEnv:
-    """One environment and the conversion of its TensorDicts to the arrays the pool exchanges."""
+    """One environment core and the arrays the pool exchanges: the keys and values of
+    :class:`isac_cosim.env.torchrl.IsacTorchEnv` (``("cav", "terminated")`` stays set once a slot's vehicle has
+    arrived, as there), read from :class:`EnvCore` directly. TorchRL's ``EnvBase.step`` bookkeeping (spec and
+    done-key processing, about 2 ms per step on tiny) is skipped; ``test_train`` checks that the batches equal
+    ``IsacTorchEnv``'s."""
 
     def __init__(self, spec: EnvSpec) -> None:
-        from isac_cosim.env.torchrl import IsacTorchEnv
+        from isac_cosim.env.core import EnvCore
 
-        self.env = IsacTorchEnv(spec.scenario, spec.config, route_files=spec.route_files,
-                                n_cav_slots=spec.n_cav_slots)
-        self.layout = self.env.core.layout
+        self.core = EnvCore(spec.scenario, spec.config, route_files=spec.route_files, n_cav_slots=spec.n_cav_slots)
+        self.layout = self.core.layout
 
-    @staticmethod
-    def _arrays(td, keys) -> dict:  # noqa: ANN001 - TensorDict
-        return {k: td.get(k if len(k) > 1 else k[0]).numpy() for k in keys}
+    def _obs(self) -> dict:
+        core = self.core
+        return {("cav", "observation"): core.cav_obs.copy(), ("cav", "mask"): core.cav_alive.copy(),
+                ("cav", "position"): core.cav_pos_m.copy(), ("rsu", "observation"): core.rsu_obs.copy(),
+                ("phase_long",): np.array([core.t == 0])}
 
     def reset(self, seed: int) -> dict:
-        self.env.set_seed(int(seed))
-        return self._arrays(self.env.reset(), _OBS_KEYS)
+        self.core.reset(int(seed))
+        return self._obs()
 
     def step(self, cav_action: np.ndarray, rsu_action: np.ndarray) -> dict:
-        td = TensorDict({"cav": TensorDict({"action": torch.from_numpy(cav_action)}, [cav_action.shape[0]]),
-                         "rsu": TensorDict({"action": torch.from_numpy(rsu_action)}, [rsu_action.shape[0]])}, [])
-        return self._arrays(self.env.step(td).get("next"), _STEP_KEYS)
+        res = self.core.step(cav_action, rsu_action)
+        out = self._obs()
+        out[("cav", "reward")] = res.cav_reward[:, None]
+        out[("cav", "terminated")] = self.core.cav_done[:, None].copy()
+        out[("rsu", "reward")] = res.rsu_reward[:, None]
+        out[("truncated",)] = np.array([res.truncated])
+        return out
 
     def summary(self) -> dict:
-        sim = self.env.core.sim
+        sim = self.core.sim
         return sim.summary() if sim is not None else {}
 
     def close(self) -> None:
-        self.env.close()
+        self.core.close()
 
 
 def _worker(spec: EnvSpec, conn) -> None:  # noqa: ANN001 - multiprocessing Connection

@@ -135,6 +135,7 @@ def test_critic_input_size_does_not_grow_with_the_number_of_agents():
 def _batch(agent: Maddpg, name: str) -> TensorDict:
     learner = agent.learners[name]
     learner.add(run_scripted(agent)[name])
+    learner.flush()
     torch.manual_seed(1)
     return learner.prepare(learner.buffer.sample(), None)
 
@@ -233,7 +234,8 @@ def test_reward_and_observation_normalisation():
     agent = make_agent(agents_config("agents.normalize_rewards=true", "agents.normalize_observations=true"))
     _fill(agent)
     learner = agent.learners["cav_short"]
-    rewards = torch.cat([learner.buffer[:len(learner)]["next", "reward"]])
+    learner.flush()
+    rewards = learner.buffer[:len(learner)]["next", "reward"]
     assert float(learner.reward_norm.std()) == pytest.approx(float(rewards.std()), rel=1e-5)
     raw = learner.buffer.sample()
     batch = learner.prepare(raw.clone(), None)

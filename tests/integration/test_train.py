@@ -124,3 +124,41 @@ def test_trained_policy_runs_deterministically_in_its_action_mode(tmp_path):
     drop = ("wall_seconds",)
     assert {k: v for k, v in metrics[0].items() if k not in drop} == {k: v for k, v in metrics[1].items()
                                                                       if k not in drop}
+
+
+def test_the_training_pool_gives_the_torchrl_environments_batches():
+    """The pool reads the environment core directly (skipping TorchRL's step bookkeeping); its batches must equal
+    ``IsacTorchEnv``'s for the same seed and actions."""
+    import numpy as np
+    from tensordict import TensorDict
+
+    from agents.training.envpool import EnvPool
+    from isac_cosim.config import load_config
+    from isac_cosim.env.torchrl import IsacTorchEnv
+
+    cfg = load_config(None, ["time.warmup_s=8", "time.duration_s=0.5"])
+    rng = np.random.default_rng(0)
+    env = IsacTorchEnv(TINY, cfg)
+    lay = env.core.layout
+    actions = [(rng.uniform(-1, 1, (lay.n_cav, lay.cav_act_dim)).astype(np.float32),
+                rng.uniform(-1, 1, (lay.n_rsu, lay.rsu_act_dim)).astype(np.float32)) for _ in range(60)]
+    try:
+        env.set_seed(5)
+        want = [env.reset()]
+        for c, r in actions:
+            td = TensorDict({"cav": TensorDict({"action": torch.from_numpy(c)}, [lay.n_cav]),
+                             "rsu": TensorDict({"action": torch.from_numpy(r)}, [lay.n_rsu])}, [])
+            want.append(env.step(td)["next"])
+    finally:
+        env.close()
+    pool = EnvPool(TINY, cfg, 1, n_cav_slots=lay.n_cav)
+    try:
+        got = [pool.reset([5])] + [pool.step(torch.from_numpy(c)[None], torch.from_numpy(r)[None])
+                                   for c, r in actions]
+    finally:
+        pool.close()
+    assert bool(got[-1]["truncated"][0]), "the episode ends inside the window"
+    for k, (g, w) in enumerate(zip(got, want)):
+        for key in g.keys(True, True):
+            ref = w.get(key)
+            assert torch.equal(g.get(key)[0].reshape(ref.shape), ref), (k, key)
