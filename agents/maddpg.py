@@ -58,6 +58,7 @@ from torchrl.objectives.value import TD0Estimator
 
 from agents.networks import CONTEXT_CHANNELS, ContextActor, ContextCritic, RunningNorm, actor_mlp
 from isac_cosim.config import AgentsConfig
+from isac_cosim.errors import ConfigError
 
 LONG_ACTION_DIM = 2
 """(a₀, a₁): the CAV's (u, α) part of the action (``env/core.py``); columns 2: are the request scores."""
@@ -253,8 +254,6 @@ class Maddpg:
     def __init__(self, lay: AgentLayout, cfg: AgentsConfig, device: str | torch.device = "cpu",
                  scratch_dir: str | None = None) -> None:
         if cfg.noise_std_end > cfg.noise_std_start:
-            from isac_cosim.errors import ConfigError
-
             raise ConfigError(f"agents.noise_std_end: expected ≤ agents.noise_std_start ({cfg.noise_std_start}), "
                               f"got {cfg.noise_std_end}")
         self.lay, self.cfg = lay, cfg

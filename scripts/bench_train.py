@@ -227,8 +227,8 @@ def bench_updates(ns: list[int], seconds: float, rounds: int, equal_samples: boo
         rec = recipe(n, d["cav_obs_dim"], d["cav_act_dim"], 64)
         cav, full, theirs = [], [], []
         for _ in range(rounds):
-            cav.append(rate(lambda: ours.update(["cav_long", "cav_short"]), seconds))
-            full.append(rate(lambda: ours.update(["cav_long", "cav_short", "rsu"]), seconds))
+            cav.append(rate(lambda a=ours: a.update(["cav_long", "cav_short"]), seconds))
+            full.append(rate(lambda a=ours: a.update(["cav_long", "cav_short", "rsu"]), seconds))
             theirs.append(rate(rec, seconds))
         row = {"ours_cav_updates_per_s": statistics.median(cav), "ours_round_updates_per_s": statistics.median(full),
                "recipe_updates_per_s": statistics.median(theirs),
@@ -238,7 +238,8 @@ def bench_updates(ns: list[int], seconds: float, rounds: int, equal_samples: boo
                "critic_inputs_recipe": n * (d["cav_obs_dim"] + d["cav_act_dim"])}
         if equal_samples:
             big = synthetic_agent(n, d, 4, 64 * n, capacity=max(4096, 64 * n))
-            row["ours_cav_updates_per_s_batch_64N"] = rate(lambda: big.update(["cav_long", "cav_short"]), seconds)
+            row["ours_cav_updates_per_s_batch_64N"] = rate(lambda a=big: a.update(["cav_long", "cav_short"]),
+                                                                  seconds)
             row["ratio_cav_batch_64N"] = row["ours_cav_updates_per_s_batch_64N"] / row["recipe_updates_per_s"]
         out[str(n)] = row
         print(f"N = {n:3d}: ours CAV {row['ours_cav_updates_per_s']:7.1f}/s, full round "

@@ -25,6 +25,7 @@ import torch
 from tensordict import TensorDict
 
 from isac_cosim.config import Config
+from isac_cosim.env.core import EnvCore
 from isac_cosim.errors import UserError
 
 
@@ -47,8 +48,6 @@ class _LocalEnv:
     ``IsacTorchEnv``'s."""
 
     def __init__(self, spec: EnvSpec) -> None:
-        from isac_cosim.env.core import EnvCore
-
         self.core = EnvCore(spec.scenario, spec.config, route_files=spec.route_files, n_cav_slots=spec.n_cav_slots)
         self.layout = self.core.layout
 

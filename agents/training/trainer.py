@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import hashlib
 import json
 import logging
 import os
@@ -49,6 +50,7 @@ from agents.training.curves import EPISODE_METRICS, CurveLog
 from agents.training.envpool import EnvPool
 from isac_cosim import __version__
 from isac_cosim.config import Config, dump_config, load_config, to_dict
+from isac_cosim.env.core import EnvCore
 from isac_cosim.errors import UserError
 
 STATE_FORMAT = "isac-cosim/train-v1"
@@ -116,6 +118,14 @@ def resolve(scenario: str, config_path: str | None, overrides: Sequence[str], ro
                       device, resume, tuple(argv))
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 class _StopFlag:
     """SIGINT/SIGTERM set a flag that the loop checks after each iteration (a second SIGINT interrupts at once)."""
 
@@ -152,8 +162,6 @@ class Trainer:
         self.setup = setup
         cfg = self.config = setup.config
         if pool is None:
-            from isac_cosim.env.core import EnvCore
-
             probe = EnvCore(setup.scenario, cfg, route_files=setup.route_files)  # checks the inputs; no SUMO yet
             self.env_layout = probe.layout
             self.input_files = list(probe.run.scenario.input_files)
@@ -165,7 +173,11 @@ class Trainer:
         self._given_pool = pool
         self.device = torch.device(setup.device)
         torch.manual_seed(cfg.seed)
-        scratch = str(setup.out_dir / "buffers") if cfg.train.buffer_storage == "memmap" else None
+        scratch = None
+        if cfg.train.buffer_storage == "memmap":
+            scratch = str(setup.out_dir / "buffers")
+            if setup.resume:  # the stopped session's working copy: the checkpoint holds the buffers
+                shutil.rmtree(scratch, ignore_errors=True)
         self.agent_layout = AgentLayout.of(self.env_layout, cfg.agents, cfg.time.short_slots)
         self.agent = Maddpg(self.agent_layout, cfg.agents, self.device, scratch)
         self.builder = TransitionBuilder(self.agent)
@@ -212,14 +224,12 @@ class Trainer:
     def _write_manifest(self) -> None:
         import torchrl
 
-        from isac_cosim.runner import sha256_of
-
         path = self.setup.out_dir / "manifest.json"
         old = json.loads(path.read_text()) if self.setup.resume and path.is_file() else {}
         now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         man = old or {"package": "isac-cosim", "version": __version__, "kind": "train", "started_utc": now,
                       "command": list(self.setup.argv or sys.argv), "scenario": str(self.setup.scenario),
-                      "inputs": {str(p): sha256_of(p) for p in self.input_files},
+                      "inputs": {str(p): _sha256(p) for p in self.input_files},
                       "python": platform.python_version(), "torch": torch.__version__,
                       "torchrl": torchrl.__version__, "platform": platform.platform(), "device": self.setup.device,
                       "workers": self.n_workers, "cav_action": self.config.agents.cav_action,
@@ -375,6 +385,13 @@ class Trainer:
 
     def save_checkpoint(self) -> Path:
         """Write ``checkpoints/step-N`` (atomically), point ``LATEST`` at it, refresh ``policy.pt``, prune."""
+        try:
+            return self._save_checkpoint()
+        except OSError as exc:
+            raise UserError(f"{self.setup.out_dir / 'checkpoints'}: cannot write the checkpoint of step "
+                            f"{self.frames} ({exc.strerror or exc}); the previous one is intact") from None
+
+    def _save_checkpoint(self) -> Path:
         root = self.setup.out_dir / "checkpoints"
         root.mkdir(exist_ok=True)
         final = root / f"step-{self.frames:010d}"

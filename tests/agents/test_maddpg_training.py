@@ -149,3 +149,14 @@ def test_damaged_and_incompatible_checkpoints_are_refused(tmp_path):
     shutil.rmtree(out / "checkpoints" / "step-0000000040")
     with pytest.raises(UserError, match="checkpoint not found"):
         trainer(out, 80, "train.warmup_steps=1000", "agents.hidden=[8]", resume=True).open()
+
+
+def test_memory_mapped_buffers_train_and_resume_like_in_memory_ones(tmp_path):
+    sets = ["train.warmup_steps=32", "train.log_every=40", "agents.hidden=[8]", "train.update_every=4"]
+    run(trainer(tmp_path / "mem", 120, *sets))
+    run(trainer(tmp_path / "map", 80, *sets, "train.buffer_storage=memmap"))
+    assert any((tmp_path / "map" / "buffers").rglob("*.memmap")), "transitions live in OUT/buffers"
+    run(trainer(tmp_path / "map", 120, *sets, "train.buffer_storage=memmap", resume=True))
+    a, b = _state(tmp_path / "mem"), _state(tmp_path / "map")
+    _assert_same(a["agent"]["actors"], b["agent"]["actors"], "actors")
+    _assert_same(a["rng"], b["rng"], "rng")
