@@ -369,7 +369,7 @@ class Maddpg:
             norm = {}
             for group in ("cav", "rsu"):
                 loc, scale = self.obs_norm[group].loc_scale()
-                norm[group] = {"loc": loc.cpu(), "scale": scale.cpu()}
+                norm[group] = {"loc": loc.cpu().clone(), "scale": scale.cpu().clone()}
         return {"hidden": hidden, "cav": [cpu["cav_long"], cpu["cav_short"]],
                 "rsu": [cpu["rsu"]] if "rsu" in cpu else [], "obs_norm": norm}
 

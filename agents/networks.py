@@ -114,12 +114,13 @@ class RunningNorm(nn.Module):
         return torch.sqrt(self.m2 / (self.count - 1)).clamp_min(self.eps)
 
     def normalize(self, x: torch.Tensor, center: bool = True) -> torch.Tensor:
-        std = self.std().to(x.dtype)
+        loc, scale = self.loc_scale()
         if center:
-            return (x - self.mean.to(x.dtype)) / std
-        return x / std
+            return (x - loc.to(x.dtype)) / scale.to(x.dtype)
+        return x / scale.to(x.dtype)
 
     def loc_scale(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """(mean, std) as float32, for a checkpoint's evaluation-time normalisation."""
+        """(mean, std) as float32 (0 and 1 before two samples): what :meth:`normalize` uses, and what a checkpoint
+        stores for evaluation."""
         mean = self.mean if self.count >= 2 else torch.zeros_like(self.mean)
-        return mean.float().clone(), self.std().float().clone()
+        return mean.float(), self.std().float()

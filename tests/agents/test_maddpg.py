@@ -279,3 +279,32 @@ def test_exploration_noise_decays_and_is_off_for_deterministic_actions():
     assert sigmas == pytest.approx([0.5, 0.4, 0.3, 0.2, 0.1, 0.1])
     with pytest.raises(Exception, match="noise_std_end"):
         make_agent(agents_config("agents.noise_std_start=0.1", "agents.noise_std_end=0.2"))
+
+
+def test_a_saved_policy_acts_like_the_agent_without_noise(tmp_path):
+    """The evaluation checkpoint reproduces the agent's deterministic actions, observation normalisation included,
+    records the action mode, and still loads v1 checkpoints (which carry no mode)."""
+    from agents.checkpoint import load_checkpoint, random_checkpoint, save_policy
+    from isac_cosim.env.core import Layout
+
+    cfg = agents_config("agents.normalize_observations=true", "agents.cav_action=direct")
+    agent = make_agent(cfg)
+    obs, _, _ = scripted_step(0)
+    agent.observe(obs["cav", "observation"] * 3 + 1, obs["cav", "mask"], obs["rsu", "observation"] - 2)
+    agent.observe(obs["cav", "observation"] - 4, obs["cav", "mask"], obs["rsu", "observation"] * 5)
+    lay = Layout(n_cav=3, n_rsu=1, n_candidates=2, n_slots=0, cav_obs_dim=3, cav_act_dim=4, rsu_obs_dim=2,
+                 rsu_act_dim=2)
+    heads = agent.policy_heads()
+    path = save_policy(tmp_path / "p.pt", lay, heads["hidden"], heads["cav"], heads["rsu"], cfg.cav_action,
+                       cfg.residual_accel_mps2, heads["obs_norm"])
+    ckpt = load_checkpoint(path)
+    mask = torch.ones(1, 3, dtype=torch.bool)
+    want_cav, want_rsu = agent.act(obs["cav", "observation"], mask, obs["rsu", "observation"], True, explore=False)
+    cav, rsu = ckpt.act(obs["cav", "observation"][0].numpy(), obs["rsu", "observation"][0].numpy())
+    torch.testing.assert_close(torch.from_numpy(cav), want_cav[0])
+    torch.testing.assert_close(torch.from_numpy(rsu), want_rsu[0])
+    assert ckpt.cav_action == "direct" and ckpt.residual_accel_mps2 == cfg.residual_accel_mps2
+    old = load_checkpoint(random_checkpoint(tmp_path / "v1.pt", lay))
+    assert old.cav_action is None
+    base = load_config(None, ["agents.cav_action=residual"])
+    assert old.apply_action_mode(base) is base and ckpt.apply_action_mode(base).agents.cav_action == "direct"
