@@ -408,12 +408,15 @@ class Trainer:
                  "window": dict(self.window), "ep_stats": dict(self.ep_stats),
                  "ep_worker": {k: v.clone() for k, v in self.ep_worker.items()}, "last_episode": self.last_episode,
                  "config": to_dict(self.config), "layout": dataclasses.asdict(self.env_layout),
-                 "scenario": str(self.setup.scenario), "buffers": self.config.train.save_buffers}
+                 "scenario": str(self.setup.scenario), "buffers": self.config.train.save_buffers,
+                 "buffer_sizes": {name: len(learner) for name, learner in self.agent.learners.items()}}
         torch.save(state, tmp / "state.pt")
         if self.config.train.save_buffers:
+            (tmp / "buffers").mkdir(exist_ok=True)
             for name, learner in self.agent.learners.items():
-                (tmp / "buffers").mkdir(exist_ok=True)
-                learner.buffer.dumps(tmp / "buffers" / name)
+                learner.flush()
+                if len(learner.buffer):  # an empty (uninitialised) storage has nothing to write
+                    learner.buffer.dumps(tmp / "buffers" / name)
         self._policy_file(tmp / "policy.pt")
         shutil.rmtree(final, ignore_errors=True)
         tmp.rename(final)
@@ -449,6 +452,8 @@ class Trainer:
             raise UserError(f"{path}: damaged checkpoint ({str(exc).splitlines()[0][:160]})") from None
         if state["buffers"]:
             for name, learner in self.agent.learners.items():
+                if not state["buffer_sizes"].get(name):
+                    continue
                 try:
                     learner.buffer.loads(folder / "buffers" / name)
                 except Exception as exc:  # missing or torn memmap files

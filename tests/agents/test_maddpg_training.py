@@ -131,6 +131,13 @@ def test_warmup_delays_updates_and_files_are_written(tmp_path):
         resolve("x.sumocfg", None, [], None, str(out), 10, False, "cpu")
 
 
+def test_a_checkpoint_before_any_transition_resumes(tmp_path):
+    run(trainer(tmp_path / "e", 1, "agents.hidden=[8]", workers=1))
+    assert _state(tmp_path / "e")["buffer_sizes"] == {"cav_long": 0, "cav_short": 4, "rsu": 1}
+    run(trainer(tmp_path / "e", 4, "agents.hidden=[8]", resume=True, workers=1))
+    assert _state(tmp_path / "e")["frames"] == 4
+
+
 def test_damaged_and_incompatible_checkpoints_are_refused(tmp_path):
     out = tmp_path / "r"
     run(trainer(out, 40, "train.warmup_steps=1000", "agents.hidden=[8]"))
