@@ -317,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{env['train_env_steps_per_s']:.0f} steps/s = × {env['ratio_train_env']:.2f} (goal ≥ 0.5); with the "
           f"policy forward {env['train_with_policy_steps_per_s']:.0f} steps/s = × {env['ratio_train_with_policy']:.2f}")
     ns = [16, 100] if quick else [16, 100, 300]
-    result["updates"] = bench_updates(ns, 0.5 if quick else 3.0, 1 if quick else args.rounds, equal_samples=not quick)
+    result["updates"] = bench_updates(ns, 0.2 if quick else 3.0, 1 if quick else args.rounds, equal_samples=not quick)
     result["memory"] = bench_memory()
     result["goals"] = {"ratio_train_env_min": 0.5, "update_ratio_at_100_min": 1.0}
     if args.json:
