@@ -396,41 +396,44 @@ def nearest_neighbours(pos_m: torch.Tensor, alive: torch.Tensor, k: int) -> tupl
     return idx, valid
 
 
-def _gather_rows(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-    """x (W, N, f), idx (W, M, R) → (W, M, R, f)."""
-    w, m, r = idx.shape
-    flat = idx.reshape(w, m * r, 1).expand(w, m * r, x.shape[-1])
-    return torch.gather(x, 1, flat).reshape(w, m, r, x.shape[-1])
+def context_rows(obs: torch.Tensor, pos_m: torch.Tensor | None, world: torch.Tensor, rows: torch.Tensor,
+                 valid: torch.Tensor) -> torch.Tensor:
+    """The (n, R, 3 + d) context tensors (:mod:`agents.networks`) of n agents: ``world`` (n,) and ``rows`` (n, R)
+    (row 0 = the agent itself) index observations (W, N, d) and positions (W, N, 2) or None (no geometry)."""
+    w = world[:, None]
+    feats = obs[w, rows]
+    if pos_m is None:
+        rel = torch.zeros(*rows.shape, 2)
+    else:
+        p = pos_m[w, rows]
+        rel = (p - p[:, :1, :]) / 100.0
+    v = valid.to(obs.dtype).unsqueeze(-1)
+    return torch.cat([v, rel * v, feats * v], dim=-1)
 
 
 def context_tensor(obs: torch.Tensor, pos_m: torch.Tensor | None, idx: torch.Tensor,
                    valid: torch.Tensor) -> torch.Tensor:
-    """The (W, M, R, 3 + d) context tensor (:mod:`agents.networks`) of agents whose rows are ``idx`` (row 0 = the
-    agent itself), from observations (W, N, d) and positions (W, N, 2) or None (no geometry)."""
-    rows = _gather_rows(obs, idx)
-    if pos_m is None:
-        rel = torch.zeros(*idx.shape, 2)
-    else:
-        p = _gather_rows(pos_m, idx)
-        rel = (p - p[:, :, :1, :]) / 100.0
-    v = valid.to(obs.dtype).unsqueeze(-1)
-    return torch.cat([v, rel * v, rows * v], dim=-1)
+    """:func:`context_rows` for every agent: idx (W, M, R), valid (W, M, R) → (W, M, R, 3 + d)."""
+    w, m, r = idx.shape
+    world = torch.arange(w).repeat_interleave(m)
+    out = context_rows(obs, pos_m, world, idx.reshape(w * m, r), valid.reshape(w * m, r))
+    return out.reshape(w, m, r, -1)
 
 
 @dataclass
 class _Pending:
-    """Transitions opened at time t, waiting for their reward sum and next state."""
+    """Transitions opened at time t for the n agents live then, waiting for their reward sum and next state."""
 
     obs: torch.Tensor
-    """(W, M, R, 3 + d) context at t."""
+    """(n, R, 3 + d) context at t."""
     action: torch.Tensor
-    """(W, M, R, a) actions of the rows at t."""
-    idx: torch.Tensor
-    """(W, M, R) rows, to gather the next state."""
-    alive: torch.Tensor
-    """(W, M) agents that were live at t."""
+    """(n, R, a) actions of the rows at t."""
+    world: torch.Tensor
+    """(n,) worker of each agent."""
+    rows: torch.Tensor
+    """(n, R) slots of the agent (column 0) and its context agents, to gather the next state."""
     reward: torch.Tensor
-    """(W, M) reward sum so far."""
+    """(n,) reward sum so far."""
     steps: int = 0
 
 
@@ -441,7 +444,8 @@ class TransitionBuilder:
     result, which returns ``{learner: TensorDict (n,)}`` of completed transitions. A long-term transition opens on
     the ``phase_long`` step, sums the rewards of the T slots and closes on the next ``phase_long`` observation;
     its reward is the mean (eq. U-v), ``terminated`` marks CAVs that arrived in the slot. Bootstrapped transitions
-    still open when the episode is truncated are dropped (their next state does not exist).
+    still open when the episode is truncated are dropped (their next state does not exist). Only agents live at
+    t are gathered (work O(n_live·K) per step).
     """
 
     def __init__(self, agent: Maddpg) -> None:
@@ -463,67 +467,74 @@ class TransitionBuilder:
         self.cav_idx = torch.cat([own, nbr], dim=-1)
         self.cav_valid = torch.cat([torch.ones(w, n, 1, dtype=torch.bool), ok & cav_mask.unsqueeze(-1)], dim=-1)
 
-    def _rsu_idx(self, w: int) -> tuple[torch.Tensor, torch.Tensor]:
-        r = self.lay.n_rsu
-        idx = (torch.arange(r)[:, None] + torch.arange(r)[None, :]) % r
-        return idx.expand(w, r, r), torch.ones(w, r, r, dtype=torch.bool)
-
     def begin(self, obs: TensorDict, cav_action: torch.Tensor, rsu_action: torch.Tensor, phase_long: bool,
               active: torch.Tensor) -> None:
         """Open the transitions of this step. ``active`` (W,) bool: workers whose episode is still running."""
         if self.cav_idx is None:
             self.set_context(obs["cav", "position"], obs["cav", "mask"])
-        w = active.shape[0]
-        cav_alive = obs["cav", "mask"] & active[:, None]
+        cav_world, cav_slot = torch.nonzero(obs["cav", "mask"] & active[:, None], as_tuple=True)
+        cav_rows = self.cav_idx[cav_world, cav_slot]
+        cav_valid = self.cav_valid[cav_world, cav_slot]
+        cav_ctx = None
         for name, spec in self.specs.items():
             if name == "cav_long" and not phase_long:
                 continue
             if spec.group == "cav":
+                if cav_ctx is None:
+                    cav_ctx = context_rows(obs["cav", "observation"], obs["cav", "position"], cav_world, cav_rows,
+                                           cav_valid)
                 cols = slice(0, LONG_ACTION_DIM) if name == "cav_long" else slice(LONG_ACTION_DIM, None)
-                idx, valid = self.cav_idx, self.cav_valid
-                ctx = context_tensor(obs["cav", "observation"], obs["cav", "position"], idx, valid)
-                act = _gather_rows(cav_action[..., cols], idx)
-                alive = cav_alive
+                act = cav_action[..., cols][cav_world[:, None], cav_rows] * cav_valid.unsqueeze(-1)
+                self.pending[name] = _Pending(cav_ctx, act, cav_world, cav_rows, torch.zeros(cav_world.shape[0]))
             else:
-                idx, valid = self._rsu_idx(w)
-                ctx = context_tensor(obs["rsu", "observation"], None, idx, valid)
-                act = _gather_rows(rsu_action, idx)
-                alive = active[:, None].expand(w, self.lay.n_rsu)
-            self.pending[name] = _Pending(ctx, act * valid.unsqueeze(-1), idx, alive.clone(),
-                                          torch.zeros(alive.shape))
+                r = self.lay.n_rsu
+                world = torch.nonzero(active, as_tuple=True)[0].repeat_interleave(r)
+                rows = ((torch.arange(r)[:, None] + torch.arange(r)[None, :]) % r).repeat(world.shape[0] // r, 1) \
+                    if world.numel() else torch.zeros(0, r, dtype=torch.long)
+                valid = torch.ones(rows.shape, dtype=torch.bool)
+                ctx = context_rows(obs["rsu", "observation"], None, world, rows, valid)
+                self.pending[name] = _Pending(ctx, rsu_action[world[:, None], rows], world, rows,
+                                              torch.zeros(world.shape[0]))
 
     def end(self, nxt: TensorDict, truncated: torch.Tensor) -> dict[str, TensorDict]:
         """Add the step's rewards; close the transitions whose horizon is reached. ``truncated`` (W,) bool."""
         out: dict[str, TensorDict] = {}
         for name in list(self.pending):
             spec, p = self.specs[name], self.pending[name]
-            p.reward += nxt[spec.group, "reward"].reshape(p.reward.shape)
+            own = p.rows[:, 0]
+            p.reward += nxt[spec.group, "reward"][p.world, own, 0]
             p.steps += 1
             if p.steps < spec.horizon:
                 continue
             del self.pending[name]
-            keep = p.alive & ~truncated[:, None] if spec.bootstrapped else p.alive
-            data = {"observation": p.obs[keep], "action": p.action[keep],
-                    ("next", "reward"): (p.reward[keep] / spec.horizon).unsqueeze(-1)}
+            keep = ~truncated[p.world] if spec.bootstrapped else None
+            if keep is not None and bool(keep.all()):
+                keep = None
+
+            def sel(x: torch.Tensor, keep: torch.Tensor | None = keep) -> torch.Tensor:
+                return x if keep is None else x[keep]
+
             if spec.group == "cav":
-                term = nxt["cav", "terminated"].reshape(p.alive.shape)[keep].unsqueeze(-1)
+                term = sel(nxt["cav", "terminated"][p.world, own, 0]).unsqueeze(-1)
             else:
-                term = torch.zeros(int(keep.sum()), 1, dtype=torch.bool)
-            data[("next", "terminated")] = term
-            data[("next", "done")] = term.clone()
+                term = torch.zeros(p.world.shape[0] if keep is None else int(keep.sum()), 1, dtype=torch.bool)
+            data = {"observation": sel(p.obs), "action": sel(p.action),
+                    ("next", "reward"): (sel(p.reward) / spec.horizon).unsqueeze(-1),
+                    ("next", "terminated"): term, ("next", "done"): term.clone()}
             if spec.bootstrapped:
-                data[("next", "observation")] = self._next_context(spec, nxt, p)[keep]
-            out[name] = TensorDict(data, batch_size=[int(keep.sum())])
+                data[("next", "observation")] = sel(self._next_context(spec, nxt, p))
+            out[name] = TensorDict(data, batch_size=[term.shape[0]])
         if bool(nxt["phase_long"].any()):
             self.set_context(nxt["cav", "position"], nxt["cav", "mask"])
         return out
 
     def _next_context(self, spec: LearnerSpec, nxt: TensorDict, p: _Pending) -> torch.Tensor:
         if spec.group == "cav":
-            valid = _gather_rows(nxt["cav", "mask"].unsqueeze(-1), p.idx).squeeze(-1)
-            valid[..., 0] = True
-            return context_tensor(nxt["cav", "observation"], nxt["cav", "position"], p.idx, valid)
-        return context_tensor(nxt["rsu", "observation"], None, p.idx, torch.ones(p.idx.shape, dtype=torch.bool))
+            valid = nxt["cav", "mask"][p.world[:, None], p.rows]
+            valid[:, 0] = True
+            return context_rows(nxt["cav", "observation"], nxt["cav", "position"], p.world, p.rows, valid)
+        ones = torch.ones(p.rows.shape, dtype=torch.bool)
+        return context_rows(nxt["rsu", "observation"], None, p.world, p.rows, ones)
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,6 +82,7 @@ class _LocalEnv:
 def _worker(spec: EnvSpec, conn) -> None:  # noqa: ANN001 - multiprocessing Connection
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     torch.set_num_threads(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the trainer stops the workers
     env = None
     try:
         env = _LocalEnv(spec)
