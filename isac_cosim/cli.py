@@ -4,6 +4,7 @@
                    [--duration S] [--seed N] [--out RUN_DIR] [--set key=value ...] [--record-radio all|served|none]
     isac-cosim radio probe FILE.json
     isac-cosim evaluate --scenario X.sumocfg --policies a,b,c --seeds N [--duration S] --out DIR
+    isac-cosim train --scenario X.sumocfg [--config Y.yaml] --steps N --out DIR [--resume] [--device cpu|cuda]
     isac-cosim replay RUN.mcap
     isac-cosim log info|recover|foxglove ...
     isac-cosim config [--config X.yaml]        (print the resolved configuration / key reference)
@@ -83,7 +84,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_recording_commands(sub, _Parser)
     add_experiment_commands(sub, _Parser)
+    _add_agent_commands(sub)
     return p
+
+
+def _add_agent_commands(sub) -> None:  # noqa: ANN001
+    """``train`` from the ``agents`` package (ARCHITECTURE: ``isac_cosim`` imports ``agents`` only inside functions;
+    ``agents.training.cli`` imports nothing heavy until the command runs)."""
+    from agents.training.cli import add_commands as add_training
+
+    add_training(sub, _Parser)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
