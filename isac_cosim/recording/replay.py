@@ -9,7 +9,9 @@ is rebuilt from
   :class:`~isac_cosim.sim.records.RunStats` increments, summed into a fresh ``RunStats``;
 * ``/vehicles/registry``: the vehicles seen in a snapshot and their roles (role "?" rows — indices the run
   handed out for vehicles it never saw — do not count);
-* the number of complete long-term slots (T safety messages each) × Δ, and the RSUs of the ``manifest``.
+* the number of complete long-term slots (T safety messages each) × Δ, and the RSUs of the ``manifest``;
+* ``/voi/scores``: the VoI of the selected candidates, for the distribution keys ``voi_selected_*_bits``
+  (NaN when the log has no such channel).
 
 Radio channels are not used, so a log recorded with ``--record-radio none`` replays too. On a complete log the
 result equals ``metrics.json`` except ``wall_seconds`` (tested); policy and seed come from the manifest, and
@@ -51,6 +53,10 @@ def summarize(log: RunLog) -> dict:
             own.add(views["own"][k], n_cavs)
             stats.add({name: known[name](col[k]) for name, col in counters.items()})
         slots_per_long[m.long_slot] = slots_per_long.get(m.long_slot, 0) + subs.size
+    if "/voi/scores" in log.channels:
+        for _, v in log.messages("/voi/scores"):
+            bits = np.asarray(v.candidate_voi_bits, np.float32)
+            stats.add_voi(bits[np.asarray(v.candidate_selected, bool)], count=False)
     roles: dict[int, bool] = {}
     for _, reg in log.messages("/vehicles/registry"):
         for index, role in zip(reg["index"], reg["role"]):

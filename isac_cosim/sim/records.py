@@ -131,13 +131,15 @@ class RunStats:
         """The counters (every field), by name."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
-    def add_voi(self, bits: np.ndarray) -> None:
+    def add_voi(self, bits: np.ndarray, count: bool = True) -> None:
         """Count the VoI of the items selected in one long-term slot (MODEL 8 ŝ_v). Values are kept at float32, the
-        precision of the log's ``/voi/scores``, so that replay recomputes the same distribution."""
+        precision of the log's ``/voi/scores``, so that replay recomputes the same distribution. ``count=False``
+        adds them to the distribution only (replay, whose counters come from ``/safety/metrics``)."""
         values = np.asarray(bits, np.float32).ravel()
         self._voi_chunks.append(values)
-        self.voi_selected_sum_bits += float(values.astype(np.float64).sum())
-        self.voi_selected_count += int(values.size)
+        if count:
+            self.voi_selected_sum_bits += float(values.astype(np.float64).sum())
+            self.voi_selected_count += int(values.size)
 
     def voi_distribution(self) -> dict[str, float]:
         """Median, 90th and 99th percentile and maximum of the selected VoI [bit] (NaN without selections)."""

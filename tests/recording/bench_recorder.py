@@ -94,20 +94,28 @@ def synthetic_slots(n_long: int, seed: int = 0):
         x = x + speed * DT
         speed = np.clip(speed + rng.normal(0, 0.1, N_VEH), 0, 20)
         lead = np.where(rng.random(N_VEH) < 0.9, rng.integers(0, N_VEH, N_VEH), -1)
+        n = N_VEH
         snap = TrafficSnapshot(
-            t0, ids, is_cav, np.where(is_cav, "cav", "hdv").astype(object),
-            np.column_stack([x, 3.5 * lane + rng.normal(0, 0.1, N_VEH), np.zeros(N_VEH)]), speed,
-            rng.normal(0, 0.5, N_VEH), rng.normal(0, 0.01, N_VEH), np.array([f"E0_{i}" for i in lane], object),
-            lane, rng.normal(0, 0.1, N_VEH), np.full(N_VEH, 4.5), lead, np.where(lead >= 0, ids[lead], ""),
-            np.where(lead >= 0, rng.uniform(5, 60, N_VEH), np.inf), np.full(N_VEH, 13.9),
-            TrafficEvents(departed=(ids[-1],) if k % 5 == 0 and k else ()))
+            time_s=t0, ids=ids, is_cav=is_cav, vtype=np.where(is_cav, "cav", "hdv").astype(object),
+            pos_m=np.column_stack([x, 3.5 * lane + rng.normal(0, 0.1, n), np.zeros(n)]), speed_mps=speed,
+            accel_mps2=rng.normal(0, 0.5, n), heading_rad=rng.normal(0, 0.01, n),
+            lane_id=np.array([f"E0_{i}" for i in lane], object), lane_index=lane,
+            lateral_offset_m=rng.normal(0, 0.1, n), length_m=np.full(n, 4.5), leader_index=lead,
+            leader_id=np.where(lead >= 0, ids[lead], ""), gap_m=np.where(lead >= 0, rng.uniform(5, 60, n), np.inf),
+            allowed_speed_mps=np.full(n, 13.9), width_m=np.full(n, 1.8), lane_center_m=3.2 * lane + 1.6,
+            lane_width_m=np.full(n, 3.2), tls_distance_m=np.full(n, np.inf), tls_state=np.full(n, "", object),
+            follower_index=np.full(n, -1), follower_gap_m=np.full(n, np.inf),
+            events=TrafficEvents(departed=(ids[-1],) if k % 5 == 0 and k else ()))
         f = lambda n: rng.normal(0, 1, n)  # noqa: E731
         leader = LeaderView(f(n_cav), f(n_cav), f(n_cav), f(n_cav), f(n_cav), f(n_cav),
                             rng.integers(0, 8, n_cav).astype(np.int8))
         cand_rows = np.where(rng.random((n_cav, N_CAND)) < 0.8, rng.integers(0, N_VEH, (n_cav, N_CAND)), -1)
         shape = (n_cav, N_CAND)
-        cand = Candidates(cand_rows, rng.uniform(0, 100, shape), rng.random(shape) < 0.5, rng.random(shape),
-                          rng.random(shape) < 0.3, rng.random(shape), rng.uniform(0, 30, shape))
+        g = lambda: rng.normal(0, 1, shape)  # noqa: E731
+        cand = Candidates(rows=cand_rows, distance_m=rng.uniform(0, 100, shape), ahead=rng.random(shape) < 0.5,
+                          tracked=rng.random(shape) < 0.7, lateral_m=g(), speed_mps=g(), lateral_speed_mps=g(),
+                          voi_bits=rng.random(shape), selected=rng.random(shape) < 0.3, age_s=rng.random(shape),
+                          ttc_s=rng.uniform(0, 30, shape))
         bc = np.where(rng.random((n_cav, N_BC)) < 0.5, rng.choice(cav_rows, (n_cav, N_BC)), -1)
         controls = Controls(f(n_cav), f(n_cav), rng.random((n_cav, N_BC)) < 0.3)
         long = LongSlotRecord(t0, snap, index, cav_rows, controls, leader, cand, new, bc, rng.random((n_cav, N_BC)))

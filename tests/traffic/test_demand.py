@@ -54,7 +54,7 @@ def test_demand_from_route_and_additional_files_includes_and_gzip(tmp_path):
         <vType id="bus" vClass="bus"/>
         <vTypeDistribution id="mix"><vType id="c" probability="3"/><vType id="r" vClass="rail" probability="1"/>
         </vTypeDistribution>
-        <route id="main" edges="WJ1 J1J2"/>
+        <route id="main" edges="WJ1 J1ME MEJ2"/>
         <routeDistribution id="rd"><route id="a" edges="WJ1" probability="1"/><route edges="EJ3" probability="3"/>
         </routeDistribution>
         <flow id="f" type="mix" begin="0" end="10" period="2" route="rd"/>
@@ -176,7 +176,7 @@ def test_edge_volumes_from_routes_distributions_trips_and_rides(tmp_path):
     net = sumolib.net.readNet(str(NET))
     rou = write(tmp_path / "r.rou.xml", """<routes>
         <vType id="bike" vClass="bicycle"/>
-        <route id="main" edges="WJ1 J1J2"/>
+        <route id="main" edges="WJ1 J1ME MEJ2"/>
         <routeDistribution id="rd"><route edges="WJ1" probability="1"/><route edges="EJ3" probability="3"/>
         </routeDistribution>
         <flow id="f" begin="0" end="40" period="1" route="rd"/>
@@ -184,11 +184,12 @@ def test_edge_volumes_from_routes_distributions_trips_and_rides(tmp_path):
         <vehicle id="b" type="bike" depart="0" route="main"/>
         <trip id="t" depart="0" from="WJ1" to="J3E"/>
         <person id="p" depart="0"><ride from="N1J1" to="J1S1" lines="taxi"/><walk edges="J1S1"/></person>
-        <person id="walker" depart="0"><walk from="WJ1" to="J1J2"/></person>
+        <person id="walker" depart="0"><walk from="WJ1" to="J1ME"/></person>
         <trip id="jt" depart="0" fromJunction="W" toJunction="E"/>
     </routes>""")
     vol = edge_volumes(read_demand([rou]), net, until_s=3600.0)
-    expected = {"WJ1": 10 + 1 + 1, "EJ3": 30, "J1J2": 1 + 1, "J2J3": 1, "J3E": 1, "N1J1": 1, "J1S1": 1}
+    expected = {"WJ1": 10 + 1 + 1, "EJ3": 30, "J1ME": 1 + 1, "MEJ2": 1 + 1, "J2J3": 1, "J3E": 1, "N1J1": 1,
+                "J1S1": 1}
     assert vol == pytest.approx(expected), "bicycles, walks and junction trips add nothing"
 
 

@@ -26,7 +26,7 @@ def test_parses_sumocfg_files_and_times():
     sc = load_scenario(URBAN)
     assert sc.net_file.name == "urban_4lane.net.xml"
     assert [p.name for p in sc.route_files] == ["demand_high.rou.xml"]
-    assert [p.name for p in sc.additional_files] == ["rsus.add.xml"]
+    assert [p.name for p in sc.additional_files] == ["rsus.add.xml", "stops.add.xml"]
     assert (sc.step_length_s, sc.begin_s, sc.end_s) == (0.1, 0.0, 900.0)
     assert long_slot_s(sc, None) == 0.1 and long_slot_s(sc, 0.2) == 0.2
 
@@ -37,10 +37,13 @@ def test_demand_swap_replaces_route_files():
     assert sc.route_files == (low.resolve(),)
     full = len(load_scenario(URBAN).demand.entries)
     assert len(sc.demand.entries) == full
-    def departures_from_wj1(path):  # flows of h veh/h over [0, 900 s): SUMO inserts ceil(900 h / 3600) of them
-        flows = re.findall(r'from="WJ1"[^>]*vehsPerHour="([0-9.]+)"', path.read_text())
-        assert flows
-        return sum(math.ceil(900 * float(h) / 3600 - 1e-9) for h in flows)
+    def departures_from_wj1(path):  # flows over [0, 900 s): h veh/h inserts ceil(900 h / 3600), a period T 900 / T
+        text = path.read_text()
+        hourly = re.findall(r'from="WJ1"[^>]*vehsPerHour="([0-9.]+)"', text)
+        periods = re.findall(r'from="WJ1"[^>]*period="([0-9.]+)"', text)
+        assert hourly
+        return (sum(math.ceil(900 * float(h) / 3600 - 1e-9) for h in hourly)
+                + sum(math.ceil(900 / float(t) - 1e-9) for t in periods))
 
     assert edge_volumes(sc)["WJ1"] == departures_from_wj1(low)
     assert edge_volumes(load_scenario(URBAN))["WJ1"] == departures_from_wj1(URBAN.parent / "demand_high.rou.xml")
@@ -69,7 +72,8 @@ def test_rsus_along_busiest_edges_alternate_sides_outside_the_road():
     xy = np.array([s.pos_m[:2] for s in sites])
     order = np.argsort(xy[:, 0])
     ys = xy[order, 1]
-    assert np.all(np.abs(ys) == pytest.approx(16.0 + 2.0))  # 4 lanes × 4 m on each side + setback
+    # outside the road by the setback: 4 lanes × 4 m on each side, 5 where an acceleration lane joins (MODEL 13)
+    assert set(np.round(np.abs(ys), 6)) <= {16.0 + 2.0, 20.0 + 2.0}
     assert np.all(ys[:-1] * ys[1:] < 0), "sides alternate along the road"
     assert np.all(np.abs(np.diff(np.sort(xy[:, 0]))) > 125.0)
     assert all(abs(s.axis[1]) < 1e-9 for s in sites), "axis along the road"
