@@ -22,7 +22,8 @@ from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView
                                   ShortTermView)
 from isac_cosim.errors import UserError
 
-__all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "RadioPlan", "ShortTermView", "make_policy",
+__all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "RadioPlan", "ShortTermView",
+           "make_policy",
            "policy_names"]
 
 

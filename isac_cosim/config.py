@@ -208,7 +208,8 @@ class RadioConfig:
     @property
     def noise_tone_w(self) -> float:
         """σ²_tone = k_B T0 F Δf (MODEL 3)."""
-        return BOLTZMANN_J_PER_K * REFERENCE_TEMPERATURE_K * 10.0 ** (self.noise_figure_db / 10.0) * self.tone_spacing_hz
+        noise_factor = 10.0 ** (self.noise_figure_db / 10.0)
+        return BOLTZMANN_J_PER_K * REFERENCE_TEMPERATURE_K * noise_factor * self.tone_spacing_hz
 
     @property
     def noise_ru_w(self) -> float:
@@ -252,7 +253,8 @@ class VoIConfig:
     """MODEL 8: value of information (plug-in Gaussian conditional MI with a resolution floor)."""
 
     threshold_bits: float = _nonneg(
-        0.05, "DL_th: candidates with VoI ≥ this are selected [bit] (see the README for how it was chosen)")
+        0.125, "DL_th: candidates with VoI ≥ this are selected [bit]. 1/8 bit is the median VoI of the scored "
+        "candidates in a paper-scale voi run (urban_4lane high, 60 s, seed 0: 0.127 bit), so about half pass")
     horizon_s: float = _pos(1.0, "H_voi: the targets are the CAV's (e, ẽ) (short term) and its predecessor's (a, "
                             "lateral speed) (long term) this long after the features [s]")
     window: int = _knob(200, "F, most recent samples per (CAV, candidate) pair", lambda v: v >= 8,

@@ -6,4 +6,5 @@ cd "$(dirname "$0")/.."
 python3 -m venv .venv
 .venv/bin/python -m pip install --quiet -e '.[dev]'
 export OPENBLAS_NUM_THREADS=1
+.venv/bin/ruff check .
 .venv/bin/python -m pytest -m "not slow" -q

@@ -4,7 +4,8 @@
 |---|---|
 | Import | ``from isac_cosim.env import parallel_env`` |
 | API | PettingZoo ``ParallelEnv`` (1.27); TorchRL ``EnvBase`` in ``isac_cosim.env.torchrl`` |
-| Agents | ``cav_0 … cav_{N−1}`` (slots bound to SUMO ids at departure, released at arrival, never revived), ``rsu_0 … rsu_{R−1}`` |
+| Agents | ``cav_0 … cav_{N−1}`` (slots bound to SUMO ids at departure, released at arrival, never revived), \
+``rsu_0 … rsu_{R−1}`` |
 | Action shape | CAV (2 + C,), RSU (2·S,) — float32 Box(−1, 1), rescaled inside |
 | Observation shape | CAV (11 + 8 + 6·n_slots + 5·C,), RSU (6·S + 2,) — float32 |
 | Time scales | one step = one short-term slot δ; (u, α) applied on the ``long`` phase (first slot of Δ) |

@@ -404,7 +404,8 @@ class EnvCore:
         else:
             sinr_db = np.zeros(0)
         rows = active[a_idx]
-        full = _Served(owner, np.zeros(owner.size, np.int64), rows, self.sim.long_state.vehicle_index[rows], sinr_db[a_idx],
+        vidx = self.sim.long_state.vehicle_index[rows]
+        full = _Served(owner, np.zeros(owner.size, np.int64), rows, vidx, sinr_db[a_idx],
                        n_ru[a_idx].astype(float))
         self._served = full.take(np.ones(owner.size, bool), rows, self.layout.n_rsu)
 

@@ -44,11 +44,11 @@ class IsacParallelEnv(ParallelEnv):
                     spaces.Box(-1.0, 1.0, (lay.rsu_act_dim,), np.float32)),
         }
 
-    @functools.lru_cache(maxsize=None)
+    @functools.lru_cache(maxsize=None)  # noqa: B019 - PettingZoo's documented pattern; one env per process
     def observation_space(self, agent: str) -> spaces.Box:
         return self._spaces[agent.split("_")[0]][0]
 
-    @functools.lru_cache(maxsize=None)
+    @functools.lru_cache(maxsize=None)  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
         return self._spaces[agent.split("_")[0]][1]
 

@@ -7,8 +7,8 @@ tensor per group:
 * ``("cav", "observation")`` (N, d_cav) float32, ``("cav", "mask")`` (N,) bool (slot bound and alive),
   ``("cav", "position")`` (N, 2) float32 (for centralised critics' neighbour choice in training only; never an
   actor input),
-  ``("cav", "action")`` (N, 2 + C) in [−1, 1], ``("cav", "reward")`` (N, 1), ``("cav", "done"|"terminated"|"truncated")``
-  (N, 1) bool — a terminated slot stays done for the rest of the episode;
+  ``("cav", "action")`` (N, 2 + C) in [−1, 1], ``("cav", "reward")`` (N, 1),
+  ``("cav", "done"|"terminated"|"truncated")`` (N, 1) bool — a terminated slot stays done for the rest of the episode;
 * ``("rsu", ...)`` the same with R agents (always alive);
 * root ``done``/``terminated``/``truncated`` (1,): the episode ends (truncation at ``time.duration_s``);
 * ``("phase_long",)`` (1,) bool: the next step is the first short-term slot of a long-term slot.
@@ -80,7 +80,8 @@ class IsacTorchEnv(EnvBase):
             "rsu": {"observation": torch.from_numpy(core.rsu_obs.copy()), "mask": torch.ones(r, dtype=torch.bool),
                     "terminated": torch.zeros(r, 1, dtype=torch.bool), "truncated": trunc_r, "done": trunc_r.clone()},
             "phase_long": torch.tensor([core.t == 0]),
-            "done": torch.tensor([truncated]), "terminated": torch.tensor([False]), "truncated": torch.tensor([truncated]),
+            "done": torch.tensor([truncated]), "terminated": torch.tensor([False]),
+            "truncated": torch.tensor([truncated]),
         }
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:

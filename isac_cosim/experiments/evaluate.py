@@ -22,10 +22,12 @@ from typing import Callable, Sequence
 from isac_cosim.config import Config
 from isac_cosim.experiments.stats import mean_ci95
 
-METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "crb_theta_mean_rad2",
-           "crb_d_mean_m2", "delivery_ratio", "sum_rate_mbps", "rate_outage")
-"""Per-policy statistics of ``results.*`` (issue: CR ratio, mean and 5th-percentile TTC, TET, collisions, mean CRB θ
-and d, delivery ratio, sum rate and rate-constraint outage). ``results.json`` also holds the per-seed runs and the
+METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "cutin_conflicts", "rear_cr_ratio",
+           "delivery_ratio", "sumo_override_ratio", "voi_selected_median_bits", "crb_theta_mean_rad2",
+           "crb_d_mean_m2", "sum_rate_mbps", "rate_outage")
+"""Per-policy statistics of ``results.*`` (MODEL 7.5, 8: CR ratio, mean and 5th-percentile TTC, TET, collision
+events, cut-in conflicts, rear CR ratio, delivery ratio, SUMO override ratio, median selected VoI, mean CRB θ and d,
+sum rate and rate-constraint outage). ``results.json`` also holds the per-seed runs and the
 paired differences to the reference policy (``none`` when evaluated, else the first)."""
 
 

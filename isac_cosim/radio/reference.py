@@ -2,7 +2,8 @@
 
 Every quantity is computed the textbook way, one RSU, vehicle, RU and tone at a time: explicit length-M
 channel and beam vectors and their inner products ``np.vdot(h, f)``, an explicit list of tones for the echo SNR
-and B_rms², the MODEL 2 Jacobian J and 2×2 matrix inverses for the position covariance and the fusion. The tests and ``scripts/bench_radio.py`` check
+and B_rms², the MODEL 2 Jacobian J and 2×2 matrix inverses for the position covariance and the fusion. The tests
+and ``scripts/bench_radio.py`` check
 :func:`isac_cosim.radio.slot.evaluate_slot` against it; it consumes the generator exactly like
 ``evaluate_slot`` (one ``standard_normal((3, P))`` draw, pairs ordered by RSU, then vehicle).
 
@@ -154,7 +155,7 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
             h_v = {r: channel(r, v, k) for r in range(n_rsu)}
             mine = rides_on.get(v, v)
 
-            def received(sender: int) -> list[complex]:
+            def received(sender: int, h_v: dict = h_v, k: int = k) -> list[complex]:
                 return [complex(np.vdot(h_v[r], f[(r, k)])) for r in cluster[sender]]
 
             if beams.coherent:
@@ -216,7 +217,8 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         crb_th = crb_u / (1 - u[r][v] ** 2) if abs(u[r][v]) < 1 else math.inf
         crb_d = c**2 / (32 * math.pi**2 * brms2) * inv_snr if brms2 > 0 else math.inf
         crb_v = lam**2 / (32 * math.pi**2 * t_rms2) * inv_snr
-        row = dict(n_ru=n_rus, gain=sum(tone_gain), snr=snr, brms2=brms2, crb_u=crb_u, crb_th=crb_th, crb_d=crb_d, crb_v=crb_v,
+        row = dict(n_ru=n_rus, gain=sum(tone_gain), snr=snr, brms2=brms2, crb_u=crb_u, crb_th=crb_th, crb_d=crb_d,
+                   crb_v=crb_v,
                    var_u=crb_u + floor_th**2 * (1 - u[r][v] ** 2), var_th=crb_th + floor_th**2,
                    var_d=crb_d + config.floor_range_m**2, var_v=crb_v + config.floor_speed_mps**2,
                    detected=snr >= 10 ** (config.detection_snr_db / 10), d_hat=math.nan, u_hat=math.nan,

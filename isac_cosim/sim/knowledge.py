@@ -6,8 +6,8 @@ covariance) and received V2X broadcasts (a CAV's exact state and acceleration co
 they arrive, aged by their latency by the caller (``perception.Perception``). A track without an update for
 ``perception.track_timeout_s`` is dropped. Association is by vehicle id (a stated simplification).
 
-Pairs are rows of :class:`~isac_cosim.growable.PairIndex` (stable vehicle indices of observer and target); every operation is an array
-gather or scatter over pairs.
+Pairs are rows of :class:`~isac_cosim.growable.PairIndex` (stable vehicle indices of observer and target); every
+operation is an array gather or scatter over pairs.
 """
 
 from __future__ import annotations

@@ -227,8 +227,8 @@ class CoSimulation:
                 list(cav_ids), snap.speed_mps[cav_rows], snap.lateral_offset_m[cav_rows], snap.accel_mps2[cav_rows],
                 controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short, controls.emergency)
         self._kinematics = (v_end, dq)
-        self._commanded = _Commanded(cav_ids, v_end, snap.lane_center_m[cav_rows] + snap.lateral_offset_m[cav_rows] + dq,
-                                     _edges(snap.lane_id[cav_rows]))
+        lateral_m = snap.lane_center_m[cav_rows] + snap.lateral_offset_m[cav_rows] + dq
+        self._commanded = _Commanded(cav_ids, v_end, lateral_m, _edges(snap.lane_id[cav_rows]))
         self._last_u.set(state.vehicle_index[cav_rows], np.asarray(controls.u_mps2, float))
         state.broadcasts = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
         record = LongSlotRecord(snap.time_s, snap, state.vehicle_index, cav_rows, controls, view.leader,
@@ -363,13 +363,18 @@ class CoSimulation:
         return record
 
     def _candidate_age(self, view: LongTermView, time_s: float) -> np.ndarray:
-        cand = view.candidates.rows
-        vidx = self.long_state.vehicle_index
-        pc, pk = np.nonzero(cand >= 0)
-        age = np.full(cand.shape, np.inf)
-        if pc.size:
-            age[pc, pk] = self.perception.knowledge_age_s(time_s, vidx[view.cav_rows[pc]], vidx[cand[pc, pk]])
-        return age
+        """(n_cav, C) age of each CAV's knowledge of each candidate (inf: none within the track timeout)."""
+        state = self.long_state
+        if state.candidate_last_s is None:
+            cand = view.candidates.rows
+            vidx = state.vehicle_index
+            pc, pk = np.nonzero(cand >= 0)
+            age = np.full(cand.shape, np.inf)
+            if pc.size:
+                age[pc, pk] = self.perception.knowledge_age_s(time_s, vidx[view.cav_rows[pc]], vidx[cand[pc, pk]])
+            state.candidate_last_s = time_s - age
+        age = time_s - state.candidate_last_s
+        return np.where(age <= self.config.perception.track_timeout_s, age, np.inf)
 
     def predicted_position(self, snap: TrafficSnapshot, pos: np.ndarray, rows: np.ndarray, elapsed: float
                            ) -> np.ndarray:
@@ -480,6 +485,8 @@ class CoSimulation:
             st.items_delivered += int(rsel.size)
             st.items_empty += int(np.count_nonzero(~fresh))
             keep = np.flatnonzero(fresh)
+            if state.candidate_last_s is not None:
+                state.candidate_last_s[rc[rsel[keep]], rk[rsel[keep]]] = time_s
             if keep.size:
                 st.crb_theta_sum_rad2 += float(self._crb_theta.get(tgt_index[keep]).sum())
                 st.crb_d_sum_m2 += float(self._crb_d.get(tgt_index[keep]).sum())

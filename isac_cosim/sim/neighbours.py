@@ -28,7 +28,8 @@ def x_window(a_x: np.ndarray, b_x: np.ndarray, radius_m: float) -> tuple[np.ndar
 
 
 def smallest(key: np.ndarray, cols: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The ≤ k smallest finite ``key`` (n, w) per row, smallest first: (cols (n, k) −1-padded, key (n, k) inf-padded)."""
+    """The ≤ k smallest finite ``key`` (n, w) per row, smallest first: (cols (n, k) −1-padded, key (n, k)
+    inf-padded)."""
     n, w = key.shape
     kk = min(k, w)
     if kk == 0:

@@ -16,6 +16,7 @@ covariance) and what the RSUs steer their beams at.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from isac_cosim.growable import Column, GrowableColumns
@@ -89,8 +90,8 @@ class NetworkTracks(GrowableColumns):
 
     def _radial_speeds(self, outcome: RadioOutcome, valid: np.ndarray, x: np.ndarray, p: np.ndarray,
                        rsu_pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Sequential scalar updates with each detecting RSU's radial speed (the k-th detection of every vehicle in
-        round k, so that each round is one batched update)."""
+        """Sequential scalar updates with each detecting RSU's radial speed, a vehicle's detections in RSU order
+        (:func:`_radial_speed_updates`)."""
         det = np.flatnonzero(outcome.detected & np.isfinite(outcome.vr_hat_mps))
         slot_of = np.full(outcome.est_valid.size, -1, np.int64)
         slot_of[valid] = np.arange(valid.size)
@@ -98,19 +99,9 @@ class NetworkTracks(GrowableColumns):
         if det.size == 0:
             return x, p
         veh = slot_of[outcome.pair_veh[det]]
-        order = np.argsort(veh, kind="stable")
-        det, veh = det[order], veh[order]
-        first = np.searchsorted(veh, veh, side="left")
-        rank = np.arange(veh.size) - first
-        for k in range(int(rank.max()) + 1):
-            sel = rank == k
-            v, d = veh[sel], det[sel]
-            los = np.concatenate([x[v, :2], np.full((v.size, 1), self.antenna_height_m)], axis=1)
-            los -= rsu_pos_m[outcome.pair_rsu[d]]
-            los /= np.linalg.norm(los, axis=1, keepdims=True)
-            h = np.zeros((v.size, 6))
-            h[:, 2], h[:, 3] = -los[:, 0], -los[:, 1]
-            x[v], p[v] = tracking.update_scalar(x[v], p[v], outcome.vr_hat_mps[d], h, outcome.var_vr_m2ps2[d])
+        x, p = x.copy(), p.copy()
+        _radial_speed_updates(x, p, veh, rsu_pos_m[outcome.pair_rsu[det]], self.antenna_height_m,
+                              outcome.vr_hat_mps[det], outcome.var_vr_m2ps2[det])
         return x, p
 
     def predict(self, index: np.ndarray, time_s: float, max_age_s: float
@@ -149,3 +140,31 @@ class NetworkTracks(GrowableColumns):
         index = np.asarray(index, np.int64)
         self.ensure(index)
         self.reset(index)
+
+
+@numba.njit(cache=True)
+def _radial_speed_updates(x: np.ndarray, p: np.ndarray, track: np.ndarray, rsu_pos_m: np.ndarray, height_m: float,
+                          vr_mps: np.ndarray, var_m2ps2: np.ndarray) -> None:
+    """In place, in order: for each detection d, the scalar Kalman update of track ``track[d]`` (x (n, 6), p (n, 6,
+    6)) with v̂_r = h·x + noise, h = (0, 0, −ℓ_x, −ℓ_y, 0, 0), ℓ the unit line of sight from ``rsu_pos_m[d]`` (3,) to
+    the track's current position at ``height_m``. A compiled kernel; the plain reference (``tracking.update_scalar``
+    per detection) is in ``tests/sim/test_tracking.py``."""
+    ph = np.empty(6)
+    for d in range(track.size):
+        k = track[d]
+        lx = x[k, 0] - rsu_pos_m[d, 0]
+        ly = x[k, 1] - rsu_pos_m[d, 1]
+        lz = height_m - rsu_pos_m[d, 2]
+        norm = np.sqrt(lx * lx + ly * ly + lz * lz)
+        hx, hy = -lx / norm, -ly / norm
+        for i in range(6):
+            ph[i] = p[k, i, 2] * hx + p[k, i, 3] * hy
+        s = hx * ph[2] + hy * ph[3] + var_m2ps2[d]
+        innov = vr_mps[d] - (hx * x[k, 2] + hy * x[k, 3])
+        for i in range(6):
+            x[k, i] += ph[i] / s * innov
+        for i in range(6):
+            for j in range(i, 6):
+                v = 0.5 * ((p[k, i, j] - ph[i] * ph[j] / s) + (p[k, j, i] - ph[j] * ph[i] / s))
+                p[k, i, j] = v
+                p[k, j, i] = v

@@ -38,14 +38,21 @@ def _rect_view(px: float, py: float, ch: float, sh: float, tx: float, ty: float,
             theta = math.atan2(ch * cy - sh * cx, ch * cx + sh * cy)
             lo = min(lo, theta)
             hi = max(hi, theta)
+    rng = _rect_range(px, py, tx, ty, tc, ts, half_len, half_wid)
+    ok = rng > 0.0 and hi - lo < math.pi
+    return lo, hi, rng, ok
+
+
+@numba.njit(cache=True)
+def _rect_range(px: float, py: float, tx: float, ty: float, tc: float, ts: float, half_len: float,
+                half_wid: float) -> float:
+    """Distance from p to the nearest point of the rectangle (0 inside)."""
     dx, dy = px - tx, py - ty
     local_x = dx * tc + dy * ts
     local_y = -dx * ts + dy * tc
     ex = max(abs(local_x) - half_len, 0.0)
     ey = max(abs(local_y) - half_wid, 0.0)
-    rng = math.hypot(ex, ey)
-    ok = rng > 0.0 and hi - lo < math.pi
-    return lo, hi, rng, ok
+    return math.hypot(ex, ey)
 
 
 @numba.njit(cache=True)
@@ -65,10 +72,10 @@ def _covered(lo: float, hi: float, starts: np.ndarray, ends: np.ndarray, count: 
 
 
 @numba.njit(cache=True)
-def _insert(lo: float, hi: float, starts: np.ndarray, ends: np.ndarray, count: int) -> int:
-    """Add [lo, hi] to the sorted disjoint union held in starts/ends[:count]; returns the new count."""
-    out_s = np.empty(count + 1)
-    out_e = np.empty(count + 1)
+def _insert(lo: float, hi: float, starts: np.ndarray, ends: np.ndarray, count: int, out_s: np.ndarray,
+            out_e: np.ndarray) -> int:
+    """Add [lo, hi] to the sorted disjoint union held in starts/ends[:count]; returns the new count (out_s, out_e:
+    scratch of at least count + 1)."""
     n = 0
     placed = False
     for k in range(count):
@@ -98,48 +105,73 @@ def _insert(lo: float, hi: float, starts: np.ndarray, ends: np.ndarray, count: i
 
 
 @numba.njit(cache=True)
+def _fov_at(rng: float, fov_long: float, range_long: float, fov_short: float, range_short: float) -> float:
+    """Half-angle of the field of view at range ``rng`` (−1 beyond both sectors)."""
+    if rng <= range_short:
+        return max(fov_short, fov_long) if rng <= range_long else fov_short
+    if rng <= range_long:
+        return fov_long
+    return -1.0
+
+
+@numba.njit(cache=True)
 def _sweep(offsets: np.ndarray, neighbours: np.ndarray, view_xy: np.ndarray, view_heading: np.ndarray,
            xy: np.ndarray, heading: np.ndarray, half_len: np.ndarray, half_wid: np.ndarray, fov_long: float,
            range_long: float, fov_short: float, range_short: float, out_fraction: np.ndarray,
            out_range: np.ndarray) -> None:
+    most = 0
+    for i in range(offsets.size - 1):
+        most = max(most, offsets[i + 1] - offsets[i])
+    lo = np.empty(most)  # scratch for one viewer, reused by all
+    hi = np.empty(most)
+    rng = np.empty(most)
+    ok = np.empty(most, np.bool_)
+    relevant = np.empty(most, np.int64)
+    behind_unseen = max(fov_long, fov_short) <= 0.5 * math.pi
+    starts = np.empty(most + 1)
+    ends = np.empty(most + 1)
+    out_s = np.empty(most + 1)
+    out_e = np.empty(most + 1)
     for i in range(offsets.size - 1):
         a, b = offsets[i], offsets[i + 1]
         k = b - a
         if k == 0:
             continue
         ch, sh = math.cos(view_heading[i]), math.sin(view_heading[i])
-        lo = np.empty(k)
-        hi = np.empty(k)
-        rng = np.empty(k)
-        ok = np.empty(k, np.bool_)
+        n_rel = 0
         for m in range(k):
             j = neighbours[a + m]
+            if behind_unseen:  # a rectangle wholly behind the viewpoint's lateral line: no bearings within ±90°
+                fx = ch * (xy[j, 0] - view_xy[i, 0]) + sh * (xy[j, 1] - view_xy[i, 1])
+                if fx < -(half_len[j] + half_wid[j]):
+                    out_range[a + m] = _rect_range(view_xy[i, 0], view_xy[i, 1], xy[j, 0], xy[j, 1],
+                                                   math.cos(heading[j]), math.sin(heading[j]), half_len[j],
+                                                   half_wid[j])
+                    out_fraction[a + m] = 0.0
+                    continue
             lo[m], hi[m], rng[m], ok[m] = _rect_view(view_xy[i, 0], view_xy[i, 1], ch, sh, xy[j, 0], xy[j, 1],
                                                      math.cos(heading[j]), math.sin(heading[j]), half_len[j],
                                                      half_wid[j])
-        order = np.argsort(rng)
-        starts = np.empty(k)
-        ends = np.empty(k)
+            out_range[a + m] = rng[m]
+            out_fraction[a + m] = 0.0
+            # only a rectangle whose bearings meet the field of view at its range can be seen or hide anything
+            # seen (the field of view narrows with range; whatever it hides is farther)
+            fov = _fov_at(rng[m], fov_long, range_long, fov_short, range_short)
+            if ok[m] and fov > 0.0 and hi[m] > -fov and lo[m] < fov:
+                relevant[n_rel] = m
+                n_rel += 1
+        order = relevant[:n_rel][np.argsort(rng[relevant[:n_rel]])]
         count = 0
         for m in order:
-            out_range[a + m] = rng[m]
-            if not ok[m]:
-                out_fraction[a + m] = 0.0
-                continue
             width = hi[m] - lo[m]
-            if rng[m] <= range_short:
-                fov = max(fov_short, fov_long) if rng[m] <= range_long else fov_short
-            elif rng[m] <= range_long:
-                fov = fov_long
-            else:
-                fov = -1.0
-            if fov > 0.0 and width > 0.0:
+            fov = _fov_at(rng[m], fov_long, range_long, fov_short, range_short)
+            if width > 0.0:
                 in_fov = max(min(hi[m], fov) - max(lo[m], -fov), 0.0)
                 visible = in_fov - _covered(lo[m], hi[m], starts, ends, count, fov)
                 out_fraction[a + m] = max(visible, 0.0) / width
             else:
                 out_fraction[a + m] = 0.0
-            count = _insert(lo[m], hi[m], starts, ends, count)
+            count = _insert(lo[m], hi[m], starts, ends, count, out_s, out_e)
 
 
 def visible_fractions(offsets: np.ndarray, neighbours: np.ndarray, view_xy_m: np.ndarray, view_heading_rad: np.ndarray,

@@ -57,6 +57,9 @@ class LongSlotState:
     clusters:       (V, C) int64 serving clusters, −1 padded (MODEL 5)
     broadcasts:     V2X items queued for the CAVs in this slot
     rate_bps:       (V,) each vehicle's downlink rate in the most recent short-term slot (0 if it had no RUs)
+    candidate_last_s: (n_cav, C) time of each candidate pair's last knowledge update (−inf: none live), filled on
+                    the first request for candidate ages in the slot and kept current by the deliveries (only
+                    ISAC reports update a candidate within a long-term slot)
     """
 
     view: LongTermView
@@ -66,6 +69,7 @@ class LongSlotState:
     clusters: np.ndarray
     rate_bps: np.ndarray
     broadcasts: Broadcasts = field(default=None)  # type: ignore[assignment]
+    candidate_last_s: np.ndarray | None = None
 
     def antenna_at(self, elapsed_s: float) -> np.ndarray:
         """(V, 3) extrapolated antenna positions ``elapsed_s`` after τ (MODEL 1)."""

@@ -10,13 +10,16 @@ Road-constrained motion (:func:`road_psd`): along the direction ψ of the road t
 a much smaller q_lat, so a track's lateral velocity stays near zero unless the measurements insist (vehicles drift
 across lanes slowly); ψ comes from the map (``traffic/roadmap.py``), not from the vehicle.
 
-Every function works on n tracks at once (arrays (n, 6) and (n, 6, 6)); nothing loops over tracks in Python.
+Every function works on n tracks at once (arrays (n, 6) and (n, 6, 6)); nothing loops over tracks in Python. The
+prediction and the update are compiled kernels (numba; they cost ~10× less than the equivalent batched NumPy on the
+few hundred tracks of a slot, ``scripts/bench_cosim.py``); their plain NumPy references are in the tests.
 Measurements are linear: z = H x + v, v ~ N(0, R), with H (m, 6) shared or (n, m, 6) per track. The network's tracks
 (``perception.NetworkTracks``) and each CAV's knowledge (``perception.Knowledge``) are built from these calls.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 STATE_DIM = 6
@@ -75,56 +78,165 @@ def road_psd(heading_rad: np.ndarray, along_psd: float, lateral_psd: float) -> n
 
 def predict(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float | np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
-    """States (n, 6) and covariances (n, 6, 6) ``dt_s`` (n,) later (dt = 0 leaves a track unchanged).
+    """States (n, 6) and covariances (n, 6, 6) ``dt_s`` (n,) later (dt = 0 leaves a track unchanged):
+    x' = F x, P' = F P Fᵀ + Q (``transition``, ``process_noise``).
 
     ``jerk_psd`` is the white-jerk spectral density: a scalar (the same on both axes) or (n, 2, 2) spatial
-    densities (:func:`road_psd` for road-constrained motion). F P Fᵀ is computed block-wise (F = I + dt·S₂ + ½dt²·S₄
-    with S_k the shift by k), ~5× cheaper than two batched 6 × 6 products; ``transition`` and ``process_noise`` give
-    the matrices themselves."""
-    dt = np.asarray(dt_s, float)
-    a = dt[:, None, None]
-    b = 0.5 * a * a
-    fp = p.copy()
-    fp[:, 0:2] += a * p[:, 2:4] + b * p[:, 4:6]
-    fp[:, 2:4] += a * p[:, 4:6]
-    out = fp.copy()
-    out[:, :, 0:2] += a * fp[:, :, 2:4] + b * fp[:, :, 4:6]
-    out[:, :, 2:4] += a * fp[:, :, 4:6]
-    spatial = np.eye(2)[None] * float(jerk_psd) if np.ndim(jerk_psd) == 0 else np.asarray(jerk_psd, float)
-    d2, d3, d4, d5 = dt**2, dt**3, dt**4, dt**5
-    for (r, c), v in (((0, 0), d5 / 20), ((0, 2), d4 / 8), ((0, 4), d3 / 6), ((2, 2), d3 / 3),
-                      ((2, 4), d2 / 2), ((4, 4), dt)):
-        block = v[:, None, None] * spatial
-        out[:, r:r + 2, c:c + 2] += block
-        if r != c:
-            out[:, c:c + 2, r:r + 2] += block
-    return predict_state(x, dt), out
+    densities (:func:`road_psd` for road-constrained motion). A compiled kernel (numba) over the tracks; its plain
+    NumPy reference is ``tests/sim/test_tracking.py``."""
+    x = np.ascontiguousarray(x, np.float64)
+    p = np.ascontiguousarray(p, np.float64)
+    dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt_s, np.float64), (x.shape[0],)))
+    if np.ndim(jerk_psd) == 0:
+        spatial = np.eye(2)[None] * float(jerk_psd)
+    else:
+        spatial = np.ascontiguousarray(jerk_psd, np.float64).reshape(-1, 2, 2)
+    x_out = np.empty_like(x)
+    p_out = np.empty_like(p)
+    _predict_kernel(x, p, dt, spatial, x_out, p_out)
+    return x_out, p_out
+
+
+@numba.njit(cache=True)
+def _predict_kernel(x: np.ndarray, p: np.ndarray, dt: np.ndarray, spatial: np.ndarray, x_out: np.ndarray,
+                    p_out: np.ndarray) -> None:
+    """F = I + dt·S₂ + ½dt²·S₄ (S_k: shift by k), applied to rows then columns; Q added block-wise."""
+    fp = np.empty((6, 6))
+    shared = spatial.shape[0] == 1
+    for k in range(x.shape[0]):
+        a = dt[k]
+        b = 0.5 * a * a
+        for j in range(2):
+            x_out[k, j] = x[k, j] + a * x[k, j + 2] + b * x[k, j + 4]
+            x_out[k, j + 2] = x[k, j + 2] + a * x[k, j + 4]
+            x_out[k, j + 4] = x[k, j + 4]
+        for c in range(6):
+            for j in range(2):
+                fp[j, c] = p[k, j, c] + a * p[k, j + 2, c] + b * p[k, j + 4, c]
+                fp[j + 2, c] = p[k, j + 2, c] + a * p[k, j + 4, c]
+                fp[j + 4, c] = p[k, j + 4, c]
+        for r in range(6):
+            for j in range(2):
+                p_out[k, r, j] = fp[r, j] + a * fp[r, j + 2] + b * fp[r, j + 4]
+                p_out[k, r, j + 2] = fp[r, j + 2] + a * fp[r, j + 4]
+                p_out[k, r, j + 4] = fp[r, j + 4]
+        s = spatial[0] if shared else spatial[k]
+        d2 = a * a
+        d3 = d2 * a
+        d4 = d3 * a
+        d5 = d4 * a
+        coef = ((0, 0, d5 / 20.0), (0, 2, d4 / 8.0), (0, 4, d3 / 6.0), (2, 2, d3 / 3.0), (2, 4, d2 / 2.0),
+                (4, 4, a))
+        for r, c, v in coef:
+            for i in range(2):
+                for j in range(2):
+                    q = v * s[i, j]
+                    p_out[k, r + i, c + j] += q
+                    if r != c:
+                        p_out[k, c + i, r + j] += q
 
 
 def update_scalar(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Kalman update of n tracks with one scalar measurement each: z (n,) = h (n, 6)·x + v, var(v) = r (n,)."""
-    ph = np.einsum("nij,nj->ni", p, h)
-    s = np.einsum("ni,ni->n", h, ph) + r
-    gain = ph / s[:, None]
-    x_new = x + gain * (z - np.einsum("ni,ni->n", h, x))[:, None]
-    p_new = p - gain[:, :, None] * ph[:, None, :]
-    return x_new, 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
+    return update(x, p, np.asarray(z, np.float64)[:, None], np.asarray(h, np.float64)[:, None, :],
+                  np.asarray(r, np.float64)[:, None, None])
 
 
 def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.ndarray
            ) -> tuple[np.ndarray, np.ndarray]:
     """Kalman update of n tracks with measurements z (n, m), H (m, 6) or (n, m, 6), R (n, m, m) (Joseph form, so P
-    stays symmetric positive definite). Returns the updated (x, P)."""
-    h = np.broadcast_to(h, (x.shape[0],) + h.shape[-2:])
-    ht = np.swapaxes(h, 1, 2)
-    s = h @ p @ ht + r
-    gain = np.swapaxes(np.linalg.solve(s, h @ p), 1, 2)
-    innovation = z - np.einsum("nmj,nj->nm", h, x)
-    x_new = x + np.einsum("nim,nm->ni", gain, innovation)
-    i_kh = np.eye(STATE_DIM) - gain @ h
-    p_new = i_kh @ p @ np.swapaxes(i_kh, 1, 2) + gain @ r @ np.swapaxes(gain, 1, 2)
-    return x_new, 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
+    stays symmetric positive definite). Returns the updated (x, P). A compiled kernel (numba; S⁻¹ through its
+    Cholesky factor); the plain NumPy reference is ``tests/sim/test_tracking.py``."""
+    x = np.ascontiguousarray(x, np.float64)
+    p = np.ascontiguousarray(p, np.float64)
+    z = np.ascontiguousarray(z, np.float64).reshape(x.shape[0], -1)
+    m = z.shape[1]
+    h = np.ascontiguousarray(h, np.float64).reshape(-1, m, STATE_DIM)
+    r = np.ascontiguousarray(np.broadcast_to(np.asarray(r, np.float64), (x.shape[0], m, m)))
+    x_out = np.empty_like(x)
+    p_out = np.empty_like(p)
+    _update_kernel(x, p, z, h, r, x_out, p_out)
+    return x_out, p_out
+
+
+@numba.njit(cache=True)
+def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.ndarray, x_out: np.ndarray,
+                   p_out: np.ndarray) -> None:
+    m = z.shape[1]
+    ph = np.empty((6, m))
+    s = np.empty((m, m))
+    chol = np.empty((m, m))
+    gain = np.empty((6, m))
+    ikh = np.empty((6, 6))
+    tmp = np.empty((6, 6))
+    shared = h.shape[0] == 1
+    for k in range(x.shape[0]):
+        hk = h[0] if shared else h[k]
+        for i in range(6):
+            for a in range(m):
+                acc = 0.0
+                for j in range(6):
+                    acc += p[k, i, j] * hk[a, j]
+                ph[i, a] = acc
+        for a in range(m):
+            for b in range(m):
+                acc = r[k, a, b]
+                for j in range(6):
+                    acc += hk[a, j] * ph[j, b]
+                s[a, b] = acc
+        for a in range(m):  # Cholesky S = L Lᵀ
+            for b in range(a + 1):
+                acc = s[a, b]
+                for c in range(b):
+                    acc -= chol[a, c] * chol[b, c]
+                if a == b:
+                    chol[a, a] = np.sqrt(acc)
+                else:
+                    chol[a, b] = acc / chol[b, b]
+        for i in range(6):  # gain row i solves S g = ph[i] (S symmetric): forward then backward substitution
+            for a in range(m):
+                acc = ph[i, a]
+                for c in range(a):
+                    acc -= chol[a, c] * gain[i, c]
+                gain[i, a] = acc / chol[a, a]
+            for a in range(m - 1, -1, -1):
+                acc = gain[i, a]
+                for c in range(a + 1, m):
+                    acc -= chol[c, a] * gain[i, c]
+                gain[i, a] = acc / chol[a, a]
+        for i in range(6):
+            x_out[k, i] = x[k, i]
+        for a in range(m):
+            innov = z[k, a]
+            for j in range(6):
+                innov -= hk[a, j] * x[k, j]
+            for i in range(6):
+                x_out[k, i] += gain[i, a] * innov
+        for i in range(6):
+            for j in range(6):
+                acc = 1.0 if i == j else 0.0
+                for a in range(m):
+                    acc -= gain[i, a] * hk[a, j]
+                ikh[i, j] = acc
+        for i in range(6):
+            for j in range(6):
+                acc = 0.0
+                for c in range(6):
+                    acc += ikh[i, c] * p[k, c, j]
+                tmp[i, j] = acc
+        for i in range(6):
+            for j in range(i, 6):
+                acc = 0.0
+                for c in range(6):
+                    acc += tmp[i, c] * ikh[j, c]
+                for a in range(m):
+                    g = 0.0
+                    for b in range(m):
+                        g += r[k, a, b] * gain[j, b]
+                    acc += gain[i, a] * g
+                p_out[k, i, j] = acc
+                p_out[k, j, i] = acc
 
 
 def initial(z_pos: np.ndarray, r_pos: np.ndarray, vel: np.ndarray | None, r_vel: np.ndarray | None,

@@ -34,6 +34,9 @@ class FakeVehicle:
     width_m: float = 1.8
     desired_speed_mps: float = 13.89
     speed_profile: Callable[[float], float] | None = None
+    lateral_speed_profile: Callable[[float], float] | None = None
+    """An HDV's lateral speed [m/s] (left positive) over time (optional): it drifts across lanes, changing lane
+    when its centre crosses a lane border (a scripted cut-in)."""
     vclass: str = DEFAULT_VCLASS
     """SUMO vClass; one that is not a road vehicle (``traffic/roles.py``) makes it other traffic, never a CAV."""
 
@@ -107,6 +110,7 @@ class FakeBackend:
                     st["lat"] += dq
                 elif st["profile"] is not None:
                     v_new = float(st["profile"](self.time_s))
+                    self._drift(st, dt)
                 else:
                     v_new = min(st["desired"], v_old + self.accel_mps2 * dt)
                     if vid in leaders:
@@ -116,6 +120,7 @@ class FakeBackend:
                             (v_old + v_l) / (2 * self.decel_mps2) + self.tau_s)
                         v_new = min(v_new, max(v_safe, 0.0))
                     v_new = max(v_new, v_old - self.decel_mps2 * dt, 0.0)
+                    self._drift(st, dt)
                 st["speed"] = max(v_new, 0.0)
                 accel[vid] = (st["speed"] - v_old) / dt
                 st["x"] += st["speed"] * dt
@@ -128,9 +133,22 @@ class FakeBackend:
             self._active[fv.vehicle_id] = dict(
                 id=fv.vehicle_id, cav=fv.is_cav, lane=fv.lane, x=fv.x_m + fv.length_m, lat=0.0,
                 speed=fv.speed_mps, length=fv.length_m, width=fv.width_m, desired=fv.desired_speed_mps,
-                profile=fv.speed_profile, vclass=fv.vclass)
+                profile=fv.speed_profile, lateral=fv.lateral_speed_profile, vclass=fv.vclass)
             departed.append(fv.vehicle_id)
         return self._snapshot(TrafficEvents(tuple(departed), tuple(arrived)), accel)
+
+    def _drift(self, st: dict, dt: float) -> None:
+        """An HDV's scripted lateral motion; the lane follows its centre."""
+        if st["lateral"] is None:
+            return
+        st["lat"] += float(st["lateral"](self.time_s)) * dt
+        half = 0.5 * self.lane_width_m
+        while st["lat"] > half and st["lane"] < self.n_lanes - 1:
+            st["lane"] += 1
+            st["lat"] -= self.lane_width_m
+        while st["lat"] < -half and st["lane"] > 0:
+            st["lane"] -= 1
+            st["lat"] += self.lane_width_m
 
     def _snapshot(self, events: TrafficEvents, accel: dict[str, float]) -> TrafficSnapshot:
         states = list(self._active.values())

@@ -3,8 +3,11 @@
 Trackers of road vehicles constrain their motion to the road (road-constrained tracking): a vehicle moves along its
 lane and drifts across it only slowly. :class:`RoadMap` samples every lane of the network (internal junction lanes
 included) every ``step_m`` metres and answers, for n query points at once, the heading of the nearest sample
-(a k-d tree, ``scipy.spatial.cKDTree``). It knows the map, nothing about the vehicles: what a network operator or a
-CAV's navigation map holds.
+(a k-d tree, ``scipy.spatial.cKDTree``). Queries inside the map's bounding box read a raster of those answers
+(cells of ``step_m`` / 2, built once on the first query, when it has at most ``MAX_RASTER_CELLS`` cells): the
+heading of the sample nearest to the cell centre, ~20× cheaper than a tree query for the few hundred points of a
+slot and wrong only within a cell's half-diagonal of the border between two lanes' samples. It knows the map,
+nothing about the vehicles: what a network operator or a CAV's navigation map holds.
 """
 
 from __future__ import annotations
@@ -15,15 +18,36 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 SAMPLE_STEP_M = 2.0
+MAX_RASTER_CELLS = 4_000_000
+"""Largest raster built (int32 cells, 16 MB); bigger maps answer every query from the tree."""
+RASTER_MARGIN_M = 10.0
 
 
 class RoadMap:
     """Lane directions by position (module docstring). ``points_xy`` (m, 2) samples, ``heading_rad`` (m,)."""
 
-    def __init__(self, points_xy: np.ndarray, heading_rad: np.ndarray) -> None:
+    def __init__(self, points_xy: np.ndarray, heading_rad: np.ndarray, step_m: float = SAMPLE_STEP_M) -> None:
         self.points_xy = np.asarray(points_xy, float).reshape(-1, 2)
         self.heading_rad = np.asarray(heading_rad, float).reshape(-1)
+        self.step_m = float(step_m)
         self._tree = cKDTree(self.points_xy) if self.points_xy.shape[0] else None
+        self._raster: np.ndarray | None = None
+        self._origin = np.zeros(2)
+        self._cell_m = 0.5 * self.step_m
+
+    def _build_raster(self) -> None:
+        lo = self.points_xy.min(axis=0) - RASTER_MARGIN_M
+        hi = self.points_xy.max(axis=0) + RASTER_MARGIN_M
+        shape = np.ceil((hi - lo) / self._cell_m).astype(np.int64) + 1
+        if int(shape[0]) * int(shape[1]) > MAX_RASTER_CELLS:
+            self._raster = np.zeros((0, 0), np.int32)
+            return
+        gx = lo[0] + (np.arange(shape[0]) + 0.5) * self._cell_m
+        gy = lo[1] + (np.arange(shape[1]) + 0.5) * self._cell_m
+        centres = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+        _, idx = self._tree.query(centres)
+        self._raster = idx.astype(np.int32).reshape(shape[0], shape[1])
+        self._origin = lo
 
     @classmethod
     def from_net(cls, net, step_m: float = SAMPLE_STEP_M) -> "RoadMap":  # noqa: ANN001 - sumolib.net.Net
@@ -41,8 +65,8 @@ class RoadMap:
                     points.append(np.stack([x0 + t * (x1 - x0), y0 + t * (y1 - y0)], axis=1))
                     headings.append(np.full(k, math.atan2(y1 - y0, x1 - x0)))
         if not points:
-            return cls(np.zeros((0, 2)), np.zeros(0))
-        return cls(np.concatenate(points), np.concatenate(headings))
+            return cls(np.zeros((0, 2)), np.zeros(0), step_m)
+        return cls(np.concatenate(points), np.concatenate(headings), step_m)
 
     @classmethod
     def uniform(cls, heading_rad: float = 0.0) -> "RoadMap":
@@ -54,5 +78,18 @@ class RoadMap:
         xy = np.asarray(xy_m, float).reshape(-1, 2)
         if self._tree is None or xy.shape[0] == 0:
             return np.zeros(xy.shape[0])
-        _, idx = self._tree.query(np.nan_to_num(xy))
+        xy = np.nan_to_num(xy)
+        if self._raster is None:
+            self._build_raster()
+        raster = self._raster
+        if raster.size:
+            cell = np.floor((xy - self._origin) / self._cell_m).astype(np.int64)
+            inside = (cell >= 0).all(axis=1) & (cell[:, 0] < raster.shape[0]) & (cell[:, 1] < raster.shape[1])
+            if inside.all():
+                return self.heading_rad[raster[cell[:, 0], cell[:, 1]]]
+            idx = np.empty(xy.shape[0], np.int64)
+            idx[inside] = raster[cell[inside, 0], cell[inside, 1]]
+            idx[~inside] = self._tree.query(xy[~inside])[1]
+            return self.heading_rad[idx]
+        _, idx = self._tree.query(xy)
         return self.heading_rad[idx]

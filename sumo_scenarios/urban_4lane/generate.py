@@ -140,11 +140,11 @@ ASSERTIVE = ('laneChangeModel="SL2015" lcAssertive="2.0" lcCooperative="0.3" lcS
 def vtypes(max_speed_mps: float = 40.0) -> str:
     ms = f'maxSpeed="{max_speed_mps:g}"'
     return "\n".join([
-        f'    <vType id="cav" vClass="passenger" length="4.5" width="1.8" accel="2.6" decel="4.5" sigma="0.0" tau="1.0" '
-        f'{ms} color="0,160,255">\n' + ROLE.format(role="CAV") + "    </vType>",
-        f'    <vType id="hdv" vClass="passenger" length="4.5" width="1.8" accel="2.6" decel="4.5" sigma="0.5" tau="1.0" '
-        f'speedFactor="normc(1.0,0.12,0.8,1.3)" {ms} {ASSERTIVE} color="255,140,0">\n' + ROLE.format(role="HDV")
-        + "    </vType>",
+        '    <vType id="cav" vClass="passenger" length="4.5" width="1.8" accel="2.6" decel="4.5" sigma="0.0" '
+        f'tau="1.0" {ms} color="0,160,255">\n' + ROLE.format(role="CAV") + "    </vType>",
+        '    <vType id="hdv" vClass="passenger" length="4.5" width="1.8" accel="2.6" decel="4.5" sigma="0.5" '
+        f'tau="1.0" speedFactor="normc(1.0,0.12,0.8,1.3)" {ms} {ASSERTIVE} color="255,140,0">\n'
+        + ROLE.format(role="HDV") + "    </vType>",
         f'    <vType id="truck" vClass="truck" length="12.0" width="2.5" accel="1.3" decel="4.0" sigma="0.5" tau="1.5" '
         f'speedFactor="normc(0.9,0.05,0.8,1.0)" {ms} {ASSERTIVE} color="120,120,120">\n' + ROLE.format(role="HDV")
         + "    </vType>",
@@ -269,4 +269,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    import argparse
+
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog="Takes no arguments; writes next to itself."
+                            ).parse_args()
     main()

@@ -67,7 +67,7 @@ def test_time_scales_are_explicit_and_actions_are_checked():
     env.action_space("rsu_0").seed(2)
     assert info[cav]["phase"] == "long"
     phases = []
-    for k in range(25):
+    for _ in range(25):
         acts = {a: env.action_space(a).sample() for a in env.agents}
         acts[cav] = np.full(env.action_space(cav).shape, 3.0, np.float32)
         obs, rew, term, trunc, info = env.step(acts)
@@ -160,7 +160,6 @@ def test_heuristic_cav_action_reproduces_the_cth_controller():
     assert bound.any()
     action = core.heuristic_cav_action()
     assert np.all(np.abs(action) <= 1.0) and not action[:, 2:].any()
-    lay = core.layout
     reference = core._controls(core.view, None)
     decoded = core._controls(core.view, action.astype(np.float64))
     dyn = core.config.traffic.dynamics

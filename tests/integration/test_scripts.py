@@ -30,7 +30,8 @@ def test_benchmark_scripts_run_quick(tmp_path, script, keys):
 
 
 def _strip_comments(text: str) -> list[str]:
-    return [line for line in text.splitlines() if not line.lstrip().startswith(("<!--", "-->")) and "generated on" not in line]
+    return [line for line in text.splitlines()
+            if not line.lstrip().startswith(("<!--", "-->")) and "generated on" not in line]
 
 
 @pytest.mark.parametrize("scenario", ["tiny", "urban_4lane"])

@@ -59,7 +59,7 @@ def test_single_cell_uses_every_ru_and_round_robin_is_fair() -> None:
     sched = make_scheduler("round_robin")
     clusters = np.zeros((10, 1), np.int64)
     counts = np.zeros(10, int)
-    for t in range(5):
+    for _ in range(5):
         alloc = sched.schedule(np.ones(10, int), clusters, 1, 4)
         assert alloc.rho.sum() == 4
         counts += alloc.rho.any(axis=1)
@@ -73,7 +73,7 @@ def test_round_robin_rotation_survives_churn() -> None:
     rng = np.random.default_rng(1)
     keys = np.arange(100, 112)
     served = {int(k): 0 for k in keys}
-    for t in range(32):
+    for _ in range(32):
         order = rng.permutation(keys.size)
         alloc = sched.schedule(np.ones(keys.size, int), np.zeros((keys.size, 1), np.int64), 1, 3,
                                veh_keys=keys[order])

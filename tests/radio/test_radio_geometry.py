@@ -78,5 +78,6 @@ def test_information_form_inverts_the_jacobian_covariance() -> None:
     var_d, var_u = rng.uniform(0.01, 4, n), rng.uniform(1e-7, 1e-4, n)
     cov = position_covariance(d, u, q, var_d, var_u, axis_xy)
     gd, gu = position_gradients(diff, d, u, axis_xy)
-    info = gd[:, :, None] * gd[:, None, :] / var_d[:, None, None] + gu[:, :, None] * gu[:, None, :] / var_u[:, None, None]
+    info = (gd[:, :, None] * gd[:, None, :] / var_d[:, None, None]
+            + gu[:, :, None] * gu[:, None, :] / var_u[:, None, None])
     np.testing.assert_allclose(info @ cov, np.broadcast_to(np.eye(2), (n, 2, 2)), atol=1e-8)

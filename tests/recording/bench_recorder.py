@@ -111,7 +111,7 @@ def synthetic_slots(n_long: int, seed: int = 0):
                             rng.integers(0, 8, n_cav).astype(np.int8))
         cand_rows = np.where(rng.random((n_cav, N_CAND)) < 0.8, rng.integers(0, N_VEH, (n_cav, N_CAND)), -1)
         shape = (n_cav, N_CAND)
-        g = lambda: rng.normal(0, 1, shape)  # noqa: E731
+        g = lambda: rng.normal(0, 1, shape)  # noqa: E731, B023 - used within the iteration
         cand = Candidates(rows=cand_rows, distance_m=rng.uniform(0, 100, shape), ahead=rng.random(shape) < 0.5,
                           tracked=rng.random(shape) < 0.7, lateral_m=g(), speed_mps=g(), lateral_speed_mps=g(),
                           voi_bits=rng.random(shape), selected=rng.random(shape) < 0.3, age_s=rng.random(shape),

@@ -109,8 +109,13 @@ def test_a_half_hidden_target_is_seen_iff_its_visible_fraction_reaches_the_thres
     assert (fraction[1] >= CFG.visible_fraction) == visible
 
 
+WIDE = dict(FOV, fov_short_rad=math.radians(150.0))
+"""A short-range sector reaching behind the viewpoint (the sweep's shortcut for targets behind is then off)."""
+
+
+@pytest.mark.parametrize("fov", [FOV, WIDE], ids=["default", "wide"])
 @pytest.mark.parametrize("seed", range(6))
-def test_the_sweep_equals_the_plain_reference_on_random_traffic(seed):
+def test_the_sweep_equals_the_plain_reference_on_random_traffic(seed, fov):
     rng = np.random.default_rng(seed)
     n = 40
     lanes = rng.integers(-2, 3, n) * 3.5
@@ -120,10 +125,14 @@ def test_the_sweep_equals_the_plain_reference_on_random_traffic(seed):
     width = np.where(length > 9, 2.6, 1.8)
     keep = (np.abs(xy[:, 0]) > 4) | (np.abs(xy[:, 1]) > 2.5)
     xy, heading, length, width = xy[keep], heading[keep], length[keep], width[keep]
-    fraction, _ = rectangles_view((0, 0), 0.02, xy, heading, length, width)
+    fraction, range_m = rectangles_view((0, 0), 0.02, xy, heading, length, width, **fov)
     for j in range(xy.shape[0]):
-        ref = reference_fraction((0, 0), 0.02, xy, heading, length, width, j, samples=4001)
+        ref = reference_fraction((0, 0), 0.02, xy, heading, length, width, j, samples=4001, **fov)
         assert fraction[j] == pytest.approx(ref, abs=3e-3), j
+    c, s = np.cos(heading), np.sin(heading)
+    lx, ly = -xy[:, 0] * c - xy[:, 1] * s, xy[:, 0] * s - xy[:, 1] * c
+    np.testing.assert_allclose(range_m, np.hypot(np.maximum(np.abs(lx) - length / 2, 0),
+                                                 np.maximum(np.abs(ly) - width / 2, 0)), atol=1e-9)
 
 
 def fake_scene(vehicles, cfg_overrides=()):
@@ -134,8 +143,8 @@ def fake_scene(vehicles, cfg_overrides=()):
 
 
 def test_a_new_target_is_reported_after_the_confirmation_delay():
-    backend, snap, sensors, cfg = fake_scene([FakeVehicle("cav", True, x_m=0.0), FakeVehicle("a", False, x_m=40.0,
-                                                                                               speed_profile=lambda t: 10.0)])
+    backend, snap, sensors, cfg = fake_scene([FakeVehicle("cav", True, x_m=0.0),
+                                              FakeVehicle("a", False, x_m=40.0, speed_profile=lambda t: 10.0)])
     index = np.arange(snap.n_vehicles)
     rows = np.flatnonzero(snap.is_cav)
     first = sensors.measure(snap, rows, index)

@@ -10,6 +10,84 @@ from isac_cosim.sim import tracking
 from isac_cosim.sim.network import NetworkTracks
 
 
+def reference_predict(x, p, dt, jerk_psd):
+    """Plain NumPy: F x, F P Fᵀ + Q with Q's 2 × 2 blocks scaled by the spatial density."""
+    f = tracking.transition(dt)
+    spatial = np.broadcast_to(np.eye(2) * jerk_psd if np.ndim(jerk_psd) == 0 else jerk_psd, (x.shape[0], 2, 2))
+    unit = tracking.process_noise(dt, 1.0)
+    q = np.einsum("nab,nij->naibj", unit[:, 0::2, 0::2], spatial).reshape(-1, 6, 6)  # state order (x, y) per block
+    return np.einsum("nij,nj->ni", f, x), f @ p @ f.transpose(0, 2, 1) + q
+
+
+def reference_update(x, p, z, h, r):
+    """Plain NumPy Joseph-form update through np.linalg.solve."""
+    h = np.broadcast_to(h, (x.shape[0],) + h.shape[-2:])
+    ht = h.transpose(0, 2, 1)
+    s = h @ p @ ht + r
+    gain = np.linalg.solve(s, h @ p).transpose(0, 2, 1)
+    x_new = x + np.einsum("nim,nm->ni", gain, z - np.einsum("nmj,nj->nm", h, x))
+    i_kh = np.eye(6) - gain @ h
+    return x_new, i_kh @ p @ i_kh.transpose(0, 2, 1) + gain @ r @ gain.transpose(0, 2, 1)
+
+
+def _random_tracks(rng, n):
+    a = rng.normal(size=(n, 6, 6))
+    return rng.normal(size=(n, 6)), a @ a.transpose(0, 2, 1) + 0.1 * np.eye(6)
+
+
+def test_compiled_prediction_equals_the_numpy_reference():
+    rng = np.random.default_rng(11)
+    x, p = _random_tracks(rng, 50)
+    dt = rng.uniform(0, 2, 50)
+    dt[:5] = 0.0
+    heading = rng.uniform(-np.pi, np.pi, 50)
+    for psd in (0.7, tracking.road_psd(heading, 2.0, 0.05)):
+        xp, pp = tracking.predict(x, p, dt, psd)
+        xr, pr = reference_predict(x, p, dt, psd)
+        np.testing.assert_allclose(xp, xr, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(pp, pr, rtol=1e-11, atol=1e-11)
+    np.testing.assert_array_equal(tracking.predict(x[:5], p[:5], dt[:5], 0.7)[1], p[:5])
+
+
+@pytest.mark.parametrize("m", [1, 2, 4, 6])
+@pytest.mark.parametrize("shared", [True, False])
+def test_compiled_update_equals_the_numpy_reference(m, shared):
+    rng = np.random.default_rng(12 + m)
+    n = 40
+    x, p = _random_tracks(rng, n)
+    h = rng.normal(size=(m, 6)) if shared else rng.normal(size=(n, m, 6))
+    b = rng.normal(size=(n, m, m))
+    r = b @ b.transpose(0, 2, 1) + 0.5 * np.eye(m)
+    z = rng.normal(size=(n, m))
+    xu, pu = tracking.update(x, p, z, h, r)
+    xr, pr = reference_update(x, p, z, h, r)
+    np.testing.assert_allclose(xu, xr, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(pu, pr, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(pu, pu.transpose(0, 2, 1))
+
+
+def test_compiled_radial_speed_updates_equal_sequential_scalar_updates():
+    from isac_cosim.sim.network import _radial_speed_updates
+
+    rng = np.random.default_rng(13)
+    x, p = _random_tracks(rng, 8)
+    track = rng.integers(0, 8, 30)
+    rsu = rng.normal(0, 50, (30, 3))
+    rsu[:, 2] = 15.0
+    vr, var = rng.normal(0, 5, 30), rng.uniform(0.01, 1.0, 30)
+    xr, pr = x.copy(), p.copy()
+    for d in range(30):  # the reference: one tracking.update_scalar per detection, line of sight from the track
+        k = track[d : d + 1]
+        los = np.append(xr[k[0], :2], 1.5) - rsu[d]
+        los /= np.linalg.norm(los)
+        h = np.zeros((1, 6))
+        h[0, 2:4] = -los[:2]
+        xr[k], pr[k] = tracking.update_scalar(xr[k], pr[k], vr[d : d + 1], h, var[d : d + 1])
+    _radial_speed_updates(x, p, track, rsu, 1.5, vr, var)
+    np.testing.assert_allclose(x, xr, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(p, pr, rtol=1e-10, atol=1e-10)
+
+
 def test_prediction_is_constant_acceleration_motion_with_white_jerk_noise():
     x = np.array([[1.0, -2.0, 3.0, 0.5, -0.4, 0.2]])
     p = np.zeros((1, 6, 6))
