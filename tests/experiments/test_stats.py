@@ -11,11 +11,24 @@ from isac_cosim.experiments.evaluate import aggregate, paired_differences
 from isac_cosim.experiments.stats import mean_ci95, t975
 
 
-def test_t_quantiles_and_interval():
-    assert t975(4) == pytest.approx(2.776) and t975(1000) == 1.96
+@pytest.mark.parametrize("dof, quantile", [(1, 12.7062), (2, 4.3027), (4, 2.7764), (9, 2.2622), (30, 2.0423),
+                                            (40, 2.0211), (60, 2.0003), (120, 1.9799), (10**6, 1.9600)])
+def test_t_quantiles_match_the_published_table(dof, quantile):
+    """Two-sided 95 % quantiles of Student's t (the standard table, 4 decimals); beyond ν = 30 they stay above 1.96."""
+    assert t975(dof) == pytest.approx(quantile, abs=6e-5)
+    assert math.isnan(t975(0))
+
+
+def test_t_quantile_is_the_097_5_point_of_a_simulated_t():
+    rng = np.random.default_rng(1)
+    draws = rng.standard_t(5, 400_000)
+    assert np.mean(draws <= t975(5)) == pytest.approx(0.975, abs=1.5e-3)
+
+
+def test_interval_half_width():
     x = [1.0, 2.0, 3.0, 4.0, 5.0]
     mean, ci, n = mean_ci95(x)
-    assert (mean, n) == (3.0, 5) and ci == pytest.approx(2.776 * np.std(x, ddof=1) / math.sqrt(5))
+    assert (mean, n) == (3.0, 5) and ci == pytest.approx(2.7764 * np.std(x, ddof=1) / math.sqrt(5), rel=1e-4)
     assert math.isnan(mean_ci95([7.0])[1]) and mean_ci95([None, float("nan")])[2] == 0
 
 
