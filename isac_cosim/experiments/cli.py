@@ -1,4 +1,4 @@
-"""``isac-cosim evaluate`` (registered into the main CLI by ``isac_cosim.cli``)."""
+"""``isac-cosim evaluate``, ``sweep`` and ``figures`` (registered into the main CLI by ``isac_cosim.cli``)."""
 
 from __future__ import annotations
 
@@ -26,6 +26,32 @@ def add_commands(sub, parser_class) -> None:  # noqa: ANN001
     p.add_argument("--jobs", type=int, help="parallel processes (default: the number of cores)")
     p.add_argument("--record", action="store_true", help="also write each run's MCAP log")
     p.set_defaults(handler=_cmd_evaluate)
+
+    sw = sub.add_parser("sweep", help="run a grid of runs declared in a sweep file (resumable; local or Ray)",
+                        description="Validate SWEEP.yaml (axes against the config schema, files, policies, scenario), "
+                        "then run every point in its own process and write OUT/results.parquet and results.csv "
+                        "(one row per point: axis values, policy, seed, metrics, run directory). Exit code 0 when "
+                        "every point succeeded, 1 when some failed (their errors are in the tables), 2 for bad input.")
+    sw.add_argument("file", metavar="SWEEP.yaml", help="the sweep file (format: isac_cosim/experiments/sweep.py)")
+    sw.add_argument("--backend", default="local", help="local (child processes, default) or ray (Ray tasks; "
+                    "needs the 'distributed' extra)")
+    sw.add_argument("--workers", type=_positive_int, help="points run at once (default: the number of cores; with "
+                    "Ray: the CPUs of the local Ray instance it starts)")
+    sw.add_argument("--out", help="output folder (default: sweeps/<sweep name>)")
+    sw.add_argument("--resume", action="store_true", help="continue a sweep in --out: skip finished points, rerun "
+                    "failed and unfinished ones")
+    sw.add_argument("--ray-address", help="an existing Ray cluster (as for ray.init(address=...); default: "
+                    "$RAY_ADDRESS, else a local instance)")
+    sw.set_defaults(handler=_cmd_sweep)
+
+    fg = sub.add_parser("figures", help="draw the figures of sweep results or of a training run (PNG and PDF)",
+                        description="For a sweep folder (or its results.parquet / results.csv): every plotted metric "
+                        "against every axis, mean and 95 %% CI over seeds, one line per policy. For a training run "
+                        "folder (learning curves in *.csv): convergence of TTC, CRB, CR, KL, spacing and velocity "
+                        "error and acceleration over training steps.")
+    fg.add_argument("results", nargs="+", metavar="RESULTS", help="sweep folder, results file or training folder")
+    fg.add_argument("--out", help="folder for the figures (default: RESULTS/figures)")
+    fg.set_defaults(handler=_cmd_figures)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -81,6 +107,88 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             diff.add_row(policy, *[_cell(stats[m]) for m in METRICS])
         out_console.print(diff)
     console.print(f"results: {Path(args.out) / 'results.csv'}, results.json, results.png, results_paired.png")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import signal
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+        TimeRemainingColumn
+
+    from isac_cosim.experiments.backends import check_backend
+    from isac_cosim.experiments.executor import run_sweep
+    from isac_cosim.experiments.sweep import load_sweep, read_sweep_file
+
+    check_backend(args.backend)
+    data = read_sweep_file(args.file)
+    name = str(data.get("name") or Path(args.file).stem)
+    out = Path(args.out) if args.out else Path("sweeps") / name
+    if (out / "sweep.json").exists() and not args.resume:
+        raise UserError(f"--out {out}: holds a sweep already (sweep.json): pass --resume to continue it, or choose "
+                        f"another --out")
+    sweep = load_sweep(args.file, data, out)
+    console = Console(stderr=True, soft_wrap=True)
+    for note in sweep.notes:
+        console.print(f"[yellow]note:[/] {note}")
+    n_axes = sum(len(s.axes) for s in sweep.studies)
+    console.print(f"[bold]isac-cosim sweep[/] {sweep.name}: {len(sweep.studies)} studies, {n_axes} axes, "
+                  f"{len(sweep.policies)} policies × {len(sweep.seeds)} seeds = {len(sweep.points)} points, "
+                  f"backend {args.backend}, out {out}")
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                        TimeRemainingColumn(), console=console)
+    state = {"task": None, "ok": 0, "failed": 0}
+
+    def on_start(to_run: int, skipped: int) -> None:
+        if skipped:
+            console.print(f"resume: {skipped} finished points skipped, {to_run} to run")
+        state["task"] = progress.add_task("points", total=to_run)
+
+    def on_point(task: dict, result: dict) -> None:
+        state["ok" if result.get("status") == "ok" else "failed"] += 1
+        progress.update(state["task"], advance=1, description=f"points (ok {state['ok']}, failed {state['failed']})")
+        if result.get("status") != "ok":
+            progress.console.print(f"[red]failed[/] {task['run_dir']}: {result.get('error')}")
+
+    def on_term(signum, frame):  # noqa: ANN001
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        with progress:
+            outcome = run_sweep(sweep, out, backend=args.backend, workers=args.workers, resume=args.resume,
+                                ray_address=args.ray_address, on_start=on_start, on_point=on_point)
+    except KeyboardInterrupt:
+        console.print(f"interrupted: finished points are in {out}; continue with --resume")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    for m in outcome.missing_metrics:
+        console.print(f"[yellow]warning:[/] metric {m!r} is not in the runs' metrics.json (its column is empty)")
+    console.print(f"{outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} skipped (finished before) in "
+                  f"{outcome.wall_s:.1f} s; results: {out / 'results.parquet'}, {out / 'results.csv'}")
+    return 1 if outcome.failed else 0
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from isac_cosim.experiments.figures import draw
+
+    for path in args.results:
+        out = Path(args.out) if args.out else Path(path if Path(path).is_dir() else Path(path).parent) / "figures"
+        files = draw(path, out)
+        for f in files:
+            print(f)
     return 0
 
 
