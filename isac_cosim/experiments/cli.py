@@ -121,14 +121,9 @@ def _positive_int(text: str) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    import signal
-
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
-        TimeRemainingColumn
 
     from isac_cosim.experiments.backends import check_backend
-    from isac_cosim.experiments.executor import run_sweep
     from isac_cosim.experiments.sweep import load_sweep, read_sweep_file
 
     check_backend(args.backend)
@@ -140,12 +135,35 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                         f"another --out")
     sweep = load_sweep(args.file, data, out)
     console = Console(stderr=True, soft_wrap=True)
+    try:
+        outcome = run_sweep_with_progress(sweep, out, console, backend=args.backend, workers=args.workers,
+                                          resume=args.resume, ray_address=args.ray_address)
+    except KeyboardInterrupt:
+        console.print(f"interrupted: finished points are in {out}; continue with --resume")
+        return 130
+    for m in outcome.missing_metrics:
+        console.print(f"[yellow]warning:[/] metric {m!r} is not in the runs' metrics.json (its column is empty)")
+    console.print(f"{outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} skipped (finished before) in "
+                  f"{outcome.wall_s:.1f} s; results: {out / 'results.parquet'}, {out / 'results.csv'}")
+    return 1 if outcome.failed else 0
+
+
+def run_sweep_with_progress(sweep, out: Path, console, **kwargs):  # noqa: ANN001, ANN201
+    """:func:`~isac_cosim.experiments.executor.run_sweep` with a header, a progress bar over points and a line per
+    failed point on ``console`` (a rich Console); SIGTERM interrupts it like Ctrl-C. Returns the SweepOutcome."""
+    import signal
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+        TimeRemainingColumn
+
+    from isac_cosim.experiments.executor import run_sweep
+
     for note in sweep.notes:
         console.print(f"[yellow]note:[/] {note}")
     n_axes = sum(len(s.axes) for s in sweep.studies)
     console.print(f"[bold]isac-cosim sweep[/] {sweep.name}: {len(sweep.studies)} studies, {n_axes} axes, "
                   f"{len(sweep.policies)} policies × {len(sweep.seeds)} seeds = {len(sweep.points)} points, "
-                  f"backend {args.backend}, out {out}")
+                  f"backend {kwargs.get('backend', 'local')}, out {out}")
     progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                         TimeRemainingColumn(), console=console)
     state = {"task": None, "ok": 0, "failed": 0}
@@ -167,18 +185,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     old = signal.signal(signal.SIGTERM, on_term)
     try:
         with progress:
-            outcome = run_sweep(sweep, out, backend=args.backend, workers=args.workers, resume=args.resume,
-                                ray_address=args.ray_address, on_start=on_start, on_point=on_point)
-    except KeyboardInterrupt:
-        console.print(f"interrupted: finished points are in {out}; continue with --resume")
-        return 130
+            return run_sweep(sweep, out, on_start=on_start, on_point=on_point, **kwargs)
     finally:
         signal.signal(signal.SIGTERM, old)
-    for m in outcome.missing_metrics:
-        console.print(f"[yellow]warning:[/] metric {m!r} is not in the runs' metrics.json (its column is empty)")
-    console.print(f"{outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} skipped (finished before) in "
-                  f"{outcome.wall_s:.1f} s; results: {out / 'results.parquet'}, {out / 'results.csv'}")
-    return 1 if outcome.failed else 0
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:

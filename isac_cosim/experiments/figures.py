@@ -132,6 +132,18 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
+def sweep_series(rows: list[dict], axis: str, values: Sequence[Any], policy: str,
+                 metric: str) -> list[tuple[Any, float, float, int]]:
+    """[(axis value, mean, 95 % CI half-width, n)] of ``metric`` over the rows of ``policy`` at each axis value
+    (values without a finite sample are left out; the half-width is NaN for n = 1)."""
+    series = []
+    for v in values:
+        mean, ci, n = mean_ci95(r.get(metric) for r in rows if r["policy"] == policy and _same(r.get(axis), v))
+        if n:
+            series.append((v, mean, ci, n))
+    return series
+
+
 def plot_sweep(rows: list[dict], meta: dict | None, out: Path) -> list[Path]:
     """The sweep figures (see the module docstring); returns the PNG and PDF files written."""
     plt = _plt()
@@ -181,12 +193,10 @@ def _sweep_figure(plt, meta: dict, study: dict, axis: dict, others: list[dict], 
             positive = []
             for k, policy in enumerate(policies):
                 px, pm, pc = [], [], []
-                for x, v in zip(xs, values):
-                    vals = [r.get(metric) for r in crow if r["policy"] == policy and _same(r.get(axis["name"]), v)]
-                    mean, ci, n = mean_ci95(vals)
-                    if n == 0:
-                        continue
-                    shift = (k - (n_p - 1) / 2) * 0.012
+                shift = (k - (n_p - 1) / 2) * 0.012
+                x_of = dict(zip(map(repr, values), xs))
+                for v, mean, ci, _ in sweep_series(crow, axis["name"], values, policy, metric):
+                    x = x_of[repr(v)]
                     px.append(x * 2 ** (shift * 2) if geometric else x + shift * span)
                     pm.append(mean)
                     pc.append(0.0 if not math.isfinite(ci) else ci)
@@ -217,10 +227,19 @@ def _sweep_figure(plt, meta: dict, study: dict, axis: dict, others: list[dict], 
     if handles:
         fig.legend(list(handles.values()), [_policy_label(p) for p in handles], loc="outside lower center",
                    ncol=min(len(handles), 6), frameon=False, fontsize=9)
-    name = f"{_slug(str(meta.get('name') or 'sweep'))}_{_slug(study['name'])}_{_slug(axis['name'])}.png"
-    files = _save(fig, out / name)
+    files = _save(fig, out / sweep_figure_name(meta, study, axis))
     plt.close(fig)
     return files
+
+
+def sweep_figure_name(meta: dict, study: dict, axis: dict) -> str:
+    """File name (PNG; the PDF beside it) of the figure of ``axis`` in ``study`` of a sweep."""
+    return f"{_slug(str(meta.get('name') or 'sweep'))}_{_slug(study['name'])}_{_slug(axis['name'])}.png"
+
+
+def expected_sweep_figures(meta: dict) -> list[str]:
+    """Every PNG name :func:`plot_sweep` writes for a sweep whose every study has results."""
+    return [sweep_figure_name(meta, s, a) for s in meta["studies"] for a in s["axes"]]
 
 
 def _tick(v: Any) -> str:

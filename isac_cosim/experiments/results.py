@@ -19,7 +19,7 @@ import csv
 import json
 import math
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -36,8 +36,7 @@ def json_safe(d: dict) -> dict:
 
 def _write_atomic(path: Path, write) -> None:  # noqa: ANN001
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
         write(Path(tmp))
         os.replace(tmp, path)

@@ -424,18 +424,26 @@ def _expand(sweep: Sweep, config_path: Path | None, base_set: dict, routes: tupl
 
 
 def _check_points(sweep: Sweep, src: str, check_policies: bool) -> None:
-    """Prepare the scenario of every distinct configuration and build every policy once per configuration, so a
-    point that cannot start fails here, before any runs."""
+    """Build every policy, then prepare the scenario of every distinct configuration (and build each checkpoint
+    policy on it: its layout depends on the configuration), so a point that cannot start fails here, before any
+    point runs."""
     from isac_cosim import runner
 
     make_policy = None
     if check_policies:
         from agents.policy import make_policy  # agents sits above the core (ARCHITECTURE): imported when checking
 
+        base = load_config(None, extra=sweep.points[0].config) if sweep.points else None
+        for i, policy in enumerate(sweep.policies):
+            try:
+                make_policy(policy, base)
+            except (ConfigError, UserError) as exc:
+                raise UserError(f"{src}: policies[{i}]: {exc}") from None
     seen: set[str] = set()
     for p in sweep.points:
         cfg_no_seed = {k: v for k, v in p.config.items() if k != "seed"}
-        key = json.dumps([p.route_files, cfg_no_seed, p.policy], sort_keys=True, default=str)
+        key = json.dumps([p.route_files, cfg_no_seed, p.policy if p.policy.startswith("ckpt:") else ""],
+                         sort_keys=True, default=str)
         if key in seen:
             continue
         seen.add(key)
@@ -444,7 +452,7 @@ def _check_points(sweep: Sweep, src: str, check_policies: bool) -> None:
                                        for s, vals in p.memberships[:1])
         try:
             runner.prepare(p.scenario, cfg, list(p.route_files) if p.route_files else None, p.policy)
-            if make_policy is not None:
+            if make_policy is not None and p.policy.startswith("ckpt:"):
                 make_policy(p.policy, cfg)
         except (ScenarioError, ConfigError, UserError) as exc:
-            raise UserError(f"{where}: policy {p.policy}: {exc}") from None
+            raise UserError(f"{where}: {p.policy + ': ' if p.policy.startswith('ckpt:') else ''}{exc}") from None

@@ -1,0 +1,319 @@
+"""Reproduce the seed paper's figures: run every sweep, draw every figure, write the results page.
+
+Runs every sweep file in ``sumo_scenarios/urban_4lane/sweeps/`` (one per figure of the paper) with
+``isac-cosim sweep``'s machinery, draws its figures (``isac-cosim figures``), the convergence figures of a training
+run if one is given (``--training DIR``), and writes a results page (default ``docs/results.md``) with the figures
+and a table of the paper's claims beside what we measure: the paired relative change of the proposed policy against
+each benchmark, with its 95 % CI, as measured, agreeing or not. Every expected figure file (PNG and PDF) is checked;
+a missing one is an error (exit 1).
+
+    python scripts/reproduce_paper.py [--quick] [--out DIR] [--workers N] [--backend local|ray] [--resume]
+                                      [--training DIR] [--results-md PATH] [--proposed NAME]
+                                      [--seeds N] [--duration S] [--warmup S]
+
+``--quick`` is a smoke test of the whole chain (CI, a few minutes): two seeds, the first and last value of every
+axis, the proposed policy and the two benchmarks, 10 s of warm-up and 4 s measured per point; its page goes to
+``OUT/results.md`` unless ``--results-md`` is given, and its numbers mean nothing. ``--seeds``, ``--duration`` and
+``--warmup`` shrink the full sweeps when the full grids would take too long (the page says so).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+REPO = Path(__file__).resolve().parents[1]
+SWEEPS = REPO / "sumo_scenarios" / "urban_4lane" / "sweeps"
+BENCHMARKS = ("dou_lite", "liu_lite")
+"""The paper's Benchmark 1 (Dou et al.) and Benchmark 2 (Liu et al.), as reconstructed in MODEL 12."""
+TTC, CRB_THETA, CRB_D, CR = "ttc_mean_s", "crb_theta_mean_rad2", "crb_d_mean_m2", "cr_ratio"
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper: ``paper`` maps each benchmark to the claimed relative change in % (+ = larger)."""
+
+    where: str
+    quantity: str
+    sweep: str | None
+    study: str | None
+    metrics: tuple[str, ...]
+    paper: dict[str, float]
+    filter: dict | None = None
+    up_to: bool = False
+    note: str = ""
+
+
+def _crb(where: str, sweep: str, study: str, paper: dict[str, float], **kw) -> Claim:
+    return Claim(where, "CRB", sweep, study, (CRB_THETA, CRB_D), paper, **kw)
+
+
+CLAIMS = (
+    Claim("Abstract", "CR ratio: at least 33 % lower", None, None, (CR,), {"dou_lite": -33, "liu_lite": -33},
+          note="pooled over every point of every sweep"),
+    Claim("Abstract, VII", "TTC: up to 66 % higher", None, None, (TTC,), {"dou_lite": 66, "liu_lite": 66}, up_to=True,
+          note="pooled over every point of every sweep"),
+    Claim("Fig. 1 (a)", "TTC at convergence", "fig3", "antennas", (TTC,), {"dou_lite": 33, "liu_lite": 66},
+          filter={"radio.n_antennas": 32}, note="at the Table I configuration of the sweep, not a training curve"),
+    _crb("Fig. 1 (b)", "fig3", "antennas", {"dou_lite": -32, "liu_lite": -75}, filter={"radio.n_antennas": 32},
+         note="at the Table I configuration of the sweep, not a training curve"),
+    Claim("Fig. 2 (a)", "TTC vs number of CAVs", "fig2", "cavs", (TTC,), {"dou_lite": 22, "liu_lite": 43}),
+    _crb("Fig. 2 (b)", "fig2", "cavs", {"dou_lite": -6, "liu_lite": -8}),
+    Claim("Fig. 2 (c)", "TTC vs number of HDVs", "fig2", "hdvs", (TTC,), {"dou_lite": 33, "liu_lite": 53}),
+    _crb("Fig. 2 (d)", "fig2", "hdvs", {"dou_lite": -72, "liu_lite": -83}),
+    Claim("Fig. 2 (e)", "TTC vs number of RSUs", "fig2", "rsus", (TTC,), {"dou_lite": 24, "liu_lite": 43}),
+    _crb("Fig. 2 (f)", "fig2", "rsus", {"dou_lite": -7, "liu_lite": -8}),
+    Claim("Fig. 3 (a)", "TTC vs antennas", "fig3", "antennas", (TTC,), {"dou_lite": 26, "liu_lite": 42}),
+    _crb("Fig. 3 (b)", "fig3", "antennas", {"dou_lite": -6, "liu_lite": -7}),
+    Claim("Fig. 3 (c)", "TTC vs transmit power: up to", "fig3", "power", (TTC,), {"dou_lite": 54, "liu_lite": 80},
+          up_to=True),
+    _crb("Fig. 3 (d)", "fig3", "power", {"dou_lite": -7, "liu_lite": -8}),
+)
+QUALITATIVE = (
+    "Fig. 1 (c): the proposed model ends with no collision risk; Fig. 3 (e): the KL divergence starts near 0.9 and "
+    "decreases; Fig. 3 (f), Fig. 4: smaller spacing and velocity errors and a smoother input acceleration than the "
+    "benchmarks. These need a training run (`--training DIR`); their figures are below when one is given."
+)
+
+
+def quick_variant(data: dict, proposed: str) -> dict:
+    """The sweep with tiny budgets: 2 seeds, the first and last value of every axis, the proposed policy and the
+    benchmarks, 10 s warm-up and 4 s measured."""
+    d = json.loads(json.dumps(data))
+    d["seeds"] = 2
+    d["policies"] = [proposed, *BENCHMARKS]
+    d["set"] = {**(d.get("set") or {}), "time.warmup_s": 10, "time.duration_s": 4}
+    studies = d.get("studies") or {"main": {"axes": d.get("axes")}}
+    for study in studies.values():
+        for name, axis in study["axes"].items():
+            values = axis["values"] if isinstance(axis, dict) else axis
+            trimmed = values[:1] + values[-1:] if len(values) > 1 else values
+            if isinstance(axis, dict):
+                axis["values"] = trimmed
+            else:
+                study["axes"][name] = trimmed
+    return d
+
+
+def shrink(data: dict, seeds: int | None, duration: float | None, warmup: float | None) -> dict:
+    d = json.loads(json.dumps(data))
+    if seeds:
+        d["seeds"] = seeds
+    extra = {}
+    if duration:
+        extra["time.duration_s"] = duration
+    if warmup is not None:
+        extra["time.warmup_s"] = warmup
+    if extra:
+        d["set"] = {**(d.get("set") or {}), **extra}
+    return d
+
+
+def _pct(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{100 * x:+.1f} %"
+
+
+def claims_table(results: dict[str, tuple[list[dict], dict]], proposed: str) -> list[str]:
+    """Markdown rows of the claims table."""
+    from isac_cosim.experiments.compare import relative_change, verdict
+    from isac_cosim.experiments.labels import metric_label
+
+    lines = ["| where | claim | metric | vs | paper | ours: mean over the points [95 % CI] | ours: range over "
+             "the axis | pairs | sign as claimed? |", "|---|---|---|---|---|---|---|---|---|"]
+    for c in CLAIMS:
+        if c.sweep is None:
+            rows = [{**r, "sweep": name} for name, (rs, _) in results.items() for r in rs]
+            cells = ["sweep", "study"] + sorted({a["name"] for _, m in results.values() for s in m["studies"]
+                                                 for a in s["axes"]})
+        elif c.sweep in results:
+            rows_all, meta = results[c.sweep]
+            rows = [r for r in rows_all if r.get("study") == c.study]
+            cells = [a["name"] for s in meta["studies"] if s["name"] == c.study for a in s["axes"]]
+        else:
+            continue
+        for metric in c.metrics:
+            for bench, paper in c.paper.items():
+                ch = relative_change(rows, proposed, bench, metric, cells, where=c.filter)
+                ci = "" if not math.isfinite(ch.ci_low) else f" [{_pct(ch.ci_low)}, {_pct(ch.ci_high)}]"
+                if ch.n and not math.isfinite(ch.mean):
+                    ci = " (the benchmark's mean is 0)"
+                rng = "–" if not ch.cells else f"{_pct(ch.cell_min)} … {_pct(ch.cell_max)}"
+                claim = c.quantity + (f" ({c.note})" if c.note else "")
+                lines.append(f"| {c.where} | {claim} | {metric_label(metric)} | {bench} | "
+                             f"{'up to ' if c.up_to else ''}{paper:+.0f} % | {_pct(ch.mean)}{ci} | {rng} | {ch.n} | "
+                             f"{verdict(ch, 1 if paper > 0 else -1)} |")
+    return lines
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _settings(sweep) -> str:  # noqa: ANN001
+    cfg = sweep.points[0].config if sweep.points else {}
+    t = cfg.get("time", {})
+    return (f"{len(sweep.points)} points: {len(sweep.policies)} policies × {len(sweep.seeds)} seeds over "
+            f"{sum(len(s.axes) for s in sweep.studies)} axes; warm-up {t.get('warmup_s')} s, measured "
+            f"{t.get('duration_s')} s per point")
+
+
+def write_page(path: Path, args, runs: list[dict], results: dict, training_figs: list[Path],  # noqa: ANN001
+               training_missing: list[str], fig_dir: Path) -> None:
+    rel = os.path.relpath(fig_dir, path.parent)
+    lines = ["# Results: the seed paper's figures, reproduced", ""]
+    lines.append(f"Produced by `scripts/reproduce_paper.py{' --quick' if args.quick else ''}` on "
+                 f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} at commit {_git_commit()}, "
+                 f"backend {args.backend}, {args.workers or os.cpu_count()} workers.")
+    lines.append("")
+    if args.quick:
+        lines += ["**Quick mode: a smoke test of the pipeline with tiny budgets (2 seeds, 4 s measured per point, "
+                  "two values per axis). Its numbers mean nothing.**", ""]
+    if args.seeds or args.duration or args.warmup is not None:
+        lines += [f"**Reduced budgets**: seeds {args.seeds or 'as in the sweep files'}, measured "
+                  f"{args.duration or 'as in the sweep files'} s, warm-up "
+                  f"{args.warmup if args.warmup is not None else 'as in the sweep files'} s (the sweep files keep "
+                  f"the full settings).", ""]
+    lines += [f"The proposed policy is `{args.proposed}`"
+              + (" (the VoI heuristic standing in for the paper's VoI-MADDPG until a trained checkpoint exists)"
+                 if args.proposed == "voi" else "") + "; the benchmarks are `dou_lite` (Benchmark 1, Dou et al.) and "
+              "`liu_lite` (Benchmark 2, Liu et al., without the RIS), reconstructed in MODEL 12.", ""]
+    lines += ["| sweep | settings | points ok | points failed | wall time |", "|---|---|---|---|---|"]
+    for r in runs:
+        lines.append(f"| {r['name']} | {r['settings']} | {r['ok_total']} | {r['failed_total']} | "
+                     f"{r['wall_s'] / 60:.1f} min |")
+    lines += ["", "## The paper's claims beside ours", "",
+              "Relative change of the proposed policy against each benchmark, paired on the same configuration and "
+              "seed: mean(proposed − benchmark) / mean(benchmark) over the sweep's points, with a 95 % Student-t "
+              "CI of the paired differences (the benchmark's mean taken as known; `isac_cosim/experiments/"
+              "compare.py`). *Range over the axis*: the same ratio per axis value. *Sign as claimed*: the CI lies on "
+              "the side of zero the paper claims (TTC up, CRB and CR down); *opposite*: on the other side; *not "
+              "significant*: it contains zero.", ""]
+    lines += claims_table(results, args.proposed)
+    lines += ["", QUALITATIVE, ""]
+    for r in runs:
+        lines += [f"## {r['title']}", "", f"Sweep file `{os.path.relpath(r['source'], REPO)}`; mean ± 95 % CI over "
+                  f"seeds, one line per policy.", ""]
+        for f in r["figures"]:
+            lines.append(f"![{f.stem}]({rel}/{f.name})")
+            lines.append("")
+    lines += ["## Training convergence (paper Figs. 1, 3 e–f, 4)", ""]
+    if training_figs:
+        for f in training_figs:
+            if f.suffix == ".png":
+                lines += [f"![{f.stem}]({rel}/{f.name})", ""]
+        if training_missing:
+            lines += [f"Not drawn (their columns are not in the training logs): {', '.join(training_missing)}.", ""]
+    else:
+        lines += ["No training run given (`--training DIR`): the learned policy and its learning curves do not "
+                  "exist yet.", ""]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of the whole chain")
+    ap.add_argument("--out", help="where sweeps and figures go (default: sweeps/paper, or sweeps/paper_quick)")
+    ap.add_argument("--workers", type=int, help="points at once (default: the number of cores)")
+    ap.add_argument("--backend", default="local", choices=("local", "ray"))
+    ap.add_argument("--resume", action="store_true", help="continue the sweeps in --out")
+    ap.add_argument("--training", help="a training run folder with learning-curve CSVs (convergence figures)")
+    ap.add_argument("--results-md", help="the results page (default: docs/results.md; --quick: OUT/results.md)")
+    ap.add_argument("--proposed", default="voi", help="the policy the claims are about (default voi; ckpt:PATH "
+                    "for a trained one)")
+    ap.add_argument("--seeds", type=int, help="fewer seeds than the sweep files")
+    ap.add_argument("--duration", type=float, help="a shorter measured window [s] than the sweep files")
+    ap.add_argument("--warmup", type=float, help="another warm-up [s] than the sweep files")
+    ap.add_argument("--sweeps", default=str(SWEEPS), help="folder of sweep files (default: the urban_4lane ones)")
+    args = ap.parse_args(argv)
+
+    from rich.console import Console
+
+    from isac_cosim.errors import UserError
+    from isac_cosim.experiments.cli import run_sweep_with_progress
+    from isac_cosim.experiments.figures import expected_sweep_figures, plot_sweep, plot_training
+    from isac_cosim.experiments.results import read_results
+    from isac_cosim.experiments.sweep import load_sweep, read_sweep_file
+
+    out = Path(args.out) if args.out else REPO / "sweeps" / ("paper_quick" if args.quick else "paper")
+    fig_dir = out / "figures"
+    page = Path(args.results_md) if args.results_md else (out / "results.md" if args.quick
+                                                         else REPO / "docs" / "results.md")
+    console = Console(stderr=True, soft_wrap=True)
+    files = sorted(Path(args.sweeps).glob("*.yaml"))
+    if not files:
+        print(f"reproduce_paper: no sweep files in {args.sweeps}", file=sys.stderr)
+        return 2
+    try:
+        sweeps = []
+        for f in files:
+            data = read_sweep_file(f)
+            data = quick_variant(data, args.proposed) if args.quick else shrink(data, args.seeds, args.duration,
+                                                                                 args.warmup)
+            name = str(data.get("name") or f.stem)
+            sweeps.append((f, load_sweep(f, data, out / name)))
+    except UserError as exc:
+        print(f"reproduce_paper: error: {exc}", file=sys.stderr)
+        return 2
+    runs, results, missing = [], {}, []
+    t_all = time.perf_counter()
+    for f, sweep in sweeps:
+        sweep_out = out / sweep.name
+        resume = args.resume or args.quick
+        if args.quick and (sweep_out / "sweep.json").exists():
+            shutil.rmtree(sweep_out)
+        outcome = run_sweep_with_progress(sweep, sweep_out, console, backend=args.backend, workers=args.workers,
+                                          resume=resume)
+        rows, meta = read_results(sweep_out)
+        results[sweep.name] = (rows, meta)
+        figs = [p for p in plot_sweep(rows, meta, fig_dir) if p.suffix == ".png"]
+        for name in expected_sweep_figures(meta):
+            for ext in (".png", ".pdf"):
+                p = (fig_dir / name).with_suffix(ext)
+                if not p.is_file() or p.stat().st_size == 0:
+                    missing.append(str(p))
+        status = {r["point_id"]: r["status"] for r in rows}
+        ok_total = sum(1 for v in status.values() if v == "ok")
+        runs.append({"name": sweep.name, "title": sweep.title, "source": str(f), "settings": _settings(sweep),
+                     "ok_total": ok_total, "failed_total": len(status) - ok_total, "wall_s": outcome.wall_s,
+                     "figures": figs})
+        console.print(f"{sweep.name}: {outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} skipped in "
+                      f"{outcome.wall_s:.0f} s; {len(figs)} figures")
+    training_figs, training_missing = [], []
+    if args.training:
+        training_figs, training_missing = plot_training(args.training, fig_dir)
+    if not args.quick:
+        docs_figs = page.parent / "figures" / "results"
+        docs_figs.mkdir(parents=True, exist_ok=True)
+        for r in runs:
+            for p in r["figures"]:
+                shutil.copy(p, docs_figs / p.name)
+        for p in training_figs:
+            if p.suffix == ".png":
+                shutil.copy(p, docs_figs / p.name)
+        fig_dir = docs_figs
+    write_page(page, args, runs, results, training_figs, training_missing, fig_dir)
+    console.print(f"results page: {page}; figures: {fig_dir}; total {time.perf_counter() - t_all:.0f} s")
+    if missing:
+        console.print("[red]missing figure files:[/] " + ", ".join(missing))
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
