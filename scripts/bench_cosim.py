@@ -15,7 +15,7 @@ Each timing is the median over ``--repeats`` runs; the runs with and without rec
 overhead is the median of the per-pair ratios. Goals (issue 4/5): real-time factor ≥ 4 on one core,
 ≤ 5× the bare loop, cost from V = 300 to 1000 growing at most linearly, recording ≤ 10 % overhead.
 
-    python scripts/bench_cosim.py [--quick] [--json OUT] [--repeats N]
+    python scripts/bench_cosim.py [--quick] [--json OUT] [--repeats N] [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -38,11 +38,12 @@ DEMANDS = {100: ("demand_v100.rou.xml", 120.0), 300: ("demand_high.rou.xml", 120
            1000: ("demand_v1000.rou.xml", 300.0)}
 
 
-def _setup(route: str, warmup_s: float, duration_s: float, policy: str = "voi"):
+def _setup(route: str, warmup_s: float, duration_s: float, policy: str = "voi", overrides: tuple[str, ...] = ()):
     from isac_cosim import runner
     from isac_cosim.config import load_config
 
-    cfg = load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}"])
+    cfg = load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}",
+                                            *overrides])
     return runner.prepare(CFG, cfg, [str(SCEN / route)], policy, duration_s)
 
 
@@ -113,7 +114,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="runs per timing; the median is reported (default 3)")
     ap.add_argument("--no-scaling", action="store_true", help="skip the V = 100 / 1000 runs")
     ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override for every run, e.g. --set radio.n_resource_units=128 (repeatable)")
     args = ap.parse_args(argv)
+    overrides = tuple(args.set)
     import torch
 
     torch.set_num_threads(1)
@@ -121,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     repeats = 1 if args.quick else args.repeats
     warm = (lambda v: 20.0) if args.quick else (lambda v: DEMANDS[v][1])
 
-    run = _setup(DEMANDS[300][0], warm(300), duration)
+    run = _setup(DEMANDS[300][0], warm(300), duration, overrides=overrides)
     bare_wall, _ = median_of(lambda: bare_loop(run, duration), repeats)
     # Recording on/off in interleaved pairs (alternating which goes first): the overhead is the median of the
     # per-pair ratios, which this VM's slow drifts in speed (±10 % between minutes) do not bias.
@@ -156,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_scaling:
         # V ≈ 100, 300 and 1000 in rounds (each round runs all three in turn), so that the cost ratios to V300 are
         # taken within a round, like the recording pairs; reported: the median of the per-round ratios.
-        setups = {v: (run if v == 300 else _setup(DEMANDS[v][0], warm(v), duration)) for v in (100, 300, 1000)}
+        setups = {v: (run if v == 300 else _setup(DEMANDS[v][0], warm(v), duration, overrides=overrides))
+                  for v in (100, 300, 1000)}
         rounds = [{v: cosim(setups[v], duration) for v in (100, 300, 1000)} for _ in range(repeats)]
         scaling = []
         for v in (100, 300, 1000):
