@@ -228,7 +228,7 @@ def write_page(path: Path, args, runs: list[dict], results: dict, training_figs:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of the whole chain")
-    ap.add_argument("--out", help="where sweeps and figures go (default: sweeps/paper, or sweeps/paper_quick)")
+    ap.add_argument("--out", help="where sweeps and figures go (default: runs/paper, or runs/paper_quick)")
     ap.add_argument("--workers", type=int, help="points at once (default: the number of cores)")
     ap.add_argument("--backend", default="local", choices=("local", "ray"))
     ap.add_argument("--resume", action="store_true", help="continue the sweeps in --out")
@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     from isac_cosim.experiments.results import read_results
     from isac_cosim.experiments.sweep import load_sweep, read_sweep_file
 
-    out = Path(args.out) if args.out else REPO / "sweeps" / ("paper_quick" if args.quick else "paper")
+    out = Path(args.out) if args.out else REPO / "runs" / ("paper_quick" if args.quick else "paper")
     fig_dir = out / "figures"
     page = Path(args.results_md) if args.results_md else (out / "results.md" if args.quick
                                                          else REPO / "docs" / "results.md")

@@ -37,7 +37,7 @@ def add_commands(sub, parser_class) -> None:  # noqa: ANN001
                     "needs the 'distributed' extra)")
     sw.add_argument("--workers", type=_positive_int, help="points run at once (default: the number of cores; with "
                     "Ray: the CPUs of the local Ray instance it starts)")
-    sw.add_argument("--out", help="output folder (default: sweeps/<sweep name>)")
+    sw.add_argument("--out", help="output folder (default: runs/sweeps/<sweep name>)")
     sw.add_argument("--resume", action="store_true", help="continue a sweep in --out: skip finished points, rerun "
                     "failed and unfinished ones")
     sw.add_argument("--ray-address", help="an existing Ray cluster (as for ray.init(address=...); default: "
@@ -129,7 +129,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     check_backend(args.backend)
     data = read_sweep_file(args.file)
     name = str(data.get("name") or Path(args.file).stem)
-    out = Path(args.out) if args.out else Path("sweeps") / name
+    out = Path(args.out) if args.out else Path("runs") / "sweeps" / name
     if (out / "sweep.json").exists() and not args.resume:
         raise UserError(f"--out {out}: holds a sweep already (sweep.json): pass --resume to continue it, or choose "
                         f"another --out")
