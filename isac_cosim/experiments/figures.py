@@ -361,7 +361,9 @@ def plot_training(folder: str | Path, out: str | Path) -> tuple[list[Path], list
             continue
         fig, axs = plt.subplots(1, len(cols), figsize=(4.6 * len(cols), 3.7), squeeze=False, constrained_layout=True)
         for ax, col in zip(axs[0], cols):
-            for k, cv in enumerate(c for c in curves if col in c["series"]):
+            for k, cv in enumerate(curves):
+                if col not in cv["series"]:
+                    continue
                 y = cv["series"][col]
                 x = cv["x"]
                 color = colors[k % len(colors)]
@@ -377,10 +379,13 @@ def plot_training(folder: str | Path, out: str | Path) -> tuple[list[Path], list
             ax.grid(alpha=0.3)
             if col.startswith("crb") and all(np.nanmin(c["series"][col]) > 0 for c in curves if col in c["series"]):
                 ax.set_yscale("log")
-        handles, labels = axs[0][0].get_legend_handles_labels()
-        if len(labels) > 1 or curves[0]["label"] != "":
-            fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 5), frameon=False,
-                       fontsize=9)
+        legend: dict = {}
+        for ax in axs[0]:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                legend.setdefault(lab, h)
+        if legend:
+            fig.legend(list(legend.values()), list(legend), loc="outside lower center", ncol=min(len(legend), 5),
+                       frameon=False, fontsize=9)
         fig.suptitle(f"{title}; thin: raw, thick: moving average" if any(len(c["x"]) >= 50 for c in curves)
                      else title, fontsize=11)
         files += _save(fig, out / f"{name}.png")
