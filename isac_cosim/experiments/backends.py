@@ -127,6 +127,7 @@ def run_ray(tasks: list[dict], workers: int | None, on_result: OnResult, address
     """
     import logging
 
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report from a sweep (and none is reachable here)
     import ray
 
     from isac_cosim.experiments.point import execute_point
