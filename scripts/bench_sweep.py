@@ -6,7 +6,8 @@ folder, and the ratio of their throughputs (points per wall second) is taken wit
 speed drifts do not bias it. Reported: the median over rounds, every round's ratio, and the load average seen
 before each run (other processes on a 2-core machine take CPU from the second worker). Each round also measures
 the parallelism the machine offers at that moment: the throughput of two CPU-bound processes against one (2.0 on an
-idle 2-core machine); the sweep's efficiency is its ratio divided by that one.
+idle 2-core machine), and of two plain ``isac-cosim run`` processes of one point against one (the same work
+without the sweep machinery): what two processes of this workload can gain on this machine at that moment.
 
     python scripts/bench_sweep.py [--quick] [--json OUT] [--repeats N] [--points-duration S]
 """
@@ -38,19 +39,25 @@ SPIN = "import time\nt = time.perf_counter()\ns = 0\nfor i in range(6_000_000):\
        "print(time.perf_counter() - t)"
 
 
-def cpu_parallelism() -> float:
-    """Throughput of two concurrent CPU-bound processes relative to one, measured now."""
+def parallelism(cmd: list[str]) -> float:
+    """Throughput of two concurrent copies of ``cmd`` relative to one copy alone, measured now."""
     import subprocess
 
-    def spin(n: int) -> float:
+    def wall(n: int) -> float:
         t0 = time.perf_counter()
-        procs = [subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.DEVNULL) for _ in range(n)]
+        procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(n)]
         for p in procs:
             p.wait()
         return time.perf_counter() - t0
 
-    one = spin(1)
-    return 2.0 * one / spin(2)
+    one = wall(1)
+    return 2.0 * one / wall(2)
+
+
+def point_command(data: dict, out: Path) -> list[str]:
+    """One point of the grid as a plain ``isac-cosim run`` (no sweep machinery): the same work per process."""
+    return [sys.executable, "-m", "isac_cosim.cli", "run", data["scenario"], "--policy", "nearest", "--duration",
+            str(data["set"]["time.duration_s"]), "--no-record", "--quiet", "--out", str(out)]
 
 
 def run_once(data: dict, workers: int, tmp: Path) -> dict:
@@ -83,27 +90,32 @@ def main(argv: list[str] | None = None) -> int:
         (Path(tmp) / "bench.yaml").write_text("# the grid is passed as data\n")
         for i in range(repeats):
             order = (1, 2) if i % 2 == 0 else (2, 1)
-            machine = cpu_parallelism()
+            spin = parallelism([sys.executable, "-c", SPIN])
+            plain = parallelism(point_command(data, Path(tmp) / f"plain{i}"))
             runs = {w: run_once(data, w, Path(tmp)) for w in order}
             ratio = runs[2]["points_per_s"] / runs[1]["points_per_s"]
-            rounds.append({"ratio": ratio, "machine_parallelism": machine, "runs": [runs[w] for w in order]})
+            rounds.append({"ratio": ratio, "spin_parallelism": spin, "plain_run_parallelism": plain,
+                           "runs": [runs[w] for w in order]})
             print(f"round {i + 1}: 1 worker {runs[1]['wall_s']:.1f} s (load {runs[1]['load_before']:.2f}), "
                   f"2 workers {runs[2]['wall_s']:.1f} s (load {runs[2]['load_before']:.2f}): throughput × "
-                  f"{ratio:.2f}; two spinning processes × {machine:.2f} at the same time", flush=True)
+                  f"{ratio:.2f}; at the same time two spinning processes × {spin:.2f}, two plain runs of one point "
+                  f"× {plain:.2f}", flush=True)
     n_points = rounds[0]["runs"][0]["points"]
     result = {"scenario": "tiny", "points": n_points, "point_duration_s": data["set"]["time.duration_s"],
               "repeats": repeats, "cpu_count": os.cpu_count(),
               "throughput_ratio_median": statistics.median(r["ratio"] for r in rounds),
               "throughput_ratios": [r["ratio"] for r in rounds],
-              "machine_parallelism_median": statistics.median(r["machine_parallelism"] for r in rounds),
-              "efficiency_median": statistics.median(r["ratio"] / r["machine_parallelism"] for r in rounds),
+              "spin_parallelism_median": statistics.median(r["spin_parallelism"] for r in rounds),
+              "plain_run_parallelism_median": statistics.median(r["plain_run_parallelism"] for r in rounds),
+              "ratio_to_plain_runs_median": statistics.median(r["ratio"] / r["plain_run_parallelism"] for r in rounds),
               "wall_s_median": {w: statistics.median(x["wall_s"] for r in rounds for x in r["runs"]
                                                      if x["workers"] == w) for w in (1, 2)},
               "load_before_runs": [x["load_before"] for r in rounds for x in r["runs"]],
               "rounds": rounds, "goal": {"throughput_ratio_min": 1.8}}
     print(f"{n_points} points: throughput with 2 workers / 1 worker, median of {repeats}: "
-          f"{result['throughput_ratio_median']:.2f} (goal ≥ 1.8); the machine offered × "
-          f"{result['machine_parallelism_median']:.2f} (two spinning processes against one); load averages: "
+          f"{result['throughput_ratio_median']:.2f} (goal ≥ 1.8); two plain runs of one point against one: × "
+          f"{result['plain_run_parallelism_median']:.2f}, two spinning processes: × "
+          f"{result['spin_parallelism_median']:.2f}; load averages: "
           + ", ".join(f"{v:.2f}" for v in result["load_before_runs"]))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))

@@ -8,9 +8,10 @@ heuristic, urban_4lane with paper.yaml) and writes a page with tables and figure
 * RSUs R = 1, 2, 4, 8 at V ≈ 300 (explicit layouts spread along the 1 km arterial; 4 is ``rsus.add.xml``'s);
 * resource units K = 16, 32, 64, 128, 256 at V ≈ 300 (N = 1024 tones).
 
-Every number is a median over ``--repeats`` rounds; a round runs every setting once in turn (with the bare loop of
-each demand), so slow drifts of this VM's speed affect all settings of a round alike, and ratios (to the bare loop,
-to the paper setting) are taken within a round. Cost is wall milliseconds per simulated second (1000 = real time).
+Every number is a median over ``--repeats`` rounds; a round runs every setting once in turn, each co-simulation run
+right after a bare loop on the same demand, and the ratio to the bare loop is taken within that pair, so this shared
+VM's changing load affects both sides of a ratio alike. Cost is wall milliseconds per simulated second (1000 = real
+time).
 
     python scripts/perf_report.py [--quick] [--repeats N] [--duration S] [--json OUT] [--out docs/performance.md]
 """
@@ -67,20 +68,21 @@ def measure(quick: bool, repeats: int, duration_s: float) -> dict:
     rounds = []
     for r in range(repeats):
         t0 = time.perf_counter()
-        bare = {v: bench_cosim.bare_loop(bare_runs[v], duration_s)[0] for v in demands}
-        co = {i: bench_cosim.cosim(runs[i], duration_s) for i in runs}
+        bare, co = {}, {}
+        for i, c in enumerate(cases):
+            bare[i] = bench_cosim.bare_loop(bare_runs[c["V"]], duration_s)[0]
+            co[i] = bench_cosim.cosim(runs[i], duration_s)
         rounds.append({"bare_wall_s": bare, "cosim": co, "load_before": os.getloadavg()[0]})
         print(f"round {r + 1}/{repeats}: {time.perf_counter() - t0:.0f} s", flush=True)
     rows = []
     for i, c in enumerate(cases):
         walls = [rd["cosim"][i]["wall_s"] for rd in rounds]
-        ratios = [rd["cosim"][i]["wall_s"] / rd["bare_wall_s"][c["V"]] for rd in rounds]
+        ratios = [rd["cosim"][i]["wall_s"] / rd["bare_wall_s"][i] for rd in rounds]
         mid = sorted((rd["cosim"][i] for rd in rounds), key=lambda x: x["wall_s"])[len(rounds) // 2]
         rows.append({"group": c["group"], "value": c["value"], "V_target": c["V"], "vehicles_mean": mid["vehicles"],
                      "rsus": len(runs[i].rsus), "n_resource_units": runs[i].config.radio.n_resource_units,
                      "cosim_ms_per_sim_s": statistics.median(walls) / duration_s * 1e3,
-                     "bare_ms_per_sim_s": statistics.median(rd["bare_wall_s"][c["V"]] for rd in rounds)
-                     / duration_s * 1e3,
+                     "bare_ms_per_sim_s": statistics.median(rd["bare_wall_s"][i] for rd in rounds) / duration_s * 1e3,
                      "ratio_to_bare": statistics.median(ratios), "ratio_rounds": ratios,
                      "components_ms": mid["components_ms"]})
     return {"duration_s": duration_s, "repeats": repeats, "quick": quick, "policy": "voi",
@@ -158,10 +160,13 @@ def write_page(result: dict, page: Path, fig_files: list[Path]) -> None:
         lines += ["**Quick mode (smoke test): 20 s warm-up, a few settings, one round. The numbers mean nothing.**", ""]
     lines += [f"urban_4lane with `paper.yaml` (M = 32, T = 10, Δ = 0.1 s), the `voi` heuristic, no recording, "
               f"{result['duration_s']:g} s simulated per run after the warm-up that fills the network; median of "
-              f"{result['repeats']} rounds (each round runs every setting once, with the bare loop of each demand). "
+              f"{result['repeats']} rounds (each round runs every setting once, each right after a bare loop on the "
+              "same demand). "
               "*Cost*: wall milliseconds per simulated second (1000 = real time). *Bare libsumo loop*: "
               "`simulationStep` plus the snapshot, no control, on the same demand, seed and SUMO options. "
-              "The ratio is taken within each round. Per-component times come from the co-simulation's own timers "
+              "*co-sim / bare*: the median of the per-pair ratios (a bare loop run right before each co-simulation "
+              "run), which this shared VM's changing load biases less than the ratio of the two medians. "
+              "Per-component times come from the co-simulation's own timers "
               "(`sim.timers`).", ""]
     head = ["setting", "vehicles", "RSUs", "K", "co-simulation [ms/s]", "bare libsumo [ms/s]", "co-sim / bare",
             "real-time factor"] + [f"{c} [ms/s]" for c in comps]
@@ -180,8 +185,8 @@ def write_page(result: dict, page: Path, fig_files: list[Path]) -> None:
         if fig is not None:
             lines += ["", f"![{fig.stem}]({rel}/{fig.name})"]
         lines.append("")
-    lines += ["The bare loop does not depend on RSUs or K (SUMO knows neither), so those tables repeat the bare loop "
-              "of the V ≈ 300 demand. Reproduce with `python scripts/perf_report.py` (about "
+    lines += ["The bare loop does not depend on RSUs or K (SUMO knows neither): in those tables it is the same "
+              "V ≈ 300 loop measured again beside each setting. Reproduce with `python scripts/perf_report.py` (about "
               f"{len(result['rows'])} co-simulation runs per round); the raw numbers go to `--json`.", ""]
     page.parent.mkdir(parents=True, exist_ok=True)
     page.write_text("\n".join(lines))
