@@ -17,15 +17,19 @@ SUMMARY_ROWS = [
     ("ttc_mean_s", "mean TTC, closing instances [s] (clipped at 30 s)", "{:.2f}"),
     ("ttc_p05_s", "5th-percentile TTC [s]", "{:.2f}"),
     ("tet_s_per_veh_h", "TET [s per vehicle-hour]", "{:.1f}"),
-    ("collisions", "SUMO-detected collisions", "{:d}"),
+    ("collisions", "collision events (rear-end / lateral / junction / other)", None),
+    ("collisions_per_veh_h", "collisions per vehicle-hour", "{:.3f}"),
+    ("cutin_conflicts", "cut-in conflicts", "{:d}"),
+    ("rear_cr_ratio", "CR ratio of the CAVs' followers", "{:.4f}"),
+    ("sumo_override_ratio", "SUMO override ratio (should be 0)", "{:.4f}"),
     ("view_cr_ratio", "CR ratio, CAVs' own view", "{:.4f}"),
     ("delivery_ratio", "delivery ratio (items delivered / requested)", "{:.3f}"),
     ("crb_theta_mean_rad2", "mean CRB θ of delivered HDV estimates [rad²]", "{:.3e}"),
     ("crb_d_mean_m2", "mean CRB d of delivered HDV estimates [m²]", "{:.3e}"),
-    ("voi_selected_mean_bits", "mean VoI of the selected items [bit] (heavy-tailed)", "{:.4g}"),
+    ("voi_selected_median_bits", "VoI of the selected items [bit]: median / p90 / p99 / max", None),
     ("sum_rate_mbps", "mean sum rate [Mbit/s]", "{:.1f}"),
     ("rate_outage", "rate-constraint outage", "{:.3f}"),
-    ("vehicles_seen", "vehicles (CAV / HDV)", None),
+    ("vehicles_seen", "vehicles (CAV / HDV / other)", None),
     ("sim_seconds", "simulated seconds", "{:.1f}"),
     ("wall_seconds", "wall seconds", "{:.1f}"),
 ]
@@ -33,7 +37,17 @@ SUMMARY_ROWS = [
 
 def format_value(key: str, value, fmt: str | None, metrics: dict) -> str:  # noqa: ANN001
     if key == "vehicles_seen":
-        return f"{metrics.get('vehicles_seen', 0)} ({metrics.get('cavs_seen', 0)} / {metrics.get('hdvs_seen', 0)})"
+        return (f"{metrics.get('vehicles_seen', 0)} ({metrics.get('cavs_seen', 0)} / {metrics.get('hdvs_seen', 0)}"
+                f" / {metrics.get('others_seen', 0)})")
+    if key == "collisions" and value is not None:
+        parts = " / ".join(str(int(metrics.get(f"collisions_{c}", 0))) for c in ("rear_end", "lateral", "junction",
+                                                                                  "other"))
+        return f"{int(value)} ({parts})"
+    if key == "voi_selected_median_bits":
+        vals = [metrics.get(f"voi_selected_{q}_bits") for q in ("median", "p90", "p99", "max")]
+        if any(v is None or not math.isfinite(v) for v in vals):
+            return "–"
+        return " / ".join(f"{v:.3g}" for v in vals)
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "–"
     if fmt == "{:d}":
@@ -64,7 +78,7 @@ class RunConsole:
         c.print(f"  policy {run.policy_name}, seed {run.config.seed}, Δ = {run.long_slot_s:g} s, "
                 f"T = {run.config.time.short_slots}, {len(run.rsus)} RSU(s), out {out}")
         for note in run.notes:
-            c.print(f"  [yellow]default applied:[/] {note}")
+            c.print(f"  [yellow]note:[/] {note}")
 
     @contextmanager
     def progress(self, total_s: float | None) -> Iterator[Callable[[float], None]]:

@@ -86,6 +86,7 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
     driver = driver_cls(run, policy, obs, out_dir / "sumo.log")
     t0 = time.perf_counter()
     interrupted = False
+    error: str | None = None
     metrics: dict = {}
     try:
         with SigtermAsInterrupt():
@@ -94,13 +95,25 @@ def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record
             except KeyboardInterrupt:
                 interrupted = True
                 metrics = driver.summary()
+    except Exception as exc:
+        error = f"{type(exc).__name__}: {exc}"
+        raise
     finally:
         driver.close()
-        metrics.update(driver.extra(), wall_seconds=round(time.perf_counter() - t0, 3), interrupted=interrupted,
-                       policy=run.policy_name, seed=run.config.seed)
+        if error is not None:  # the summary so far, marked; the log is aborted (a readable .part), not finalised
+            try:
+                metrics = driver.summary()
+            except Exception:  # noqa: BLE001 - the original error is what the user must see
+                metrics = {}
+            metrics["error"] = error
+        metrics.update(driver.extra(), wall_seconds=round(time.perf_counter() - t0, 3),
+                       interrupted=interrupted or error is not None, policy=run.policy_name, seed=run.config.seed)
         (out_dir / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
         if recorder is not None:
-            recorder.close(metrics)
+            if error is None:
+                recorder.close(metrics)
+            else:
+                recorder.abort()
     if interrupted:
         raise KeyboardInterrupt
     return metrics

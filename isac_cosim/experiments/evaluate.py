@@ -115,6 +115,60 @@ def write_results(out: Path, summary: dict, per_run: dict[str, list[dict]], pair
                                       for p, s in (paired or {}).items()},
                "runs": {p: [{k: clean(v) for k, v in r.items()} for r in runs] for p, runs in per_run.items()}}
     (out / "results.json").write_text(json.dumps(payload, indent=2))
+    (out / "results.md").write_text(paired_table_markdown(payload))
+
+
+TABLE_COLUMNS = (("cr_ratio", "Δ CR [10⁻⁴]", 1e4, 2), ("ttc_mean_s", "Δ mean TTC [s]", 1.0, 3),
+                 ("ttc_p05_s", "Δ p5 TTC [s]", 1.0, 2), ("tet_s_per_veh_h", "Δ TET [s/veh·h]", 1.0, 1),
+                 ("collisions", "Δ collisions", 1.0, 1), ("cutin_conflicts", "Δ cut-in conflicts", 1.0, 1),
+                 ("rear_cr_ratio", "Δ rear CR [10⁻⁴]", 1e4, 2))
+"""Paired-difference columns of ``results.md``: (metric, header, scale, decimals)."""
+
+
+def paired_table_markdown(payload: dict) -> str:
+    """The paired differences of ``results.json`` as a Markdown table: per policy mean ± 95 % CI of (policy −
+    reference) on the same seeds, the relative CR change mean(Δ)/mean(reference), and the policy's own delivery
+    ratio and SUMO override ratio; a first line with the reference's absolute values."""
+    ref = payload.get("paired_reference")
+    policies, paired = payload.get("policies", {}), payload.get("paired_differences", {})
+    if not ref or ref not in policies:
+        return "No paired reference.\n"
+
+    def num(v: float | None, scale: float, digits: int, sign: bool = True) -> str:
+        if v is None or not math.isfinite(v):
+            return "—"
+        return f"{v * scale:{'+' if sign else ''}.{digits}f}"
+
+    def pm(d: dict, scale: float, digits: int) -> str:
+        mean, ci = d.get("mean"), d.get("ci95")
+        return f"{num(mean, scale, digits)} ± {num(ci, scale, digits, False)}" if mean is not None else "—"
+
+    base = policies[ref]
+    n = base["cr_ratio"]["n"]
+    lines = [f"Reference `{ref}` (mean ± 95 % CI over {n} seeds): CR {num(base['cr_ratio']['mean'], 1e4, 2, False)}"
+             f" ± {num(base['cr_ratio']['ci95'], 1e4, 2, False)} ×10⁻⁴, mean TTC "
+             f"{num(base['ttc_mean_s']['mean'], 1, 2, False)} s, p5 TTC "
+             f"{num(base['ttc_p05_s']['mean'], 1, 2, False)} s, TET "
+             f"{num(base['tet_s_per_veh_h']['mean'], 1, 1, False)} s/veh·h, collisions "
+             f"{num(base['collisions']['mean'], 1, 1, False)}, cut-in conflicts "
+             f"{num(base['cutin_conflicts']['mean'], 1, 1, False)}, rear CR "
+             f"{num(base['rear_cr_ratio']['mean'], 1e4, 2, False)} ×10⁻⁴.", ""]
+    header = ["policy", TABLE_COLUMNS[0][1], "CR change"] + [c[1] for c in TABLE_COLUMNS[1:]] + [
+        "delivery ratio", "SUMO override ratio"]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    ref_cr = base["cr_ratio"]["mean"]
+    for policy, diffs in paired.items():
+        cr = diffs["cr_ratio"]
+        rel = "—"
+        if cr.get("mean") is not None and ref_cr:
+            ci = cr.get("ci95")
+            rel = f"{100 * cr['mean'] / ref_cr:+.0f} %" + (f" ± {100 * ci / ref_cr:.0f}" if ci is not None else "")
+        cells = [f"`{policy}`", pm(cr, 1e4, 2), rel] + [pm(diffs[m], s, d) for m, _, s, d in TABLE_COLUMNS[1:]]
+        own = policies.get(policy, {})
+        cells += [num(own.get("delivery_ratio", {}).get("mean"), 1, 3, False),
+                  num(own.get("sumo_override_ratio", {}).get("mean"), 100, 2, False) + " %"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _fmt(v: float) -> str:

@@ -294,7 +294,7 @@ class VehicleRegistry:
     @staticmethod
     def _row(snap: Any, index: int, vid: str, row: int) -> RegistryRow:
         length = float(snap.length_m[row])
-        return (index, vid, "CAV" if snap.is_cav[row] else "HDV", str(snap.vtype[row]),
+        return (index, vid, str(snap.role_labels()[row]), str(snap.vtype[row]),
                 length if math.isfinite(length) else None)
 
     @staticmethod

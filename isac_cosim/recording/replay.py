@@ -57,11 +57,11 @@ def summarize(log: RunLog) -> dict:
         for _, v in log.messages("/voi/scores"):
             bits = np.asarray(v.candidate_voi_bits, np.float32)
             stats.add_voi(bits[np.asarray(v.candidate_selected, bool)], count=False)
-    roles: dict[int, bool] = {}
+    roles: dict[int, str] = {}
     for _, reg in log.messages("/vehicles/registry"):
         for index, role in zip(reg["index"], reg["role"]):
-            if role in ("CAV", "HDV"):
-                roles.setdefault(int(index), role == "CAV")
+            if role in ("CAV", "HDV", "other"):
+                roles.setdefault(int(index), role)
     n_long = sum(1 for n in slots_per_long.values() if n == n_short)
     out = run_summary(truth, own, stats, list(roles.values()), n_long * long_slot_s, len(manifest.get("rsus", [])))
     metrics = log.metadata.get("metrics", {})

@@ -285,7 +285,7 @@ JSON_CHANNELS: dict[str, tuple[str, dict, dict[str, list[str]]]] = {
         "VehicleRegistry", "Vehicle indices registered in this slot (full = every index so far, written at the "
         "start of each file).",
         {"time_s": {"type": "number"}, "full": {"type": "boolean"}, "index": _INT_LIST, "sumo_id": _STR_LIST,
-         "role": {"type": "array", "items": {"enum": ["CAV", "HDV", "?"]}}, "vtype": _STR_LIST,
+         "role": {"type": "array", "items": {"enum": ["CAV", "HDV", "other", "?"]}}, "vtype": _STR_LIST,
          "length_m": {"type": "array", "items": {"type": ["number", "null"]}}},
         ["time_s", "full", "index", "sumo_id", "role", "vtype"]),
         {"vehicle": ["index", "sumo_id", "role", "vtype", "length_m"]}),

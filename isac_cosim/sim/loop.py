@@ -107,7 +107,9 @@ class CoSimulation:
         self.stats = RunStats()
         self.timers = Timers()
         self.selection = Selection(config, self.long_slot_s)
-        self._roles: dict[str, bool] = {}
+        self._roles: dict[str, str] = {}
+        """SUMO id → "CAV", "HDV" or "other" of every vehicle seen."""
+        self._is_cav: dict[str, bool] = {}
         self._rate = IndexedValues(0.0)
         self._crb_theta = IndexedValues(np.nan)
         self._crb_d = IndexedValues(np.nan)
@@ -253,14 +255,16 @@ class CoSimulation:
         ev = snap.events
         new = [v for v in snap.ids.tolist() if v not in self._roles]
         if new:
-            self._roles.update(zip(new, snap.is_cav[snap.index_of(new)].tolist()))
+            rows = snap.index_of(new)
+            self._roles.update(zip(new, snap.role_labels()[rows].tolist()))
+            self._is_cav.update(zip(new, snap.is_cav[rows].tolist()))
         if ev.arrived:
             gone = list(ev.arrived)
             index = self.registry.indices(gone)
             self.perception.forget(index)
             self.dynamics.forget(gone)
             self.selection.forget(index)
-        self.stats.add_collisions(self._collisions.step(ev.collisions, self._roles))
+        self.stats.add_collisions(self._collisions.step(ev.collisions, self._is_cav))
         self.stats.teleports += len(ev.teleport_start)
         self.stats.vehicle_seconds += snap.n_vehicles * self.long_slot_s
 

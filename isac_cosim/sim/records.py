@@ -75,13 +75,14 @@ class Observer(Protocol):
 
 
 def run_summary(truth: safety.SafetyAccumulator, own_view: safety.SafetyAccumulator, stats: "RunStats",
-                roles: Sequence[bool], sim_seconds: float, n_rsus: int) -> dict:
+                roles: Sequence[str], sim_seconds: float, n_rsus: int) -> dict:
     """The summary of a run (MODEL 7 metrics from the ground truth and, prefixed ``view_``, from the CAVs' own view;
-    radio/VoI statistics; vehicles seen by role; simulated seconds; RSU count). Used by the run and by replay."""
+    radio/VoI statistics; vehicles seen by role ("CAV", "HDV", "other": other traffic such as bicycles, trams or
+    pedestrians' vehicles); simulated seconds; RSU count). Used by the run and by replay."""
     out = {**truth.summary(), **own_view.summary("view_"), **stats.summary()}
-    n_cav = int(sum(bool(r) for r in roles))
-    out.update(vehicles_seen=len(roles), cavs_seen=n_cav, hdvs_seen=len(roles) - n_cav,
-               sim_seconds=round(sim_seconds, 9), rsus=n_rsus)
+    roles = list(roles)
+    out.update(vehicles_seen=len(roles), cavs_seen=roles.count("CAV"), hdvs_seen=roles.count("HDV"),
+               others_seen=roles.count("other"), sim_seconds=round(sim_seconds, 9), rsus=n_rsus)
     return out
 
 

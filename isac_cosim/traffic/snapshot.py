@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from isac_cosim.traffic.roles import DEFAULT_VCLASS
+from isac_cosim.traffic.roles import DEFAULT_VCLASS, ROAD_VEHICLE_CLASSES
 
 HDV = 0
 CAV = 1
@@ -102,6 +102,11 @@ class TrafficSnapshot:
     @property
     def n_vehicles(self) -> int:
         return int(self.ids.shape[0])
+
+    def role_labels(self) -> np.ndarray:
+        """(V,) object: ``"CAV"``, ``"HDV"``, or ``"other"`` for a class that is not a road vehicle (other traffic)."""
+        road = np.isin(self.vclass, list(ROAD_VEHICLE_CLASSES))
+        return np.where(self.is_cav, "CAV", np.where(road, "HDV", "other")).astype(object)
 
     @property
     def velocity_mps(self) -> np.ndarray:

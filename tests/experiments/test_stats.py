@@ -49,3 +49,25 @@ def test_paired_differences_remove_the_common_seed_effect():
     paired = paired_differences(res, "none")["voi"]["cr_ratio"]
     assert paired["mean"] == pytest.approx(-0.01) and paired["ci95"] == pytest.approx(0.0, abs=1e-12)
     assert unpaired["ci95"] > 0.1
+
+
+def test_the_paired_table_shows_each_policys_mean_difference_and_interval():
+    from isac_cosim.experiments.evaluate import METRICS, aggregate, paired_differences, paired_table_markdown
+
+    rng = np.random.default_rng(0)
+    base = {m: 1.0 for m in METRICS}
+    runs = {"none": [], "genie": []}
+    for seed in range(5):
+        ref = dict(base, seed=seed, cr_ratio=0.004 + 0.001 * rng.normal())
+        runs["none"].append(ref)
+        runs["genie"].append(dict(base, seed=seed, cr_ratio=ref["cr_ratio"] - 0.001 + 1e-4 * rng.normal()))
+    paired = paired_differences(runs, "none")
+    payload = {"policies": aggregate(runs), "paired_reference": "none", "paired_differences": paired}
+    table = paired_table_markdown(payload)
+    row = next(line for line in table.splitlines() if line.startswith("| `genie`"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    d = paired["genie"]["cr_ratio"]
+    assert cells[1] == f"{d['mean'] * 1e4:+.2f} ± {d['ci95'] * 1e4:.2f}"
+    ref_mean = payload["policies"]["none"]["cr_ratio"]["mean"]
+    assert cells[2].startswith(f"{100 * d['mean'] / ref_mean:+.0f} %")
+    assert "Reference `none`" in table and "5 seeds" in table

@@ -34,7 +34,7 @@ def test_run_writes_the_run_directory(tmp_path, capsys):
                 "crb_d_mean_m2", "voi_selected_mean_bits"):
         assert key in metrics
     assert metrics["sim_seconds"] == pytest.approx(6.0)
-    assert metrics["cavs_seen"] + metrics["hdvs_seen"] == metrics["vehicles_seen"] > 0
+    assert metrics["cavs_seen"] + metrics["hdvs_seen"] + metrics["others_seen"] == metrics["vehicles_seen"] > 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] == 0 and manifest["version"]
     assert set(Path(p).name for p in manifest["inputs"]) == {"tiny.sumocfg", "tiny.net.xml", "tiny.rou.xml",
@@ -161,3 +161,33 @@ def test_bad_decimation_is_a_config_error(tmp_path, capsys):
     code, _, err = run_cli(["run", str(TINY), "--record-decimation", "0", "--quiet", "--out", str(tmp_path / "o")],
                            capsys)
     assert code == 2 and "--set recording.radio_decimation: expected a positive integer, got 0" in err
+
+
+def test_an_error_during_a_run_aborts_the_log_and_marks_the_metrics(tmp_path):
+    """An exception inside the loop: the log stays a readable ``.part`` (aborted, not finalised as if complete),
+    metrics.json says what happened, and the error reaches the caller."""
+    from isac_cosim import runner
+    from isac_cosim.config import load_config
+    from isac_cosim.recording import RunLog
+
+    class Boom:
+        def __init__(self) -> None:
+            self.slots = 0
+
+        def on_long_slot(self, record) -> None:  # noqa: ANN001
+            self.slots += 1
+            if self.slots == 25:
+                raise RuntimeError("boom at slot 25")
+
+        def on_short_slot(self, record) -> None:  # noqa: ANN001
+            pass
+
+    cfg = load_config(None, ["recording.flush_every_s=0.5"])
+    run = runner.prepare(TINY, cfg, None, "nearest", 5.0)
+    with pytest.raises(RuntimeError, match="boom at slot 25"):
+        runner.execute(run, tmp_path / "r", record=True, observers=[Boom()])
+    assert not (tmp_path / "r" / "run.mcap").exists() and (tmp_path / "r" / "run.mcap.part").exists()
+    metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert metrics["error"] == "RuntimeError: boom at slot 25" and metrics["interrupted"] is True
+    log = RunLog(tmp_path / "r" / "run.mcap.part")
+    assert not log.complete and log.channels["/safety/metrics"].message_count >= 10

@@ -116,7 +116,7 @@ def test_info_and_replay_on_a_good_log(capsys, fake_log) -> None:
     rc, out, err = _run(capsys, "replay", str(log), "--json")
     assert rc == 0 and same_metrics(json.loads(out), json.loads(json.dumps(summary, default=str))) == []
     rc, out, err = _run(capsys, "replay", str(log))
-    assert rc == 0 and "CR ratio" in out and "vehicles (CAV / HDV)" in out
+    assert rc == 0 and "CR ratio" in out and "vehicles (CAV / HDV / other)" in out
 
 
 def test_a_part_file_is_read_with_a_warning(capsys, fake_log, tmp_path) -> None:

@@ -126,3 +126,15 @@ def test_nan_is_caught_with_vehicle_id_and_time():
 def test_bad_values_rejected_at_config_time(override, key):
     with pytest.raises(ConfigError, match=key):
         load_config(None, [override])
+
+
+def test_other_traffic_is_counted_apart_from_cavs_and_hdvs():
+    """A bicycle is not a road vehicle (traffic/roles.py): neither CAV nor HDV, counted as other traffic."""
+    cfg = load_config(None, ["radio.n_resource_units=8"])
+    vehicles = [FakeVehicle("cav", True, x_m=0.0), FakeVehicle("car", False, x_m=40.0, speed_profile=lambda t: 10.0),
+                FakeVehicle("bike", False, lane=1, x_m=20.0, speed_mps=5.0, vclass="bicycle",
+                            speed_profile=lambda t: 5.0)]
+    sim = CoSimulation(FakeBackend(vehicles, road_m=10_000), rsus(100.0), cfg, Coast())
+    sim.start()
+    m = sim.run(1.0)
+    assert (m["vehicles_seen"], m["cavs_seen"], m["hdvs_seen"], m["others_seen"]) == (3, 1, 1, 1)
