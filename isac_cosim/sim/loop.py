@@ -267,6 +267,8 @@ class CoSimulation:
         self.stats.add_collisions(self._collisions.step(ev.collisions, self._is_cav))
         self.stats.teleports += len(ev.teleport_start)
         self.stats.vehicle_seconds += snap.n_vehicles * self.long_slot_s
+        self.stats.cav_seconds += int(np.count_nonzero(snap.is_cav)) * self.long_slot_s
+        self.stats.hdv_seconds += int(np.count_nonzero(snap.role_labels() == "HDV")) * self.long_slot_s
 
     def _check_overrides(self, snap: TrafficSnapshot) -> None:
         """MODEL 7.2 ``sumo_override_ratio``: CAVs whose realised speed or lateral road position after the step

@@ -31,6 +31,8 @@ Demand files:
 * ``demand_{low,medium,high}.rou.xml``: about 60, 160 and 300 vehicles in the network at steady state;
   ``demand_high_hdv{0.2,0.5,0.8}.rou.xml``: the high density with other HDV shares of the through traffic;
 * ``demand_v100.rou.xml`` / ``demand_v1000.rou.xml``: about 100 and 1000 vehicles (scaling benchmark; v1000 crawls);
+* ``demand_cav{N}_hdv{M}.rou.xml``: about N CAVs and M HDVs (nominal), the axes of the paper's Fig. 2 (a-d)
+  (``sweeps/fig2.yaml``);
 * ``demand_calm_high.rou.xml`` (and ``_low``, ``_medium``): the previous, calm demand for comparison: passenger cars
   only, SUMO's default (polite) lane changing, no ramp or bus traffic; CAVs and HDVs drawn from one mix.
 """
@@ -254,6 +256,19 @@ def write_config() -> None:
 """)
 
 
+PAPER_FIG2_DEMANDS = (
+    # (file, density, HDV share of the through traffic): about N CAVs and M HDVs in the network (nominal; the
+    # turning, merging, side-street and bus traffic is HDV whatever the share). Paper Fig. 2 (a-d).
+    ("demand_cav30_hdv30.rou.xml", "low", 0.5),
+    ("demand_cav70_hdv30.rou.xml", "v100", 0.3),
+    ("demand_cav130_hdv30.rou.xml", "medium", 30 / 160),
+    ("demand_cav280_hdv30.rou.xml", "high", 30 / 310),
+    ("demand_cav30_hdv70.rou.xml", "v100", 0.7),
+    ("demand_cav30_hdv130.rou.xml", "medium", 130 / 160),
+    ("demand_cav30_hdv280.rou.xml", "high", 280 / 310),
+)
+
+
 def main() -> None:
     write_network()
     write_stops()
@@ -262,6 +277,8 @@ def main() -> None:
         write_calm_demand(f"demand_calm_{density}.rou.xml", density)
     for share in (0.2, 0.5, 0.8):
         write_demand(f"demand_high_hdv{share:.1f}.rou.xml", "high", share)
+    for name, density, hdv_share in PAPER_FIG2_DEMANDS:
+        write_demand(name, density, hdv_share)
     write_demand("demand_v100.rou.xml", "v100")
     write_demand("demand_v1000.rou.xml", "v1000", max_speed_mps=V1000_MAX_SPEED_MPS)
     write_rsus()

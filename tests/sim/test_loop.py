@@ -138,3 +138,4 @@ def test_other_traffic_is_counted_apart_from_cavs_and_hdvs():
     sim.start()
     m = sim.run(1.0)
     assert (m["vehicles_seen"], m["cavs_seen"], m["hdvs_seen"], m["others_seen"]) == (3, 1, 1, 1)
+    assert (m["vehicles_mean"], m["cavs_mean"], m["hdvs_mean"]) == pytest.approx((3.0, 1.0, 1.0))

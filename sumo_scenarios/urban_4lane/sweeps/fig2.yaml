@@ -1,12 +1,10 @@
 # Paper Fig. 2: TTC and CRB against the number of CAVs (a, b), of HDVs (c, d) and of RSUs (e, f).
 #   isac-cosim sweep sumo_scenarios/urban_4lane/sweeps/fig2.yaml --out sweeps/fig2 [--backend ray] [--resume]
 #
-# CAV and HDV counts are nominal steady-state counts in the network. The demand files hold about 60 (low),
-# 100 (v100), 160 (medium) and 310 (high) vehicles; each CAV count below is reached at about 30 HDVs (and each
-# HDV count at about 30 CAVs) by drawing roles at random with the matching CAV share (traffic.role_mode: random).
-# Interim: the random draw ignores the vType, so about half the CAVs carry the hdv vType and half the HDVs the cav
-# vType (sigma 0, 4 m). Once generate.py writes demand_cav{N}_hdv{M}.rou.xml (the same densities with
-# vTypeDistribution probabilities N/(N+M)), replace each `set` by {route_files: [../demand_cavN_hdvM.rou.xml]}.
+# CAV and HDV counts are nominal steady-state counts in the network: the demand files demand_cav{N}_hdv{M}.rou.xml
+# of generate.py hold about 60 (low), 100 (v100), 160 (medium) and 310 (high) vehicles with the through traffic's
+# HDV share set to give about N CAVs and M HDVs (turning, merging, side-street and bus traffic is always HDV, so the
+# HDV counts run a little above M). The measured means are the metrics cavs_mean and hdvs_mean.
 # RSU counts use explicit layouts (traffic.rsu_mode: yaml) spread evenly along the 1 km arterial, alternating
 # kerbs as in rsus.add.xml; 4 RSUs is exactly the layout of rsus.add.xml.
 name: fig2
@@ -33,20 +31,20 @@ studies:
       n_cav:
         label: "CAVs in the network (nominal)"
         values:
-          - {value: 30, set: {route_files: [../demand_low.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.5}}
-          - {value: 70, set: {route_files: [../demand_v100.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.7}}
-          - {value: 130, set: {route_files: [../demand_medium.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.8125}}
-          - {value: 280, set: {route_files: [../demand_high.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.903}}
+          - {value: 30, set: {route_files: [../demand_cav30_hdv30.rou.xml]}}
+          - {value: 70, set: {route_files: [../demand_cav70_hdv30.rou.xml]}}
+          - {value: 130, set: {route_files: [../demand_cav130_hdv30.rou.xml]}}
+          - {value: 280, set: {route_files: [../demand_cav280_hdv30.rou.xml]}}
   hdvs:
     title: "(c, d) number of HDVs, about 30 CAVs"
     axes:
       n_hdv:
         label: "HDVs in the network (nominal)"
         values:
-          - {value: 30, set: {route_files: [../demand_low.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.5}}
-          - {value: 70, set: {route_files: [../demand_v100.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.3}}
-          - {value: 130, set: {route_files: [../demand_medium.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.1875}}
-          - {value: 280, set: {route_files: [../demand_high.rou.xml], traffic.role_mode: random, traffic.cav_share: 0.097}}
+          - {value: 30, set: {route_files: [../demand_cav30_hdv30.rou.xml]}}
+          - {value: 70, set: {route_files: [../demand_cav30_hdv70.rou.xml]}}
+          - {value: 130, set: {route_files: [../demand_cav30_hdv130.rou.xml]}}
+          - {value: 280, set: {route_files: [../demand_cav30_hdv280.rou.xml]}}
   rsus:
     title: "(e, f) number of RSUs, high density"
     axes:
