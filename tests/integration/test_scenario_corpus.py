@@ -112,7 +112,10 @@ def test_network_empty_at_start_quiet_and_after_everyone_left_keeps_running_and_
     short = read_json(short_run / "metrics.json")
     assert short["sum_rate_mbps"] * 22.0 == pytest.approx(metrics["sum_rate_mbps"] * 25.0), \
         "the sum rate is a time average over all slots: an empty slot counts zero"
-    assert comparable({**short, "sum_rate_mbps": 0}) == comparable({**metrics, "sum_rate_mbps": 0}), \
+    means = ("sum_rate_mbps", "vehicles_mean", "cavs_mean", "hdvs_mean")  # time averages over all slots
+    for key in means[1:]:
+        assert short[key] * 22.0 == pytest.approx(metrics[key] * 25.0), key
+    assert comparable({**short, **dict.fromkeys(means, 0)}) == comparable({**metrics, **dict.fromkeys(means, 0)}), \
         "slots after the last vehicle left change no other metric"
     assert all(v is None or not isinstance(v, float) or math.isfinite(v) for k, v in metrics.items()
                if k in ("ttc_p05_s", "tet_s_per_veh_h", "delivery_ratio", "collisions", "crb_theta_mean_rad2")), \
