@@ -20,6 +20,7 @@ pytestmark = pytest.mark.sumo
     ("bench_radio.py", {"cases"}),
     ("bench_cosim.py", {"realtime_factor", "ratio_to_bare_sumo", "components_ms", "recording", "scaling"}),
     ("bench_env.py", {"pettingzoo_ratio", "torchrl_ratio"}),
+    ("bench_voi.py", {"new_over_old", "selected", "bound_bits", "estimate_at_or_below_its_bound"}),
 ])
 def test_benchmark_scripts_run_quick(tmp_path, script, keys):
     out = tmp_path / "bench.json"
