@@ -8,8 +8,8 @@ each benchmark, with its 95 % CI, as measured, agreeing or not. Every expected f
 a missing one is an error (exit 1).
 
     python scripts/reproduce_paper.py [--quick] [--out DIR] [--workers N] [--backend local|ray] [--resume]
-                                      [--training DIR] [--results-md PATH] [--proposed NAME]
-                                      [--seeds N] [--duration S] [--warmup S]
+                                      [--training DIR] [--evaluation DIR ...] [--results-md PATH]
+                                      [--proposed NAME] [--seeds N] [--duration S] [--warmup S]
 
 ``--quick`` is a smoke test of the whole chain (CI, a few minutes): two seeds, the first and last value of every
 axis, the proposed policy and the two benchmarks, 10 s of warm-up and 4 s measured per point; its page goes to
@@ -172,6 +172,29 @@ def _settings(sweep) -> str:  # noqa: ANN001
             f"{t.get('duration_s')} s per point")
 
 
+def evaluation_section(ev_dir: Path, fig_dir: Path, rel: str) -> list[str]:
+    """The tables of an ``isac-cosim evaluate`` folder (its ``results.md``) and its paired-difference figure."""
+    ev_dir = Path(ev_dir)
+    table = (ev_dir / "results.md").read_text()
+    manifests = sorted(ev_dir.glob("runs/*/manifest.json"))
+    about = ""
+    if manifests:
+        man = json.loads(manifests[0].read_text())
+        demand = [Path(f).name for f in man.get("inputs", {}) if ".rou." in Path(f).name]
+        about = (f" Scenario `{os.path.relpath(man.get('scenario', '?'), REPO)}` (demand {', '.join(demand) or '?'}), "
+                 f"{man.get('duration_s')} s measured after the warm-up per run.")
+    lines = [f"### Evaluation `{ev_dir.name}`", "",
+             f"`isac-cosim evaluate` output in `{ev_dir}`.{about} Mean ± 95 % CI across seeds, then the paired "
+             "differences to the reference on the same seeds.", "", table.strip(), ""]
+    png = ev_dir / "results_paired.png"
+    if png.is_file():
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        target = fig_dir / f"eval_{ev_dir.name}_paired.png"
+        shutil.copyfile(png, target)
+        lines += [f"![{target.stem}]({rel}/{target.name})", ""]
+    return lines
+
+
 def write_page(path: Path, args, runs: list[dict], results: dict, training_figs: list[Path],  # noqa: ANN001
                training_missing: list[str], fig_dir: Path) -> None:
     rel = os.path.relpath(fig_dir, path.parent)
@@ -211,6 +234,10 @@ def write_page(path: Path, args, runs: list[dict], results: dict, training_figs:
         for f in r["figures"]:
             lines.append(f"![{f.stem}]({rel}/{f.name})")
             lines.append("")
+    if args.evaluation:
+        lines += ["## Policy evaluations", ""]
+        for ev in args.evaluation:
+            lines += evaluation_section(Path(ev), fig_dir, rel)
     lines += ["## Training convergence (paper Figs. 1, 3 e–f, 4)", ""]
     if training_figs:
         for f in training_figs:
@@ -233,6 +260,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="local", choices=("local", "ray"))
     ap.add_argument("--resume", action="store_true", help="continue the sweeps in --out")
     ap.add_argument("--training", help="a training run folder with learning-curve CSVs (convergence figures)")
+    ap.add_argument("--evaluation", action="append", default=[], metavar="DIR",
+                    help="an `isac-cosim evaluate` folder whose tables and figure go on the page (repeatable)")
     ap.add_argument("--results-md", help="the results page (default: docs/results.md; --quick: OUT/results.md)")
     ap.add_argument("--proposed", default="voi", help="the policy the claims are about (default voi; ckpt:PATH "
                     "for a trained one)")
@@ -255,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
     page = Path(args.results_md) if args.results_md else (out / "results.md" if args.quick
                                                          else REPO / "docs" / "results.md")
     console = Console(stderr=True, soft_wrap=True)
+    for ev in args.evaluation:
+        if not (Path(ev) / "results.md").is_file():
+            print(f"reproduce_paper: error: --evaluation {ev}: no results.md (expected an `isac-cosim evaluate` "
+                  "--out folder)", file=sys.stderr)
+            return 2
     files = sorted(Path(args.sweeps).glob("*.yaml"))
     if not files:
         print(f"reproduce_paper: no sweep files in {args.sweeps}", file=sys.stderr)

@@ -25,6 +25,8 @@ def add_commands(sub, parser_class) -> None:  # noqa: ANN001
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--jobs", type=int, help="parallel processes (default: the number of cores)")
     p.add_argument("--record", action="store_true", help="also write each run's MCAP log")
+    p.add_argument("--resume", action="store_true", help="reuse the runs in --out that finished with the same "
+                   "settings (continue an interrupted evaluation, or add a policy and pair it with the earlier runs)")
     p.set_defaults(handler=_cmd_evaluate)
 
     sw = sub.add_parser("sweep", help="run a grid of runs declared in a sweep file (resumable; local or Ray)",
@@ -85,7 +87,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     with Progress(console=console) as prog:
         task = prog.add_task("runs", total=total)
         result = evaluate(args.scenario, policies, seeds, config, Path(args.out), route_files=routes,
-                           duration_s=args.duration, jobs=args.jobs, record=args.record,
+                           duration_s=args.duration, jobs=args.jobs, record=args.record, resume=args.resume,
                            on_done=lambda job, m: prog.advance(task))
     summary, paired, reference = result["summary"], result["paired"], result["reference"]
     table = Table(title="policies (mean ± 95 % CI across seeds)")

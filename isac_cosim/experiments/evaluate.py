@@ -10,6 +10,7 @@ differences to the reference policy on the same seeds go to ``results.json`` and
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -19,7 +20,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable, Sequence
 
-from isac_cosim.config import Config
+import yaml
+
+from isac_cosim.config import Config, to_dict
 from isac_cosim.experiments.stats import mean_ci95
 
 METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "cutin_conflicts", "rear_cr_ratio",
@@ -46,8 +49,6 @@ class Job:
 def run_job(job: Job) -> dict:
     """One (policy, seed) run in this process; returns its metrics."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    import dataclasses
-
     import torch
 
     torch.set_num_threads(1)
@@ -115,7 +116,33 @@ def write_results(out: Path, summary: dict, per_run: dict[str, list[dict]], pair
                                       for p, s in (paired or {}).items()},
                "runs": {p: [{k: clean(v) for k, v in r.items()} for r in runs] for p, runs in per_run.items()}}
     (out / "results.json").write_text(json.dumps(payload, indent=2))
-    (out / "results.md").write_text(paired_table_markdown(payload))
+    (out / "results.md").write_text(absolute_table_markdown(payload) + "\n" + paired_table_markdown(payload))
+
+
+ABSOLUTE_COLUMNS = (("cr_ratio", "CR [10⁻⁴]", 1e4, 2), ("ttc_mean_s", "mean TTC [s]", 1.0, 2),
+                    ("ttc_p05_s", "p5 TTC [s]", 1.0, 2), ("crb_theta_mean_rad2", "CRB θ [10⁻⁶ rad²]", 1e6, 2),
+                    ("crb_d_mean_m2", "CRB d [10⁻³ m²]", 1e3, 2), ("delivery_ratio", "delivery ratio", 1.0, 3),
+                    ("collisions", "collisions", 1.0, 1))
+"""Columns of the absolute table of ``results.md``: (metric, header, scale, decimals)."""
+
+
+def absolute_table_markdown(payload: dict) -> str:
+    """Per policy the mean ± 95 % CI across seeds of the main metrics (``results.json`` ``policies``)."""
+    policies = payload.get("policies", {})
+    header = ["policy", "seeds"] + [c[1] for c in ABSOLUTE_COLUMNS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for policy, stats in policies.items():
+        cells = [f"`{policy}`", str(stats.get("cr_ratio", {}).get("n", "—"))]
+        for metric, _, scale, digits in ABSOLUTE_COLUMNS:
+            d = stats.get(metric, {})
+            mean, ci = d.get("mean"), d.get("ci95")
+            if mean is None or not math.isfinite(mean):
+                cells.append("—")
+            else:
+                cells.append(f"{mean * scale:.{digits}f}" + (f" ± {ci * scale:.{digits}f}" if ci is not None
+                                                             and math.isfinite(ci) else ""))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 TABLE_COLUMNS = (("cr_ratio", "Δ CR [10⁻⁴]", 1e4, 2), ("ttc_mean_s", "Δ mean TTC [s]", 1.0, 3),
@@ -227,14 +254,62 @@ def plot_paired(out: Path, paired: dict, reference: str) -> Path | None:
     return path
 
 
+def finished_metrics(job: Job) -> dict | None:
+    """The metrics of an earlier run of exactly this job in ``job.out_dir``, or None when it must run (again).
+
+    Reused only when that run finished (no ``error``, not ``interrupted``) with the same policy, seed, duration,
+    resolved configuration and input files (SHA-256 in its manifest). A changed checkpoint file or changed code is
+    not detected: start a new ``--out`` after changing either."""
+    from isac_cosim.runner import sha256_of  # runner loads torch: imported in the worker, after the thread setting
+
+    d = Path(job.out_dir)
+    try:
+        metrics = json.loads((d / "metrics.json").read_text())
+        man = json.loads((d / "manifest.json").read_text())
+        cfg = yaml.safe_load((d / "config.yaml").read_text())
+    except (OSError, ValueError, yaml.YAMLError):
+        return None
+    if metrics.get("interrupted") or metrics.get("error") or metrics.get("policy") != job.policy \
+            or metrics.get("seed") != job.seed or man.get("duration_s") != job.duration_s:
+        return None
+    expected = json.loads(json.dumps(to_dict(dataclasses.replace(job.config, seed=job.seed))))
+    if json.loads(json.dumps(cfg)) != expected:
+        return None
+    try:
+        if any(sha256_of(Path(f)) != h for f, h in man.get("inputs", {}).items()):
+            return None
+    except OSError:
+        return None
+    if job.route_files and not all(any(Path(f).resolve() == Path(r).resolve() for f in man.get("inputs", {}))
+                                   for r in job.route_files):
+        return None
+    return metrics
+
+
 def evaluate(scenario: str, policies: Sequence[str], seeds: Sequence[int], config: Config, out: Path, *,
              route_files: Sequence[str] | None = None, duration_s: float | None = None, jobs: int | None = None,
-             record: bool = False, on_done: Callable[[Job, dict], None] | None = None) -> dict:
-    """Run every policy on every seed (processes in parallel) and write the results; returns the summary."""
+             record: bool = False, on_done: Callable[[Job, dict], None] | None = None,
+             resume: bool = False) -> dict:
+    """Run every policy on every seed (processes in parallel) and write the results; returns the summary.
+
+    With ``resume``, runs already finished in ``out/runs`` with the same settings (:func:`finished_metrics`) are
+    reused instead of rerun: an interrupted evaluation continues, and a policy added later (a new checkpoint)
+    runs alone yet is paired with the earlier runs on the same seeds."""
     out.mkdir(parents=True, exist_ok=True)
     work = [Job(str(scenario), tuple(route_files) if route_files else None, config, p, s, duration_s,
                 str(out / "runs" / f"{_safe(p)}-seed{s}"), record) for s in seeds for p in policies]
     per_run: dict[str, list[dict]] = {p: [] for p in policies}
+    if resume:
+        todo = []
+        for job in work:
+            m = finished_metrics(job)
+            if m is None:
+                todo.append(job)
+                continue
+            per_run[job.policy].append(m)
+            if on_done:
+                on_done(job, m)
+        work = todo
     n_jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
     if n_jobs == 1:
         for job in work:

@@ -71,3 +71,16 @@ def test_the_paired_table_shows_each_policys_mean_difference_and_interval():
     ref_mean = payload["policies"]["none"]["cr_ratio"]["mean"]
     assert cells[2].startswith(f"{100 * d['mean'] / ref_mean:+.0f} %")
     assert "Reference `none`" in table and "5 seeds" in table
+
+
+def test_absolute_table_gives_each_policys_mean_and_interval():
+    from isac_cosim.experiments.evaluate import METRICS, absolute_table_markdown, aggregate
+
+    runs = {"none": [dict({m: 1.0 for m in METRICS}, seed=s, cr_ratio=0.001 * (s + 1)) for s in range(4)]}
+    stats = aggregate(runs)
+    table = absolute_table_markdown({"policies": stats})
+    row = next(line for line in table.splitlines() if line.startswith("| `none`"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    cr = stats["none"]["cr_ratio"]
+    assert cells[1] == "4" and cells[2] == f"{cr['mean'] * 1e4:.2f} ± {cr['ci95'] * 1e4:.2f}"
+    assert cr["mean"] == 0.0025

@@ -37,6 +37,30 @@ def test_evaluate_writes_results_with_intervals(tmp_path):
     assert len(list((out / "runs").glob("*/metrics.json"))) == 4
     assert "paired difference to none" in proc.stdout
 
+    # --resume reuses the four finished runs (their metrics.json stay untouched), reruns the one marked
+    # interrupted, runs only the added policy, and pairs it with the earlier runs
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/metrics.json")}
+    cut = out / "runs" / "nearest-seed1" / "metrics.json"
+    cut.write_text(json.dumps({**json.loads(cut.read_text()), "interrupted": True}))
+    del stamps[cut]
+    proc = evaluate(tmp_path, "--policies", "none,nearest,ttc", "--seeds", "2", "--duration", "4", "--out",
+                    str(out), "--jobs", "2", "--resume")
+    assert proc.returncode == 0, proc.stderr
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert not json.loads(cut.read_text())["interrupted"]
+    assert len(list((out / "runs").glob("*/metrics.json"))) == 6
+    again = json.loads((out / "results.json").read_text())
+    assert again["runs"]["none"] == data["runs"]["none"] and set(again["paired_differences"]) == {"nearest", "ttc"}
+    assert again["runs"]["nearest"][1]["cr_ratio"] == data["runs"]["nearest"][1]["cr_ratio"], "same seed, same run"
+    # a different duration is a different run: nothing is reused
+    from isac_cosim.config import load_config
+    from isac_cosim.experiments.evaluate import Job, finished_metrics
+
+    job = Job(str(TINY), None, load_config(None, []), "none", 0, 4.0, str(out / "runs" / "none-seed0"), False)
+    assert finished_metrics(job) is not None
+    assert finished_metrics(Job(**{**job.__dict__, "duration_s": 5.0})) is None
+    assert finished_metrics(Job(**{**job.__dict__, "config": load_config(None, ["radio.n_symbols=7"])})) is None
+
 
 @pytest.mark.parametrize("policies, message", [("none,magic", "unknown policy 'magic'"),
                                                ("ckpt:missing.pt", "missing.pt: checkpoint not found")])
