@@ -38,7 +38,9 @@ gradient is MADDPG's ∇_{a_i}Q_i. Target networks: ``SoftUpdate`` (τ) or ``Har
 decay. Optimisers: ``Adam(fused=True)``.
 
 Learning aids (each an ``agents.*`` switch): twin critics, target smoothing, delayed actor updates, critic
-warm-up, reward normalisation and observation normalisation (``train.warmup_steps`` delays the first update).
+warm-up, reward normalisation, observation normalisation (``train.warmup_steps`` delays the first update) and a
+penalty on the actor's pre-tanh outputs (``action_penalty``). The last one exists because on urban_4lane every
+actor head saturated at ±1 within 20 000 steps without it (docs/training.md).
 """
 
 from __future__ import annotations
@@ -199,6 +201,8 @@ class Learner:
         out = {"loss_value": float(value_loss.detach()), "q": float(meta["pred_value"].detach().mean())}
         if self.updates > self.cfg.critic_warmup_updates and self.updates % self.cfg.actor_delay == 0:
             actor_loss, _ = self._actor_loss(batch)
+            if self.cfg.action_penalty > 0.0:
+                actor_loss = actor_loss + self.cfg.action_penalty * self.pre_activation(batch).pow(2).mean()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -208,6 +212,11 @@ class Learner:
             self.target.step()
         self.last.update(out)
         return out
+
+    def pre_activation(self, batch: TensorDict) -> torch.Tensor:
+        """z, the actor's output before its tanh (a = tanh z), for the agent's own row: (B, a). The actor is
+        :func:`agents.networks.actor_mlp`, a ``Sequential`` that ends with ``Tanh``."""
+        return self.actor_net[:-1](batch.get("observation")[..., 0, CONTEXT_CHANNELS:])
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
@@ -344,6 +353,11 @@ class Maddpg:
                 norm = self.obs_norm[learner.spec.group] if self.cfg.normalize_observations else None
                 out[name] = learner.update(norm)
         return out
+
+    def pre_activation(self, batch: TensorDict) -> torch.Tensor:
+        """z, the actor's output before its tanh (a = tanh z), for the agent's own row: (B, a). The actor is
+        :func:`agents.networks.actor_mlp`, a ``Sequential`` that ends with ``Tanh``."""
+        return self.actor_net[:-1](batch.get("observation")[..., 0, CONTEXT_CHANNELS:])
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
@@ -535,6 +549,11 @@ class TransitionBuilder:
             return context_rows(nxt["cav", "observation"], nxt["cav", "position"], p.world, p.rows, valid)
         ones = torch.ones(p.rows.shape, dtype=torch.bool)
         return context_rows(nxt["rsu", "observation"], None, p.world, p.rows, ones)
+
+    def pre_activation(self, batch: TensorDict) -> torch.Tensor:
+        """z, the actor's output before its tanh (a = tanh z), for the agent's own row: (B, a). The actor is
+        :func:`agents.networks.actor_mlp`, a ``Sequential`` that ends with ``Tanh``."""
+        return self.actor_net[:-1](batch.get("observation")[..., 0, CONTEXT_CHANNELS:])
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:

@@ -359,6 +359,10 @@ class AgentsConfig:
                             "updates; 1 = every update")
     critic_warmup_updates: int = _nonneg(0, "learning aid: critic-only updates of each learner before its actor "
                                          "starts to learn")
+    action_penalty: float = _nonneg(0.0, "learning aid: λ of the penalty λ·mean(z²) on the pre-tanh outputs z of the "
+                                    "agent's own action in the actor loss; pulls a residual action towards the "
+                                    "controller and keeps the actor out of tanh saturation (0 = off; the original "
+                                    "MADDPG used 1e-3)")
     normalize_rewards: bool = _knob(False, "learning aid: divide each learner's rewards by their running standard "
                                     "deviation (from the transitions stored so far)")
     normalize_observations: bool = _knob(False, "learning aid: standardise observations with running means and "

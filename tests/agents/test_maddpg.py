@@ -308,3 +308,24 @@ def test_a_saved_policy_acts_like_the_agent_without_noise(tmp_path):
     assert old.cav_action is None
     base = load_config(None, ["agents.cav_action=residual"])
     assert old.apply_action_mode(base) is base and ckpt.apply_action_mode(base).agents.cav_action == "direct"
+
+
+def test_action_penalty_pulls_the_actor_out_of_saturation():
+    """λ·mean(z²) on the pre-tanh outputs: with it the actor's outputs shrink towards 0 (the controller, for a
+    residual action); without it they do not. tanh(pre_activation) is the actor's action."""
+    zs = {}
+    for lam in (0.0, 10.0):
+        torch.manual_seed(0)
+        agent = make_agent(agents_config(f"agents.action_penalty={lam}", "agents.lr_actor=0.01"))
+        _fill(agent)
+        learner = agent.learners["cav_long"]
+        learner.flush()
+        batch = learner.prepare(learner.buffer.sample(), None)
+        z0 = learner.pre_activation(batch).detach()
+        own = batch.get("observation")[..., 0, 3:]
+        assert torch.allclose(torch.tanh(z0), learner.actor_net(own).detach(), atol=1e-6)
+        for _ in range(60):
+            agent.update(["cav_long"])
+        zs[lam] = (z0.abs().mean().item(), learner.pre_activation(batch).detach().abs().mean().item())
+    assert zs[10.0][1] < 0.2 * zs[10.0][0], zs
+    assert zs[0.0][1] > 2 * zs[10.0][1], zs
