@@ -10,11 +10,12 @@ a missing one is an error (exit 1).
     python scripts/reproduce_paper.py [--quick] [--out DIR] [--workers N] [--backend local|ray] [--resume]
                                       [--training DIR] [--evaluation DIR ...] [--results-md PATH]
                                       [--proposed NAME] [--seeds N] [--duration S] [--warmup S]
+                                      [--policies A,B,...]
 
 ``--quick`` is a smoke test of the whole chain (CI, a few minutes): two seeds, the first and last value of every
 axis, the proposed policy and the two benchmarks, 10 s of warm-up and 4 s measured per point; its page goes to
 ``OUT/results.md`` unless ``--results-md`` is given, and its numbers mean nothing. ``--seeds``, ``--duration`` and
-``--warmup`` shrink the full sweeps when the full grids would take too long (the page says so).
+``--warmup`` and ``--policies`` shrink the full sweeps when the full grids would take too long (the page says so).
 """
 
 from __future__ import annotations
@@ -106,8 +107,15 @@ def quick_variant(data: dict, proposed: str) -> dict:
     return d
 
 
-def shrink(data: dict, seeds: int | None, duration: float | None, warmup: float | None) -> dict:
+def _policy_name(entry) -> str:  # noqa: ANN001 - a sweep file's policy entry: a name or {name: ..., optional: ...}
+    return entry["name"] if isinstance(entry, dict) else str(entry)
+
+
+def shrink(data: dict, seeds: int | None, duration: float | None, warmup: float | None,
+           policies: list[str] | None = None) -> dict:
     d = json.loads(json.dumps(data))
+    if policies:
+        d["policies"] = [p for p in d.get("policies", []) if _policy_name(p) in policies]
     if seeds:
         d["seeds"] = seeds
     extra = {}
@@ -206,11 +214,11 @@ def write_page(path: Path, args, runs: list[dict], results: dict, training_figs:
     if args.quick:
         lines += ["**Quick mode: a smoke test of the pipeline with tiny budgets (2 seeds, 4 s measured per point, "
                   "two values per axis). Its numbers mean nothing.**", ""]
-    if args.seeds or args.duration or args.warmup is not None:
+    if args.seeds or args.duration or args.warmup is not None or args.policies:
         lines += [f"**Reduced budgets**: seeds {args.seeds or 'as in the sweep files'}, measured "
                   f"{args.duration or 'as in the sweep files'} s, warm-up "
-                  f"{args.warmup if args.warmup is not None else 'as in the sweep files'} s (the sweep files keep "
-                  f"the full settings).", ""]
+                  f"{args.warmup if args.warmup is not None else 'as in the sweep files'} s, policies "
+                  f"{args.policies or 'as in the sweep files'} (the sweep files keep the full settings).", ""]
     lines += [f"The proposed policy is `{args.proposed}`"
               + (" (the VoI heuristic standing in for the paper's VoI-MADDPG until a trained checkpoint exists)"
                  if args.proposed == "voi" else "") + "; the benchmarks are `dou_lite` (Benchmark 1, Dou et al.) and "
@@ -268,6 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, help="fewer seeds than the sweep files")
     ap.add_argument("--duration", type=float, help="a shorter measured window [s] than the sweep files")
     ap.add_argument("--warmup", type=float, help="another warm-up [s] than the sweep files")
+    ap.add_argument("--policies", help="comma-separated subset of the sweep files' policies (fewer points)")
     ap.add_argument("--sweeps", default=str(SWEEPS), help="folder of sweep files (default: the urban_4lane ones)")
     args = ap.parse_args(argv)
 
@@ -284,6 +293,11 @@ def main(argv: list[str] | None = None) -> int:
     page = Path(args.results_md) if args.results_md else (out / "results.md" if args.quick
                                                          else REPO / "docs" / "results.md")
     console = Console(stderr=True, soft_wrap=True)
+    policies = [p for p in args.policies.split(",") if p] if args.policies else None
+    if policies and not args.quick and args.proposed not in policies:
+        print(f"reproduce_paper: error: --policies {args.policies}: must include the proposed policy "
+              f"{args.proposed!r} (--proposed)", file=sys.stderr)
+        return 2
     for ev in args.evaluation:
         if not (Path(ev) / "results.md").is_file():
             print(f"reproduce_paper: error: --evaluation {ev}: no results.md (expected an `isac-cosim evaluate` "
@@ -298,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
         for f in files:
             data = read_sweep_file(f)
             data = quick_variant(data, args.proposed) if args.quick else shrink(data, args.seeds, args.duration,
-                                                                                 args.warmup)
+                                                                                 args.warmup, policies)
             name = str(data.get("name") or f.stem)
             sweeps.append((f, load_sweep(f, data, out / name)))
     except UserError as exc:

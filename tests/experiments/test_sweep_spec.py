@@ -167,3 +167,20 @@ def test_sweep_series_are_the_mean_and_t_interval_over_seeds():
     assert series[0][1:] == mean_ci95([2.0, 3.0, 4.0, 5.0]) and series[0][2] == pytest.approx(
         3.182446 * math.sqrt(5 / 3) / 2, rel=1e-6)
     assert series[1][1:3] == (5.0, 0.0) and series[1][3] == 3
+
+
+def test_reproduce_paper_shrinks_a_sweep_to_fewer_policies_seeds_and_seconds():
+    import importlib.util
+
+    from scenario_paths import REPO
+
+    spec = importlib.util.spec_from_file_location("reproduce_paper", REPO / "scripts" / "reproduce_paper.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    data = {"policies": ["voi", "none", {"name": "ckpt:x.pt", "optional": True}, "all"], "seeds": 5,
+            "set": {"radio.n_antennas": 32}}
+    out = mod.shrink(data, 1, 20.0, None, ["voi", "ckpt:x.pt"])
+    assert out["policies"] == ["voi", {"name": "ckpt:x.pt", "optional": True}] and out["seeds"] == 1
+    assert out["set"] == {"radio.n_antennas": 32, "time.duration_s": 20.0}
+    assert data["policies"][3] == "all" and data["seeds"] == 5, "the sweep file's data is not modified"
+    assert mod.shrink(data, None, None, None)["policies"] == data["policies"]

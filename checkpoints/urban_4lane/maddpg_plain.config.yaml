@@ -1,0 +1,152 @@
+seed: 0
+time:
+  long_slot_s: null
+  short_slots: 10
+  duration_s: 60.0
+  warmup_s: 120.0
+traffic:
+  role_mode: auto
+  cav_share: 0.5
+  cav_vtype_pattern: ''
+  rsu_mode: auto
+  rsus: []
+  rsu_spacing_m: 250.0
+  rsu_height_m: 15.0
+  rsu_setback_m: 2.0
+  rsu_max_count: 16
+  lateral_resolution_m: 4.0
+  cav_speed_mode: 24
+  collision_action: warn
+  car_following: ''
+  sumo_args: []
+  dynamics:
+    lag_s: 0.02
+    length_m: 4.0
+    accel_min_mps2: -3.0
+    accel_max_mps2: 5.0
+    speed_max_mps: 40.0
+    steer_max_rad: 0.1
+    emergency_accel_mps2: -8.0
+radio:
+  carrier_hz: 28000000000.0
+  tone_spacing_hz: 120000.0
+  n_tones: 1024
+  n_resource_units: 64
+  n_symbols: 14
+  n_antennas: 32
+  rsu_power_dbm: 23.0
+  noise_figure_db: 9.0
+  rcs_m2: 10.0
+  bsm_bytes: 1000
+  cluster_size: 2
+  vehicle_antenna_height_m: 1.5
+  detection_snr_db: 20.0
+  floor_angle_deg: 0.05
+  floor_range_m: 0.1
+  floor_speed_mps: 0.1
+  sense_rus: 4
+  comm_rus_max: 4
+  beam: angle_mrt
+  scheduler: round_robin
+  ru_pattern: contiguous
+perception:
+  fov_long_half_deg: 10.0
+  range_long_m: 150.0
+  fov_short_half_deg: 50.0
+  range_short_m: 40.0
+  visible_fraction: 0.3
+  sigma_pos_base_m: 0.2
+  sigma_pos_per_m: 0.005
+  sigma_speed_mps: 0.1
+  confirm_slots: 2
+  track_timeout_s: 1.0
+  track_jerk_psd: 2.0
+  track_lateral_jerk_psd: 0.1
+  track_lateral_speed_std_mps: 0.5
+  share_range_m: 200.0
+  candidate_lateral_m: 6.0
+  max_age_s: 1.0
+voi:
+  threshold_bits: 0.125
+  horizon_s: 1.0
+  window: 200
+  floor_gap_m: 0.1
+  floor_speed_mps: 0.1
+  floor_accel_mps2: 0.1
+  floor_lateral_mps: 0.05
+  estimator: mi
+  n_slots: 4
+  rescore_every_s: 1.0
+  min_samples: 16
+safety:
+  standstill_gap_m: 2.0
+  time_headway_s: 1.0
+  react_s: 1.0
+  brake_mps2: 3.0
+control:
+  gain_gap: 0.45
+  gain_speed: 1.0
+  gain_accel: 0.5
+  cruise_gain: 0.5
+  lane_keep_omega_rps: 0.5
+  lookahead_vehicles: 3
+  cutin_horizon_s: 3.0
+  react_s: 0.3
+  stop_at_signals: true
+agents:
+  policy: voi
+  n_cav_slots: null
+  n_candidates: 8
+  cav_action: residual
+  residual_accel_mps2: 2.0
+  lr_actor: 0.0001
+  lr_critic: 0.0001
+  gamma_long: 0.95
+  gamma_short: 0.0
+  hidden:
+  - 512
+  - 256
+  batch_size: 64
+  buffer_long: 10000
+  buffer_short: 1000000
+  tau: 0.01
+  reward:
+    ttc_cap_s: 10.0
+    w_ttc: 1.0
+    w_risk: 1.0
+    w_spacing: 0.05
+    w_velocity: 0.05
+    collision_penalty: 10.0
+    w_crb: 1.0
+    w_rate: 1.0
+  critic_neighbours: 4
+  target_update: soft
+  target_update_every: 1000
+  noise_std_start: 0.2
+  noise_std_end: 0.05
+  noise_decay_steps: 100000
+  twin_critics: true
+  target_noise: 0.2
+  target_noise_clip: 0.5
+  actor_delay: 2
+  critic_warmup_updates: 0
+  normalize_rewards: true
+  normalize_observations: true
+train:
+  workers: 1
+  warmup_steps: 1000
+  update_every: 10
+  short_updates: 1
+  long_updates: 1
+  checkpoint_every: 20000
+  keep_checkpoints: 2
+  save_buffers: false
+  buffer_storage: memory
+  log_every: 2000
+  episode_seed_base: 100000
+recording:
+  enabled: true
+  radio: served
+  radio_decimation: 2
+  flush_every_s: 1.0
+  segment_s: null
