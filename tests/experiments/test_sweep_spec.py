@@ -171,11 +171,13 @@ def test_sweep_series_are_the_mean_and_t_interval_over_seeds():
 
 def test_reproduce_paper_shrinks_a_sweep_to_fewer_policies_seeds_and_seconds():
     import importlib.util
+    import sys
 
     from scenario_paths import REPO
 
     spec = importlib.util.spec_from_file_location("reproduce_paper", REPO / "scripts" / "reproduce_paper.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # its dataclasses look their module up
     spec.loader.exec_module(mod)
     data = {"policies": ["voi", "none", {"name": "ckpt:x.pt", "optional": True}, "all"], "seeds": 5,
             "set": {"radio.n_antennas": 32}}
