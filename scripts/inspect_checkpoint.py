@@ -24,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoints", nargs="+", metavar="CKPT.pt")
     ap.add_argument("--scenario", default=str(SCEN / "urban_4lane.sumocfg"))
-    ap.add_argument("--config", default=str(SCEN / "paper.yaml"))
+    ap.add_argument("--config", default=str(SCEN / "paper.yaml"),
+                    help="YAML configuration (default: urban_4lane's paper.yaml; \"\" for the defaults)")
     ap.add_argument("--seed", type=int, default=7, help="episode seed (default 7: not an evaluation seed)")
     ap.add_argument("--slots", type=int, default=20, help="short-term slots driven by the controller first")
     args = ap.parse_args(argv)
@@ -40,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     try:
         checkpoints = [load_checkpoint(p) for p in args.checkpoints]
-        env = EnvCore(args.scenario, load_config(args.config, ["time.duration_s=5"]))
+        env = EnvCore(args.scenario, load_config(args.config or None, ["time.duration_s=5"]))
         for ck in checkpoints:
             ck.check_layout(env.layout)
     except UserError as exc:

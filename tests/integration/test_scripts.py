@@ -47,3 +47,23 @@ def test_scenario_generators_reproduce_the_bundled_files(tmp_path, scenario):
     assert produced == bundled
     for name in sorted(bundled):
         assert _strip_comments((tmp_path / name).read_text()) == _strip_comments((src / name).read_text()), name
+
+
+def test_inspect_checkpoint_reports_every_head_and_refuses_a_mismatch(tmp_path):
+    from agents.checkpoint import random_checkpoint
+    from isac_cosim.config import load_config
+    from isac_cosim.env.core import EnvCore
+
+    tiny = REPO / "sumo_scenarios" / "tiny" / "tiny.sumocfg"
+    layout = EnvCore(tiny, load_config(None, ["time.duration_s=3"])).layout
+    ckpt = random_checkpoint(tmp_path / "actor.pt", layout)
+    cmd = [sys.executable, str(REPO / "scripts" / "inspect_checkpoint.py"), str(ckpt), "--scenario", str(tiny),
+           "--slots", "12"]
+    proc = subprocess.run([*cmd, "--config", ""], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    heads = [line for line in proc.stdout.splitlines() if line.strip().startswith(("cav a", "rsu a"))]
+    assert len(heads) == layout.cav_act_dim + layout.rsu_act_dim and "|a| > 0.9" in heads[0]
+    bad = tmp_path / "other.yaml"
+    bad.write_text("agents:\n  n_candidates: 3\n")
+    proc = subprocess.run([*cmd, "--config", str(bad)], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 2 and "checkpoint cav_obs_dim" in proc.stderr and "Traceback" not in proc.stderr
