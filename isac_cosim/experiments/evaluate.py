@@ -20,9 +20,8 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable, Sequence
 
-import yaml
-
-from isac_cosim.config import Config, to_dict
+from isac_cosim.config import Config, load_config, to_dict
+from isac_cosim.errors import UserError
 from isac_cosim.experiments.stats import mean_ci95
 
 METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "cutin_conflicts", "rear_cr_ratio",
@@ -258,7 +257,8 @@ def finished_metrics(job: Job) -> dict | None:
     """The metrics of an earlier run of exactly this job in ``job.out_dir``, or None when it must run (again).
 
     Reused only when that run finished (no ``error``, not ``interrupted``) with the same policy, seed, duration,
-    resolved configuration and input files (SHA-256 in its manifest). A changed checkpoint file or changed code is
+    resolved configuration (its ``config.yaml`` read through the loader, so a key added to the schema since then
+    counts as its default) and input files (SHA-256 in its manifest). A changed checkpoint file or changed code is
     not detected: start a new ``--out`` after changing either."""
     from isac_cosim.runner import sha256_of  # runner loads torch: imported in the worker, after the thread setting
 
@@ -266,14 +266,14 @@ def finished_metrics(job: Job) -> dict | None:
     try:
         metrics = json.loads((d / "metrics.json").read_text())
         man = json.loads((d / "manifest.json").read_text())
-        cfg = yaml.safe_load((d / "config.yaml").read_text())
-    except (OSError, ValueError, yaml.YAMLError):
+        # through the loader: a key added to the schema since that run compares as its default
+        cfg = to_dict(load_config(d / "config.yaml"))
+    except (OSError, ValueError, UserError):
         return None
     if metrics.get("interrupted") or metrics.get("error") or metrics.get("policy") != job.policy \
             or metrics.get("seed") != job.seed or man.get("duration_s") != job.duration_s:
         return None
-    expected = json.loads(json.dumps(to_dict(dataclasses.replace(job.config, seed=job.seed))))
-    if json.loads(json.dumps(cfg)) != expected:
+    if json.loads(json.dumps(cfg)) != json.loads(json.dumps(to_dict(dataclasses.replace(job.config, seed=job.seed)))):
         return None
     try:
         if any(sha256_of(Path(f)) != h for f, h in man.get("inputs", {}).items()):

@@ -43,6 +43,9 @@ def test_evaluate_writes_results_with_intervals(tmp_path):
     cut = out / "runs" / "nearest-seed1" / "metrics.json"
     cut.write_text(json.dumps({**json.loads(cut.read_text()), "interrupted": True}))
     del stamps[cut]
+    older = out / "runs" / "none-seed0" / "config.yaml"  # written before a key was added to the schema
+    older.write_text("\n".join(line for line in older.read_text().splitlines() if "action_penalty" not in line))
+    assert "action_penalty" not in older.read_text()
     proc = evaluate(tmp_path, "--policies", "none,nearest,ttc", "--seeds", "2", "--duration", "4", "--out",
                     str(out), "--jobs", "2", "--resume")
     assert proc.returncode == 0, proc.stderr
