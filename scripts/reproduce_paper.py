@@ -215,10 +215,11 @@ def write_page(path: Path, args, runs: list[dict], results: dict, training_figs:
         lines += ["**Quick mode: a smoke test of the pipeline with tiny budgets (2 seeds, 4 s measured per point, "
                   "two values per axis). Its numbers mean nothing.**", ""]
     if args.seeds or args.duration or args.warmup is not None or args.policies:
-        lines += [f"**Reduced budgets**: seeds {args.seeds or 'as in the sweep files'}, measured "
-                  f"{args.duration or 'as in the sweep files'} s, warm-up "
-                  f"{args.warmup if args.warmup is not None else 'as in the sweep files'} s, policies "
-                  f"{args.policies or 'as in the sweep files'} (the sweep files keep the full settings).", ""]
+        same = "as in the sweep files"
+        lines += [f"**Reduced budgets**: seeds {args.seeds or same}, measured "
+                  f"{f'{args.duration:g} s' if args.duration else same}, warm-up "
+                  f"{f'{args.warmup:g} s' if args.warmup is not None else same}, policies "
+                  f"{args.policies or same} (the sweep files keep the full settings).", ""]
     lines += [f"The proposed policy is `{args.proposed}`"
               + (" (the VoI heuristic standing in for the paper's VoI-MADDPG until a trained checkpoint exists)"
                  if args.proposed == "voi" else "") + "; the benchmarks are `dou_lite` (Benchmark 1, Dou et al.) and "
