@@ -24,7 +24,7 @@ from typing import Sequence
 from isac_cosim import __version__
 
 EPISODE_METRICS = ("ttc_mean_s", "ttc_p05_s", "cr_ratio", "collisions", "crb_theta_mean_rad2", "crb_d_mean_m2",
-                   "delivery_ratio")
+                   "delivery_ratio", "spacing_error_mean_m", "velocity_error_mean_mps", "voi_selected_mean_bits")
 """Run-summary keys copied into each episode row."""
 
 

@@ -255,7 +255,7 @@ def _policy_label(policy: str) -> str:
 # --------------------------------------------------------------------------------------------- training
 X_ALIASES = ("step", "env_step", "steps", "global_step", "frames", "iteration", "update")
 CURVE_ALIASES = {
-    "reward": ("reward", "reward_mean", "episode_reward", "return"),
+    "reward": ("reward", "reward_mean", "episode_reward", "return", "cav_reward"),
     "ttc": ("ttc", "ttc_mean_s", "ttc_s", "mean_ttc_s"),
     "cr": ("cr", "cr_ratio"),
     "crb": ("crb", "crb_mean", "crb_sum"),
