@@ -203,20 +203,6 @@ def evaluation_section(ev_dir: Path, fig_dir: Path, rel: str) -> list[str]:
     return lines
 
 
-def _accumulated_wall_s(sweep_out: Path, wall_s: float) -> float:
-    """Wall time of the sweep over every invocation that ran points (a resumed sweep adds to it), kept in
-    ``SWEEP_OUT/wall_time.json``; an invocation that only skipped finished points adds nothing."""
-    f = sweep_out / "wall_time.json"
-    try:
-        total = float(json.loads(f.read_text())["wall_s"])
-    except (OSError, ValueError, KeyError, TypeError):
-        total = 0.0
-    total += wall_s
-    if wall_s:
-        f.write_text(json.dumps({"wall_s": total}))
-    return total
-
-
 def write_page(path: Path, args, runs: list[dict], results: dict, training_figs: list[Path],  # noqa: ANN001
                training_missing: list[str], fig_dir: Path) -> None:
     rel = os.path.relpath(fig_dir, path.parent)
@@ -354,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         ok_total = sum(1 for v in status.values() if v == "ok")
         runs.append({"name": sweep.name, "title": sweep.title, "source": str(f), "settings": _settings(sweep),
                      "ok_total": ok_total, "failed_total": len(status) - ok_total,
-                     "wall_s": _accumulated_wall_s(sweep_out, outcome.wall_s if outcome.ok + outcome.failed else 0.0),
+                     "wall_s": outcome.total_wall_s,
                      "figures": figs})
         console.print(f"{sweep.name}: {outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} skipped in "
                       f"{outcome.wall_s:.0f} s; {len(figs)} figures")

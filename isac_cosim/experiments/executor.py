@@ -4,6 +4,7 @@ point as it finishes (its point file, then the tables, both atomically), and go 
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -28,10 +29,27 @@ class SweepOutcome:
     ok: int = 0
     failed: int = 0
     wall_s: float = 0.0
+    """Wall time of this call."""
+    total_wall_s: float = 0.0
+    """Wall time of every call that ran points in ``out`` (a resumed sweep adds to it; ``OUT/wall_time.json``)."""
     failures: list[tuple[str, str]] = field(default_factory=list)
     """(run_dir, error) of the points that failed in this call."""
     missing_metrics: list[str] = field(default_factory=list)
     """Named metrics that no finished point's metrics.json holds (a typo, or a metric of a newer version)."""
+
+
+def accumulate_wall_s(out: Path, wall_s: float) -> float:
+    """Add ``wall_s`` to the sweep's wall time kept in ``out/wall_time.json`` and return the total; a call that ran
+    nothing (``wall_s`` 0) writes nothing, an unreadable record starts again."""
+    f = Path(out) / "wall_time.json"
+    try:
+        total = float(json.loads(f.read_text())["wall_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        total = 0.0
+    total += wall_s
+    if wall_s:
+        write_json_atomic(f, {"wall_s": total})
+    return total
 
 
 def axis_names(sweep: Sweep) -> list[str]:
@@ -103,4 +121,5 @@ def run_sweep(sweep: Sweep, out: str | Path, *, backend: str = "local", workers:
         else:
             backends.run_local(tasks, n_workers, record)
     outcome.wall_s = time.perf_counter() - t0
+    outcome.total_wall_s = accumulate_wall_s(out, outcome.wall_s if tasks else 0.0)
     return outcome

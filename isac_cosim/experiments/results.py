@@ -8,6 +8,7 @@ Layout of a sweep's output folder::
                                 manifest.json, metrics.json, sumo.log; point.log / error.txt for failures)
     OUT/results.parquet, OUT/results.csv   one row per (study, point): study, every axis, policy, seed, status,
                                 error, run_dir, point_id, wall_s, then the metrics
+    OUT/wall_time.json          wall seconds of every call that ran points (a resumed sweep adds to it)
 
 Every file is written to a temporary name and renamed (atomic on POSIX), so a sweep killed at any moment leaves
 complete point files and complete tables; ``--resume`` reads the point files.

@@ -188,18 +188,11 @@ def test_reproduce_paper_shrinks_a_sweep_to_fewer_policies_seeds_and_seconds():
     assert mod.shrink(data, None, None, None)["policies"] == data["policies"]
 
 
-def test_reproduce_paper_adds_a_resumed_sweeps_wall_time_and_a_skip_only_run_adds_nothing(tmp_path):
-    import importlib.util
-    import sys
+def test_a_resumed_sweeps_wall_time_adds_up_and_a_skip_only_run_adds_nothing(tmp_path):
+    from isac_cosim.experiments.executor import accumulate_wall_s
 
-    from scenario_paths import REPO
-
-    spec = importlib.util.spec_from_file_location("reproduce_paper", REPO / "scripts" / "reproduce_paper.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    assert mod._accumulated_wall_s(tmp_path, 600.0) == 600.0
-    assert mod._accumulated_wall_s(tmp_path, 0.0) == 600.0, "a run that only skipped points adds nothing"
-    assert mod._accumulated_wall_s(tmp_path, 30.5) == 630.5
+    assert accumulate_wall_s(tmp_path, 600.0) == 600.0
+    assert accumulate_wall_s(tmp_path, 0.0) == 600.0, "a run that only skipped points adds nothing"
+    assert accumulate_wall_s(tmp_path, 30.5) == 630.5
     (tmp_path / "wall_time.json").write_text("not json")
-    assert mod._accumulated_wall_s(tmp_path, 5.0) == 5.0, "an unreadable record starts again"
+    assert accumulate_wall_s(tmp_path, 5.0) == 5.0, "an unreadable record starts again"
