@@ -269,6 +269,14 @@ class VoIConfig:
                                   "added every long-term slot) [s]")
     min_samples: int = _knob(16, "pairs with fewer samples get no estimate and are ranked by the policy's fallback "
                              "rule", lambda v: v >= 4, "an integer ≥ 4")
+    target: str = _one_of("spacing", "what the `voi` baseline values a candidate by: 'spacing' (the plug-in MI of the "
+                          "CAV's future spacing error, MODEL 8) or 'decision' (what the report would change in the "
+                          "CAV's next command, MODEL 8.1)", "spacing", "decision")
+    selection: str = _one_of("threshold", "ŝ_v: 'threshold' (VoI ≥ DL_th, the paper's) or 'fill' (descending VoI "
+                             "until the slot's request budget is used, DL_th as a floor; MODEL 8)",
+                             "threshold", "fill")
+    decision_floor_mps2: float = _pos(0.1, "σ_u of the decision VoI ½ log₂(1 + D/σ_u²): the command difference "
+                                      "that counts as one half bit (MODEL 8.1) [m/s²]")
 
 
 @dataclass(frozen=True)
@@ -300,6 +308,11 @@ class ControlConfig:
     stop_at_signals: bool = _knob(True, "treat a red (or a yellow the CAV can stop for at |z_min|) traffic light "
                                   "ahead as a stopped vehicle at its stop line (signal phase and timing over V2X, "
                                   "MODEL 7.2)")
+    request_budget: int | str = _knob(
+        "auto", "sensing requests per CAV per short-term slot, one cap for every ordering (MODEL 8): a positive "
+        "integer, or 'auto' (what the RUs carry: each ordering's own rule)",
+        lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and v > 0),
+        "a positive integer or 'auto'")
 
 
 @dataclass(frozen=True)
@@ -436,7 +449,8 @@ def _type_name(tp: Any) -> str:
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
-        return _type_name(args[0]) + " or null"
+        names = " or ".join(_type_name(a) for a in args)
+        return names + " or null" if type(None) in typing.get_args(tp) else names
     if origin is tuple:
         return "a list of " + _type_name(typing.get_args(tp)[0]).removeprefix("a ").removeprefix("an ")
     return {int: "an integer", float: "a number", str: "a string", bool: "true or false"}.get(tp, "a mapping")
@@ -449,7 +463,14 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
-        return _coerce(value, args[0], where)
+        if len(args) == 1:
+            return _coerce(value, args[0], where)
+        for option in args:
+            try:
+                return _coerce(value, option, where)
+            except ConfigError:
+                pass
+        raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping, got {value!r}")
