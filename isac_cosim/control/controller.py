@@ -150,6 +150,15 @@ def anticipative_acceleration(known: KnownVehicles, rel: Relative, obs: Observer
     """u (n,) and the emergency flag (n,) of MODEL 7.4 for n CAVs. ``signal_gap_m`` (n,) distance to the next stop
     line (inf: none), ``signal_stop`` (n,) bool: the signal there means stop (only used with
     ``control.stop_at_signals``)."""
+    u, emergency, _ = anticipative_terms(known, rel, obs, free_speed_mps, signal_gap_m, signal_stop, cfg)
+    return u, emergency
+
+
+def anticipative_terms(known: KnownVehicles, rel: Relative, obs: Observers, free_speed_mps: np.ndarray,
+                       signal_gap_m: np.ndarray, signal_stop: np.ndarray, cfg: Config
+                       ) -> tuple[np.ndarray, np.ndarray, Relevance]:
+    """:func:`anticipative_acceleration` and the :class:`Relevance` of the P known pairs it used (the decision VoI,
+    MODEL 8.1, needs to know whether a vehicle entered the law)."""
     safety, control, dyn = cfg.safety, cfg.control, cfg.traffic.dynamics
     n = obs.speed_mps.size
     v = obs.speed_mps
@@ -173,7 +182,7 @@ def anticipative_acceleration(known: KnownVehicles, rel: Relative, obs: Observer
                    - control.gain_speed * v[stop])
             u[stop] = np.minimum(u[stop], law)
     u = np.clip(u, dyn.accel_min_mps2, dyn.accel_max_mps2)
-    return np.where(emergency, dyn.emergency_accel_mps2, u), emergency
+    return np.where(emergency, dyn.emergency_accel_mps2, u), emergency, r
 
 
 def signal_stop(tls_state: np.ndarray, tls_distance_m: np.ndarray, speed_mps: np.ndarray, safety: SafetyConfig
@@ -187,14 +196,21 @@ def signal_stop(tls_state: np.ndarray, tls_distance_m: np.ndarray, speed_mps: np
     return red | (yellow & room)
 
 
+def signal_inputs(view: LongTermView, config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(free speed, distance to the next stop line, the signal there means stop) of every CAV of the view (n_cav,)
+    each: the controller's inputs besides the knowledge (the CAV's own state and SPaT, MODEL 7.2, 7.4)."""
+    snap, rows = view.snapshot, view.cav_rows
+    stop = signal_stop(snap.tls_state[rows], snap.tls_distance_m[rows], snap.speed_mps[rows], config.safety)
+    return snap.allowed_speed_mps[rows], snap.tls_distance_m[rows], stop
+
+
 def heuristic_controls(view: LongTermView, config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(u, α, emergency) of every CAV of the view (n_cav,) each: the anticipative controller on the CAV's own
     knowledge (``view.known``) and lane keeping. The controls of every heuristic baseline and the base of the RL
     environment's residual actions."""
     snap, rows = view.snapshot, view.cav_rows
-    stop = signal_stop(snap.tls_state[rows], snap.tls_distance_m[rows], snap.speed_mps[rows], config.safety)
-    u, emergency = anticipative_acceleration(view.known, view.relative, view.observers, snap.allowed_speed_mps[rows],
-                                             snap.tls_distance_m[rows], stop, config)
+    u, emergency = anticipative_acceleration(view.known, view.relative, view.observers, *signal_inputs(view, config),
+                                             config)
     alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
                                config.control, config.traffic.dynamics)
     return u, alpha, emergency

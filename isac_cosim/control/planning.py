@@ -2,6 +2,10 @@
 
 * :func:`leader_subscription` subscribes each CAV to the V2X broadcast of the nearest CAV ahead in its lane;
 * :func:`budgeted` turns request priorities into requests β that fit the slot's RU-streams;
+* :func:`top_per_cav` takes each CAV's highest priorities; :func:`request_cap` reads ``control.request_budget``, the
+  cap on items per CAV per short-term slot that every ordering applies (MODEL 8);
+* :func:`not_refreshed` is the refresh rule of MODEL 8: a candidate refreshed earlier in this long-term slot is not
+  asked for again (masked before the policy picks its items);
 * :func:`items_per_ru` estimates how many items one RU carries to a CAV;
 * :func:`default_radio_plan` derives RU demand and scheduler weights from the items each CAV expects and the
   HDVs requested: a CAV asks for enough RUs to carry its items at the rate its nearest RSU would give it alone,
@@ -14,7 +18,46 @@ import math
 
 import numpy as np
 
+from isac_cosim.config import Config
 from isac_cosim.sim.types import LongTermView, RadioPlan, ShortTermView
+
+REFRESH_TOLERANCE_S = 1e-9
+"""Ages within this of t·δ count as refreshed in this long-term slot (float round-off of the slot times)."""
+
+
+def request_cap(config: Config) -> int | None:
+    """``control.request_budget`` as items per CAV per short-term slot; None for ``auto`` (each ordering's own rule:
+    what the RUs carry)."""
+    budget = config.control.request_budget
+    return None if budget == "auto" else int(budget)
+
+
+def not_refreshed(view: ShortTermView) -> np.ndarray:
+    """(n_cav, C) bool: the candidates a CAV may still ask for in short-term slot t (MODEL 8 refresh rule). Within a
+    long-term slot SUMO does not step (MODEL 1), so a report delivered in slot t' < t (age ≤ t·δ) carries what slot t
+    would sense again."""
+    if view.slot_index == 0:
+        return np.ones(view.candidates.rows.shape, bool)
+    return view.candidate_age_s > view.slot_index * view.short_slot_s + REFRESH_TOLERANCE_S
+
+
+def top_per_cav(priority: np.ndarray, k: int = 1) -> np.ndarray:
+    """(n_cav, C) bool: each CAV's ``k`` highest-priority candidates (−inf/NaN = never; ties: the lower column, i.e.
+    the nearer candidate)."""
+    p = np.where(np.isnan(priority), -np.inf, priority)
+    out = np.zeros(p.shape, bool)
+    if p.size == 0 or k <= 0:
+        return out
+    if k == 1:
+        has = np.isfinite(p).any(axis=1)
+        out[np.flatnonzero(has), np.argmax(p, axis=1)[has]] = True
+        return out
+    order = np.argsort(-p, axis=1, kind="stable")[:, :k]
+    rows = np.repeat(np.arange(p.shape[0]), order.shape[1])
+    cols = order.ravel()
+    ok = np.isfinite(p[rows, cols])
+    out[rows[ok], cols[ok]] = True
+    return out
 
 
 def leader_subscription(view: LongTermView) -> np.ndarray:
@@ -48,10 +91,11 @@ def stream_capacity(view: ShortTermView) -> int:
     return cfg.n_resource_units * n_rsu // max(min(cfg.cluster_size, n_rsu), 1)
 
 
-def budgeted(priority: np.ndarray, view: ShortTermView) -> np.ndarray:
+def budgeted(priority: np.ndarray, view: ShortTermView, per_cav: int | None = None) -> np.ndarray:
     """Requests (n_cav, C) bool: the longest prefix of the pairs sorted by ``priority`` (descending; −inf or NaN =
     never) whose RU-streams fit: a pair costs ``radio.sense_rus`` streams if its HDV is not yet illuminated by an
-    earlier pair and one stream if its CAV is not yet served."""
+    earlier pair and one stream if its CAV is not yet served. ``per_cav``: at most this many pairs of one CAV (its
+    highest; ``control.request_budget``), None = no cap."""
     cfg = view.config.radio
     valid = np.isfinite(priority) & (view.candidates.rows >= 0)
     pc, pk = np.nonzero(valid)
@@ -60,6 +104,12 @@ def budgeted(priority: np.ndarray, view: ShortTermView) -> np.ndarray:
         return out
     order = np.argsort(-priority[pc, pk], kind="stable")
     pc, pk = pc[order], pk[order]
+    if per_cav is not None:
+        by_cav = np.argsort(pc, kind="stable")
+        first = np.searchsorted(pc[by_cav], pc[by_cav], side="left")
+        rank = np.empty(pc.size, np.int64)
+        rank[by_cav] = np.arange(pc.size) - first
+        pc, pk = pc[rank < per_cav], pk[rank < per_cav]
     hdv = view.candidates.rows[pc, pk]
     first_hdv = np.zeros(pc.size, bool)
     first_hdv[np.unique(hdv, return_index=True)[1]] = True

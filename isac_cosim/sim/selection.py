@@ -7,7 +7,9 @@ sample per (CAV, candidate) pair, re-estimates the VoI every ``voi.rescore_every
 What enters (MODEL 8): the targets y and the own state x_v are the CAV's own view (its believed predecessor,
 ``perception.leader_view``); the candidate's state x_c is what the network knows of it (its fresh track, relative
 to the CAV's lane) and the state of the link that would deliver it. Never the truth: a candidate the network has
-no fresh track of contributes no sample (and has no VoI yet: the policy's fallback rule ranks it).
+no fresh track of contributes no sample (and has no VoI yet: the policy's fallback rule ranks it). The candidates
+carry the network's tracks themselves (``Candidates.track_x``/``track_p``, predicted to τ): what a report would
+deliver, from which the policies compute the decision VoI of MODEL 8.1 (``control/decision_voi.py``).
 
 * Short term, per (CAV, HDV candidate): y = (e, ẽ) of the CAV H_voi later; x_v = (ϑ_v, e, ẽ) now;
   x_c = (gap, lane offset, speed along the lane, lateral speed, log(1 + last rate / 1 Mbit/s)).
@@ -129,6 +131,9 @@ class Selection:
         shape = (n_cav, c_slots)
         tracked = np.zeros(shape, bool)
         tracked[pc, pk] = fresh
+        track_x = np.full(shape + (6,), np.nan)
+        track_p = np.full(shape + (6, 6), np.nan)
+        track_x[pc, pk], track_p[pc, pk] = x, p
         field = {name: np.full(shape, np.nan) for name in ("gap", "lat", "speed", "lat_speed")}
         for name, arr in (("gap", rel.gap_m), ("lat", rel.lane_offset_m), ("speed", rel.speed_mps),
                           ("lat_speed", rel.lateral_speed_mps)):
@@ -160,11 +165,11 @@ class Selection:
         order = np.argsort(distance, axis=1, kind="stable")
 
         def sort(a: np.ndarray) -> np.ndarray:
-            return np.take_along_axis(a, order, axis=1)
+            return np.take_along_axis(a, order.reshape(order.shape + (1,) * (a.ndim - 2)), axis=1)
 
         candidates = Candidates(sort(cand_rows), sort(distance), sort(valid & (distance >= 0)), sort(tracked),
                                 sort(field["lat"]), sort(field["speed"]), sort(field["lat_speed"]), sort(bits),
-                                sort(selected), sort(age), sort(ttc))
+                                sort(selected), sort(age), sort(ttc), sort(track_x), sort(track_p))
         bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, leader, own_err, state)
         return candidates, bc_rows, bc_voi
 

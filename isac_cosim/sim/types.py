@@ -161,6 +161,9 @@ class Candidates:
     age_s:      (n_cav, C) float64, age of the CAV's information about the candidate (inf if none)
     ttc_s:      (n_cav, C) float64, TTC from the CAV's own speed and its own track of the candidate, else the
                 network's (inf: not closing, or nobody tracks it)
+    track_x:    (n_cav, C, 6) float64, the network's track of the candidate (x, y, ẋ, ẏ, ẍ, ÿ) predicted to the
+                slot's start τ, what a report would deliver (MODEL 8.1 m_c); NaN where ``tracked`` is False
+    track_p:    (n_cav, C, 6, 6) float64, its covariance (MODEL 8.1 Σ_c); NaN where ``tracked`` is False
     """
 
     rows: np.ndarray
@@ -174,6 +177,8 @@ class Candidates:
     selected: np.ndarray
     age_s: np.ndarray
     ttc_s: np.ndarray
+    track_x: np.ndarray | None = None
+    track_p: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
