@@ -6,8 +6,11 @@ following on the CAV's own leader view, lane keeping) and differs in what it ask
 * ``none``: no requests and no V2X; CAVs use their on-board sensor only (range 100 m, leader only).
 * ``nearest``: a sensing request for the candidate HDV with the smallest gap; subscribes to the leader's
   broadcast when the leader is a CAV.
-* ``voi``: requests the selected candidate (short-term VoI ≥ DL_th, MODEL 8 ŝ_v) with the highest VoI;
+* ``voi``: requests the selected candidates (MODEL 8 ŝ_v), highest VoI first; ``voi.target`` chooses the VoI
+  (``spacing``: the plug-in MI of the spacing error, the default; ``decision``: MODEL 8.1) and ``voi.selection``
+  the rule (``threshold``: VoI ≥ DL_th, the default; ``fill``: descending VoI until the request budget is used);
   subscribes to the CAV broadcasts whose long-term VoI reaches DL_th.
+* ``voi_decision``: ``voi`` with the decision target and ``fill`` (MODEL 8.1, 12).
 * ``all``: requests every candidate HDV in coverage (within Δq_th) and subscribes to every candidate broadcast;
   what the RUs cannot carry is not delivered.
 * ``random``: random (CAV, HDV) pairs up to the RU budget.
@@ -17,15 +20,18 @@ following on the CAV's own leader view, lane keeping) and differs in what it ask
 * ``liu_lite``, ``dou_lite``: the literature benchmarks of the seed paper, reduced as MODEL 12 says (see their
   classes).
 
-Requests: a CAV never asks again within a long-term slot for a candidate refreshed in that slot (SUMO does not
-step within it, MODEL 1, so the report would repeat itself). Under MODEL 12's "equal split" every CAV asks for
-its own highest-priority candidate and the
-round-robin scheduler shares the RUs out across CAVs and slots (a request whose HDV is not sensed in the slot
-carries the network's latest track, if fresh); ``ttc`` instead takes the most critical pairs across all CAVs
-until the slot's RU-streams are spent (``planning.budgeted``). RU demand (``planning.default_radio_plan``): a
-CAV asks for the RUs its items need, a requested HDV gets a sensing-only beam of ``radio.sense_rus`` RUs. Beams:
-angle-MRT at the RSUs' predicted directions (``radio.beam`` selects another kind). Candidates are the HDVs ahead
-within Δq_th in the CAV's and the neighbouring lanes, smallest gap first (``decisions.Candidates``).
+Requests (MODEL 8, :meth:`HeuristicPolicy.requests`): each ordering's priority, masked by the refresh rule (a
+candidate refreshed earlier in the long-term slot is not asked for again: SUMO does not step within it, MODEL 1, so
+the report would repeat itself; masked before the pick, so it yields to the next candidate), then the pick under
+the request budget ``control.request_budget`` (items per CAV per short-term slot, one cap for every ordering;
+``auto``: each ordering's own rule). Under MODEL 12's "equal split" every CAV asks for its own highest-priority
+candidate and the round-robin scheduler shares the RUs out across CAVs and slots (a request whose HDV is not sensed
+in the slot carries the network's latest track, if fresh); ``ttc`` (and ``voi.selection: fill``) instead takes the
+highest pairs across all CAVs until the slot's RU-streams are spent (``planning.budgeted``). RU demand
+(``planning.default_radio_plan``): a CAV asks for the RUs its items need, a requested HDV gets a sensing-only beam of
+``radio.sense_rus`` RUs. Beams: angle-MRT at the RSUs' predicted directions (``radio.beam`` selects another kind).
+Candidates are the HDVs ahead within Δq_th in the CAV's and the neighbouring lanes, smallest gap first
+(``sim.types.Candidates``).
 """
 
 from __future__ import annotations
@@ -39,26 +45,38 @@ from isac_cosim.control.controller import heuristic_controls
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.neighbours import nearest
 from isac_cosim.sim.types import Controls, KnownVehicles, LongTermView, RadioPlan, ShortTermView
-from isac_cosim.control.planning import budgeted, default_radio_plan, items_per_ru, leader_subscription
+from isac_cosim.control.decision_voi import decision_voi_bits
+from isac_cosim.control.planning import (budgeted, default_radio_plan, items_per_ru, leader_subscription,
+                                         not_refreshed, request_cap, top_per_cav)
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi
 from isac_cosim.radio.sensing import echo_beta2, echo_snr_tot
 
 
 class HeuristicPolicy:
-    """Shared long-term control, budget rule and radio plan; subclasses choose requests and subscriptions."""
+    """Shared long-term control, request rule and radio plan; subclasses choose the priority of each candidate and
+    the subscriptions.
+
+    Requests of short-term slot t (:meth:`requests`): the priority (:meth:`ranking`), masked by the refresh rule of
+    MODEL 8 (``planning.not_refreshed``), then the pick (:meth:`pick`) under the request budget
+    (``control.request_budget``). The mask comes before the pick, so a candidate refreshed earlier in the long-term
+    slot yields to the next one."""
 
     name = "heuristic"
     uses_v2x = True
     split = "equal"
     """How the priority becomes requests: ``equal`` (MODEL 12 "equal split": every CAV asks for its own top
     candidate, and the round-robin RU scheduler shares the RUs out across CAVs and slots) or ``budget`` (the
-    pairs with the highest priority across all CAVs until the slot's RU-streams are spent)."""
+    pairs with the highest priority across all CAVs until the slot's RU-streams are spent). With an integer
+    ``control.request_budget`` b, ``equal`` asks for each CAV's b highest and ``budget`` caps each CAV at b."""
     static_requests = True
-    """The priority depends only on the long-term slot's candidates, so the requests of short-term slot 0 are
-    reused for slots 1 … T−1 (a policy whose priority changes within a long-term slot sets this False)."""
+    """The priority depends only on the long-term slot's candidates, so it is computed in short-term slot 0 and
+    reused for slots 1 … T−1 (the pick is redone every slot, after the refresh mask); a policy whose priority
+    changes within a long-term slot sets this False."""
 
     def __init__(self, config: Config) -> None:
         self.config = config
+        self.request_cap = request_cap(config)
+        """``control.request_budget``: items per CAV per short-term slot, None = ``auto``."""
         self.rng = np.random.default_rng(0)
         self._cached: tuple[float, np.ndarray] | None = None
 
@@ -85,37 +103,30 @@ class HeuristicPolicy:
         """(n_cav, C) priority of each candidate request (higher first); −inf = never request."""
         return np.full(view.candidates.rows.shape, -np.inf)
 
-    def requests(self, view: ShortTermView) -> np.ndarray:
-        """β: the policy's selection, less the candidates already refreshed in this long-term slot.
-
-        Within a long-term slot SUMO does not step (MODEL 1), so a report delivered in slot t' < t carries what
-        slot t would sense again; a CAV does not ask twice for it."""
-        req = self.select(view)
-        if view.slot_index > 0 and req.any():
-            req = req & (view.candidate_age_s > view.slot_index * view.short_slot_s + 1e-9)
-        return req
-
-    def select(self, view: ShortTermView) -> np.ndarray:
-        """The requests the policy wants in this slot, (n_cav, C) bool (before the refresh rule)."""
+    def ranking(self, view: ShortTermView) -> np.ndarray:
+        """(n_cav, C) :meth:`priority`, computed once per long-term slot when ``static_requests``."""
         slot_start = view.snapshot.time_s
         if self.static_requests and self._cached is not None and self._cached[0] == slot_start:
             return self._cached[1]
         priority = self.priority(view)
-        req = budgeted(priority, view) if self.split == "budget" else top_per_cav(priority)
-        self._cached = (slot_start, req)
-        return req
+        self._cached = (slot_start, priority)
+        return priority
+
+    def requests(self, view: ShortTermView) -> np.ndarray:
+        """β (n_cav, C) bool: the pick among the candidates not refreshed in this long-term slot (class docstring)."""
+        priority = self.ranking(view)
+        if view.slot_index > 0:
+            priority = np.where(not_refreshed(view), priority, -np.inf)
+        return self.pick(priority, view)
+
+    def pick(self, priority: np.ndarray, view: ShortTermView) -> np.ndarray:
+        """The requests (n_cav, C) bool from masked priorities (−inf = never), under the request budget."""
+        if self.split == "budget":
+            return budgeted(priority, view, self.request_cap)
+        return top_per_cav(priority, 1 if self.request_cap is None else self.request_cap)
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
         return default_radio_plan(view, requests)
-
-
-def top_per_cav(priority: np.ndarray) -> np.ndarray:
-    """(n_cav, C) bool: each CAV's single highest-priority candidate (none where every priority is −inf/NaN)."""
-    p = np.where(np.isnan(priority), -np.inf, priority)
-    out = np.zeros(p.shape, bool)
-    has = np.isfinite(p).any(axis=1)
-    out[np.flatnonzero(has), np.argmax(p, axis=1)[has]] = True
-    return out
 
 
 class NoSharing(HeuristicPolicy):
@@ -135,21 +146,68 @@ class Nearest(HeuristicPolicy):
 
 
 class ValueOfInformation(HeuristicPolicy):
-    """MODEL 8 heuristic ``voi``: request ŝ_v = {c : VoI(c→v) ≥ DL_th}, highest VoI first. Candidates without enough
-    samples for a VoI yet are ranked by the fallback rule, smallest estimated TTC first (then smallest gap), ahead of
-    the scored ones, so that a new candidate (a cut-in) is never ignored for want of data (MODEL 8). Broadcasts: VoI ≥
-    DL_th; the nearest CAV ahead in the lane also while its VoI is not yet estimated."""
+    """MODEL 8 heuristic ``voi``: request ŝ_v, highest VoI first. Broadcasts: VoI ≥ DL_th; the nearest CAV ahead in
+    the lane also while its VoI is not yet estimated.
+
+    * ``voi.target``: ``spacing`` (default, the paper's) ranks by the plug-in MI of the CAV's future spacing error
+      (``Candidates.voi_bits``); ``decision`` by the decision VoI of MODEL 8.1 (``control/decision_voi.py``),
+      computed once per long-term slot in :meth:`long_term` from the CAV's knowledge and the network's tracks.
+    * ``voi.selection``: ``threshold`` (default) takes ŝ_v = {c : VoI ≥ DL_th}, each CAV its highest per short-term
+      slot (equal split); ``fill`` takes the candidates in descending VoI, DL_th as a floor, until the slot's
+      RU-streams are spent across all CAVs (``planning.budgeted``). With an integer ``control.request_budget`` b both
+      take each CAV's b highest.
+    * Candidates without a VoI yet are ranked by the fallback rule, smallest estimated TTC first (then smallest gap),
+      so that a new candidate (a cut-in) is never ignored for want of data (MODEL 8). Spacing target: those without
+      enough samples, ahead of the scored ones (the fallback is transient: a pair keeps its last estimate). Decision
+      target: those neither the network nor the CAV tracks (the network cannot say what a report would change before
+      it has sensed the vehicle), after the ones whose VoI reaches DL_th (a stale track recurs, so acquisition must
+      not crowd out value)."""
 
     name = "voi"
     FALLBACK_TIER = 1e6
-    """Fallback priorities sit above any VoI (which is bounded by a few tens of bits)."""
+    """Fallback priorities sit this far from any VoI (which is bounded by a few tens of bits)."""
+
+    def __init__(self, config: Config) -> None:
+        super().__init__(config)
+        self._decision: tuple[float, np.ndarray] | None = None
+        """(slot start τ, (n_cav, C) decision VoI [bit]) of the current long-term slot (``voi.target: decision``)."""
+
+    def reset(self, seed: int) -> None:
+        super().reset(seed)
+        self._decision = None
+
+    @property
+    def split(self) -> str:  # type: ignore[override]
+        return "budget" if self.config.voi.selection == "fill" else "equal"
+
+    def long_term(self, view: LongTermView) -> Controls:
+        if self.config.voi.target == "decision":
+            self._decision = (view.snapshot.time_s, decision_voi_bits(view, self.config))
+        return super().long_term(view)
+
+    def voi_bits(self, view: ShortTermView) -> np.ndarray:
+        """(n_cav, C) the VoI of ``voi.target`` [bit] (NaN: none yet)."""
+        c = view.candidates
+        if self.config.voi.target == "spacing":
+            return c.voi_bits
+        if self._decision is None or self._decision[0] != view.snapshot.time_s:
+            raise RuntimeError(f"policy {self.name}: long_term() must run before requests() in each long-term slot "
+                               "(the decision VoI is computed there)")
+        return np.where(c.tracked | np.isfinite(c.age_s), self._decision[1], np.nan)
 
     def priority(self, view: ShortTermView) -> np.ndarray:
         c = view.candidates
-        unscored = (c.rows >= 0) & np.isnan(c.voi_bits)
+        bits = self.voi_bits(view)
+        unscored = (c.rows >= 0) & np.isnan(bits)
         fallback = np.where(np.isfinite(c.ttc_s), c.ttc_s, 1e4 + np.clip(c.distance_m, 0.0, 1e4))
-        return np.where(unscored, 2 * self.FALLBACK_TIER - fallback,
-                        np.where(c.selected, np.nan_to_num(c.voi_bits, nan=-np.inf), -np.inf))
+        scored = np.nan_to_num(bits, nan=-np.inf)
+        chosen = (c.rows >= 0) & (scored >= self.config.voi.threshold_bits)
+        if self.config.voi.target == "spacing":
+            chosen &= c.selected
+            tier = 2 * self.FALLBACK_TIER - fallback
+        else:
+            tier = -self.FALLBACK_TIER - fallback
+        return np.where(unscored, tier, np.where(chosen, scored, -np.inf))
 
     def subscribe(self, view: LongTermView) -> np.ndarray | None:
         bits = view.cav_broadcast_voi_bits
@@ -157,16 +215,30 @@ class ValueOfInformation(HeuristicPolicy):
         return sub | (leader_subscription(view) & np.isnan(bits))
 
 
+class DecisionValue(ValueOfInformation):
+    """MODEL 12 ``voi_decision``: the decision VoI of MODEL 8.1, highest first, filling the request budget (``voi``
+    with ``voi.target: decision`` and ``voi.selection: fill``, whatever the configuration says of those two keys);
+    DL_th a floor, the fallback rule for candidates nobody tracks yet, broadcasts as ``voi``."""
+
+    name = "voi_decision"
+
+    def __init__(self, config: Config) -> None:
+        super().__init__(replace(config, voi=replace(config.voi, target="decision", selection="fill")))
+
+
 class ShareAll(HeuristicPolicy):
-    """MODEL 12 ``all``: sense every candidate HDV, share every candidate broadcast; what does not fit is lost."""
+    """MODEL 12 ``all``: sense every candidate HDV, share every candidate broadcast; what does not fit is lost. With
+    an integer ``control.request_budget`` b, each CAV's b nearest (not yet refreshed in the long-term slot)."""
 
     name = "all"
 
     def priority(self, view: ShortTermView) -> np.ndarray:
         return np.where(view.candidates.rows >= 0, -view.candidates.distance_m, -np.inf)
 
-    def select(self, view: ShortTermView) -> np.ndarray:
-        return view.candidates.rows >= 0
+    def pick(self, priority: np.ndarray, view: ShortTermView) -> np.ndarray:
+        if self.request_cap is None:
+            return np.isfinite(priority) & (view.candidates.rows >= 0)
+        return top_per_cav(priority, self.request_cap)
 
     def subscribe(self, view: LongTermView) -> np.ndarray | None:
         return view.cav_broadcast_rows >= 0
@@ -293,9 +365,9 @@ class LiuLite(HeuristicPolicy):
     name = "liu_lite"
     static_requests = False
 
-    def select(self, view: ShortTermView) -> np.ndarray:
+    def priority(self, view: ShortTermView) -> np.ndarray:
         c = view.candidates
-        return top_per_cav(np.where(c.rows >= 0, np.minimum(view.candidate_age_s, 1e6), -np.inf))
+        return np.where(c.rows >= 0, np.minimum(view.candidate_age_s, 1e6), -np.inf)
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
         n_items = view.pending_items + requests.sum(axis=1)
@@ -333,10 +405,8 @@ class DouLite(HeuristicPolicy):
     I_REQ_BITS = 120.0
     """I_req: about the MI of one RU at the 20 dB detection threshold (G = 224, SNR 100: 224·log₂(1.45) ≈ 119 bit)."""
 
-    def select(self, view: ShortTermView) -> np.ndarray:
-        slot_start = view.snapshot.time_s
-        if self._cached is not None and self._cached[0] == slot_start:
-            return self._cached[1]
+    def priority(self, view: ShortTermView) -> np.ndarray:
+        """1 for every (CAV, candidate) pair whose HDV is scheduled (step 3), −inf otherwise."""
         cfg = self.config.radio
         c = view.candidates
         targets = np.unique(c.rows[c.rows >= 0])
@@ -350,8 +420,13 @@ class DouLite(HeuristicPolicy):
             chosen = targets[dou_schedule(cost, budget)]
             out = np.isin(c.rows, chosen) & (c.rows >= 0)
             self._cost = dict(zip(targets.tolist(), cost.tolist()))
-        self._cached = (slot_start, out)
-        return out
+        return np.where(out, 1.0, -np.inf)
+
+    def pick(self, priority: np.ndarray, view: ShortTermView) -> np.ndarray:
+        """Every scheduled pair (each CAV's nearest b of them with an integer ``control.request_budget``)."""
+        if self.request_cap is None:
+            return np.isfinite(priority)
+        return top_per_cav(priority, self.request_cap)
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
         plan = default_radio_plan(view, requests)
@@ -375,5 +450,5 @@ def one_ru_echo_snr(view: ShortTermView, rows: np.ndarray) -> np.ndarray:
 
 BASELINES: dict[str, type[HeuristicPolicy]] = {
     cls.name: cls for cls in (NoSharing, Nearest, ValueOfInformation, ShareAll, RandomPairs, AgeOfInformation,
-                              GreedyTTC, Genie, GenieLeader, LiuLite, DouLite)
+                              GreedyTTC, DecisionValue, Genie, GenieLeader, LiuLite, DouLite)
 }
