@@ -178,7 +178,9 @@ class ValueOfInformation(HeuristicPolicy):
 
     @property
     def split(self) -> str:  # type: ignore[override]
-        return "budget" if self.config.voi.selection == "fill" else "equal"
+        """``fill`` under ``auto`` spends the slot's RU-streams (``budget``); otherwise each CAV's own top (``equal``:
+        one, or the b of ``control.request_budget``)."""
+        return "budget" if self.config.voi.selection == "fill" and self.request_cap is None else "equal"
 
     def long_term(self, view: LongTermView) -> Controls:
         if self.config.voi.target == "decision":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -167,3 +169,98 @@ def test_unknown_policy_is_a_user_error():
     with pytest.raises(UserError, match="unknown policy 'magic'"):
         make_policy("magic", load_config())
     assert {"none", "nearest", "voi", "all", "random", "aoi", "ttc", "genie"} <= set(policy_names())
+
+
+ORDERINGS = ["random", "aoi", "nearest", "ttc", "voi", "voi_decision", "all"]
+
+
+def short_views(name, overrides=(), warm_s=1.0):
+    """The scripted scene after ``warm_s`` of ``all`` (the network tracks every HDV), the policy's long-term decision
+    taken, and a function giving short-term slot t's view with hand-made ages of the CAV's information (n_cav, C)."""
+    sim, lv, cfg = views(name, overrides=["voi.threshold_bits=0", *overrides], warm_s=warm_s)
+    policy = BASELINES[name](cfg)
+    policy.reset(3)
+    sim.commit_long(policy.long_term(lv))
+
+    def at(t, age_s=None):
+        short = sim.prepare_short(t)
+        if age_s is None:
+            return short
+        return replace(short, age_fn=lambda: np.asarray(age_s, float))
+
+    return policy, at
+
+
+def test_a_static_ranking_yields_a_refreshed_top_candidate_to_the_next():
+    """Hand-made ShortTermView in slot t = 3: the nearest candidate was refreshed in slot 1 (age 2δ ≤ 3δ), so
+    ``nearest`` asks for the second nearest (the refresh rule masks before the pick, MODEL 8), with its ranking
+    cached from slot 0."""
+    policy, at = short_views("nearest")
+    s0 = at(0)
+    c = s0.candidates
+    first = requested_ids(s0, policy.requests(s0))
+    assert first == [s0.snapshot.ids[c.rows[0, 0]]]
+    age = np.full(c.rows.shape, np.inf)
+    age[0, 0] = 2 * s0.short_slot_s
+    s3 = at(3, age)
+    assert requested_ids(s3, policy.requests(s3)) == [s3.snapshot.ids[c.rows[0, 1]]]
+    age[0, 0] = 4 * s0.short_slot_s
+    s3 = at(3, age)
+    assert requested_ids(s3, policy.requests(s3)) == first, "refreshed before this long-term slot: asked again"
+
+
+@pytest.mark.parametrize("name", ORDERINGS)
+def test_every_ordering_masks_the_refreshed_candidates_before_it_picks(name):
+    """Slot t = 2 with what the policy asked for in slot 0 refreshed (in slot 1): it asks for others instead of
+    nothing (four candidates, at most one of them refreshed for the single-item orderings)."""
+    policy, at = short_views(name)
+    s0 = at(0)
+    picked = policy.requests(s0)
+    assert picked.any()
+    if name == "all":
+        picked = picked & (np.arange(picked.shape[1]) == np.argmax(picked, axis=1)[:, None])
+    age = np.where(picked, 1 * s0.short_slot_s, np.inf)
+    s2 = at(2, age)
+    again = policy.requests(s2)
+    assert again.any(), f"{name}: the next candidate must take the refreshed one's place"
+    assert not (again & picked).any(), f"{name}: a candidate refreshed in this long-term slot is asked for again"
+
+
+@pytest.mark.parametrize("name", ORDERINGS)
+@pytest.mark.parametrize("budget", [1, 2, 3])
+def test_the_request_budget_caps_every_ordering(name, budget):
+    """``control.request_budget`` = b: at most b requests per CAV and slot, for every ordering; the orderings that
+    rank every candidate (nearest, aoi, random, all; voi_decision with DL_th = 0) use all b of them."""
+    policy, at = short_views(name, overrides=[f"control.request_budget={budget}", "radio.n_resource_units=32"])
+    for t in range(3):
+        short = at(t)
+        n = policy.requests(short).sum(axis=1)
+        assert (n <= budget).all()
+        if name in ("nearest", "aoi", "random", "all", "voi_decision") and t == 0:
+            assert (n == budget).all(), f"{name}: {n} requests, budget {budget}"
+
+
+def test_fill_fills_the_slots_ru_streams_and_never_exceeds_them():
+    """``voi.selection: fill`` with ``auto``: descending VoI across the CAVs until the RU-streams are spent: with 16
+    streams, 5 for the first HDV (and the CAV) and 4 for each further one, 3 HDVs (13 streams; a fourth needs 17)."""
+    policy, at = short_views("voi_decision", overrides=["radio.n_resource_units=16"])
+    short = at(0)
+    assert stream_capacity(short) == 16
+    req = policy.requests(short)
+    assert req.sum() == 3
+    cost = 1 + req.sum() * short.config.radio.sense_rus
+    assert cost <= stream_capacity(short) < cost + short.config.radio.sense_rus
+
+
+def test_voi_decision_ranks_by_the_decision_voi_and_dl_th_is_a_floor():
+    """The requests of ``voi_decision`` are the candidates of highest decision VoI (MODEL 8.1) among those above DL_th;
+    with an absurd DL_th only the fallback (candidates nobody tracks) could be asked for, and here all are tracked."""
+    policy, at = short_views("voi_decision", overrides=["control.request_budget=2"])
+    short = at(0)
+    bits = policy.voi_bits(short)
+    assert np.isfinite(bits[short.candidates.rows >= 0]).all(), "after `all`, every candidate is tracked"
+    got = np.flatnonzero(policy.requests(short)[0])
+    order = np.argsort(-np.where(short.candidates.rows[0] >= 0, bits[0], -np.inf), kind="stable")
+    assert set(got) == set(order[:2])
+    policy, at = short_views("voi_decision", overrides=["voi.threshold_bits=100"])
+    assert not policy.requests(at(0)).any()

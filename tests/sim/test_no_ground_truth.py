@@ -60,7 +60,8 @@ def decisions(policy: str, hidden_speed_mps: float, slots: int = 25) -> list:
     return out, sim.snapshot.speed_mps[hidden]
 
 
-@pytest.mark.parametrize("policy", ["none", "nearest", "voi", "all", "ttc", "aoi", "random", "dou_lite", "liu_lite"])
+@pytest.mark.parametrize("policy", ["none", "nearest", "voi", "voi_decision", "all", "ttc", "aoi", "random", "dou_lite",
+                                    "liu_lite"])
 def test_a_vehicle_no_sensor_can_measure_changes_no_decision(policy):
     a, speed_a = decisions(policy, 8.0)
     b, speed_b = decisions(policy, 14.0)
