@@ -47,6 +47,13 @@ def test_round_trip(tmp_path):
     ("recording:\n  enabled: 1\n", "recording.enabled: expected true or false, got 1"),
     ("radio: [1, 2]\n", "radio: expected a mapping"),
     ("traffic:\n  rsu_mode: magic\n", "traffic.rsu_mode: expected one of"),
+    ("control:\n  request_budget: -1\n", "control.request_budget: expected a positive integer or 'auto', got -1"),
+    ("control:\n  request_budget: 0\n", "control.request_budget: expected a positive integer or 'auto', got 0"),
+    ("control:\n  request_budget: many\n", "control.request_budget: expected a positive integer or 'auto', got 'many'"),
+    ("control:\n  request_budget: 1.5\n", "control.request_budget: expected an integer or a string, got 1.5"),
+    ("voi:\n  target: truth\n", "voi.target: expected one of 'spacing', 'decision', got 'truth'"),
+    ("voi:\n  selection: all\n", "voi.selection: expected one of 'threshold', 'fill', got 'all'"),
+    ("voi:\n  decision_floor_mps2: 0\n", "voi.decision_floor_mps2: expected a positive number, got 0"),
 ])
 def test_bad_values_name_file_and_key(tmp_path, text, message):
     p = tmp_path / "bad.yaml"
@@ -86,3 +93,11 @@ def test_exponent_without_dot_is_a_number(tmp_path):
     p.write_text("voi:\n  threshold_bits: 1e9\nradio:\n  carrier_hz: 28e9\n")
     cfg = load_config(p)
     assert cfg.voi.threshold_bits == 1e9 and cfg.radio.carrier_hz == 28e9
+
+
+def test_request_budget_is_auto_or_a_positive_integer():
+    assert load_config().control.request_budget == "auto"
+    assert load_config(None, ["control.request_budget=8"]).control.request_budget == 8
+    assert load_config(None, ["control.request_budget=auto"]).control.request_budget == "auto"
+    cfg = load_config()
+    assert (cfg.voi.target, cfg.voi.selection, cfg.voi.decision_floor_mps2) == ("spacing", "threshold", 0.1)

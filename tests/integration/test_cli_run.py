@@ -125,6 +125,11 @@ def errors_cases(tmp_path):
         ([str(TINY), "--config", str(neg_dl)], "voi.threshold_bits: expected a non-negative number, got -1"),
         ([str(TINY), "--config", str(t0)], "time.short_slots: expected a positive integer, got 0"),
         ([str(TINY), "--policy", "magic"], "unknown policy 'magic'"),
+        ([str(TINY), "--set", "control.request_budget=-1"],
+         "control.request_budget: expected a positive integer or 'auto', got -1"),
+        ([str(TINY), "--set", "voi.target=truth"], "voi.target: expected one of"),
+        ([str(TINY), "--set", "voi.selection=all"], "voi.selection: expected one of"),
+        ([str(TINY), "--set", "voi.decision_floor_mps2=0"], "voi.decision_floor_mps2: expected a positive number"),
         ([str(TINY), "--route-files", str(tmp_path / "nope.rou.xml")], "nope.rou.xml: route file not found"),
     ]
 
