@@ -53,8 +53,9 @@ def decision_voi_bits(view: LongTermView, config: Config) -> np.ndarray:
     pc, pk = np.nonzero(cand.tracked & (cand.rows >= 0))
     if pc.size == 0:
         return bits
+    size = np.full((pc.size, 2), np.nan) if cand.track_size_m is None else cand.track_size_m[pc, pk]
     change = command_change(view, pc, view.vehicle_index[cand.rows[pc, pk]], cand.track_x[pc, pk],
-                            cand.track_p[pc, pk], config)
+                            cand.track_p[pc, pk], size, config)
     bits[pc, pk] = 0.5 * np.log2(1.0 + change / config.voi.decision_floor_mps2**2)
     return bits
 
@@ -68,10 +69,10 @@ def fuse_report(x: np.ndarray, p: np.ndarray, report_x: np.ndarray, report_p: np
 
 
 def command_change(view: LongTermView, cav: np.ndarray, target_index: np.ndarray, report_x: np.ndarray,
-                   report_p: np.ndarray, config: Config) -> np.ndarray:
+                   report_p: np.ndarray, report_size_m: np.ndarray, config: Config) -> np.ndarray:
     """D (P,) [m²/s⁴] of MODEL 8.1 for P (CAV position ``cav`` (P,), vehicle ``target_index`` (P,)) pairs whose report
-    would be (``report_x`` (P, 6), ``report_p`` (P, 6, 6)); exactly 0 where the vehicle enters the CAV's controller
-    in neither world."""
+    would be (``report_x`` (P, 6), ``report_p`` (P, 6, 6), (length, width) ``report_size_m`` (P, 2)); exactly 0 where
+    the vehicle enters the CAV's controller in neither world."""
     dyn = config.traffic.dynamics
     known, obs = view.known, view.observers
     free, stop_gap, stop = signal_inputs(view, config)
@@ -87,17 +88,14 @@ def command_change(view: LongTermView, cav: np.ndarray, target_index: np.ndarray
 
     fused_x = np.array(report_x, float)
     fused_p = np.array(report_p, float)
-    length = np.full(n_pairs, np.nan)
-    width = np.full(n_pairs, np.nan)
+    length = np.array(report_size_m[:, 0], float)
+    width = np.array(report_size_m[:, 1], float)
     source = np.full(n_pairs, SOURCE_ISAC, np.int8)
     if own.any():
         o = pos[own]
         fused_x[own], fused_p[own] = fuse_report(known.x[o], known.p[o], fused_x[own], fused_p[own])
         length[own], width[own] = known.length_m[o], known.width_m[o]
         source[own] |= known.source[o]
-    new = ~own
-    if new.any():
-        length[new], width[new] = _dimensions(view, target_index[new])
 
     rep = counts[cav]
     owner = np.repeat(np.arange(n_pairs), rep)
@@ -124,13 +122,3 @@ def command_change(view: LongTermView, cav: np.ndarray, target_index: np.ndarray
     entered_before[own] = r0.relevant[pos[own]]
     return np.where(r1.relevant[owner.size:] | entered_before, change, 0.0)
 
-
-def _dimensions(view: LongTermView, target_index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(length, width) (n,) of vehicles by stable index, as the report carries them (measured with the target, a
-    stated simplification, MODEL 7.3: the network's tracks hold the snapshot's dimensions)."""
-    snap = view.snapshot
-    row = np.full(int(max(view.vehicle_index.max(initial=-1), np.max(target_index, initial=-1))) + 1, -1, np.int64)
-    row[view.vehicle_index] = np.arange(view.vehicle_index.size)
-    r = row[target_index]
-    return np.where(r >= 0, snap.length_m[np.maximum(r, 0)], np.nan), np.where(r >= 0, snap.width_m[np.maximum(r, 0)],
-                                                                             np.nan)

@@ -134,6 +134,8 @@ class Selection:
         track_x = np.full(shape + (6,), np.nan)
         track_p = np.full(shape + (6, 6), np.nan)
         track_x[pc, pk], track_p[pc, pk] = x, p
+        track_size = np.full(shape + (2,), np.nan)
+        track_size[pc, pk] = np.stack([net.length_m, net.width_m], axis=1)
         field = {name: np.full(shape, np.nan) for name in ("gap", "lat", "speed", "lat_speed")}
         for name, arr in (("gap", rel.gap_m), ("lat", rel.lane_offset_m), ("speed", rel.speed_mps),
                           ("lat_speed", rel.lateral_speed_mps)):
@@ -169,7 +171,8 @@ class Selection:
 
         candidates = Candidates(sort(cand_rows), sort(distance), sort(valid & (distance >= 0)), sort(tracked),
                                 sort(field["lat"]), sort(field["speed"]), sort(field["lat_speed"]), sort(bits),
-                                sort(selected), sort(age), sort(ttc), sort(track_x), sort(track_p))
+                                sort(selected), sort(age), sort(ttc), sort(track_x), sort(track_p),
+                                sort(track_size))
         bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, leader, own_err, state)
         return candidates, bc_rows, bc_voi
 

@@ -164,6 +164,7 @@ class Candidates:
     track_x:    (n_cav, C, 6) float64, the network's track of the candidate (x, y, ẋ, ẏ, ẍ, ÿ) predicted to the
                 slot's start τ, what a report would deliver (MODEL 8.1 m_c); NaN where ``tracked`` is False
     track_p:    (n_cav, C, 6, 6) float64, its covariance (MODEL 8.1 Σ_c); NaN where ``tracked`` is False
+    track_size_m: (n_cav, C, 2) float64, the (length, width) the network's track carries; NaN where not tracked
     """
 
     rows: np.ndarray
@@ -179,6 +180,7 @@ class Candidates:
     ttc_s: np.ndarray
     track_x: np.ndarray | None = None
     track_p: np.ndarray | None = None
+    track_size_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -53,9 +53,11 @@ def scene(report, own=None, slots=2):
     if report is not None:
         tracked[0, 0] = True
         track_x[0, 0], track_p[0, 0] = report
+    size = np.full(shape + (2,), np.nan)
+    size[tracked] = (4.5, 1.8)
     nan = np.full(shape, np.nan)
     cand = Candidates(rows, np.where(rows >= 0, 10.0, np.inf), rows >= 0, tracked, nan, nan, nan, nan,
-                      np.zeros(shape, bool), np.full(shape, np.inf), np.full(shape, np.inf), track_x, track_p)
+                      np.zeros(shape, bool), np.full(shape, np.inf), np.full(shape, np.inf), track_x, track_p, size)
     return LongTermView(snap.time_s, snap, cav_rows, ("cav",), leader_view(known, rel, obs, 1), np.zeros(1), cand,
                         np.full((1, 0), -1), np.zeros((1, 0)), CFG, known, rel, obs, vidx)
 
