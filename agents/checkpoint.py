@@ -1,25 +1,24 @@
 """Policy checkpoints: actors that map environment observations to actions (``ckpt:PATH`` policies).
 
-A checkpoint is a ``torch.save`` dict. Format ``"isac-cosim/policy-v2"`` (written by ``isac-cosim train``):
+A checkpoint is a ``torch.save`` dict. Format ``"isac-cosim/policy-v3"`` (written by ``isac-cosim train``):
 
 * ``layout``: the environment layout it was trained on (``cav_obs_dim``, ``cav_act_dim``, ``rsu_obs_dim``,
   ``rsu_act_dim``, ``n_candidates``, ``n_slots``);
-* ``cav_action``: the meaning of the CAV's (a₀, a₁) it was trained with, ``"residual"`` or ``"direct"``
-  (``agents.cav_action``), and ``residual_accel_mps2`` (Δu_max of the residual). Evaluation applies the
-  checkpoint's mode whatever the run's configuration says (a residual policy driven as a direct one would command
-  u ≈ the midpoint of the acceleration range);
+* ``action``: the ``agents.*`` keys that give its actions their meaning (:data:`ACTION_KEYS`: the base policy it
+  rides on, the residual's authority, the steering residual, the shield; MODEL 14.2). Evaluation applies them
+  whatever the run's configuration says, and builds the base policy they name;
 * ``cav_actor`` / ``rsu_actor``: ``{"hidden": [...], "heads": [state_dict, ...]}``: one MLP per head (ReLU hidden
-  layers, tanh output in [−1, 1]); the group's action is the concatenation of its heads' outputs (CAV: the
-  long-term (u, α) head, then the short-term request head). Each is shared by all agents of its group;
+  layers, tanh output in [−1, 1]); the group's action is the concatenation of its heads' outputs. Each is shared
+  by all agents of its group;
 * ``obs_norm``: None, or ``{"cav": {"loc", "scale"}, "rsu": {...}}``: observations are standardised
   (x − loc)/scale before the actors (``agents.normalize_observations``);
 * ``meta``: free-form (trainer, seed, steps).
 
-Format ``"isac-cosim/policy-v1"`` (one head per group, no normalisation, no action mode: the run's
-``agents.cav_action`` is used) still loads. A ``ckpt:`` policy is evaluated through the environment core
-(``isac_cosim/env/core.py``), deterministically (no exploration noise), so that it sees exactly the observations
-it was trained on. Errors (missing file, not a checkpoint, a damaged one, a layout that does not match the
-environment's spaces) are one-line :class:`UserError` messages.
+The formats ``policy-v1`` and ``policy-v2`` (actors of the unshielded residual with learned request scores, before
+MODEL 14) are refused with a message that says so. A ``ckpt:`` policy is evaluated through the environment core
+(``isac_cosim/env/core.py``) on its base policy, deterministically (no exploration noise), so that it sees exactly
+the observations it was trained on. Errors (missing file, not a checkpoint, an old or damaged one, a layout that
+does not match the environment's spaces) are one-line :class:`UserError` messages.
 """
 
 from __future__ import annotations
@@ -33,9 +32,12 @@ import numpy as np
 
 from isac_cosim.errors import UserError
 
-FORMAT = "isac-cosim/policy-v2"
-FORMAT_V1 = "isac-cosim/policy-v1"
+FORMAT = "isac-cosim/policy-v3"
+OLD_FORMATS = ("isac-cosim/policy-v1", "isac-cosim/policy-v2")
 LAYOUT_KEYS = ("cav_obs_dim", "cav_act_dim", "rsu_obs_dim", "rsu_act_dim", "n_candidates", "n_slots")
+ACTION_KEYS = ("base_policy", "cav_action", "residual_up_mps2", "residual_down_mps2", "steer_residual",
+               "steer_offset_max_m", "shield", "shield_react_s", "shield_sigmas")
+"""The ``agents.*`` keys a checkpoint carries: what its actions mean (MODEL 14.2)."""
 ACTION_MODES = ("residual", "direct")
 
 
@@ -65,6 +67,11 @@ class _Actor:
         return torch.cat([h(x) for h in self.heads], dim=-1)
 
 
+def action_settings(agents: Any) -> dict[str, Any]:  # noqa: ANN401 - isac_cosim.config.AgentsConfig
+    """The :data:`ACTION_KEYS` of an ``AgentsConfig`` as a plain dict."""
+    return {k: getattr(agents, k) for k in ACTION_KEYS}
+
+
 @dataclass
 class Checkpoint:
     path: Path
@@ -72,9 +79,12 @@ class Checkpoint:
     cav_actor: Any
     rsu_actor: Any
     meta: dict
-    cav_action: str | None = None
-    """The CAV action mode the policy was trained with (None: a v1 checkpoint, which does not say)."""
-    residual_accel_mps2: float | None = None
+    action: dict[str, Any]
+    """The :data:`ACTION_KEYS` it was trained with."""
+
+    @property
+    def base_policy(self) -> str:
+        return str(self.action["base_policy"])
 
     def check_layout(self, layout: Any) -> None:
         """Raise UserError unless the environment layout equals the checkpoint's."""
@@ -85,11 +95,8 @@ class Checkpoint:
                                 "(agents.n_candidates, voi.n_slots or the package version differ)")
 
     def apply_action_mode(self, config: Any) -> Any:  # noqa: ANN401 - isac_cosim.config.Config
-        """``config`` with the checkpoint's CAV action mode (unchanged for a v1 checkpoint)."""
-        if self.cav_action is None:
-            return config
-        agents = dataclasses.replace(config.agents, cav_action=self.cav_action,
-                                     residual_accel_mps2=self.residual_accel_mps2 or config.agents.residual_accel_mps2)
+        """``config`` with the checkpoint's :data:`ACTION_KEYS` (the meaning of its actions wins)."""
+        agents = dataclasses.replace(config.agents, **self.action)
         return dataclasses.replace(config, agents=agents)
 
     def act(self, cav_obs: np.ndarray, rsu_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,29 +112,18 @@ class Checkpoint:
         return a_cav, a_rsu
 
 
-def save_checkpoint(path: str | Path, layout: Any, cav_hidden: list[int], rsu_hidden: list[int], cav_state: dict,
-                    rsu_state: dict, meta: dict | None = None) -> Path:
-    """A v1 checkpoint (one head per group; kept for tools written against it)."""
-    import torch
-
-    data = {"format": FORMAT_V1, "layout": {k: int(getattr(layout, k)) for k in LAYOUT_KEYS},
-            "cav_actor": {"hidden": list(cav_hidden), "state_dict": cav_state},
-            "rsu_actor": {"hidden": list(rsu_hidden), "state_dict": rsu_state}, "meta": meta or {}}
-    path = Path(path)
-    torch.save(data, path)
-    return path
-
-
 def save_policy(path: str | Path, layout: Any, hidden: Sequence[int], cav_heads: list[dict], rsu_heads: list[dict],
-                cav_action: str, residual_accel_mps2: float, obs_norm: dict | None = None,
-                meta: dict | None = None) -> Path:
-    """Write a v2 checkpoint atomically (a ``.tmp`` file renamed into place)."""
+                action: dict[str, Any], obs_norm: dict | None = None, meta: dict | None = None) -> Path:
+    """Write a v3 checkpoint atomically (a ``.tmp`` file renamed into place). ``action``: :func:`action_settings`."""
     import torch
 
-    if cav_action not in ACTION_MODES:
-        raise ValueError(f"cav_action: expected one of {ACTION_MODES}, got {cav_action!r}")
+    missing = [k for k in ACTION_KEYS if k not in action]
+    if missing:
+        raise ValueError(f"action settings: missing {missing}")
+    if action["cav_action"] not in ACTION_MODES:
+        raise ValueError(f"cav_action: expected one of {ACTION_MODES}, got {action['cav_action']!r}")
     data = {"format": FORMAT, "layout": {k: int(getattr(layout, k)) for k in LAYOUT_KEYS},
-            "cav_action": cav_action, "residual_accel_mps2": float(residual_accel_mps2),
+            "action": {k: action[k] for k in ACTION_KEYS},
             "cav_actor": {"hidden": list(hidden), "heads": list(cav_heads)},
             "rsu_actor": {"hidden": list(hidden), "heads": list(rsu_heads)}, "obs_norm": obs_norm, "meta": meta or {}}
     path = Path(path)
@@ -137,23 +133,32 @@ def save_policy(path: str | Path, layout: Any, hidden: Sequence[int], cav_heads:
     return path
 
 
-def random_checkpoint(path: str | Path, layout: Any, hidden: list[int] = (64, 64), seed: int = 0) -> Path:
-    """A checkpoint of randomly initialised actors (tests, smoke runs, a starting point for trainers)."""
+def random_checkpoint(path: str | Path, layout: Any, hidden: Sequence[int] = (64, 64), seed: int = 0,  # noqa: ANN401
+                      agents: Any = None, zero: bool = False) -> Path:
+    """A checkpoint of randomly initialised actors (``zero``: with their last layer at zero, i.e. untrained residual
+    actors, which drive exactly like their base) for tests and smoke runs. ``agents``: the ``AgentsConfig`` whose
+    :data:`ACTION_KEYS` it records (default: the defaults)."""
     import torch
+
+    from isac_cosim.config import AgentsConfig
 
     torch.manual_seed(seed)
     cav = mlp(layout.cav_obs_dim, layout.cav_act_dim, list(hidden))
     rsu = mlp(layout.rsu_obs_dim, layout.rsu_act_dim, list(hidden))
-    return save_checkpoint(path, layout, list(hidden), list(hidden), cav.state_dict(), rsu.state_dict(),
-                           {"kind": "random", "seed": seed})
+    if zero:
+        for net in (cav, rsu):
+            with torch.no_grad():
+                net[-2].weight.zero_()
+                net[-2].bias.zero_()
+    return save_policy(path, layout, list(hidden), [cav.state_dict()], [rsu.state_dict()],
+                       action_settings(agents or AgentsConfig()), None, {"kind": "random", "seed": seed, "zero": zero})
 
 
-def _heads(data: dict, group: str, in_dim: int, out_dim: int, version: str) -> list:
+def _heads(data: dict, group: str, in_dim: int, out_dim: int) -> list:
     actor = data[group]
     hidden = [int(h) for h in actor["hidden"]]
-    states = [actor["state_dict"]] if version == FORMAT_V1 else list(actor["heads"])
     nets = []
-    for state in states:
+    for state in list(actor["heads"]):
         out = int(state[max((k for k in state if k.endswith(".weight")), key=lambda k: int(k.split(".")[0]))]
                   .shape[0])
         net = mlp(in_dim, out, hidden)
@@ -177,15 +182,19 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     except Exception as exc:  # torch raises many kinds for a non-checkpoint file
         raise UserError(f"{p}: not a readable checkpoint ({type(exc).__name__})") from None
     version = data.get("format") if isinstance(data, dict) else None
-    if version not in (FORMAT, FORMAT_V1):
-        raise UserError(f"{p}: not an isac-cosim policy checkpoint (expected format {FORMAT!r} or {FORMAT_V1!r})")
+    if version in OLD_FORMATS:
+        raise UserError(f"{p}: checkpoint format {version!r} is from before the shielded residual of MODEL 14 "
+                        f"(unshielded actions with learned request scores) and is no longer supported; expected "
+                        f"{FORMAT!r}: train again with isac-cosim train")
+    if version != FORMAT:
+        raise UserError(f"{p}: not an isac-cosim policy checkpoint (expected format {FORMAT!r})")
     try:
         layout = {k: int(data["layout"][k]) for k in LAYOUT_KEYS}
-        norm = data.get("obs_norm") if version == FORMAT else None
+        norm = data.get("obs_norm")
         actors = []
         for group, in_key, out_key, norm_key in (("cav_actor", "cav_obs_dim", "cav_act_dim", "cav"),
                                                  ("rsu_actor", "rsu_obs_dim", "rsu_act_dim", "rsu")):
-            heads = _heads(data, group, layout[in_key], layout[out_key], version)
+            heads = _heads(data, group, layout[in_key], layout[out_key])
             stats = norm.get(norm_key) if norm else None
             loc = scale = None
             if stats is not None:
@@ -193,18 +202,17 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
                 if loc.shape != (layout[in_key],) or scale.shape != (layout[in_key],):
                     raise KeyError(f"obs_norm.{norm_key} has shape {tuple(loc.shape)}, expected ({layout[in_key]},)")
             actors.append(_Actor(heads, loc, scale))
-        mode = data.get("cav_action") if version == FORMAT else None
-        if version == FORMAT and mode not in ACTION_MODES:
-            raise KeyError(f"cav_action {mode!r} is not one of {ACTION_MODES}")
-        residual = float(data["residual_accel_mps2"]) if version == FORMAT else None
+        action = {k: data["action"][k] for k in ACTION_KEYS}
+        if action["cav_action"] not in ACTION_MODES:
+            raise KeyError(f"cav_action {action['cav_action']!r} is not one of {ACTION_MODES}")
     except (KeyError, TypeError, RuntimeError, ValueError, AttributeError) as exc:
         raise UserError(f"{p}: damaged checkpoint ({str(exc).splitlines()[0][:120]})") from None
-    return Checkpoint(p, layout, actors[0], actors[1], dict(data.get("meta", {})), mode, residual)
+    return Checkpoint(p, layout, actors[0], actors[1], dict(data.get("meta", {})), action)
 
 
 class CheckpointPolicy:
     """A trained policy. It acts on environment observations, so the runner drives it through the environment core
-    (``env_driven``) instead of :meth:`CoSimulation.step`."""
+    (``env_driven``) on its base policy (:attr:`Checkpoint.base_policy`) instead of :meth:`CoSimulation.step`."""
 
     env_driven = True
 

@@ -1,46 +1,40 @@
-"""Two-time-scale multi-agent DDPG (paper Section V, Algorithm 1) from TorchRL parts.
+"""Two-time-scale multi-agent DDPG (paper Section V, Algorithm 1; the learning problem of MODEL 14) from TorchRL
+parts.
 
 Agents and learners. Both groups act with deterministic actors shared by all agents of the group (CAVs are
-homogeneous; parameter sharing), each on its own observation, so execution is decentralised. The policy of a CAV
-has two parts, one per time scale, as in the paper (π_j = [μ_{j,0}, …, μ_{j,T−1}]): a long-term actor for (u, α),
-applied on the first short-term slot of each long-term slot, and a short-term actor for the C request scores. The
-RSUs' actor sets the beams in every short-term slot. Each part is one :class:`Learner`:
+homogeneous; parameter sharing), each on its own observation, so execution is decentralised. Each actor is a
+*residual* on a base heuristic (``agents.base_policy``, MODEL 14.2): its last layer starts at zero, so an untrained
+policy outputs a = 0 and the environment then reproduces the base exactly. Learners:
 
-* ``cav_long``: (a₀, a₁) → (u, α); one transition per long-term slot Δ, whose reward is the mean of its T slot
-  rewards (eq. U-v); γ = ``agents.gamma_long`` (0.95); buffer ``agents.buffer_long`` (10⁴);
-* ``cav_short``: the C request scores; one transition per short-term slot δ; γ = ``agents.gamma_short`` (0);
-  buffer ``agents.buffer_short``;
-* ``rsu``: the 2·S beam offsets and power shares; one transition per short-term slot; γ = ``agents.gamma_short``;
-  buffer ``agents.buffer_short``.
+* ``cav_long``: (a₀, a₁), the shielded acceleration residual (and the steering residual, when switched on), one
+  transition per CAV per long-term slot Δ; the reward is computed on the truth at τ + 1, after SUMO executed the
+  action (MODEL 14.1, ``env/rewards.py``); the stored action is the *executed* (shielded) one; a collision
+  terminates the transition, leaving the network truncates it (no transition: there is no state at τ + 1);
+  γ = ``agents.gamma_long``; a stratified replay (``agents.buffer_long`` plus ``agents.buffer_rare`` for the rare
+  transitions: a risk, rear-risk or collision term below zero, the shield cutting or the emergency rule firing;
+  ``agents.rare_fraction`` of each minibatch comes from the rare buffer);
+* ``rsu``: the 2·S beam offsets and power shares (a residual on the base's radio plan, MODEL 14.5); one
+  transition per short-term slot; γ = ``agents.gamma_short``; buffer ``agents.buffer_short``.
+
+(The request learner of MODEL 14.4 is not part of this module yet: the requests are the base's.)
 
 Critics. The paper's critics are fully centralised (every agent's observation and action). That input grows as
-N·(d + a) (9 300 features at N = 100) and its cost as O(N²) per update; at the paper's 300 CAVs it needs a
-joint-transition buffer of 50–124 GB (prototype study). Here a CAV's critic sees its own observation and action
-and those of its K nearest CAVs (``agents.critic_neighbours``, chosen by position at the start of the long-term
-slot, with their relative positions): the interactions that decide a CAV's TTC are with the vehicles around it,
-the input size (1 + K)(3 + d + a) does not depend on N, and an update costs O(K) per sampled agent. Each agent gets
-its own Q-value for its own reward (TorchRL's tutorial critic, ``MultiAgentMLP(centralized=True,
-share_params=True)``, gives all agents of a group one value). The RSU critic sees all RSUs (R = 4 in the paper).
-See :mod:`agents.networks` for the tensors.
-
-Transitions are stored per agent, with their context rows, in one ``TensorDictReplayBuffer`` per learner, so the
-paper's sizes fit: a short-term CAV transition at d = 83, a = 8, K = 4 is (1 + K)(3 + d + a)·4 B ≈ 1.9 kB, 10⁶ of
-them 1.9 GB (:func:`transition_bytes` gives the figure for any layout). Only agents alive at time t are stored, so
-the losses need no agent mask: free slots never reach a buffer, and absent context agents are zeroed.
+N·(d + a) and its cost as O(N²) per update. Here a CAV's critic sees its own observation and action and those of
+its K nearest CAVs (``agents.critic_neighbours``, default 0, chosen by position at the start of the long-term slot,
+with their relative positions): the input size (1 + K)(3 + d + a) does not depend on N. Each agent gets its own
+Q-value for its own reward. The RSU critic sees all RSUs. See :mod:`agents.networks` for the tensors.
 
 Losses. TorchRL's :class:`~torchrl.objectives.DDPGLoss` (TD(0) target r + γ(1 − terminated)Q'(s', μ'(s')); with
-γ = 0 the target is the reward itself, :class:`ImmediateReward`, so no next state is stored or evaluated), or
-:class:`~torchrl.objectives.TD3Loss` when twin critics or target smoothing are on (bootstrapped learners only).
-Variant: the actor loss proposes actions for the agent *and* its context agents from the current shared policy
-(as TorchRL's MADDPG recipe does for all agents), but the critic detaches the context agents' actions, so the
-gradient is MADDPG's ∇_{a_i}Q_i. Target networks: ``SoftUpdate`` (τ) or ``HardUpdate`` (every
-``agents.target_update_every`` updates, the paper's table). Exploration: ``AdditiveGaussianModule`` with a linear
-decay. Optimisers: ``Adam(fused=True)``.
+γ = 0 the target is the reward itself, :class:`ImmediateReward`), or :class:`~torchrl.objectives.TD3Loss` when
+twin critics or target smoothing are on (bootstrapped learners only). The critic detaches the context agents'
+actions, so the gradient is MADDPG's ∇_{a_i}Q_i. Target networks: ``SoftUpdate`` (τ) or ``HardUpdate``.
+Exploration: temporally correlated Ornstein–Uhlenbeck noise per CAV agent across long-term slots
+(``agents.noise_kind: ou``; white Gaussian as an option), applied before the shield, and Gaussian noise on the RSU
+actions, both with the linear decay of ``AdditiveGaussianModule``. Optimisers: ``Adam(fused=True)``.
 
 Learning aids (each an ``agents.*`` switch): twin critics, target smoothing, delayed actor updates, critic
 warm-up, reward normalisation, observation normalisation (``train.warmup_steps`` delays the first update) and a
-penalty on the actor's pre-tanh outputs (``action_penalty``). The last one exists because on urban_4lane every
-actor head saturated at ±1 within 20 000 steps without it (docs/training.md).
+penalty on the actor's pre-tanh outputs (``action_penalty``).
 """
 
 from __future__ import annotations
@@ -63,7 +57,11 @@ from isac_cosim.config import AgentsConfig
 from isac_cosim.errors import ConfigError
 
 LONG_ACTION_DIM = 2
-"""(a₀, a₁): the CAV's (u, α) part of the action (``env/core.py``); columns 2: are the request scores."""
+"""(a₀, a₁): the CAV's action (``env/core.py``: the acceleration and steering residuals)."""
+
+
+N_REWARD_TERMS = 4
+"""Columns of ``("cav", "reward_terms")`` (``isac_cosim.env.rewards.TERMS``: risk, collision, rear, efficiency)."""
 
 
 class ImmediateReward(TD0Estimator):
@@ -72,6 +70,16 @@ class ImmediateReward(TD0Estimator):
 
     def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):  # noqa: ANN001, ANN201
         return tensordict.get(("next", self.tensor_keys.reward))
+
+
+def zero_last_layer(actor: nn.Sequential) -> nn.Sequential:
+    """Set the weights and bias of the actor's last ``Linear`` to zero, so that it outputs tanh(0) = 0 for every input:
+    an untrained residual policy is its base exactly (MODEL 14.2; residual policy learning, Silver et al. 2018)."""
+    last = [m for m in actor.modules() if isinstance(m, nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
+    return actor
 
 
 @dataclass(frozen=True)
@@ -141,39 +149,78 @@ class Learner:
         fused = {"fused": True} if device.type in ("cpu", "cuda") else {}
         self.actor_opt = torch.optim.Adam(actor_net.parameters(), lr=cfg.lr_actor, **fused)
         self.critic_opt = torch.optim.Adam(list(critic_params.values(True, True)), lr=cfg.lr_critic, **fused)
-        storage = (LazyMemmapStorage(spec.capacity, scratch_dir=f"{scratch_dir}/{spec.name}", device="cpu")
-                   if scratch_dir else LazyTensorStorage(spec.capacity, device="cpu"))
-        self.buffer = TensorDictReplayBuffer(storage=storage, sampler=RandomSampler(), batch_size=cfg.batch_size)
+        def buffer(name: str, capacity: int) -> TensorDictReplayBuffer:
+            storage = (LazyMemmapStorage(capacity, scratch_dir=f"{scratch_dir}/{name}", device="cpu")
+                       if scratch_dir else LazyTensorStorage(capacity, device="cpu"))
+            return TensorDictReplayBuffer(storage=storage, sampler=RandomSampler())
+
+        self.buffer = buffer(spec.name, spec.capacity)
+        self.rare: TensorDictReplayBuffer | None = None
+        """The stratum of rare transitions (``cav_long`` only, when ``agents.rare_fraction`` > 0)."""
+        if spec.name == "cav_long" and cfg.rare_fraction > 0.0:
+            self.rare = buffer(f"{spec.name}_rare", cfg.buffer_rare)
         self.reward_norm = RunningNorm(1).to(device)
-        self._staged, self._n_staged = [], 0
+        self._staged: dict[str, list] = {"main": [], "rare": []}
+        self._n_staged = 0
         self.updates = 0
         self.actor_updates = 0
         self.last: dict[str, float] = {}
 
     # ------------------------------------------------------------------------------------------ data
     def add(self, transitions: TensorDict) -> None:
-        """Store per-agent transitions (n,) and update the reward statistics. Insertions are staged and written in
-        batches (``TensorDictReplayBuffer.extend`` costs ~1 ms a call); everything that reads the buffer flushes."""
-        if transitions.batch_size[0] == 0:
+        """Store per-agent transitions (n,) and update the reward statistics. A ``rare`` entry (n,) bool sends rows
+        to the rare stratum (when there is one). Insertions are staged and written in batches
+        (``TensorDictReplayBuffer.extend`` costs ~1 ms a call); everything that reads the buffers flushes."""
+        n = transitions.batch_size[0]
+        if n == 0:
             return
-        self._staged.append(transitions)
-        self._n_staged += transitions.batch_size[0]
         if self.cfg.normalize_rewards:
             self.reward_norm.update(transitions.get(("next", "reward")).to(self.device))
-        if len(self._staged) >= 16:
+        rare = transitions.get("rare", None)
+        if rare is not None:
+            transitions = transitions.exclude("rare")
+        if self.rare is not None and rare is not None and bool(rare.any()):
+            self._staged["rare"].append(transitions[rare])
+            transitions = transitions[~rare]
+        if transitions.batch_size[0]:
+            self._staged["main"].append(transitions)
+        self._n_staged += n
+        if len(self._staged["main"]) + len(self._staged["rare"]) >= 16:
             self.flush()
 
     def flush(self) -> None:
-        """Write the staged transitions into the replay buffer."""
-        if self._staged:
-            self.buffer.extend(torch.cat(self._staged) if len(self._staged) > 1 else self._staged[0])
-            self._staged, self._n_staged = [], 0
+        """Write the staged transitions into the replay buffers."""
+        for key, target in (("main", self.buffer), ("rare", self.rare)):
+            staged = self._staged[key]
+            if staged and target is not None:
+                target.extend(torch.cat(staged) if len(staged) > 1 else staged[0])
+        self._staged = {"main": [], "rare": []}
+        self._n_staged = 0
 
-    _staged: list = []
-    _n_staged = 0
+    def buffers(self) -> dict[str, TensorDictReplayBuffer]:
+        """The replay buffers by name (for checkpoints)."""
+        out = {self.spec.name: self.buffer}
+        if self.rare is not None:
+            out[f"{self.spec.name}_rare"] = self.rare
+        return out
 
     def __len__(self) -> int:
-        return len(self.buffer) + self._n_staged
+        return len(self.buffer) + (len(self.rare) if self.rare is not None else 0) + self._n_staged
+
+    def sample(self) -> TensorDict:
+        """A minibatch: ``rare_fraction`` of it from the rare stratum when that holds enough rows, the rest from the
+        main buffer (all from the main buffer otherwise; all from the rare one while the main one is empty)."""
+        self.flush()
+        bs = self.cfg.batch_size
+        k = int(round(bs * self.cfg.rare_fraction)) if self.rare is not None else 0
+        n_rare = len(self.rare) if self.rare is not None else 0
+        if k == 0 or n_rare < k:
+            if len(self.buffer) == 0 and n_rare:
+                return self.rare.sample(bs)
+            return self.buffer.sample(bs)
+        if len(self.buffer) == 0:
+            return self.rare.sample(bs)
+        return torch.cat([self.buffer.sample(bs - k), self.rare.sample(k)])
 
     # ------------------------------------------------------------------------------------------ update
     def prepare(self, batch: TensorDict, obs_norm: RunningNorm | None) -> TensorDict:
@@ -191,8 +238,7 @@ class Learner:
 
     def update(self, obs_norm: RunningNorm | None = None) -> dict[str, float]:
         """One minibatch update: critic, then (delayed, after the critic warm-up) actor, then target networks."""
-        self.flush()
-        batch = self.prepare(self.buffer.sample(), obs_norm)
+        batch = self.prepare(self.sample(), obs_norm)
         value_loss, meta = self._value_loss(batch)
         self.critic_opt.zero_grad(set_to_none=True)
         value_loss.backward()
@@ -220,7 +266,7 @@ class Learner:
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        """Everything but the buffer contents (saved separately with ``buffer.dumps``; flushed first)."""
+        """Everything but the buffer contents (saved separately with ``buffers()``' ``dumps``; flushed first)."""
         self.flush()
         return {"loss": self.loss.state_dict(), "actor_opt": self.actor_opt.state_dict(),
                 "critic_opt": self.critic_opt.state_dict(), "reward_norm": self.reward_norm.state_dict(),
@@ -258,26 +304,25 @@ class AgentLayout:
 
 
 class Maddpg:
-    """The CAV and RSU agents: actors, exploration, normalisers and the three learners (module docstring)."""
+    """The CAV and RSU agents: actors, exploration, normalisers and the learners (module docstring)."""
 
     def __init__(self, lay: AgentLayout, cfg: AgentsConfig, device: str | torch.device = "cpu",
                  scratch_dir: str | None = None) -> None:
         if cfg.noise_std_end > cfg.noise_std_start:
             raise ConfigError(f"agents.noise_std_end: expected ≤ agents.noise_std_start ({cfg.noise_std_start}), "
                               f"got {cfg.noise_std_end}")
+        if lay.cav_act_dim != LONG_ACTION_DIM:
+            raise ConfigError(f"the environment's CAV action has {lay.cav_act_dim} entries, this agent expects "
+                              f"{LONG_ACTION_DIM}")
         self.lay, self.cfg = lay, cfg
         self.device = torch.device(device)
-        n_req = lay.cav_act_dim - LONG_ACTION_DIM
         hidden = list(cfg.hidden)
         self.actors: dict[str, nn.Module] = {
-            "cav_long": actor_mlp(lay.cav_obs_dim, LONG_ACTION_DIM, hidden).to(self.device),
-            "cav_short": actor_mlp(lay.cav_obs_dim, n_req, hidden).to(self.device)}
+            "cav_long": zero_last_layer(actor_mlp(lay.cav_obs_dim, LONG_ACTION_DIM, hidden)).to(self.device)}
         specs = [LearnerSpec("cav_long", "cav", lay.cav_obs_dim, LONG_ACTION_DIM, 1 + lay.n_neighbours,
-                             cfg.gamma_long, cfg.buffer_long, lay.n_short),
-                 LearnerSpec("cav_short", "cav", lay.cav_obs_dim, n_req, 1 + lay.n_neighbours, cfg.gamma_short,
-                             cfg.buffer_short, 1)]
+                             cfg.gamma_long, cfg.buffer_long, lay.n_short)]
         if lay.n_rsu:
-            self.actors["rsu"] = actor_mlp(lay.rsu_obs_dim, lay.rsu_act_dim, hidden).to(self.device)
+            self.actors["rsu"] = zero_last_layer(actor_mlp(lay.rsu_obs_dim, lay.rsu_act_dim, hidden)).to(self.device)
             specs.append(LearnerSpec("rsu", "rsu", lay.rsu_obs_dim, lay.rsu_act_dim, lay.n_rsu, cfg.gamma_short,
                                      cfg.buffer_short, 1))
         self.learners = {s.name: Learner(s, self.actors[s.name], cfg, self.device, scratch_dir) for s in specs}
@@ -289,6 +334,8 @@ class Maddpg:
         self.noise = {group: AdditiveGaussianModule(spec=Bounded(-1.0, 1.0, (widths[group],), device=self.device),
                                                     action_key="action", device=self.device, **decay)
                       for group in (("cav", "rsu") if lay.n_rsu else ("cav",))}
+        self.ou: torch.Tensor | None = None
+        """(W, N, 2) the CAV agents' Ornstein–Uhlenbeck states (``agents.noise_kind: ou``), 0 for free slots."""
 
     # ------------------------------------------------------------------------------------------ acting
     def _norm(self, group: str, x: torch.Tensor) -> torch.Tensor:
@@ -305,23 +352,21 @@ class Maddpg:
     @torch.no_grad()
     def act(self, cav_obs: torch.Tensor, cav_mask: torch.Tensor, rsu_obs: torch.Tensor, phase_long: bool,
             explore: bool) -> tuple[torch.Tensor, torch.Tensor]:
-        """Actions of every slot: (W, N, d), (W, N) bool, (W, R, e) → (W, N, 2 + C), (W, R, 2·S) in [−1, 1].
+        """Actions of every slot: (W, N, d), (W, N) bool, (W, R, e) → (W, N, 2), (W, R, 2·S) in [−1, 1].
 
-        The actors run on live CAV slots only (free slots get 0; the environment ignores them); the long-term actor
-        only when ``phase_long`` (elsewhere its columns are 0 plus noise: the environment applies (u, α) on that
-        phase only). ``explore`` adds the decaying Gaussian noise, one ``AdditiveGaussianModule`` per group, drawn
-        for every slot, so the random stream does not depend on which slots are alive."""
+        The CAV actor runs on live slots on the ``long`` phase only (elsewhere the CAV actions are 0: the environment
+        applies them on that phase only); free slots get 0. ``explore`` adds the decaying noise: per CAV agent an
+        Ornstein–Uhlenbeck process advanced once per long-term slot (reset to 0 where a slot is not live) or white
+        Gaussian noise (``agents.noise_kind``), and Gaussian noise on the RSU actions every step. The environment's
+        shield then bounds the (noisy) CAV action."""
         dev = self.device
         w, n = cav_mask.shape
-        x = self._norm("cav", cav_obs.to(dev))
         live = cav_mask.to(dev)
         cav = torch.zeros(w, n, self.lay.cav_act_dim, device=dev)
-        x_live = x[live]
         if phase_long:
-            cav[..., :LONG_ACTION_DIM][live] = self.actors["cav_long"](x_live)
-        cav[..., LONG_ACTION_DIM:][live] = self.actors["cav_short"](x_live)
-        if explore:
-            cav = self._explore("cav", cav)
+            cav[live] = self.actors["cav_long"](self._norm("cav", cav_obs.to(dev))[live])
+            if explore:
+                cav = self._explore_cav(cav, live)
         if self.lay.n_rsu:
             rsu = self.actors["rsu"](self._norm("rsu", rsu_obs.to(dev)))
             if explore:
@@ -334,6 +379,20 @@ class Maddpg:
         td = TensorDict({"action": action}, batch_size=action.shape[:-1])
         return self.noise[group](td).get("action")
 
+    def _explore_cav(self, cav: torch.Tensor, live: torch.Tensor) -> torch.Tensor:
+        if self.cfg.noise_kind == "gaussian":
+            return torch.where(live.unsqueeze(-1), self._explore("cav", cav), cav)
+        theta, sigma = self.cfg.noise_theta, self.noise_std
+        if self.ou is None or self.ou.shape != cav.shape:
+            self.ou = torch.zeros_like(cav)
+        step = sigma * math.sqrt(2.0 * theta - theta * theta) * torch.randn(cav.shape, device=cav.device)
+        self.ou = torch.where(live.unsqueeze(-1), (1.0 - theta) * self.ou + step, torch.zeros_like(cav))
+        return torch.where(live.unsqueeze(-1), (cav + self.ou).clamp(-1.0, 1.0), cav)
+
+    def reset_noise(self) -> None:
+        """Forget the OU states (a new episode)."""
+        self.ou = None
+
     def step_noise(self) -> None:
         """Advance the exploration-noise decay by one iteration."""
         for module in self.noise.values():
@@ -345,26 +404,22 @@ class Maddpg:
 
     # ------------------------------------------------------------------------------------------ learning
     def update(self, names: list[str]) -> dict[str, dict[str, float]]:
-        """One update of each named learner whose buffer holds a minibatch."""
+        """One update of each named learner whose buffers hold a minibatch."""
         out = {}
         for name in names:
-            learner = self.learners[name]
-            if len(learner) >= self.cfg.batch_size:
+            learner = self.learners.get(name)
+            if learner is not None and len(learner) >= self.cfg.batch_size:
                 norm = self.obs_norm[learner.spec.group] if self.cfg.normalize_observations else None
                 out[name] = learner.update(norm)
         return out
-
-    def pre_activation(self, batch: TensorDict) -> torch.Tensor:
-        """z, the actor's output before its tanh (a = tanh z), for the agent's own row: (B, a). The actor is
-        :func:`agents.networks.actor_mlp`, a ``Sequential`` that ends with ``Tanh``."""
-        return self.actor_net[:-1](batch.get("observation")[..., 0, CONTEXT_CHANNELS:])
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
         return {"actors": {k: v.state_dict() for k, v in self.actors.items()},
                 "learners": {k: v.state_dict() for k, v in self.learners.items()},
                 "obs_norm": {k: v.state_dict() for k, v in self.obs_norm.items()},
-                "noise": {k: v.state_dict() for k, v in self.noise.items()}}
+                "noise": {k: v.state_dict() for k, v in self.noise.items()},
+                "ou": None if self.ou is None else self.ou.clone()}
 
     def load_state_dict(self, state: dict) -> None:
         for key, part in (("actors", self.actors), ("obs_norm", self.obs_norm), ("noise", self.noise)):
@@ -372,6 +427,7 @@ class Maddpg:
                 module.load_state_dict(state[key][name])
         for name, learner in self.learners.items():
             learner.load_state_dict(state["learners"][name])
+        self.ou = state.get("ou")
 
     def policy_heads(self) -> dict:
         """What an evaluation checkpoint needs: the actors' hidden sizes and weights, and the observation
@@ -384,8 +440,8 @@ class Maddpg:
             for group in ("cav", "rsu"):
                 loc, scale = self.obs_norm[group].loc_scale()
                 norm[group] = {"loc": loc.cpu().clone(), "scale": scale.cpu().clone()}
-        return {"hidden": hidden, "cav": [cpu["cav_long"], cpu["cav_short"]],
-                "rsu": [cpu["rsu"]] if "rsu" in cpu else [], "obs_norm": norm}
+        return {"hidden": hidden, "cav": [cpu["cav_long"]], "rsu": [cpu["rsu"]] if "rsu" in cpu else [],
+                "obs_norm": norm}
 
 
 # ---------------------------------------------------------------------------------------------- transitions
@@ -436,18 +492,22 @@ def context_tensor(obs: torch.Tensor, pos_m: torch.Tensor | None, idx: torch.Ten
 
 @dataclass
 class _Pending:
-    """Transitions opened at time t for the n agents live then, waiting for their reward sum and next state."""
+    """Transitions opened at time t for the n agents live then, waiting for their reward and next state."""
 
     obs: torch.Tensor
     """(n, R, 3 + d) context at t."""
     action: torch.Tensor
-    """(n, R, a) actions of the rows at t."""
+    """(n, R, a) actions of the rows at t (for ``cav_long``: replaced by the executed ones after the first step)."""
     world: torch.Tensor
     """(n,) worker of each agent."""
     rows: torch.Tensor
     """(n, R) slots of the agent (column 0) and its context agents, to gather the next state."""
     reward: torch.Tensor
     """(n,) reward sum so far."""
+    terms: torch.Tensor | None = None
+    """(n, 4) reward-term sums so far (``cav_long``)."""
+    risky: torch.Tensor | None = None
+    """(n,) the shield cut or the emergency rule fired on this transition's action (``cav_long``)."""
     steps: int = 0
 
 
@@ -456,10 +516,14 @@ class TransitionBuilder:
 
     Per iteration: :meth:`begin` with the observation and the actions sent, then :meth:`end` with the step's
     result, which returns ``{learner: TensorDict (n,)}`` of completed transitions. A long-term transition opens on
-    the ``phase_long`` step, sums the rewards of the T slots and closes on the next ``phase_long`` observation;
-    its reward is the mean (eq. U-v), ``terminated`` marks CAVs that arrived in the slot. Bootstrapped transitions
-    still open when the episode is truncated are dropped (their next state does not exist). Only agents live at
-    t are gathered (work O(n_live·K) per step).
+    the ``phase_long`` step; after that step its action becomes the executed one (``("cav", "executed")``: the
+    shielded residual, MODEL 14.2); its reward is the one the environment returns on the step that closes the
+    long-term slot (computed at τ + 1, MODEL 14.1; the other steps return 0, so the sum over the T steps is it);
+    ``terminated`` is a collision in that step. Rows of CAVs that left the network (``("cav", "left")``) and
+    bootstrapped transitions still open when the episode is truncated are dropped (their next state does not
+    exist). ``rare`` marks the transitions for the rare stratum of the replay (a risk, rear or collision term below
+    zero, a termination, the shield or the emergency rule active). Only agents live at t are gathered (work
+    O(n_live·K) per step).
     """
 
     def __init__(self, agent: Maddpg) -> None:
@@ -486,20 +550,18 @@ class TransitionBuilder:
         """Open the transitions of this step. ``active`` (W,) bool: workers whose episode is still running."""
         if self.cav_idx is None:
             self.set_context(obs["cav", "position"], obs["cav", "mask"])
-        cav_world, cav_slot = torch.nonzero(obs["cav", "mask"] & active[:, None], as_tuple=True)
-        cav_rows = self.cav_idx[cav_world, cav_slot]
-        cav_valid = self.cav_valid[cav_world, cav_slot]
-        cav_ctx = None
         for name, spec in self.specs.items():
-            if name == "cav_long" and not phase_long:
-                continue
             if spec.group == "cav":
-                if cav_ctx is None:
-                    cav_ctx = context_rows(obs["cav", "observation"], obs["cav", "position"], cav_world, cav_rows,
-                                           cav_valid)
-                cols = slice(0, LONG_ACTION_DIM) if name == "cav_long" else slice(LONG_ACTION_DIM, None)
-                act = cav_action[..., cols][cav_world[:, None], cav_rows] * cav_valid.unsqueeze(-1)
-                self.pending[name] = _Pending(cav_ctx, act, cav_world, cav_rows, torch.zeros(cav_world.shape[0]))
+                if not phase_long:
+                    continue
+                cav_world, cav_slot = torch.nonzero(obs["cav", "mask"] & active[:, None], as_tuple=True)
+                cav_rows = self.cav_idx[cav_world, cav_slot]
+                cav_valid = self.cav_valid[cav_world, cav_slot]
+                ctx = context_rows(obs["cav", "observation"], obs["cav", "position"], cav_world, cav_rows, cav_valid)
+                act = cav_action[cav_world[:, None], cav_rows] * cav_valid.unsqueeze(-1)
+                n = cav_world.shape[0]
+                self.pending[name] = _Pending(ctx, act, cav_world, cav_rows, torch.zeros(n),
+                                              torch.zeros(n, N_REWARD_TERMS), torch.zeros(n, dtype=torch.bool))
             else:
                 r = self.lay.n_rsu
                 world = torch.nonzero(active, as_tuple=True)[0].repeat_interleave(r)
@@ -516,27 +578,35 @@ class TransitionBuilder:
         for name in list(self.pending):
             spec, p = self.specs[name], self.pending[name]
             own = p.rows[:, 0]
+            if spec.group == "cav" and p.steps == 0:
+                executed = nxt["cav", "executed"][p.world[:, None], p.rows]
+                p.action = executed * p.obs[..., :1].to(executed.dtype)  # channel 0: the row holds a live agent
+                p.risky = nxt["cav", "risky"][p.world, own].reshape(-1).bool()
             p.reward += nxt[spec.group, "reward"][p.world, own, 0]
+            if p.terms is not None:
+                p.terms += nxt["cav", "reward_terms"][p.world, own]
             p.steps += 1
             if p.steps < spec.horizon:
                 continue
             del self.pending[name]
-            keep = ~truncated[p.world] if spec.bootstrapped else None
-            if keep is not None and bool(keep.all()):
-                keep = None
+            keep = ~truncated[p.world] if spec.bootstrapped else torch.ones(p.world.shape[0], dtype=torch.bool)
+            if spec.group == "cav":
+                keep &= ~nxt["cav", "left"][p.world, own, 0]
+            sel_all = bool(keep.all())
 
-            def sel(x: torch.Tensor, keep: torch.Tensor | None = keep) -> torch.Tensor:
-                return x if keep is None else x[keep]
+            def sel(x: torch.Tensor, keep: torch.Tensor = keep, all_: bool = sel_all) -> torch.Tensor:
+                return x if all_ else x[keep]
 
             if spec.group == "cav":
                 term = sel(nxt["cav", "terminated"][p.world, own, 0]).unsqueeze(-1)
             else:
-                term = torch.zeros(p.world.shape[0] if keep is None else int(keep.sum()), 1, dtype=torch.bool)
-            data = {"observation": sel(p.obs), "action": sel(p.action),
-                    ("next", "reward"): (sel(p.reward) / spec.horizon).unsqueeze(-1),
+                term = torch.zeros(int(keep.sum()), 1, dtype=torch.bool)
+            data = {"observation": sel(p.obs), "action": sel(p.action), ("next", "reward"): sel(p.reward).unsqueeze(-1),
                     ("next", "terminated"): term, ("next", "done"): term.clone()}
             if spec.bootstrapped:
                 data[("next", "observation")] = sel(self._next_context(spec, nxt, p))
+            if p.terms is not None:
+                data["rare"] = sel((p.terms[:, :3] < 0).any(-1) | p.risky) | term[:, 0]
             out[name] = TensorDict(data, batch_size=[term.shape[0]])
         if bool(nxt["phase_long"].any()):
             self.set_context(nxt["cav", "position"], nxt["cav", "mask"])
@@ -549,11 +619,6 @@ class TransitionBuilder:
             return context_rows(nxt["cav", "observation"], nxt["cav", "position"], p.world, p.rows, valid)
         ones = torch.ones(p.rows.shape, dtype=torch.bool)
         return context_rows(nxt["rsu", "observation"], None, p.world, p.rows, ones)
-
-    def pre_activation(self, batch: TensorDict) -> torch.Tensor:
-        """z, the actor's output before its tanh (a = tanh z), for the agent's own row: (B, a). The actor is
-        :func:`agents.networks.actor_mlp`, a ``Sequential`` that ends with ``Tanh``."""
-        return self.actor_net[:-1](batch.get("observation")[..., 0, CONTEXT_CHANNELS:])
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:

@@ -23,8 +23,7 @@ from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView
 from isac_cosim.errors import UserError
 
 __all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "RadioPlan", "ShortTermView",
-           "make_policy",
-           "policy_names"]
+           "make_base_policy", "make_policy", "policy_names"]
 
 
 def policy_names() -> list[str]:
@@ -47,3 +46,12 @@ def make_policy(name: str, config: Config) -> Policy:
         known = ", ".join(sorted(BASELINES))
         raise UserError(f"unknown policy {name!r}: expected one of {known} or ckpt:PATH") from None
     return cls(config)
+
+
+def make_base_policy(config: Config) -> Policy:
+    """The baseline a learned policy rides on (``agents.base_policy``, MODEL 14.2), built from ``config``."""
+    name = config.agents.base_policy
+    if name not in BASELINES:
+        known = ", ".join(sorted(BASELINES))
+        raise UserError(f"agents.base_policy: expected one of {known}, got {name!r}")
+    return BASELINES[name](config)

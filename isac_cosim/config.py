@@ -304,50 +304,91 @@ class ControlConfig:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Reward weights of the RL environment (paper eq. U-v, made well-posed)."""
+    """Reward of the RL environment's CAV agents (MODEL 14.3) and RSU agents (MODEL 14.5); training signal only.
 
-    ttc_cap_s: float = _pos(10.0, "TTC is clipped to this before entering the reward [s]")
-    w_ttc: float = _nonneg(1.0, "weight of the bounded TTC term")
-    w_risk: float = _nonneg(1.0, "weight of the risk indicator")
-    w_spacing: float = _nonneg(0.05, "weight of the normalised spacing error")
-    w_velocity: float = _nonneg(0.05, "weight of the normalised velocity error")
-    collision_penalty: float = _nonneg(10.0, "penalty on a collision")
+    ``kind: safety`` (default): r = −w_risk·(1 − Ξ/Ξ_th)₊ − w_collision·1[collision] − w_rear·(1 − Ξ_rear/Ξ_th)₊
+    − w_efficiency·(1 − ϑ/ϑ_ref)₊, zero in free, safe flow. ``kind: paper``: the paper's utility w_ttc·min(Ξ, cap)/cap
+    − w_risk·1[Ξ < Ξ_th] − w_spacing·|e|/d − w_velocity·|ẽ|/10 − collision_penalty·1[collision]. Both are computed
+    from the truth after SUMO has executed the long-term action (the state at τ + 1, MODEL 14.1)."""
+
+    kind: str = _one_of("safety", "CAV reward: 'safety' (MODEL 14.3, zero in free safe flow) or 'paper' (eq. U-v)",
+                        "safety", "paper")
+    w_risk: float = _nonneg(1.0, "weight of the graded risk term (1 − Ξ/Ξ_th)₊ ('safety'), of the risk indicator "
+                            "('paper')")
+    w_collision: float = _nonneg(50.0, "'safety': penalty on a collision of the CAV in the step (large against "
+                                 "w_risk)")
+    w_rear: float = _nonneg(0.5, "'safety': weight of the follower's graded risk (1 − Ξ_rear/Ξ_th)₊ (a CAV that "
+                            "brakes for nothing endangers the car behind)")
+    w_efficiency: float = _nonneg(0.1, "'safety': weight of (1 − ϑ/ϑ_ref)₊, ϑ_ref the lane's speed limit (crawling "
+                                  "is not optimal)")
+    ttc_cap_s: float = _pos(10.0, "'paper': TTC is clipped to this before entering the reward [s]")
+    w_ttc: float = _nonneg(1.0, "'paper': weight of the bounded TTC term")
+    w_spacing: float = _nonneg(0.05, "'paper': weight of the normalised spacing error")
+    w_velocity: float = _nonneg(0.05, "'paper': weight of the normalised velocity error")
+    collision_penalty: float = _nonneg(10.0, "'paper': penalty on a collision")
     w_crb: float = _nonneg(1.0, "RSU: weight of the normalised CRB sum")
     w_rate: float = _nonneg(1.0, "RSU: penalty per violated rate constraint")
 
 
 @dataclass(frozen=True)
 class AgentsConfig:
-    """Policies and MADDPG hyper-parameters (paper Table I)."""
+    """Policies and MADDPG hyper-parameters (paper Table I; the learning problem of MODEL 14)."""
 
     policy: str = _knob("nearest", "decision policy: a baseline name or ckpt:PATH")
+    base_policy: str = _knob("none", "the heuristic baseline a learned policy rides on (MODEL 14.2): its controller "
+                             "drives (the CAV action is a residual on it), its requests and radio plan are used "
+                             "(the RSU action is a residual on that plan); an untrained policy is this baseline "
+                             "exactly", lambda v: isinstance(v, str) and bool(v) and not v.startswith("ckpt:"),
+                             "a baseline name (see isac-cosim run --help)")
     n_cav_slots: int | None = _knob(None, "CAV agent slots; null = from the demand", _positive,
                                     "a positive integer or null")
-    n_candidates: int = _pos(8, "candidate HDVs per CAV in the request action")
+    n_candidates: int = _pos(8, "candidate HDVs per CAV (the candidate features of the observation)")
     cav_action: str = _one_of(
-        "residual", "meaning of a learned CAV's (a₀, a₁): 'residual' on the heuristic controller (u = u_ctrl + "
-        "a₀·residual_accel_mps2, α = α_lane + a₁·α_max; exploration starts from a safe policy) or 'direct' (the "
-        "paper's: u and α from the actor alone, affine maps of [−1, 1] onto the MODEL 7 bounds)", "residual", "direct")
-    residual_accel_mps2: float = _pos(2.0, "Δu_max, the largest acceleration a residual action adds to the "
-                                      "controller's [m/s²]")
+        "residual", "meaning of a learned CAV's a₀: 'residual' (MODEL 14.2: u = clip(u_ctrl + Δ), Δ = a₀·Δ⁺ for "
+        "a₀ ≥ 0, a₀·Δ⁻ below, the positive part bounded by the shield, the emergency rule overriding) or 'direct' (the "
+        "paper's: u and α from the actor alone, affine maps of [−1, 1] onto the MODEL 7 bounds, unshielded; for "
+        "comparison only)", "residual", "direct")
+    residual_up_mps2: float = _pos(0.5, "Δ⁺, the most a residual action adds to the controller's acceleration "
+                                   "[m/s²]")
+    residual_down_mps2: float = _pos(1.5, "Δ⁻, the most a residual action takes from the controller's acceleration "
+                                     "(the learner may brake more readily than push) [m/s²]")
+    steer_residual: bool = _knob(False, "learn a steering residual on lane keeping (off: a₁ is ignored and lane "
+                                 "keeping is the controller's)")
+    steer_offset_max_m: float = _pos(0.3, "with steer_residual: the residual's steering bound is chosen per CAV so "
+                                     "that the steady lateral offset it can hold stays within this [m]")
+    shield: bool = _knob(True, "the RSS shield of MODEL 14.2 on the CAV's own knowledge: a positive residual is "
+                         "bounded so that every relevant vehicle passes the safe-distance test")
+    shield_react_s: float = _pos(0.4, "ρ, the shield's response time (RSS: the CAV accelerates at u for ρ, then "
+                                 "brakes at |z_min|; the other brakes at |z_emerg|) [s]")
+    shield_sigmas: float = _nonneg(2.0, "the shield tests the estimated gap less this many standard deviations")
     lr_actor: float = _pos(1e-4, "actor learning rate")
     lr_critic: float = _pos(1e-4, "critic learning rate")
     gamma_long: float = _knob(0.95, "discount of the long-term agents", _unit_interval, "a number in [0, 1]")
     gamma_short: float = _knob(0.0, "discount of the short-term agents", _unit_interval, "a number in [0, 1]")
     hidden: tuple[int, ...] = _knob((512, 256), "hidden layer sizes")
-    batch_size: int = _pos(64, "minibatch size")
-    buffer_long: int = _pos(10_000, "replay buffer, long-term transitions")
-    buffer_short: int = _pos(100_000, "replay buffer, short-term transitions")
+    batch_size: int = _pos(256, "minibatch size")
+    buffer_long: int = _pos(200_000, "replay buffer, long-term CAV transitions (one per CAV per long-term slot)")
+    buffer_rare: int = _pos(50_000, "replay buffer of the rare long-term CAV transitions (negative reward, "
+                            "collision, shield or emergency active), kept apart so that they are not pushed out")
+    rare_fraction: float = _knob(0.25, "share of each long-term CAV minibatch drawn from the rare buffer (when it "
+                                 "holds enough; stratified replay)", _unit_interval, "a number in [0, 1]")
+    buffer_short: int = _pos(100_000, "replay buffer, short-term transitions (RSU beams)")
     tau: float = _knob(0.01, "soft target update rate", _open_unit_interval, "a number in (0, 1)")
     reward: RewardConfig = field(default_factory=RewardConfig, metadata={"help": "reward weights"})
-    critic_neighbours: int = _nonneg(4, "K, the nearest CAVs (by position at the long-term slot) whose observations "
+    critic_neighbours: int = _nonneg(0, "K, the nearest CAVs (by position at the long-term slot) whose observations "
                                      "and actions a CAV critic sees besides its own (cost O(N·K), input size "
                                      "independent of N)")
     target_update: str = _one_of("hard", "target networks of the bootstrapped learners: 'hard' copies every "
                                  "target_update_every updates (the paper's table: 1000), 'soft' moves them by tau "
                                  "every update", "hard", "soft")
     target_update_every: int = _pos(1000, "updates between hard target copies (target_update: hard)")
-    noise_std_start: float = _nonneg(0.2, "exploration: std of the Gaussian noise on actions in [−1, 1] at the start")
+    noise_kind: str = _one_of("ou", "exploration noise of the CAV action: 'ou' (Ornstein–Uhlenbeck, temporally "
+                              "correlated across long-term slots, per agent; applied before the shield) or "
+                              "'gaussian' (white)", "ou", "gaussian")
+    noise_theta: float = _knob(0.15, "OU mean reversion per long-term slot (correlation time ≈ Δ/θ)",
+                               lambda v: 0 < v <= 1, "a number in (0, 1]")
+    noise_std_start: float = _nonneg(0.2, "exploration: std of the noise on actions in [−1, 1] at the start "
+                                     "(stationary std for 'ou')")
     noise_std_end: float = _nonneg(0.05, "exploration: std after noise_decay_steps (linear decay; ≤ noise_std_start)")
     noise_decay_steps: int = _pos(100_000, "exploration: environment steps of the linear noise decay")
     twin_critics: bool = _knob(False, "learning aid (TD3): two critics, the target takes their minimum "
@@ -377,8 +418,8 @@ class TrainConfig:
     workers: int = _pos(1, "environment worker processes (one libsumo each); 1 = in the trainer's process")
     warmup_steps: int = _nonneg(1000, "environment steps (all workers) collected before the first update")
     update_every: int = _pos(10, "iterations (one step of every worker) between update rounds")
-    short_updates: int = _nonneg(1, "updates of each short-term learner (CAV requests, RSU beams) per round")
-    long_updates: int = _nonneg(1, "updates of the long-term learner (CAV u, α) per round")
+    short_updates: int = _nonneg(1, "updates of each short-term learner (RSU beams) per round")
+    long_updates: int = _nonneg(2, "updates of the long-term learner (the CAV residual) per round")
     checkpoint_every: int = _pos(10_000, "environment steps (all workers) between checkpoints")
     keep_checkpoints: int = _pos(3, "most recent checkpoints kept on disk")
     save_buffers: bool = _knob(True, "store the replay buffers in checkpoints (needed for a bit-for-bit --resume)")

@@ -146,12 +146,13 @@ class _EnvDriver:
     exactly the observations it was trained on."""
 
     def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
+        from agents.policy import make_base_policy  # agents sits above the core (ARCHITECTURE)
+
         self.run_spec = run
         self.policy = policy
-        config = policy.checkpoint.apply_action_mode(run.config)  # the mode the policy was trained with wins
-        self.action_source = "config" if config is run.config else "checkpoint"
+        config = policy.checkpoint.apply_action_mode(run.config)  # the meaning it was trained with wins
         self.core = EnvCore(run.scenario.sumocfg, config, route_files=[str(p) for p in run.scenario.route_files],
-                            duration_s=run.duration_s, observers=observers)
+                            duration_s=run.duration_s, observers=observers, base_policy=make_base_policy(config))
         policy.checkpoint.check_layout(self.core.layout)
 
     def run(self, on_progress: Callable[[float], None] | None) -> dict:
@@ -170,9 +171,13 @@ class _EnvDriver:
         self.core.close()
 
     def extra(self) -> dict:
+        """``policy_base`` (the baseline it rides on), the action settings and the residual's activity (MODEL
+        14.6: mean |Δ|, the share of long-term decisions where the shield cut and where the emergency rule fired)."""
         agents = self.core.config.agents
-        return {"clipped_actions": self.core.clipped_total, "cav_action": agents.cav_action,
-                "cav_action_source": self.action_source, "residual_accel_mps2": agents.residual_accel_mps2}
+        return {"policy_base": agents.base_policy, "clipped_actions": self.core.clipped_total,
+                "cav_action": agents.cav_action, "residual_up_mps2": agents.residual_up_mps2,
+                "residual_down_mps2": agents.residual_down_mps2, "shield": agents.shield,
+                **self.core.activity.summary()}
 
 
 def _json_safe(d: dict) -> dict:

@@ -36,6 +36,9 @@ def add_commands(sub, parser_class) -> None:  # noqa: ANN001
                    "slots, summed over workers; with --resume: the new total)")
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--warm-start", metavar="STATE", help="start a new run from a training state (a state.pt or a "
+                   "folder holding one, e.g. a committed one): networks, optimisers, normalisers and counters, with "
+                   "empty replay buffers; the configuration may differ only in train.*")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="where the networks learn (default cpu)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_train)
@@ -57,7 +60,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     routes = [p for p in args.route_files.split(",") if p] if args.route_files else None
     setup = resolve(args.scenario, args.config, args.set, routes, args.out, args.steps, args.resume, args.device,
-                    sys.argv)
+                    sys.argv, args.warm_start)
     trainer = Trainer(setup)
     console = Console(stderr=True, soft_wrap=True)
     try:
@@ -68,7 +71,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lay = trainer.env_layout
         console.print(f"[bold]isac-cosim train[/] {setup.scenario}: {lay.n_cav} CAV slots, {lay.n_rsu} RSUs, "
                       f"{trainer.n_workers} worker(s), device {setup.device}, out {setup.out_dir}"
-                      + (f" (resumed at step {trainer.frames})" if setup.resume else ""))
+                      + (f" (resumed at step {trainer.frames})" if setup.resume else "")
+                      + (f" (warm start at step {trainer.frames})" if setup.warm_start else ""))
         columns = [TextColumn("train"), BarColumn(), MofNCompleteColumn(),
                    TextColumn("reward {task.fields[reward]}  TTC {task.fields[ttc]} s  CR {task.fields[cr]}  "
                               "ep {task.fields[episode]}"), TimeElapsedColumn()]

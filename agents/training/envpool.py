@@ -8,7 +8,13 @@ actions give the same batch with any number of processes.
 
 Batches are TensorDicts of batch size [W] with the environment's keys: ``("cav", "observation"|"mask"|"position")``
 (W, N, …), ``("rsu", "observation")`` (W, R, e), ``"phase_long"`` (W,) and, after a step, ``("cav"|"rsu",
-"reward")`` (W, ·, 1), ``("cav", "terminated")`` (W, N, 1) and ``"truncated"`` (W,).
+"reward")`` (W, ·, 1), ``("cav", "reward_terms")`` (W, N, 4), ``("cav", "terminated")`` (W, N, 1) (a collision
+ended the long-term transition), ``("cav", "left")`` (W, N, 1) (the CAV left the network in the step),
+``("cav", "executed")`` (W, N, 2) (the executed, shielded actions of the long-term slot), ``("cav", "risky")``
+(W, N) (the shield cut or the emergency rule fired) and ``"truncated"`` (W,).
+
+Each environment rides on the base policy ``agents.base_policy`` (``agents.policy.make_policy``), built in the
+process that runs it.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from agents.policy import make_base_policy
 from isac_cosim.config import Config
 from isac_cosim.env.core import EnvCore
 from isac_cosim.errors import UserError
@@ -43,13 +50,14 @@ class EnvSpec:
 
 class _LocalEnv:
     """One environment core and the arrays the pool exchanges: the keys and values of
-    :class:`isac_cosim.env.torchrl.IsacTorchEnv` (``("cav", "terminated")`` stays set once a slot's vehicle has
-    arrived, as there), read from :class:`EnvCore` directly. TorchRL's ``EnvBase.step`` bookkeeping (spec and
-    done-key processing, about 2 ms per step on tiny) is skipped; ``test_train`` checks that the batches equal
-    ``IsacTorchEnv``'s."""
+    :class:`isac_cosim.env.torchrl.IsacTorchEnv` (the same terminated/left conventions), read from :class:`EnvCore`
+    directly. TorchRL's ``EnvBase.step`` bookkeeping (spec and done-key processing, about 2 ms per step on tiny) is
+    skipped; ``test_train`` checks that the batches equal ``IsacTorchEnv``'s."""
 
     def __init__(self, spec: EnvSpec) -> None:
-        self.core = EnvCore(spec.scenario, spec.config, route_files=spec.route_files, n_cav_slots=spec.n_cav_slots)
+        base = make_base_policy(spec.config)
+        self.core = EnvCore(spec.scenario, spec.config, route_files=spec.route_files, n_cav_slots=spec.n_cav_slots,
+                            base_policy=base)
         self.layout = self.core.layout
 
     def _obs(self) -> dict:
@@ -66,9 +74,14 @@ class _LocalEnv:
         res = self.core.step(cav_action, rsu_action)
         out = self._obs()
         out[("cav", "reward")] = res.cav_reward[:, None]
-        out[("cav", "terminated")] = self.core.cav_done[:, None].copy()
+        out[("cav", "reward_terms")] = res.reward_terms
+        out[("cav", "terminated")] = res.cav_terminated[:, None]
+        out[("cav", "left")] = res.cav_left[:, None]
+        out[("cav", "executed")] = self.core.cav_executed.copy()
+        out[("cav", "risky")] = self.core.cav_risky.copy()
         out[("rsu", "reward")] = res.rsu_reward[:, None]
         out[("truncated",)] = np.array([res.truncated])
+        out[("closes_long",)] = np.array([res.closes_long])
         return out
 
     def summary(self) -> dict:
@@ -161,8 +174,9 @@ class EnvPool:
         data = {k if len(k) > 1 else k[0]: torch.from_numpy(np.stack([r[k] for r in results])) for k in results[0]}
         td = TensorDict(data, batch_size=[len(results)])
         td.set("phase_long", td.get("phase_long").reshape(len(results)))
-        if "truncated" in td.keys():
-            td.set("truncated", td.get("truncated").reshape(len(results)))
+        for key in ("truncated", "closes_long"):
+            if key in td.keys():
+                td.set(key, td.get(key).reshape(len(results)))
         return td
 
     def reset(self, seeds: Sequence[int]) -> TensorDict:
@@ -170,7 +184,7 @@ class EnvPool:
         return self._stack(self._call("reset", [(int(s),) for s in seeds]))
 
     def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor) -> TensorDict:
-        """One short-term slot on every worker: actions (W, N, 2 + C), (W, R, 2·S)."""
+        """One short-term slot on every worker: actions (W, N, 2), (W, R, 2·S)."""
         cav = cav_action.detach().cpu().numpy().astype(np.float32, copy=False)
         rsu = rsu_action.detach().cpu().numpy().astype(np.float32, copy=False)
         return self._stack(self._call("step", [(cav[w], rsu[w]) for w in range(self.n)]))

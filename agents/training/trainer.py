@@ -44,9 +44,9 @@ from typing import Callable, Sequence
 import torch
 from tensordict import TensorDict
 
-from agents.checkpoint import save_policy
+from agents.checkpoint import action_settings, save_policy
 from agents.maddpg import AgentLayout, Maddpg, TransitionBuilder
-from agents.training.curves import EPISODE_METRICS, CurveLog
+from agents.training.curves import EPISODE_METRICS, REWARD_TERMS, CurveLog
 from agents.training.envpool import EnvPool
 from isac_cosim import __version__
 from isac_cosim.config import Config, dump_config, load_config, to_dict
@@ -55,7 +55,7 @@ from isac_cosim.errors import UserError
 
 STATE_FORMAT = "isac-cosim/train-v1"
 LATEST = "LATEST"
-SHORT_LEARNERS = ("cav_short", "rsu")
+SHORT_LEARNERS = ("rsu",)
 LONG_LEARNERS = ("cav_long",)
 
 
@@ -71,6 +71,9 @@ class TrainSetup:
     device: str
     resume: bool
     argv: tuple[str, ...] = ()
+    warm_start: Path | None = None
+    """A training state (``state.pt``, or a folder holding one) to start from: networks, optimisers, normalisers,
+    noise and counters, no replay buffers (a warm restart on another machine)."""
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -88,9 +91,18 @@ def config_differences(a: Config, b: Config) -> list[tuple[str, object, object]]
 
 
 def resolve(scenario: str, config_path: str | None, overrides: Sequence[str], route_files: Sequence[str] | None,
-            out: str, steps: int, resume: bool, device: str, argv: Sequence[str] = ()) -> TrainSetup:
+            out: str, steps: int, resume: bool, device: str, argv: Sequence[str] = (),
+            warm_start: str | None = None) -> TrainSetup:
     """Check the arguments and resolve the configuration (on ``--resume``: the run's ``config.yaml``, which an
     explicit ``--config``/``--set`` must not contradict). Raises UserError/ConfigError with one-line messages."""
+    if warm_start is not None:
+        if resume:
+            raise UserError("--warm-start and --resume: give one (--resume continues a run directory bit for bit, "
+                            "--warm-start starts a new one from a training state)")
+        ws = Path(warm_start)
+        ws = ws / "state.pt" if ws.is_dir() else ws
+        if not ws.is_file():
+            raise UserError(f"--warm-start {warm_start}: no training state (state.pt) there")
     if steps <= 0:
         raise UserError(f"--steps: expected a positive number of environment steps, got {steps}")
     if device not in ("cpu", "cuda"):
@@ -115,7 +127,7 @@ def resolve(scenario: str, config_path: str | None, overrides: Sequence[str], ro
         if (out_dir / "checkpoints" / LATEST).exists():
             raise UserError(f"{out_dir}: already holds a training run; use --resume to continue it or another --out")
     return TrainSetup(Path(scenario), config, tuple(route_files) if route_files else None, out_dir, int(steps),
-                      device, resume, tuple(argv))
+                      device, resume, tuple(argv), ws if warm_start is not None else None)
 
 
 def _sha256(path: Path) -> str:
@@ -206,6 +218,8 @@ class Trainer:
             resume_step = self._load_checkpoint()
         else:
             dump_config(self.config, out / "config.yaml")
+            if self.setup.warm_start is not None:
+                self._warm_start(self.setup.warm_start)
         self._write_manifest()
         self.log = CurveLog(out, list(self.agent.learners), self.short_slot_s, resume_step)
         self.pool = self._given_pool or EnvPool(self.setup.scenario, self.config, self.n_workers,
@@ -237,6 +251,9 @@ class Trainer:
         if self.setup.resume:
             man.setdefault("resumes", []).append({"at_step": self.frames, "utc": now,
                                                   "command": list(self.setup.argv or sys.argv)})
+        if self.setup.warm_start is not None and not self.setup.resume:
+            man["warm_start"] = {"from": str(self.setup.warm_start), "at_step": self.frames,
+                                 "episode": self.episode}
         path.write_text(json.dumps(man, indent=2))
 
     # ------------------------------------------------------------------------------------------ loop
@@ -277,6 +294,7 @@ class Trainer:
         self.active = torch.ones(self.n_workers, dtype=torch.bool)
         self.in_episode = True
         self.builder.reset()
+        self.agent.reset_noise()
         self.action_log = []
         self._reset_episode_stats()
 
@@ -289,6 +307,7 @@ class Trainer:
         self.agent.observe(obs["cav", "observation"], live, obs["rsu", "observation"][active])
         cav_a, rsu_a = self.agent.act(obs["cav", "observation"], live, obs["rsu", "observation"], phase_long,
                                       explore=True)
+        self._last_phase_long = phase_long
         self.action_log.append((cav_a.clone(), rsu_a.clone()))
         self.builder.begin(obs, cav_a, rsu_a, phase_long, active)
         nxt = self.pool.step(cav_a, rsu_a)
@@ -311,15 +330,24 @@ class Trainer:
                 self.agent.update(names)
 
     def _account(self, nxt: TensorDict, live: torch.Tensor, active: torch.Tensor) -> None:
-        cav_r = nxt["cav", "reward"].squeeze(-1) * live
+        """Reward statistics: CAV rewards per long-term transition (set on the steps that close a long-term slot,
+        for the slots live when it opened), with their terms; RSU rewards per agent and step."""
+        closing = live & nxt["closes_long"][:, None]
+        cav_r = nxt["cav", "reward"].squeeze(-1) * closing
+        terms = (nxt["cav", "reward_terms"] * closing.unsqueeze(-1)).sum((0, 1))
         rsu_r = nxt["rsu", "reward"].squeeze(-1) * active[:, None]
+        if self._last_phase_long:
+            self.window["clip"] += int((nxt["cav", "risky"] & live).sum())
+            self.window["decisions"] += int(live.sum())
         for stats in (self.window, self.ep_stats):
             stats["cav_sum"] += float(cav_r.sum())
-            stats["cav_n"] += int(live.sum())
+            stats["cav_n"] += int(closing.sum())
             stats["rsu_sum"] += float(rsu_r.sum())
             stats["rsu_n"] += int(active.sum()) * rsu_r.shape[1]
+        for k, name in enumerate(REWARD_TERMS):
+            self.window[f"r_{name}"] = self.window.get(f"r_{name}", 0.0) + float(terms[k])
         self.ep_worker["cav_sum"] += cav_r.sum(1).double()
-        self.ep_worker["cav_n"] += live.sum(1).double()
+        self.ep_worker["cav_n"] += closing.sum(1).double()
         self.ep_worker["rsu_sum"] += rsu_r.sum(1).double()
         self.ep_worker["rsu_n"] += active.double() * rsu_r.shape[1]
 
@@ -344,7 +372,8 @@ class Trainer:
         self.action_log = []
 
     def _reset_window(self) -> None:
-        self.window = {"cav_sum": 0.0, "cav_n": 0, "rsu_sum": 0.0, "rsu_n": 0}
+        self.window = {"cav_sum": 0.0, "cav_n": 0, "rsu_sum": 0.0, "rsu_n": 0, "clip": 0, "decisions": 0,
+                       **{f"r_{name}": 0.0 for name in REWARD_TERMS}}
 
     def _reset_episode_stats(self) -> None:
         self.ep_stats = {"cav_sum": 0.0, "cav_n": 0, "rsu_sum": 0.0, "rsu_n": 0}
@@ -359,6 +388,9 @@ class Trainer:
                "noise_std": round(self.agent.noise_std, 6),
                "cav_reward": win["cav_sum"] / win["cav_n"] if win["cav_n"] else None,
                "rsu_reward": win["rsu_sum"] / win["rsu_n"] if win["rsu_n"] else None}
+        for name in REWARD_TERMS:
+            row[f"cav_r_{name}"] = win.get(f"r_{name}", 0.0) / win["cav_n"] if win["cav_n"] else None
+        row["shield_active_rate"] = win["clip"] / win["decisions"] if win.get("decisions") else None
         for name, learner in self.agent.learners.items():
             row.update({f"{name}_updates": learner.updates, f"{name}_buffer": len(learner),
                         f"{name}_loss_value": learner.last.get("loss_value"),
@@ -377,9 +409,8 @@ class Trainer:
     # ------------------------------------------------------------------------------------------ checkpoints
     def _policy_file(self, path: Path) -> None:
         heads = self.agent.policy_heads()
-        agents = self.config.agents
-        save_policy(path, self.env_layout, heads["hidden"], heads["cav"], heads["rsu"], agents.cav_action,
-                    agents.residual_accel_mps2, heads["obs_norm"],
+        save_policy(path, self.env_layout, heads["hidden"], heads["cav"], heads["rsu"],
+                    action_settings(self.config.agents), heads["obs_norm"],
                     {"kind": "maddpg", "trainer": "isac-cosim train", "steps": self.frames, "episodes": self.episode,
                      "seed": self.config.seed, "scenario": str(self.setup.scenario)})
 
@@ -409,14 +440,16 @@ class Trainer:
                  "ep_worker": {k: v.clone() for k, v in self.ep_worker.items()}, "last_episode": self.last_episode,
                  "config": to_dict(self.config), "layout": dataclasses.asdict(self.env_layout),
                  "scenario": str(self.setup.scenario), "buffers": self.config.train.save_buffers,
-                 "buffer_sizes": {name: len(learner) for name, learner in self.agent.learners.items()}}
+                 "buffer_sizes": {name: len(buf) for learner in self.agent.learners.values()
+                                  for name, buf in learner.buffers().items()}}
         torch.save(state, tmp / "state.pt")
         if self.config.train.save_buffers:
             (tmp / "buffers").mkdir(exist_ok=True)
-            for name, learner in self.agent.learners.items():
+            for learner in self.agent.learners.values():
                 learner.flush()
-                if len(learner.buffer):  # an empty (uninitialised) storage has nothing to write
-                    learner.buffer.dumps(tmp / "buffers" / name)
+                for name, buf in learner.buffers().items():
+                    if len(buf):  # an empty (uninitialised) storage has nothing to write
+                        buf.dumps(tmp / "buffers" / name)
         self._policy_file(tmp / "policy.pt")
         shutil.rmtree(final, ignore_errors=True)
         tmp.rename(final)
@@ -451,14 +484,15 @@ class Trainer:
         except (KeyError, TypeError, RuntimeError, ValueError) as exc:
             raise UserError(f"{path}: damaged checkpoint ({str(exc).splitlines()[0][:160]})") from None
         if state["buffers"]:
-            for name, learner in self.agent.learners.items():
-                if not state["buffer_sizes"].get(name):
-                    continue
-                try:
-                    learner.buffer.loads(folder / "buffers" / name)
-                except Exception as exc:  # missing or torn memmap files
-                    raise UserError(f"{folder / 'buffers' / name}: damaged replay buffer "
-                                    f"({type(exc).__name__})") from None
+            for learner in self.agent.learners.values():
+                for name, buf in learner.buffers().items():
+                    if not state["buffer_sizes"].get(name):
+                        continue
+                    try:
+                        buf.loads(folder / "buffers" / name)
+                    except Exception as exc:  # missing or torn memmap files
+                        raise UserError(f"{folder / 'buffers' / name}: damaged replay buffer "
+                                        f"({type(exc).__name__})") from None
         else:
             print(f"isac-cosim: warning: {path} holds no replay buffers (train.save_buffers: false): training goes "
                   "on with empty buffers, not bit for bit", file=sys.stderr)
@@ -476,8 +510,34 @@ class Trainer:
         self._session_start_frames = self.frames
         return self.frames
 
-    def _check_compatible(self, path: Path, state: dict) -> None:
-        """Refuse a checkpoint whose spaces or configuration differ from this run's, naming the first mismatch."""
+    def _warm_start(self, path: Path) -> None:
+        """Start from a training state without its replay buffers (module docstring): the agent's networks,
+        target networks, optimisers, normalisers and noise, the counters and the RNG state; the episode that was
+        running is abandoned and the next one starts. The configuration may differ in ``train.*`` only."""
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as exc:  # a truncated or overwritten file: torch raises many kinds
+            raise UserError(f"{path}: damaged training state, not readable ({type(exc).__name__})") from None
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+            raise UserError(f"{path}: not a training state (expected format {STATE_FORMAT!r})")
+        try:
+            self._check_compatible(path, state, ignore=("train.",))
+            self.agent.load_state_dict(state["agent"])
+        except (KeyError, TypeError, RuntimeError, ValueError) as exc:
+            raise UserError(f"{path}: damaged training state ({str(exc).splitlines()[0][:160]})") from None
+        torch.set_rng_state(state["rng"])
+        self.frames, self.iteration = int(state["frames"]), int(state["iteration"])
+        self.episode = int(state["episode"]) + (1 if state["in_episode"] else 0)
+        self.in_episode = False
+        self.last_checkpoint_frames = self.frames
+        self._session_start_frames = self.frames
+        self.last_episode = state.get("last_episode", {})
+        print(f"isac-cosim: warm start from {path} at step {self.frames}, episode {self.episode}: networks, "
+              "optimisers, normalisers and counters restored; the replay buffers start empty", file=sys.stderr)
+
+    def _check_compatible(self, path: Path, state: dict, ignore: tuple[str, ...] = ()) -> None:
+        """Refuse a checkpoint whose spaces or configuration differ from this run's, naming the first mismatch
+        (keys starting with one of ``ignore`` may differ)."""
         saved_layout = state["layout"]
         for key, have in dataclasses.asdict(self.env_layout).items():
             if saved_layout.get(key) != have:
@@ -487,6 +547,8 @@ class Trainer:
         saved = _flat(state["config"])
         now = _flat(to_dict(self.config))
         for key in sorted(set(saved) | set(now)):
+            if key.startswith(ignore) if ignore else False:
+                continue
             if saved.get(key) != now.get(key):
                 raise UserError(f"{path}: checkpoint trained with {key} = {saved.get(key)!r}, this run has "
                                 f"{now.get(key)!r}")

@@ -6,8 +6,8 @@
 | API | PettingZoo ``ParallelEnv`` (1.27); TorchRL ``EnvBase`` in ``isac_cosim.env.torchrl`` |
 | Agents | ``cav_0 … cav_{N−1}`` (slots bound to SUMO ids at departure, released at arrival, never revived), \
 ``rsu_0 … rsu_{R−1}`` |
-| Action shape | CAV (2 + C,), RSU (2·S,) — float32 Box(−1, 1), rescaled inside |
-| Observation shape | CAV (11 + 8 + 6·n_slots + 5·C,), RSU (6·S + 2,) — float32 |
+| Action shape | CAV (2,), RSU (2·S,) — float32 Box(−1, 1): residuals on the base policy (MODEL 14.2) |
+| Observation shape | CAV (14 + 8 + 6·n_slots + 5·C,), RSU (6·S + 2,) — float32 |
 | Time scales | one step = one short-term slot δ; (u, α) applied on the ``long`` phase (first slot of Δ) |
 | Defaults | C = 8 candidates, n_slots = 4, S = 8, T = 10, δ = 10 ms |
 | Version | v0 (isac-cosim 0.1) |
@@ -15,7 +15,9 @@
 ``parallel_env(scenario, config=None, **overrides)`` is the public constructor: ``overrides`` are
 ``section__key=value`` config overrides (e.g. ``time__duration_s=20``) or the keywords ``route_files``,
 ``duration_s``, ``n_cav_slots``, ``isolate`` (run SUMO in a child process; default: only when this process
-already runs one). The observation, action, reward and phase conventions are documented in ``env/core.py``.
+already runs one), ``base_policy`` (the baseline the actions are residuals on, e.g.
+``agents.policy.make_policy("ttc", config)``; default: the built-in ``none``). The observation, action, reward
+and phase conventions are documented in ``env/core.py``.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from typing import Any
 
 from isac_cosim.config import Config, load_config, to_dict
 
-ENV_KEYWORDS = ("route_files", "duration_s", "n_cav_slots", "isolate")
+ENV_KEYWORDS = ("route_files", "duration_s", "n_cav_slots", "isolate", "base_policy")
 
 
 def parallel_env(scenario: str | Path, config: Config | str | Path | None = None, **overrides: Any):

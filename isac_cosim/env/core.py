@@ -13,39 +13,42 @@ for good when they arrive; ``rsu_0 … rsu_{R−1}`` are always present. N is ``
 an upper estimate of the CAVs departing before the episode ends (:func:`estimate_cav_slots`). CAVs that find no
 free slot are driven by the heuristic CTH controller and make no requests (``info["unbound_cavs"]``).
 
-Actions (float32 ``Box(−1, 1)``, rescaled inside; values outside are clipped and counted in
-``info["clipped"]``):
+Base policy (MODEL 14.2). A learned policy rides on a heuristic baseline (``agents.base_policy``, passed in as a
+:class:`~isac_cosim.sim.types.Policy`; without one, :class:`OnboardController`, which is the ``none`` baseline):
+its controller drives, its requests, V2X subscriptions and radio plan are used, and the actions are residuals on
+them, so a zero action reproduces that baseline exactly (step-0 identity).
 
-* CAV, 2 + C: (a₀, a₁) set (u, α). With ``agents.cav_action: residual`` (default) they are residuals on the
-  heuristic controller, u = u_ctrl + a₀·Δu_max (``agents.residual_accel_mps2``) and α = α_lane + a₁·α_max, both
-  clipped to their MODEL 7 bounds, so a zero action drives like the heuristic policies; with ``direct``
-  u ∈ [accel_min, accel_max] is an affine map of a₀ and α = a₁·α_max. Then one score per candidate slot;
-  candidate c is requested iff its score > 0, and if the requests exceed the slot's RU-streams the highest
-  scores win (``planning.budgeted``). CAVs subscribe to their leader's broadcast when the leader is a CAV.
-* RSU, 2·S: for each of its S observed vehicles a steering offset a·(1/M) in direction cosine around the
-  predicted direction (angle-MRT, ±half the main-lobe half-width) and a per-RU power share (a + 1)/2 of P_r/K.
-  The S vehicles are those the RSU served in the previous short-term slot (most RUs first); a vehicle it serves
-  now without having listed it gets the default beam (no offset, full power).
+Actions (float32 ``Box(−1, 1)``; values outside are clipped and counted in ``info["clipped"]``):
+
+* CAV, 2: (a₀, a₁). With ``agents.cav_action: residual`` (default) a₀ is the shielded residual of MODEL 14.2 on the
+  base's acceleration (``control/shield.py``: Δ = a₀·Δ⁺ or a₀·Δ⁻, a positive Δ bounded by the RSS shield on the
+  CAV's own knowledge, the emergency rule overriding) and a₁ a steering residual on lane keeping, used only with
+  ``agents.steer_residual`` (bounded so that the steady offset stays within ``agents.steer_offset_max_m``); with
+  ``direct`` (the paper's, unshielded, for comparison only) u ∈ [accel_min, accel_max] and α = a₁·α_max are
+  affine maps. Applied on the ``long`` phase; ignored on the others. What was executed, in action units, is
+  :attr:`EnvCore.cav_executed` (what a replay buffer stores).
+* RSU, 2·S: for each of its S observed vehicles a steering offset a·(1/M) in direction cosine around the base
+  plan's direction (angle-MRT) and a per-RU power share 1 + min(a, 0) of P_r/K (a = 0: the base plan exactly).
+  The S vehicles are those the RSU served in the previous short-term slot (most RUs first).
 
 Observations (float32; all features scaled to O(1), VoI as bits/10 (:func:`voi_feature`); see
 :func:`cav_feature_names`, :func:`rsu_feature_names`):
 
-* CAV: own state and its spacing/velocity errors from its own view; its leader estimate with uncertainty and
+* CAV: own state and its spacing/velocity errors from its own view; the base controller's command u_ctrl, its
+  emergency flag and the shield's current bound on Δ (as a share of Δ⁺); its leader estimate with uncertainty and
   source; the compact augmented state (MODEL 8: the VoI-selected candidates, ordered by VoI, from what the CAV
   knows of them, masked when empty); the candidate set (validity, distance, ahead, age of information, VoI).
 * RSU: for each of its S observed vehicles the predicted direction cosine, distance, role, last SINR and RUs.
 
-Rewards (weights ``agents.reward``):
-
-* CAV: w_ttc·min(Ξ, Ξ_cap)/Ξ_cap − w_risk·1[Ξ < Ξ_th] − w_spacing·|e|/d − w_velocity·|ẽ|/10
-  − collision_penalty·1[collision]; from the ground truth of the slot. Without a leader: w_ttc.
-* RSU: −w_crb·mean over its sensed pairs of [log₁₀(1 + CRB_θ/σ_θ,floor²) + log₁₀(1 + CRB_d/σ_d,floor²)]
-  − w_rate·(deliveries to CAVs in its clusters that failed the rate constraint in the slot).
+Rewards (``env/rewards.py``; weights ``agents.reward``). CAV: one reward per long-term transition, computed on the
+truth at τ + 1 after SUMO has executed the action of τ (MODEL 14.1), returned on the step that closes the
+long-term slot (0 on the others). A CAV in a collision in that step is terminated for that transition; a CAV that
+leaves the network is truncated (``StepResult.cav_left``: it has no state at τ + 1, so no transition is formed).
+RSU: every short-term slot, from that slot's radio outcome.
 """
 
 from __future__ import annotations
 
-import math
 import weakref
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -55,22 +58,28 @@ import numpy as np
 
 from isac_cosim.config import Config
 from isac_cosim.control.controller import heuristic_controls
-from isac_cosim.sim.loop import CoSimulation
-from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, Controls, LongTermView
+from isac_cosim.control.planning import default_radio_plan
+from isac_cosim.control.shield import ResidualCommand, shielded_residual, steer_residual_bound_rad
+from isac_cosim.env.rewards import TERMS, cav_rewards, rsu_rewards
 from isac_cosim.errors import UserError
 from isac_cosim.radio.geometry import distance_and_cosine
-from isac_cosim.safety import desired_gap_m, spacing_error_m
-from isac_cosim.voi import compact_state
-from isac_cosim.control.planning import budgeted, default_radio_plan, leader_subscription
+from isac_cosim.safety import spacing_error_m
+from isac_cosim.sim.loop import CoSimulation
+from isac_cosim.sim.types import (SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, Controls, LongTermView, Policy, RadioPlan,
+                                  ShortTermView)
 from isac_cosim.traffic.setup import PreparedRun, expected_cav_departures, make_backend, prepare
+from isac_cosim.voi import compact_state
 
 SERVED_SLOTS = 8
 """S, vehicles per RSU observation/action."""
-_PER_SLOT = slice(7, 11)
-"""CAV observation columns that change every short-term slot: last rate, pending items, phase, slot fraction."""
+CAV_ACTION_DIM = 2
+"""(a₀, a₁): the CAV's acceleration residual and steering residual (module docstring)."""
 
 OWN_FEATURES = ("speed", "accel", "lateral_offset", "heading_rel", "free_speed", "spacing_error",
-                "velocity_error", "last_rate", "pending_items", "phase_long", "slot_fraction")
+                "velocity_error", "u_ctrl", "emergency", "shield_bound", "last_rate", "pending_items", "phase_long",
+                "slot_fraction")
+_PER_SLOT = slice(OWN_FEATURES.index("last_rate"), OWN_FEATURES.index("slot_fraction") + 1)
+"""CAV observation columns that change every short-term slot: last rate, pending items, phase, slot fraction."""
 LEADER_FEATURES = ("known", "gap", "gap_std", "speed", "speed_std", "accel_known", "accel", "age")
 COMPACT_FEATURES = ("mask", "along", "lateral", "speed", "age", "voi")
 CANDIDATE_FEATURES = ("valid", "distance", "ahead", "age", "voi")
@@ -97,7 +106,7 @@ def rsu_feature_names() -> list[str]:
 def layout_dims(config: Config) -> dict[str, int]:
     """The observation/action sizes a configuration gives (what a checkpoint must match)."""
     c, k = config.agents.n_candidates, config.voi.n_slots
-    return {"cav_obs_dim": len(cav_feature_names(k, c)), "cav_act_dim": 2 + c,
+    return {"cav_obs_dim": len(cav_feature_names(k, c)), "cav_act_dim": CAV_ACTION_DIM,
             "rsu_obs_dim": len(rsu_feature_names()), "rsu_act_dim": 2 * SERVED_SLOTS, "n_candidates": c,
             "n_slots": k}
 
@@ -118,17 +127,79 @@ class Layout:
 
 @dataclass
 class StepResult:
+    """What one short-term step returned, arrays over the N CAV slots and R RSUs.
+
+    cav_reward:      (N,) the long-term transition's reward (MODEL 14.1), nonzero only on the step that closes the
+                     long-term slot
+    reward_terms:    (N, 4) its weighted terms, columns :data:`isac_cosim.env.rewards.TERMS`
+    rsu_reward:      (R,) this slot's RSU rewards
+    cav_terminated:  (N,) a collision in the step τ → τ + 1 ended this transition (no bootstrap)
+    cav_left:        (N,) the CAV left the network in the step (truncated: no transition is formed)
+    truncated:       the episode ended
+    phase_long:      this step was the first short-term slot of a long-term slot
+    clipped:         action entries outside [−1, 1]
+    closes_long:     this step closed a long-term slot (the CAV rewards are set)
+    """
+
     cav_reward: np.ndarray
+    reward_terms: np.ndarray
     rsu_reward: np.ndarray
     cav_terminated: np.ndarray
+    cav_left: np.ndarray
     truncated: bool
     phase_long: bool
     clipped: int
+    closes_long: bool = False
 
 
 def estimate_cav_slots(run: PreparedRun) -> int:
     """An upper estimate of the CAVs that depart before the episode ends (warm-up included), from the demand."""
-    return max(1, int(math.ceil(1.1 * expected_cav_departures(run))) + 4)
+    return max(1, int(np.ceil(1.1 * expected_cav_departures(run))) + 4)
+
+
+class OnboardController:
+    """The default base policy: the MODEL 7.4 controller on the CAV's own knowledge, no requests, no V2X, the
+    default radio plan (the ``none`` baseline of MODEL 12; ``agents/baselines.py`` holds the others)."""
+
+    name = "none"
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    def __init__(self, config: Config) -> None:
+        self.config = config
+
+    def long_term(self, view: LongTermView) -> Controls:
+        u, alpha, emergency = heuristic_controls(view, self.config)
+        return Controls(u, alpha, None, emergency)
+
+    def requests(self, view: ShortTermView) -> np.ndarray:
+        return np.zeros(view.candidates.rows.shape, bool)
+
+    def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
+        return default_radio_plan(view, requests)
+
+
+@dataclass
+class ResidualActivity:
+    """Counters of the residual's activity over a run (MODEL 14.6): long-term CAV decisions of bound slots, the sum
+    of |Δ| executed, the decisions where the shield cut a positive Δ and where the emergency rule overrode."""
+
+    decisions: int = 0
+    abs_delta_sum_mps2: float = 0.0
+    shield_clipped: int = 0
+    emergency: int = 0
+
+    def add(self, cmd: ResidualCommand) -> None:
+        self.decisions += int(cmd.delta_mps2.size)
+        self.abs_delta_sum_mps2 += float(np.abs(cmd.delta_mps2).sum())
+        self.shield_clipped += int(np.count_nonzero(cmd.clipped))
+        self.emergency += int(np.count_nonzero(cmd.emergency))
+
+    def summary(self) -> dict[str, float | int]:
+        n = max(self.decisions, 1)
+        return {"residual_decisions": self.decisions, "residual_mean_abs_mps2": self.abs_delta_sum_mps2 / n,
+                "shield_clip_rate": self.shield_clipped / n, "emergency_rate": self.emergency / n}
 
 
 class EnvCore:
@@ -136,9 +207,18 @@ class EnvCore:
 
     def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
                  duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None,
-                 observers: Sequence = ()):
+                 observers: Sequence = (), base_policy: Policy | None = None):
+        """``base_policy``: the baseline the actions are residuals on (``agents.policy.make_policy(
+        config.agents.base_policy, config)``); None: :class:`OnboardController`, which requires
+        ``agents.base_policy: none`` (the environment layer cannot build the other baselines)."""
         self.config = config or Config()
         self.observers = list(observers)
+        if base_policy is None:
+            if self.config.agents.base_policy != "none":
+                raise UserError(f"agents.base_policy = {self.config.agents.base_policy!r}: pass the policy object "
+                                "(base_policy=agents.policy.make_policy(name, config)); only 'none' is built in")
+            base_policy = OnboardController(self.config)
+        self.base = base_policy
         self.run = prepare(scenario, self.config, route_files, policy="env", duration_s=duration_s)
         if self.run.duration_s is None:
             raise UserError(f"{self.run.scenario.sumocfg}: the environment needs an episode length: set "
@@ -158,8 +238,15 @@ class EnvCore:
         """(N, 2) position of each bound CAV slot at the start of the long-term slot (0 for free slots). For
         centralised critics that pick each agent's nearest neighbours during training; never an actor input."""
         self.cav_done = np.zeros(n_cav, bool)
+        """(N,) the slot's vehicle has left the network (the slot is released for good)."""
+        self.cav_executed = np.zeros((n_cav, CAV_ACTION_DIM), np.float32)
+        """(N, 2) the CAV actions executed in the current long-term slot, in action units (the shielded residual;
+        0 where the emergency rule overrode), set on the ``long`` phase."""
+        self.cav_risky = np.zeros(n_cav, bool)
+        """(N,) the shield cut the residual, or the emergency rule fired, in the current long-term slot."""
         self.slot_vehicle: list[str | None] = [None] * n_cav
         self.clipped_total = 0
+        self.activity = ResidualActivity()
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def reset(self, seed: int | None = None) -> None:
@@ -172,7 +259,7 @@ class EnvCore:
         cfg = self.config
         run = replace(self.run, config=replace(cfg, seed=self._seed))
         backend = make_backend(run, isolate=self.isolate)
-        self.sim = CoSimulation(backend, self.run.rsus, run.config, _EnvDriven(), self.observers,
+        self.sim = CoSimulation(backend, self.run.rsus, run.config, self.base, self.observers,
                                 road_map=self.run.scenario.road_map)
         self._finalizer = weakref.finalize(self, backend.close)
         self.sim.stop_when_empty = False  # an episode has a fixed length; empty slots count as steps
@@ -185,17 +272,19 @@ class EnvCore:
         self.cav_done[:] = False
         self.cav_obs[:] = 0.0
         self.cav_pos_m[:] = 0.0
+        self.cav_executed[:] = 0.0
+        self.cav_risky[:] = False
         self.rsu_obs[:] = 0.0
         self.t = 0
         self.unbound = 0
+        self.activity = ResidualActivity()
         self._served = _Served.empty()
         self._n_steps_total = int(round(self.run.duration_s / self.sim.long_slot_s)) * self.n_short
         self._steps = 0
         self.view = self.sim.prepare_long()
         self.finished = self.view is None
         if not self.finished:
-            self._bind(self.view)
-            self._long_features(self.view)
+            self._open_long(self.view)
         self._short_features()
 
     def close(self) -> None:
@@ -228,9 +317,20 @@ class EnvCore:
         self.cav_pos_m[slots] = 0.0
         return slots
 
+    def _open_long(self, view: LongTermView) -> None:
+        """Start long-term slot τ: bind CAVs, ask the base policy for its controls (as ``CoSimulation.step`` does,
+        before any request), the shield's bounds, and the observation's long-term part."""
+        self._bind(view)
+        self._base_controls = self.base.long_term(view)
+        c = self._base_controls
+        zero = np.zeros(view.cav_rows.size)
+        self._shield = shielded_residual(view, c.u_mps2, c.emergency if c.emergency is not None else zero.astype(bool),
+                                         zero, self.config)
+        self._long_features(view)
+
     # ------------------------------------------------------------------------------------------ step
     def step(self, cav_action: np.ndarray, rsu_action: np.ndarray) -> StepResult:
-        """Advance one short-term slot. Actions: (N, 2 + C) and (R, 2·S), float, nominally in [−1, 1]."""
+        """Advance one short-term slot. Actions: (N, 2) and (R, 2·S), float, nominally in [−1, 1]."""
         lay = self.layout
         cav_action = _as_actions("cav", cav_action, (lay.n_cav, lay.cav_act_dim))
         rsu_action = _as_actions("rsu", rsu_action, (lay.n_rsu, lay.rsu_act_dim))
@@ -241,141 +341,136 @@ class EnvCore:
         self.clipped_total += clipped
         sim = self.sim
         cav_reward = np.zeros(lay.n_cav, np.float32)
-        rsu_reward = np.zeros(lay.n_rsu, np.float32)
+        terms = np.zeros((lay.n_cav, len(TERMS)), np.float32)
         terminated = np.zeros(lay.n_cav, bool)
+        left = np.zeros(lay.n_cav, bool)
         if self.finished or sim is None:
-            return StepResult(cav_reward, rsu_reward, terminated, True, False, clipped)
+            return StepResult(cav_reward, terms, np.zeros(lay.n_rsu, np.float32), terminated, left, True, False,
+                              clipped)
         view = self.view
         phase_long = self.t == 0
         if phase_long:
             sim.commit_long(self._controls(view, cav_action))
         short = sim.prepare_short(self.t)
-        scores = np.full(view.candidates.rows.shape, -np.inf)
-        bound = self._cav_slot >= 0
-        if bound.any():
-            s = cav_action[self._cav_slot[bound], 2:]
-            scores[bound] = np.where(s > 0, s, -np.inf)
-        requests = budgeted(scores, short)
-        plan = default_radio_plan(short, requests)
+        base = self.base
+        requests = base.requests(short)
+        plan = base.radio_plan(short, np.asarray(requests, bool) & (short.candidates.rows >= 0))
         plan = self._beams(plan, short, rsu_action)
         sim.commit_short(requests, plan)
-        cav_reward[:], rsu_reward[:] = self._rewards(short)
+        rsu_reward = self._rsu_rewards().astype(np.float32)
         self._steps += 1
         self.t += 1
-        if self.t == self.n_short:
+        closes = self.t == self.n_short
+        if closes:
             self.t = 0
             sim.finish_long()
             snap = sim.snapshot
-            gone = self._release(snap.events.arrived)
-            terminated[gone] = True
-            self._collisions = {v for c in snap.events.collisions for v in c[:2]}
+            acted = self._cav_slot >= 0
+            ids = np.asarray(view.cav_ids, dtype=object)[acted]
+            slots = self._cav_slot[acted]
+            rows = snap.index_of(ids.tolist()) if ids.size else np.zeros(0, np.int64)
+            here = rows >= 0
+            collided_ids = {v for c in snap.events.collisions for v in c[:2]}
+            hit = np.array([v in collided_ids for v in ids[here].tolist()], bool)
+            r = cav_rewards(snap, rows[here], hit, self.config)
+            cav_reward[slots[here]] = r.total
+            terms[slots[here]] = r.matrix
+            terminated[slots[here]] = hit
+            left[slots[~here]] = True
+            self._release(snap.events.arrived)
             self.view = sim.prepare_long() if self._steps < self._n_steps_total else None
             if self.view is None:
                 self.finished = True
             else:
-                self._bind(self.view)
                 self._remap_served(self.view)
-                self._long_features(self.view)
+                self._open_long(self.view)
         truncated = self.finished or self._steps >= self._n_steps_total
         if truncated:
             self.finished = True
         self._short_features()
-        return StepResult(cav_reward, rsu_reward, terminated, truncated, phase_long, clipped)
+        return StepResult(cav_reward, terms, rsu_reward, terminated, left, truncated, phase_long, clipped, closes)
 
-    def _controls(self, view: LongTermView, action: np.ndarray | None) -> Controls:
-        """(u, α) of every CAV: the action of bound slots (residual on, or instead of, the heuristic controller,
-        ``agents.cav_action``), the heuristic controller elsewhere (everywhere if ``action`` is None). The controller's
-        emergency braking (MODEL 7.4) overrides a residual; a direct action cannot brake beyond ``accel_min``."""
+    def _controls(self, view: LongTermView, action: np.ndarray) -> Controls:
+        """(u, α) of every CAV for the long-term slot: the base's controls, with the bound slots' actions applied as
+        the shielded residual (``agents.cav_action: residual``) or instead of them (``direct``). Records the executed
+        actions (:attr:`cav_executed`) and the residual's activity."""
         cfg = self.config
-        dyn = cfg.traffic.dynamics
-        u, alpha, emergency = heuristic_controls(view, cfg)
-        bound = self._cav_slot >= 0 if action is not None else np.zeros(view.cav_rows.size, bool)
-        a = action[self._cav_slot[bound]] if action is not None else np.zeros((0, 2))
-        if cfg.agents.cav_action == "residual":
-            residual = np.clip(u[bound] + a[:, 0] * cfg.agents.residual_accel_mps2, dyn.accel_min_mps2,
-                               dyn.accel_max_mps2)
-            u[bound] = np.where(emergency[bound], u[bound], residual)
-            alpha[bound] = np.clip(alpha[bound] + a[:, 1] * dyn.steer_max_rad, -dyn.steer_max_rad, dyn.steer_max_rad)
+        agents, dyn = cfg.agents, cfg.traffic.dynamics
+        base = self._base_controls
+        u = np.array(base.u_mps2, float, copy=True)
+        alpha = np.array(base.alpha_rad, float, copy=True)
+        emergency = (np.zeros(u.size, bool) if base.emergency is None
+                     else np.array(base.emergency, bool, copy=True))
+        bound = self._cav_slot >= 0
+        slots = self._cav_slot[bound]
+        a = action[slots]
+        self.cav_executed[:] = 0.0
+        self.cav_risky[:] = False
+        if agents.cav_action == "residual":
+            cmd = shielded_residual(view, u[bound], emergency[bound], a[:, 0], cfg)
+            u[bound] = cmd.u_mps2
+            ex0 = np.where(cmd.delta_mps2 >= 0, cmd.delta_mps2 / agents.residual_up_mps2,
+                           cmd.delta_mps2 / agents.residual_down_mps2)
+            self.cav_executed[slots, 0] = ex0
+            self.cav_risky[slots] = cmd.clipped | cmd.emergency
+            self.activity.add(cmd)
+            if agents.steer_residual:
+                lim = steer_residual_bound_rad(view.snapshot.speed_mps[view.cav_rows[bound]], cfg)
+                new = np.clip(alpha[bound] + a[:, 1] * lim, -dyn.steer_max_rad, dyn.steer_max_rad)
+                self.cav_executed[slots, 1] = np.where(lim > 0, (new - alpha[bound]) / np.maximum(lim, 1e-12), 0.0)
+                alpha[bound] = new
         else:
             u[bound] = dyn.accel_min_mps2 + (a[:, 0] + 1.0) * 0.5 * (dyn.accel_max_mps2 - dyn.accel_min_mps2)
             alpha[bound] = a[:, 1] * dyn.steer_max_rad
             emergency = emergency & ~bound
-        return Controls(u, alpha, leader_subscription(view), emergency)
+            self.cav_executed[slots] = a
+        if not bound.any():
+            return base
+        return Controls(u, alpha, base.subscribe, emergency)
 
     def heuristic_cav_action(self) -> np.ndarray:
-        """The CAV actions (N, 2 + C) that reproduce the heuristic controller: (u, α) of the CTH controller and lane
-        keeping (MODEL 7) in action units (zeros with ``agents.cav_action: residual``, where the actor's (a₀, a₁)
-        are added to that controller), request scores 0 (no requests; fill columns 2: to request). A reference
-        for trainers (behaviour cloning, sanity checks) and for ``scripts/bench_env.py``."""
+        """The CAV actions (N, 2) that reproduce the base policy: zeros with ``agents.cav_action: residual``; with
+        ``direct``, the base controller's (u, α) in action units. A reference for trainers and for
+        ``scripts/bench_env.py``."""
         lay = self.layout
         out = np.zeros((lay.n_cav, lay.cav_act_dim), np.float32)
         view = self.view
-        if view is None or self.finished:
-            return out
-        if self.config.agents.cav_action == "residual":
+        if view is None or self.finished or self.config.agents.cav_action == "residual":
             return out
         dyn = self.config.traffic.dynamics
-        controls = self._controls(view, None)
+        base = self._base_controls
         bound = self._cav_slot >= 0
         span = dyn.accel_max_mps2 - dyn.accel_min_mps2
-        a0 = 2.0 * (controls.u_mps2[bound] - dyn.accel_min_mps2) / span - 1.0
-        a1 = controls.alpha_rad[bound] / max(dyn.steer_max_rad, 1e-12)
+        a0 = 2.0 * (np.asarray(base.u_mps2)[bound] - dyn.accel_min_mps2) / span - 1.0
+        a1 = np.asarray(base.alpha_rad)[bound] / max(dyn.steer_max_rad, 1e-12)
         out[self._cav_slot[bound], 0] = np.clip(a0, -1.0, 1.0)
         out[self._cav_slot[bound], 1] = np.clip(a1, -1.0, 1.0)
         return out
 
-    def _beams(self, plan, short, rsu_action: np.ndarray):  # noqa: ANN001, ANN202 - RadioPlan
-        n_veh = short.snapshot.n_vehicles
-        offset = np.zeros((self.layout.n_rsu, n_veh))
-        power = np.ones((self.layout.n_rsu, n_veh))
+    def _beams(self, plan: RadioPlan, short: ShortTermView, rsu_action: np.ndarray) -> RadioPlan:
+        """The base plan with the RSU residuals (module docstring); unchanged where every residual is 0."""
         srv = self._served
-        if srv.rows.size:
-            a = rsu_action.reshape(self.layout.n_rsu, SERVED_SLOTS, 2)[srv.owner, srv.slot]
-            offset[srv.owner, srv.rows] = a[:, 0] / self.config.radio.n_antennas
-            power[srv.owner, srv.rows] = 0.5 * (a[:, 1] + 1.0)
+        if not srv.rows.size:
+            return plan
+        a = rsu_action.reshape(self.layout.n_rsu, SERVED_SLOTS, 2)[srv.owner, srv.slot]
+        if not a.any():
+            return plan
+        n_veh = short.snapshot.n_vehicles
+        offset = (np.zeros((self.layout.n_rsu, n_veh)) if plan.steer_offset_u is None
+                  else np.array(plan.steer_offset_u, float, copy=True))
+        power = (np.ones((self.layout.n_rsu, n_veh)) if plan.power_scale is None
+                 else np.array(plan.power_scale, float, copy=True))
+        offset[srv.owner, srv.rows] += a[:, 0] / self.config.radio.n_antennas
+        power[srv.owner, srv.rows] *= 1.0 + np.minimum(a[:, 1], 0.0)
         return replace(plan, steer_offset_u=offset, power_scale=power)
 
     # ------------------------------------------------------------------------------------------ rewards
-    def _rewards(self, short) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
-        cfg = self.config
-        w = cfg.agents.reward
-        lay = self.layout
+    def _rsu_rewards(self) -> np.ndarray:
         rec = self.sim.last_short
-        outcome, active, alloc, truth, truth_rows = (rec.outcome, rec.veh_rows, rec.allocation, rec.truth,
-                                                     rec.truth_cav_rows)
-        snap = short.snapshot
-        cav_r = np.zeros(lay.n_cav, np.float32)
-        slots = self._cav_slot
-        bound = slots >= 0
-        cav_r[slots[bound]] = w.w_ttc
-        if truth_rows.size:
-            pos = np.searchsorted(short.cav_rows, truth_rows)
-            s = slots[pos]
-            ok = s >= 0
-            ttc = np.minimum(truth.ttc_s, w.ttc_cap_s) / w.ttc_cap_s
-            d_des = desired_gap_m(snap.speed_mps[truth_rows], cfg.safety)
-            r = (w.w_ttc * ttc - w.w_risk * truth.risky - w.w_spacing * np.abs(truth.spacing_error_m) / d_des
-                 - w.w_velocity * np.abs(truth.velocity_error_mps) / 10.0)
-            cav_r[s[ok]] = r[ok]
-        if short.slot_index == 0 and getattr(self, "_collisions", None):
-            hit = [self.slot_of[v] for v in self._collisions if v in self.slot_of]
-            cav_r[hit] -= w.collision_penalty
-            self._collisions = set()
-        rsu_r = np.zeros(lay.n_rsu, np.float32)
-        if outcome.pair_rsu.size:
-            rc = cfg.radio
-            th_floor = math.radians(rc.floor_angle_deg) ** 2
-            cost = (np.log10(1.0 + outcome.crb_theta_rad2 / max(th_floor, 1e-30))
-                    + np.log10(1.0 + outcome.crb_d_m2 / max(rc.floor_range_m**2, 1e-30)))
-            total = np.bincount(outcome.pair_rsu, weights=np.minimum(cost, 1e3), minlength=lay.n_rsu)
-            count = np.bincount(outcome.pair_rsu, minlength=lay.n_rsu)
-            rsu_r -= (w.w_crb * total / np.maximum(count, 1)).astype(np.float32)
-        if rec.failed_cav_rows.size:
-            cl = self.sim.long_state.clusters[rec.failed_cav_rows]
-            viol = np.bincount(cl[cl >= 0].ravel(), minlength=lay.n_rsu)
-            rsu_r -= (w.w_rate * viol).astype(np.float32)
-        self._remember_service(alloc, active, outcome)
-        return cav_r, rsu_r
+        out = rsu_rewards(rec.outcome, rec.failed_cav_rows, self.sim.long_state.clusters, self.layout.n_rsu,
+                          self.config)
+        self._remember_service(rec.allocation, rec.veh_rows, rec.outcome)
+        return out
 
     def _remap_served(self, view: LongTermView) -> None:
         """The served lists hold snapshot rows; carry them over to the new long-term slot's rows by vehicle index
@@ -420,9 +515,11 @@ class EnvCore:
         e = np.where(known, spacing_error_m(lead.gap_m, own_speed, cfg.safety), 0.0)
         ev = np.where(np.isfinite(lead.speed_mps), own_speed - lead.speed_mps, 0.0)
         free = np.nan_to_num(snap.allowed_speed_mps[rows], nan=own_speed)
+        sh = self._shield
         own = np.stack([own_speed / 40.0, snap.accel_mps2[rows] / 5.0, snap.lateral_offset_m[rows] / 2.0,
-                        view.heading_rel_rad * 10.0, free / 40.0, np.clip(e / 20.0, -5, 5), np.clip(ev / 10.0, -5, 5)],
-                       axis=1)
+                        view.heading_rel_rad * 10.0, free / 40.0, np.clip(e / 20.0, -5, 5), np.clip(ev / 10.0, -5, 5),
+                        np.clip(sh.u_ctrl_mps2, -10.0, 10.0) / 5.0, sh.emergency,
+                        sh.bound_mps2 / cfg.agents.residual_up_mps2], axis=1)
         accel_known = np.isfinite(lead.accel_mps2)
         leader = np.stack([known, np.nan_to_num(lead.gap_m / 100.0), np.nan_to_num(np.sqrt(lead.gap_var_m2) / 10.0,
                                                                                  posinf=10.0),
@@ -537,20 +634,6 @@ class _Served:
                        self.rus[keep][cap])
 
 
-class _EnvDriven:
-    """Placeholder policy: the environment drives the co-simulation phase by phase (CoSimulation.step unused)."""
-
-    name = "env"
-
-    def reset(self, seed: int) -> None:
-        pass
-
-    def long_term(self, view):  # noqa: ANN001, ANN201
-        raise RuntimeError("the environment supplies the decisions")
-
-    requests = radio_plan = long_term
-
-
 def _as_actions(group: str, action: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     a = np.asarray(action, dtype=np.float64)
     if a.shape != shape:
@@ -560,5 +643,6 @@ def _as_actions(group: str, action: np.ndarray, shape: tuple[int, int]) -> np.nd
     return a
 
 
-__all__ = ["EnvCore", "Layout", "StepResult", "SERVED_SLOTS", "cav_feature_names", "rsu_feature_names",
-           "estimate_cav_slots", "SOURCE_ISAC", "SOURCE_ONBOARD", "SOURCE_V2X"]
+__all__ = ["CAV_ACTION_DIM", "EnvCore", "Layout", "OnboardController", "ResidualActivity", "StepResult", "SERVED_SLOTS",
+           "cav_feature_names", "rsu_feature_names", "estimate_cav_slots", "SOURCE_ISAC", "SOURCE_ONBOARD",
+           "SOURCE_V2X"]

@@ -24,10 +24,11 @@ class IsacParallelEnv(ParallelEnv):
     metadata = {"name": "isac_cosim_v0", "render_modes": [], "is_parallelizable": True}
 
     def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
-                 duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None):
+                 duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None,
+                 base_policy=None):  # noqa: ANN001 - sim.types.Policy
         super().__init__()
         self.core = EnvCore(scenario, config, route_files=route_files, duration_s=duration_s,
-                            n_cav_slots=n_cav_slots, isolate=isolate)
+                            n_cav_slots=n_cav_slots, isolate=isolate, base_policy=base_policy)
         lay = self.core.layout
         self.cav_names = [f"cav_{i}" for i in range(lay.n_cav)]
         self.rsu_names = [f"rsu_{r}" for r in range(lay.n_rsu)]
@@ -114,7 +115,8 @@ class IsacParallelEnv(ParallelEnv):
                                                                                       res.rsu_reward.tolist()))
         term = dict(zip(cav_names, res.cav_terminated[cav_idx].tolist())) | dict.fromkeys(rsu_names, False)
         names = cav_names + list(rsu_names)
-        trunc = dict.fromkeys(names, bool(res.truncated))
+        trunc = dict.fromkeys(names, bool(res.truncated)) | {
+            a: bool(res.truncated or res.cav_left[i]) for a, i in zip(cav_names, cav_idx.tolist())}
         info = {"phase": "long" if core.t == 0 else "short", "clipped": res.clipped, "unbound_cavs": core.unbound}
         infos = dict.fromkeys(names, info)
         self.agents = [] if res.truncated else self._cav_names_arr[alive_after].tolist() + list(self.rsu_names)

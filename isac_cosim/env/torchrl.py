@@ -7,8 +7,11 @@ tensor per group:
 * ``("cav", "observation")`` (N, d_cav) float32, ``("cav", "mask")`` (N,) bool (slot bound and alive),
   ``("cav", "position")`` (N, 2) float32 (for centralised critics' neighbour choice in training only; never an
   actor input),
-  ``("cav", "action")`` (N, 2 + C) in [−1, 1], ``("cav", "reward")`` (N, 1),
-  ``("cav", "done"|"terminated"|"truncated")`` (N, 1) bool — a terminated slot stays done for the rest of the episode;
+  ``("cav", "action")`` (N, 2) in [−1, 1], ``("cav", "reward")`` (N, 1) (the long-term transition's reward, set on
+  the step that closes the long-term slot, MODEL 14.1), ``("cav", "reward_terms")`` (N, 4),
+  ``("cav", "executed")`` (N, 2) (the executed, shielded actions of the current long-term slot),
+  ``("cav", "terminated")`` (N, 1) bool (a collision ended the transition), ``("cav", "truncated")`` (N, 1) (the
+  CAV left the network in the step, or the episode ended), ``("cav", "done")`` either;
 * ``("rsu", ...)`` the same with R agents (always alive);
 * root ``done``/``terminated``/``truncated`` (1,): the episode ends (truncation at ``time.duration_s``);
 * ``("phase_long",)`` (1,) bool: the next step is the first short-term slot of a long-term slot.
@@ -38,10 +41,10 @@ class IsacTorchEnv(EnvBase):
 
     def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
                  duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None,
-                 device: str | torch.device = "cpu"):
+                 device: str | torch.device = "cpu", base_policy=None):  # noqa: ANN001 - sim.types.Policy
         super().__init__(device=device, batch_size=torch.Size([]))
         self.core = EnvCore(scenario, config, route_files=route_files, duration_s=duration_s,
-                            n_cav_slots=n_cav_slots, isolate=isolate)
+                            n_cav_slots=n_cav_slots, isolate=isolate, base_policy=base_policy)
         lay = self.core.layout
         n, r = lay.n_cav, lay.n_rsu
 
@@ -57,6 +60,8 @@ class IsacTorchEnv(EnvBase):
 
         cav = group(n, lay.cav_obs_dim, lay.cav_act_dim)
         cav[0]["position"] = Unbounded((n, 2), dtype=torch.float32)
+        cav[0]["executed"] = Bounded(-1.0, 1.0, (n, lay.cav_act_dim), dtype=torch.float32)
+        cav[2]["reward_terms"] = Unbounded((n, 4), dtype=torch.float32)
         rsu = group(r, lay.rsu_obs_dim, lay.rsu_act_dim)
         self.observation_spec = Composite(cav=cav[0], rsu=rsu[0], phase_long=Binary(shape=(1,), dtype=torch.bool))
         self.action_spec = Composite(cav=cav[1], rsu=rsu[1])
@@ -66,16 +71,17 @@ class IsacTorchEnv(EnvBase):
                                    truncated=Binary(shape=(1,), dtype=torch.bool), cav=cav[3], rsu=rsu[3])
         self._n, self._r = n, r
 
-    def _observation(self, cav_done: np.ndarray, truncated: bool) -> dict:
+    def _observation(self, cav_term: np.ndarray, cav_left: np.ndarray, truncated: bool) -> dict:
         core = self.core
-        n, r = self._n, self._r
-        cav_term = torch.from_numpy(cav_done.copy()).unsqueeze(-1)
-        trunc_c = torch.full((n, 1), truncated)
+        r = self._r
+        cav_term = torch.from_numpy(cav_term.copy()).unsqueeze(-1)
+        trunc_c = torch.from_numpy(cav_left.copy()).unsqueeze(-1) | truncated
         trunc_r = torch.full((r, 1), truncated)
         return {
             "cav": {"observation": torch.from_numpy(core.cav_obs.copy()),
                     "mask": torch.from_numpy(core.cav_alive.copy()),
                     "position": torch.from_numpy(core.cav_pos_m.copy()),
+                    "executed": torch.from_numpy(core.cav_executed.copy()),
                     "terminated": cav_term, "truncated": trunc_c, "done": cav_term | trunc_c},
             "rsu": {"observation": torch.from_numpy(core.rsu_obs.copy()), "mask": torch.ones(r, dtype=torch.bool),
                     "terminated": torch.zeros(r, 1, dtype=torch.bool), "truncated": trunc_r, "done": trunc_r.clone()},
@@ -87,15 +93,17 @@ class IsacTorchEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         self.core.reset(self._next_seed)
         self._next_seed = None
-        out = self._observation(np.zeros(self._n, bool), self.core.finished)
+        none = np.zeros(self._n, bool)
+        out = self._observation(none, none, self.core.finished)
         return self._td(out)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         cav = tensordict.get(("cav", "action")).detach().cpu().numpy()
         rsu = tensordict.get(("rsu", "action")).detach().cpu().numpy()
         res = self.core.step(cav, rsu)
-        out = self._observation(self.core.cav_done, res.truncated)
+        out = self._observation(res.cav_terminated, res.cav_left, res.truncated)
         out["cav"]["reward"] = torch.from_numpy(res.cav_reward).unsqueeze(-1)
+        out["cav"]["reward_terms"] = torch.from_numpy(res.reward_terms)
         out["rsu"]["reward"] = torch.from_numpy(res.rsu_reward).unsqueeze(-1)
         return self._td(out)
 

@@ -4,8 +4,9 @@ Each of the W worlds holds N cars, each behind its own leader (1-D, far apart fr
 
 * car: state gap error x [m] and closing speed v = v_leader − v_car [m/s]; observation [x/10, v/5, phase_long];
   the long-term action a₀ sets u = 2·a₀ m/s² for the T short-term steps of dt = 0.25 s (ẋ = v, v̇ = −u);
-  reward −(x/10)² − 0.1·(v/5)² after the step. Holding the gap (x → 0, v → 0) is optimal, so at v = 0 the optimal
-  acceleration has the sign of x (too far: speed up). The request score (a₁… beyond (a₀, a₁)) does not matter.
+  reward −(x/10)² − 0.1·(v/5)² after the long-term slot (returned on the step that closes it, as the environment does,
+  MODEL 14.1). Holding the gap (x → 0, v → 0) is optimal, so at v = 0 the optimal acceleration has the sign of x (too
+  far: speed up). a₁ does not matter.
 * RSU: observation z ~ U(−1, 1), redrawn every step; action a; reward −(a − z/2)²: a bandit (γ = 0) whose optimum
   is a = z/2.
 """
@@ -24,7 +25,7 @@ class GapToyPool:
         self.n, self.n_cav, self.n_rsu = n_workers, n_cav, n_rsu
         self.episode_steps, self.n_short, self.dt = episode_steps, n_short, dt_s
         self.short_slot_s = dt_s
-        self.layout = Layout(n_cav=n_cav, n_rsu=n_rsu, n_candidates=1, n_slots=0, cav_obs_dim=3, cav_act_dim=3,
+        self.layout = Layout(n_cav=n_cav, n_rsu=n_rsu, n_candidates=1, n_slots=0, cav_obs_dim=3, cav_act_dim=2,
                              rsu_obs_dim=1, rsu_act_dim=1)
         self.steps_taken = 0
 
@@ -55,16 +56,25 @@ class GapToyPool:
     def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor) -> TensorDict:
         if self.t % self.n_short == 0:
             self.u = 2.0 * cav_action[..., 0].clamp(-1, 1)
+            self.executed = cav_action.clamp(-1, 1).clone()
         self.x = (self.x + self.v * self.dt).clamp(-30, 30)
         self.v = (self.v - self.u * self.dt).clamp(-10, 10)
         cav_r = -(self.x / 10) ** 2 - 0.1 * (self.v / 5) ** 2
         rsu_r = -(rsu_action[..., 0] - self.z / 2) ** 2
         self.t += 1
+        closes = self.t % self.n_short == 0
+        cav_r = cav_r * closes
         self.steps_taken += 1
         self._draw_z()
         out = self._obs()
+        shape = (self.n, self.n_cav)
         out.set(("cav", "reward"), cav_r.unsqueeze(-1).float())
-        out.set(("cav", "terminated"), torch.zeros(self.n, self.n_cav, 1, dtype=torch.bool))
+        out.set(("cav", "reward_terms"), torch.cat([cav_r.unsqueeze(-1), torch.zeros(*shape, 3)], -1).float())
+        out.set(("cav", "terminated"), torch.zeros(*shape, 1, dtype=torch.bool))
+        out.set(("cav", "left"), torch.zeros(*shape, 1, dtype=torch.bool))
+        out.set(("cav", "executed"), self.executed.float())
+        out.set(("cav", "risky"), torch.zeros(shape, dtype=torch.bool))
+        out.set("closes_long", torch.full((self.n,), closes))
         out.set(("rsu", "reward"), rsu_r.unsqueeze(-1).float())
         out.set("truncated", torch.full((self.n,), self.t >= self.episode_steps))
         return out
@@ -84,7 +94,7 @@ def evaluate_gap(actor, seeds=range(50, 58), n_short: int = 2) -> float:  # noqa
     with torch.no_grad():
         for t in range(pool.episode_steps):
             a0 = actor(obs["cav", "observation"])
-            cav = torch.zeros(pool.n, pool.n_cav, 3)
+            cav = torch.zeros(pool.n, pool.n_cav, 2)
             cav[..., 0] = a0[..., 0]
             obs = pool.step(cav, torch.zeros(pool.n, pool.n_rsu, 1))
             if t >= 3 * pool.episode_steps // 4:

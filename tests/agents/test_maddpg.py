@@ -25,7 +25,7 @@ def agents_config(*sets: str):
 
 
 def make_agent(cfg=None, n_cav: int = 3, n_rsu: int = 1, obs_dim: int = 3) -> Maddpg:
-    lay = AgentLayout(n_cav=n_cav, n_rsu=n_rsu, cav_obs_dim=obs_dim, cav_act_dim=4, rsu_obs_dim=2, rsu_act_dim=2,
+    lay = AgentLayout(n_cav=n_cav, n_rsu=n_rsu, cav_obs_dim=obs_dim, cav_act_dim=2, rsu_obs_dim=2, rsu_act_dim=2,
                       n_neighbours=(cfg or agents_config()).critic_neighbours, n_short=T)
     return Maddpg(lay, cfg or agents_config())
 
@@ -33,9 +33,9 @@ def make_agent(cfg=None, n_cav: int = 3, n_rsu: int = 1, obs_dim: int = 3) -> Ma
 def scripted_step(t: int) -> tuple[TensorDict, torch.Tensor, torch.Tensor]:
     """Observation at time t of a scripted 6-step episode (3 long-term slots of T = 2) and the actions sent.
 
-    Slot 0 lives throughout; slot 1 arrives (terminates) at the end of long-term slot 1 (steps 2, 3); slot 2 is
-    bound from long-term slot 1 on. Observation of slot i at t: [t, i, phase]; reward of slot i for step t:
-    100·t + i; CAV action of slot i at t: [t, i, 10t + i, −i]; RSU observation [t, 1], reward −t, action [t, 0]."""
+    Slot 0 lives throughout; slot 1 leaves the network at the end of long-term slot 1 (step 3); slot 2 is bound from
+    long-term slot 1 on. Observation of slot i at t: [t, i, phase]; CAV action of slot i at t: [t, i]/100; RSU
+    observation [t, 1], action [t, 0]/100."""
     mask = torch.tensor([[True, t < 4, t >= 2]])
     phase = t % T == 0
     obs = torch.tensor([[[float(t), float(i), float(phase)] for i in range(3)]]) * mask[..., None]
@@ -43,18 +43,32 @@ def scripted_step(t: int) -> tuple[TensorDict, torch.Tensor, torch.Tensor]:
     td = TensorDict({"cav": TensorDict({"observation": obs, "mask": mask, "position": pos}, [1, 3]),
                      "rsu": TensorDict({"observation": torch.tensor([[[float(t), 1.0]]])}, [1, 1]),
                      "phase_long": torch.tensor([phase])}, [1])
-    cav_a = torch.tensor([[[t, i, 10 * t + i, -i] for i in range(3)]], dtype=torch.float32) / 100
+    cav_a = torch.tensor([[[t, i] for i in range(3)]], dtype=torch.float32) / 100
     rsu_a = torch.tensor([[[t / 100, 0.0]]])
     return td, cav_a, rsu_a
 
 
 def scripted_result(t: int) -> TensorDict:
+    """The environment's answer to step t, as ``EnvPool`` gives it: the executed CAV actions (half the sent ones, as
+    if a shield had cut them) on the ``long`` phase; on the steps that close a long-term slot (t odd) the reward
+    100·t + i of each slot live when it opened, slot 0's risk term −1 in the first slot, slot 0 in a collision and
+    slot 1 leaving in the second; RSU reward −t; the episode truncated after step 5."""
     nxt, _, _ = scripted_step(t + 1)
-    alive_before = scripted_step(t)[0]["cav", "mask"]
-    nxt.set(("cav", "reward"), torch.tensor([[[100.0 * t + i] for i in range(3)]]) * alive_before[..., None])
-    nxt.set(("cav", "terminated"), (alive_before & ~nxt["cav", "mask"])[..., None] & (t == 3))
+    opened = scripted_step(t - t % T)[0]["cav", "mask"]
+    closes = t % T == T - 1
+    _, sent, _ = scripted_step(t - t % T)
+    nxt.set(("cav", "executed"), sent * 0.5)
+    nxt.set(("cav", "risky"), torch.zeros(1, 3, dtype=torch.bool))
+    nxt.set(("cav", "reward"), torch.tensor([[[100.0 * t + i] for i in range(3)]]) * (opened[..., None] & closes))
+    terms = torch.zeros(1, 3, 4)
+    if t == 1:
+        terms[0, 0, 0] = -1.0
+    nxt.set(("cav", "reward_terms"), terms)
+    nxt.set(("cav", "terminated"), torch.tensor([[[t == 3], [False], [False]]]))
+    nxt.set(("cav", "left"), torch.tensor([[[False], [t == 3], [False]]]))
     nxt.set(("rsu", "reward"), torch.tensor([[[-float(t)]]]))
     nxt.set("truncated", torch.tensor([t == 5]))
+    nxt.set("closes_long", torch.tensor([closes]))
     return nxt
 
 
@@ -70,32 +84,73 @@ def run_scripted(agent: Maddpg) -> dict[str, list[TensorDict]]:
     return {k: torch.cat(v) for k, v in got.items()}
 
 
-def test_long_and_short_buffers_receive_the_right_transitions():
+def test_long_term_transitions_take_the_executed_action_and_the_reward_after_the_step():
+    """MODEL 14.1/14.2: one transition per CAV per long-term slot, with the executed (shielded) action, the reward the
+    environment computed after the step, a collision as termination, and no transition for a CAV that left (nor for
+    the slot the episode truncated); rare rows are marked."""
     got = run_scripted(make_agent())
-    long, short, rsu = got["cav_long"], got["cav_short"], got["rsu"]
-    # long-term: slots {0, 1} in slot 0, {0, 1, 2} in slot 1; slot 2's transitions (steps 4, 5) end by truncation
-    assert long.batch_size[0] == 5
+    assert "cav_short" not in got, "no per-short-slot CAV rows"
+    long, rsu = got["cav_long"], got["rsu"]
+    assert long.batch_size[0] == 4
     own = long["observation"][:, 0, 3:]  # row 0 = the agent; channels 3: = its observation [t, i, phase]
-    assert own[:, 0].tolist() == [0, 0, 2, 2, 2] and own[:, 1].tolist() == [0, 1, 0, 1, 2] and own[:, 2].all()
-    mean_reward = [(100 * t0 + i + 100 * (t0 + 1) + i) / 2 for t0, i in [(0, 0), (0, 1), (2, 0), (2, 1), (2, 2)]]
-    assert long["next", "reward"].squeeze(-1).tolist() == pytest.approx(mean_reward), "mean of the T slot rewards"
-    torch.testing.assert_close(long["action"][:, 0], torch.tensor([[t / 100, i / 100] for t, i in
-                                                                   [(0, 0), (0, 1), (2, 0), (2, 1), (2, 2)]]))
-    assert long["next", "observation"][:, 0, 3].tolist() == [2, 2, 4, 0, 4], "next long-term slot (0: arrived)"
-    assert long["next", "terminated"].squeeze(-1).tolist() == [False, False, False, True, False]
-    # short-term (γ = 0): every live slot in every step, the request part of the action, no next state
-    assert short.batch_size[0] == 2 + 2 + 3 + 3 + 2 + 2
-    assert ("next", "observation") not in short.keys(True)
-    assert short["next", "reward"].squeeze(-1).tolist() == [0, 1, 100, 101, 200, 201, 202, 300, 301, 302, 400, 402,
-                                                            500, 502]
-    torch.testing.assert_close(short["action"][:, 0], torch.tensor(
-        [[(10 * t + i) / 100, -i / 100] for t, i in [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2), (3, 0),
-                                                     (3, 1), (3, 2), (4, 0), (4, 2), (5, 0), (5, 2)]]))
+    assert own[:, 0].tolist() == [0, 0, 2, 2] and own[:, 1].tolist() == [0, 1, 0, 2] and own[:, 2].all()
+    assert long["next", "reward"].squeeze(-1).tolist() == [100, 101, 300, 302], "the closing step's reward, not a mean"
+    torch.testing.assert_close(long["action"][:, 0], torch.tensor([[t / 200, i / 200] for t, i in
+                                                                   [(0, 0), (0, 1), (2, 0), (2, 2)]]))
+    assert long["next", "observation"][:, 0, 3].tolist() == [2, 2, 4, 4], "the state at τ + 1"
+    assert long["next", "terminated"].squeeze(-1).tolist() == [False, False, True, False]
+    assert long["rare"].tolist() == [True, False, True, False], "a risk term below 0, a collision"
     assert rsu.batch_size[0] == 6 and rsu["next", "reward"].squeeze(-1).tolist() == [0, -1, -2, -3, -4, -5]
     # the neighbour row: slot 0 and 1 are each other's nearest; slot 2 (x = 30) has slot 1 (x = 5) nearest
     ctx = long["observation"][:, 1]
-    assert ctx[:, 0].tolist() == [1, 1, 1, 1, 1] and ctx[:, 4].tolist() == [1, 0, 1, 0, 1]
-    assert ctx[:, 1].tolist() == pytest.approx([0.05, -0.05, 0.05, -0.05, -0.25]), "relative x /100 m"
+    assert ctx[:, 0].tolist() == [1, 1, 1, 1] and ctx[:, 4].tolist() == [1, 0, 1, 1]
+    assert ctx[:, 1].tolist() == pytest.approx([0.05, -0.05, 0.05, -0.25]), "relative x /100 m"
+
+
+def test_rare_transitions_go_to_their_own_stratum_and_fill_a_share_of_each_batch():
+    agent = make_agent(agents_config("agents.rare_fraction=0.5"))
+    learner = agent.learners["cav_long"]
+    for _ in range(3):
+        learner.add(run_scripted(agent)["cav_long"])
+    learner.flush()
+    assert len(learner.buffer) == 6 and len(learner.rare) == 6 and len(learner) == 12
+    torch.manual_seed(0)
+    batch = learner.sample()
+    assert batch.batch_size[0] == 4
+    assert batch["next", "reward"].squeeze(-1)[2:].tolist() in ([100, 300], [300, 100], [100, 100], [300, 300]), \
+        "the second half comes from the rare stratum (slot 0's rows)"
+    off = make_agent(agents_config("agents.rare_fraction=0"))
+    assert off.learners["cav_long"].rare is None
+
+
+def test_untrained_actors_output_exactly_zero():
+    """MODEL 14.2: the last layer starts at zero, so an untrained residual policy is its base controller."""
+    agent = make_agent(agents_config("agents.hidden=[32,32]"))
+    obs = torch.randn(2, 3, 3) * 10
+    cav, rsu = agent.act(obs, torch.ones(2, 3, dtype=torch.bool), torch.randn(2, 1, 2), True, explore=False)
+    assert torch.equal(cav, torch.zeros_like(cav)) and torch.equal(rsu, torch.zeros_like(rsu))
+
+
+def test_ou_exploration_is_correlated_across_long_term_slots_and_resets_for_free_slots():
+    agent = make_agent(agents_config("agents.noise_std_start=0.2", "agents.noise_std_end=0.2",
+                                     "agents.noise_theta=0.1"), n_cav=200)
+    torch.manual_seed(0)
+    obs = torch.zeros(1, 200, 3)
+    live = torch.ones(1, 200, dtype=torch.bool)
+    xs = []
+    for _ in range(200):
+        cav, _ = agent.act(obs, live, torch.zeros(1, 1, 2), True, explore=True)
+        xs.append(cav[0, :, 0])
+    x = torch.stack(xs[100:])  # stationary part
+    assert float(x.std()) == pytest.approx(0.2, rel=0.1), "stationary std = σ"
+    corr = float(torch.corrcoef(torch.stack([x[:-1].flatten(), x[1:].flatten()]))[0, 1])
+    assert corr == pytest.approx(0.9, abs=0.03), "lag-one correlation 1 − θ"
+    dead = live.clone()
+    dead[0, :50] = False
+    agent.act(obs, dead, torch.zeros(1, 1, 2), True, explore=True)
+    assert not agent.ou[0, :50].any(), "a free slot's process restarts at 0"
+    quiet, _ = agent.act(obs, live, torch.zeros(1, 1, 2), False, explore=True)
+    assert not quiet.any(), "off the long phase the CAV actions are 0"
 
 
 def test_free_slots_never_reach_a_buffer_and_absent_neighbours_are_zeroed():
@@ -107,7 +162,7 @@ def test_free_slots_never_reach_a_buffer_and_absent_neighbours_are_zeroed():
         [torch.ones(1, 3, 1, dtype=torch.bool), valid], -1))
     assert not ctx[0, 0, 2:].any(), "invalid context rows are all zero"
     got = run_scripted(make_agent())
-    assert (got["cav_short"]["observation"][:, 0, 0] == 1).all(), "every stored agent was live"
+    assert (got["cav_long"]["observation"][:, 0, 0] == 1).all(), "every stored agent was live"
 
 
 def test_nearest_neighbours_match_brute_force():
@@ -127,9 +182,9 @@ def test_critic_input_size_does_not_grow_with_the_number_of_agents():
     sizes = {n: {k: v.critic_in_features for k, v in make_agent(cfg, n_cav=n, obs_dim=83).learners.items()}
              for n in (16, 100, 300)}
     assert sizes[16] == sizes[100] == sizes[300]
-    assert sizes[16]["cav_short"] == 5 * (3 + 83 + 2)
-    spec = make_agent(cfg, n_cav=300, obs_dim=83).learners["cav_short"].spec
-    assert transition_bytes(dataclasses.replace(spec, obs_dim=83, act_dim=8)) == 4 * (5 * 86 + 5 * 8 + 1) + 2
+    assert sizes[16]["cav_long"] == 5 * (3 + 83 + 2)
+    spec = make_agent(cfg, n_cav=300, obs_dim=83).learners["cav_long"].spec
+    assert transition_bytes(dataclasses.replace(spec, gamma=0.0, obs_dim=83, act_dim=8)) == 4 * (5 * 86 + 5 * 8 + 1) + 2
 
 
 def _batch(agent: Maddpg, name: str) -> TensorDict:
@@ -137,13 +192,13 @@ def _batch(agent: Maddpg, name: str) -> TensorDict:
     learner.add(run_scripted(agent)[name])
     learner.flush()
     torch.manual_seed(1)
-    return learner.prepare(learner.buffer.sample(), None)
+    return learner.prepare(learner.sample(), None)
 
 
 def test_gamma_zero_short_term_target_is_the_reward_and_long_term_uses_td0():
     agent = make_agent()
-    short = agent.learners["cav_short"]
-    batch = _batch(agent, "cav_short")
+    short = agent.learners["rsu"]
+    batch = _batch(agent, "rsu")
     _, meta = short._value_loss(batch)
     assert torch.equal(meta["target_value"], batch["next", "reward"].squeeze(-1)), "γ = 0: y = r"
     long = agent.learners["cav_long"]
@@ -183,7 +238,7 @@ def test_twin_critics_and_target_smoothing_switch_to_td3():
     loss = twin.learners["cav_long"].loss
     assert twin.learners["cav_long"].td3 and loss.num_qvalue_nets == 2
     assert next(iter(loss.qvalue_network_params.values(True, True))).shape[0] == 2, "two critics"
-    assert not twin.learners["cav_short"].td3, "γ = 0 learners do not bootstrap: no twin critics"
+    assert not twin.learners["rsu"].td3, "γ = 0 learners do not bootstrap: no twin critics"
     smooth = make_agent(agents_config("agents.target_noise=0.3", "agents.target_noise_clip=0.4"))
     loss = smooth.learners["cav_long"].loss
     assert smooth.learners["cav_long"].td3 and loss.num_qvalue_nets == 1
@@ -196,14 +251,14 @@ def test_twin_critics_and_target_smoothing_switch_to_td3():
 def test_delayed_actor_updates_and_critic_warmup():
     agent = make_agent(agents_config("agents.actor_delay=3", "agents.critic_warmup_updates=4"))
     _fill(agent)
-    actor = agent.actors["cav_short"]
+    actor = agent.actors["rsu"]
     before = [p.detach().clone() for p in actor.parameters()]
     for _ in range(4):
-        agent.update(["cav_short"])
+        agent.update(["rsu"])
     assert all(torch.equal(a, b) for a, b in zip(before, actor.parameters())), "no actor update during warm-up"
     for _ in range(8):
-        agent.update(["cav_short"])
-    learner = agent.learners["cav_short"]
+        agent.update(["rsu"])
+    learner = agent.learners["rsu"]
     assert learner.updates == 12 and learner.actor_updates == len([u for u in range(5, 13) if u % 3 == 0])
     assert not all(torch.equal(a, b) for a, b in zip(before, actor.parameters()))
 
@@ -233,23 +288,23 @@ def test_hard_and_soft_target_updates():
 def test_reward_and_observation_normalisation():
     agent = make_agent(agents_config("agents.normalize_rewards=true", "agents.normalize_observations=true"))
     _fill(agent)
-    learner = agent.learners["cav_short"]
+    learner = agent.learners["rsu"]
     learner.flush()
     rewards = learner.buffer[:len(learner)]["next", "reward"]
     assert float(learner.reward_norm.std()) == pytest.approx(float(rewards.std()), rel=1e-5)
-    raw = learner.buffer.sample()
+    raw = learner.sample()
     batch = learner.prepare(raw.clone(), None)
     torch.testing.assert_close(batch["next", "reward"], raw["next", "reward"] / rewards.std(), rtol=1e-5, atol=1e-6)
-    obs = torch.randn(2, 3, 3) * 5 + 7
-    agent.observe(obs, torch.ones(2, 3, dtype=torch.bool), torch.randn(2, 1, 2))
-    norm = agent.obs_norm["cav"]
-    torch.testing.assert_close(norm.mean.float(), obs.reshape(-1, 3).mean(0), rtol=1e-5, atol=1e-5)
+    obs = torch.randn(2, 1, 2) * 5 + 7
+    agent.observe(torch.randn(2, 3, 3), torch.ones(2, 3, dtype=torch.bool), obs)
+    norm = agent.obs_norm["rsu"]
+    torch.testing.assert_close(norm.mean.float(), obs.reshape(-1, 2).mean(0), rtol=1e-5, atol=1e-5)
     batch = learner.prepare(raw.clone(), norm)
     torch.testing.assert_close(batch["observation"][..., 3:], norm.normalize(raw["observation"][..., 3:]))
     torch.testing.assert_close(batch["observation"][..., :3], raw["observation"][..., :3])
     plain = make_agent()
     _fill(plain)
-    assert plain.learners["cav_short"].reward_norm.count == 0, "off: no statistics, rewards unchanged"
+    assert plain.learners["rsu"].reward_norm.count == 0, "off: no statistics, rewards unchanged"
 
 
 def test_running_norm_matches_batch_statistics():
@@ -281,33 +336,49 @@ def test_exploration_noise_decays_and_is_off_for_deterministic_actions():
         make_agent(agents_config("agents.noise_std_start=0.1", "agents.noise_std_end=0.2"))
 
 
+def _randomise_last_layers(agent: Maddpg, seed: int = 0) -> None:
+    g = torch.Generator().manual_seed(seed)
+    for actor in agent.actors.values():
+        last = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.copy_(torch.randn(last.weight.shape, generator=g) * 0.3)
+            last.bias.copy_(torch.randn(last.bias.shape, generator=g) * 0.3)
+
+
 def test_a_saved_policy_acts_like_the_agent_without_noise(tmp_path):
     """The evaluation checkpoint reproduces the agent's deterministic actions, observation normalisation included,
-    records the action mode, and still loads v1 checkpoints (which carry no mode)."""
-    from agents.checkpoint import load_checkpoint, random_checkpoint, save_policy
+    and records the action settings (base policy, authority, shield); old formats are refused with a message."""
+    from agents.checkpoint import action_settings, load_checkpoint, save_policy
     from isac_cosim.env.core import Layout
+    from isac_cosim.errors import UserError
 
-    cfg = agents_config("agents.normalize_observations=true", "agents.cav_action=direct")
+    cfg = agents_config("agents.normalize_observations=true", "agents.cav_action=direct", "agents.base_policy=ttc",
+                        "agents.residual_up_mps2=0.7")
     agent = make_agent(cfg)
+    _randomise_last_layers(agent)
     obs, _, _ = scripted_step(0)
     agent.observe(obs["cav", "observation"] * 3 + 1, obs["cav", "mask"], obs["rsu", "observation"] - 2)
     agent.observe(obs["cav", "observation"] - 4, obs["cav", "mask"], obs["rsu", "observation"] * 5)
-    lay = Layout(n_cav=3, n_rsu=1, n_candidates=2, n_slots=0, cav_obs_dim=3, cav_act_dim=4, rsu_obs_dim=2,
+    lay = Layout(n_cav=3, n_rsu=1, n_candidates=2, n_slots=0, cav_obs_dim=3, cav_act_dim=2, rsu_obs_dim=2,
                  rsu_act_dim=2)
     heads = agent.policy_heads()
-    path = save_policy(tmp_path / "p.pt", lay, heads["hidden"], heads["cav"], heads["rsu"], cfg.cav_action,
-                       cfg.residual_accel_mps2, heads["obs_norm"])
+    path = save_policy(tmp_path / "p.pt", lay, heads["hidden"], heads["cav"], heads["rsu"], action_settings(cfg),
+                       heads["obs_norm"])
     ckpt = load_checkpoint(path)
     mask = torch.ones(1, 3, dtype=torch.bool)
     want_cav, want_rsu = agent.act(obs["cav", "observation"], mask, obs["rsu", "observation"], True, explore=False)
+    assert want_cav.abs().sum() > 0, "randomised actors act"
     cav, rsu = ckpt.act(obs["cav", "observation"][0].numpy(), obs["rsu", "observation"][0].numpy())
     torch.testing.assert_close(torch.from_numpy(cav), want_cav[0])
     torch.testing.assert_close(torch.from_numpy(rsu), want_rsu[0])
-    assert ckpt.cav_action == "direct" and ckpt.residual_accel_mps2 == cfg.residual_accel_mps2
-    old = load_checkpoint(random_checkpoint(tmp_path / "v1.pt", lay))
-    assert old.cav_action is None
-    base = load_config(None, ["agents.cav_action=residual"])
-    assert old.apply_action_mode(base) is base and ckpt.apply_action_mode(base).agents.cav_action == "direct"
+    assert ckpt.action["cav_action"] == "direct" and ckpt.base_policy == "ttc"
+    applied = ckpt.apply_action_mode(load_config(None, []))
+    assert applied.agents.cav_action == "direct" and applied.agents.residual_up_mps2 == 0.7
+    assert applied.agents.base_policy == "ttc"
+    old = dict(torch.load(path, weights_only=False), format="isac-cosim/policy-v2")
+    torch.save(old, tmp_path / "old.pt")
+    with pytest.raises(UserError, match="policy-v2.*no longer supported"):
+        load_checkpoint(tmp_path / "old.pt")
 
 
 def test_action_penalty_pulls_the_actor_out_of_saturation():
@@ -317,10 +388,11 @@ def test_action_penalty_pulls_the_actor_out_of_saturation():
     for lam in (0.0, 10.0):
         torch.manual_seed(0)
         agent = make_agent(agents_config(f"agents.action_penalty={lam}", "agents.lr_actor=0.01"))
+        _randomise_last_layers(agent, seed=1)
         _fill(agent)
         learner = agent.learners["cav_long"]
         learner.flush()
-        batch = learner.prepare(learner.buffer.sample(), None)
+        batch = learner.prepare(learner.sample(), None)
         z0 = learner.pre_activation(batch).detach()
         own = batch.get("observation")[..., 0, 3:]
         assert torch.allclose(torch.tanh(z0), learner.actor_net(own).detach(), atol=1e-6)

@@ -63,7 +63,7 @@ def test_the_actor_learns_to_hold_the_gap_and_the_rsu_bandit(tmp_path):
     cav, _ = ckpt.act(obs.numpy(), torch.zeros(1, 1).numpy())
     with torch.no_grad():
         torch.testing.assert_close(torch.from_numpy(cav[:, :2]), actor(obs))
-    assert ckpt.cav_action == "residual" and ckpt.meta["steps"] == 1600
+    assert ckpt.action["cav_action"] == "residual" and ckpt.meta["steps"] == 1600
 
 
 def _state(out: Path) -> dict:
@@ -89,7 +89,7 @@ def _assert_same(a, b, path: str = "") -> None:  # noqa: ANN001
 
 def test_resume_continues_bit_for_bit_mid_episode(tmp_path):
     """400 steps straight vs 200 (mid-episode: episodes are 40 iterations × 4 worlds = 160 steps) + resume to 400."""
-    sets = ["train.warmup_steps=64", "train.log_every=40", "agents.normalize_observations=true",
+    sets = ["train.warmup_steps=64", "train.log_every=40", "agents.normalize_observations=true", "agents.batch_size=64",
             "agents.normalize_rewards=true", "agents.twin_critics=true", "agents.target_noise=0.2",
             "agents.actor_delay=2", "agents.hidden=[16,16]", "train.update_every=2"]
     run(trainer(tmp_path / "a", 400, *sets))
@@ -110,6 +110,7 @@ def test_resume_continues_bit_for_bit_mid_episode(tmp_path):
 
 def test_warmup_delays_updates_and_files_are_written(tmp_path):
     tr = trainer(tmp_path / "w", 120, "train.warmup_steps=100", "train.log_every=40", "train.checkpoint_every=80",
+                 "agents.batch_size=64",
                  "agents.hidden=[8]", "train.keep_checkpoints=1")
     updates = []
     tr.open()
@@ -133,7 +134,7 @@ def test_warmup_delays_updates_and_files_are_written(tmp_path):
 
 def test_a_checkpoint_before_any_transition_resumes(tmp_path):
     run(trainer(tmp_path / "e", 1, "agents.hidden=[8]", workers=1))
-    assert _state(tmp_path / "e")["buffer_sizes"] == {"cav_long": 0, "cav_short": 4, "rsu": 1}
+    assert _state(tmp_path / "e")["buffer_sizes"] == {"cav_long": 0, "cav_long_rare": 0, "rsu": 1}
     run(trainer(tmp_path / "e", 4, "agents.hidden=[8]", resume=True, workers=1))
     assert _state(tmp_path / "e")["frames"] == 4
 
@@ -159,7 +160,8 @@ def test_damaged_and_incompatible_checkpoints_are_refused(tmp_path):
 
 
 def test_memory_mapped_buffers_train_and_resume_like_in_memory_ones(tmp_path):
-    sets = ["train.warmup_steps=32", "train.log_every=40", "agents.hidden=[8]", "train.update_every=4"]
+    sets = ["train.warmup_steps=32", "train.log_every=40", "agents.hidden=[8]", "train.update_every=4",
+            "agents.batch_size=32"]
     run(trainer(tmp_path / "mem", 120, *sets))
     run(trainer(tmp_path / "map", 80, *sets, "train.buffer_storage=memmap"))
     assert any((tmp_path / "map" / "buffers").rglob("*.memmap")), "transitions live in OUT/buffers"
@@ -167,3 +169,36 @@ def test_memory_mapped_buffers_train_and_resume_like_in_memory_ones(tmp_path):
     a, b = _state(tmp_path / "mem"), _state(tmp_path / "map")
     _assert_same(a["agent"]["actors"], b["agent"]["actors"], "actors")
     _assert_same(a["rng"], b["rng"], "rng")
+
+
+def test_warm_start_from_a_state_without_buffers_continues_training(tmp_path):
+    """A committed training state (networks, optimisers, normalisers, counters; no replay buffers) starts a new run
+    directory on another machine: the agent is restored exactly, the counters go on from it, the buffers start empty,
+    the episode that was running is abandoned, and training continues."""
+    import json
+
+    sets = ["train.warmup_steps=64", "agents.hidden=[16,16]", "agents.batch_size=32", "train.save_buffers=false"]
+    run(trainer(tmp_path / "first", 200, *sets))
+    state_file = tmp_path / "first" / "checkpoints" / "step-0000000200" / "state.pt"
+    assert not (state_file.parent / "buffers").exists(), "no replay buffers in the state"
+    saved = torch.load(state_file, weights_only=False)
+    tr = trainer(tmp_path / "second", 400, *sets, "train.log_every=80")
+    tr.setup = TrainSetup(**{**tr.setup.__dict__, "warm_start": state_file})
+    tr.open()
+    try:
+        _assert_same(tr.agent.state_dict()["actors"], saved["agent"]["actors"], "actors")
+        _assert_same(tr.agent.state_dict()["learners"]["cav_long"]["critic_opt"],
+                     saved["agent"]["learners"]["cav_long"]["critic_opt"], "optimiser")
+        assert tr.frames == 200 and tr.episode == saved["episode"] + 1 and not tr.in_episode
+        assert len(tr.agent.learners["cav_long"]) == 0, "the buffers start empty"
+        updates0 = tr.agent.learners["cav_long"].updates
+        tr.run()
+        assert tr.frames == 400 and tr.agent.learners["cav_long"].updates > updates0
+    finally:
+        tr.close()
+    man = json.loads((tmp_path / "second" / "manifest.json").read_text())
+    assert man["warm_start"]["at_step"] == 200
+    with pytest.raises(UserError, match="agents.hidden"):
+        bad = trainer(tmp_path / "third", 400, *sets, "agents.hidden=[8]")
+        bad.setup = TrainSetup(**{**bad.setup.__dict__, "warm_start": state_file})
+        bad.open()
