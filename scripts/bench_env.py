@@ -8,11 +8,10 @@ simulated second of:
 * the raw PettingZoo ``ParallelEnv.step`` (100 short-term steps), actions prepared outside the timing;
 * the TorchRL training path, ``IsacTorchEnv`` (100 ``step`` + ``step_mdp`` calls).
 
-Same workload. The environment's overhead is what is measured, so the env is driven the way the co-simulation
-drives itself: the CAVs' (u, α) are the heuristic controller's (``EnvCore.heuristic_cav_action``, computed outside
-the timing, as an agent's forward pass would be) and the request scores are uniform random, so ~half of the
-candidates are requested and ``planning.budgeted`` cuts them to the RU budget like the ``random`` baseline. All
-three paths are timed over the same simulated windows. For reference it also times the PettingZoo env with fully
+Same workload. The environment's overhead is what is measured, so the env rides on the base policy ``random``
+(``agents.base_policy``: its requests and radio plans) with zero CAV residuals (``EnvCore.heuristic_cav_action``)
+and random RSU residuals, prepared outside the timing as an agent's forward pass would be. All three paths are
+timed over the same simulated windows. For reference it also times the PettingZoo env with fully
 random actions (random accelerations change the traffic itself, so SUMO and the VoI windows cost more).
 
 Goals (issue 6): raw env ≤ 1.3× and TorchRL ≤ 2× the co-simulation, per simulated second. Medians of
@@ -42,7 +41,8 @@ SCEN = REPO / "sumo_scenarios" / "urban_4lane"
 def config(warmup_s: float, duration_s: float):
     from isac_cosim.config import load_config
 
-    return load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}"])
+    return load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}",
+                                             "agents.base_policy=random"])
 
 
 def time_cosim(cfg, seconds: float, repeats: int) -> list[float]:
@@ -65,21 +65,21 @@ def time_cosim(cfg, seconds: float, repeats: int) -> list[float]:
 
 
 def _actions(env, rng: np.random.Generator, heuristic: bool) -> dict[str, np.ndarray]:
-    """Per-agent actions: uniform random, or heuristic (u, α) with uniform random request scores."""
+    """Per-agent actions: uniform random, or the base's (zero CAV residuals) with uniform random RSU residuals."""
     if not heuristic:
         return {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
     core = env.core
     cav = core.heuristic_cav_action()
-    cav[:, 2:] = rng.uniform(-1, 1, cav[:, 2:].shape)
     rsu = rng.uniform(-1, 1, (core.layout.n_rsu, core.layout.rsu_act_dim)).astype(np.float32)
     idx = env._index
     return {a: (cav[idx[a]] if a[0] == "c" else rsu[idx[a]]) for a in env.agents}
 
 
 def time_pettingzoo(cfg, seconds: float, repeats: int, heuristic: bool = True) -> tuple[list[float], int]:
+    from agents.policy import make_base_policy
     from isac_cosim.env.pettingzoo import IsacParallelEnv
 
-    env = IsacParallelEnv(SCEN / "urban_4lane.sumocfg", cfg)
+    env = IsacParallelEnv(SCEN / "urban_4lane.sumocfg", cfg, base_policy=make_base_policy(cfg))
     env.reset(seed=cfg.seed)
     rng = np.random.default_rng(0)
     steps = int(round(seconds / env.core.sim.short_slot_s))
@@ -102,9 +102,10 @@ def time_torchrl(cfg, seconds: float, repeats: int) -> list[float]:
     import torch
     from torchrl.envs.utils import step_mdp
 
+    from agents.policy import make_base_policy
     from isac_cosim.env.torchrl import IsacTorchEnv
 
-    env = IsacTorchEnv(SCEN / "urban_4lane.sumocfg", cfg)
+    env = IsacTorchEnv(SCEN / "urban_4lane.sumocfg", cfg, base_policy=make_base_policy(cfg))
     env.set_seed(cfg.seed)
     td = env.reset()
     steps = int(round(seconds / env.core.sim.short_slot_s))

@@ -2,22 +2,23 @@
 
 1. Environment steps/s on the training path against raw ``CoSimulation.step`` (paper scale: urban_4lane high
    density with ``paper.yaml``, ~300 vehicles; ``--quick``: tiny). The training path per short-term slot is the
-   trainer's: ``EnvPool.step`` (``IsacTorchEnv.step`` in process), the :class:`TransitionBuilder` (context gather,
-   the two time scales) and the replay-buffer insertions. As in ``bench_env.py``, the actions are prepared outside
-   the timing (heuristic (u, α) = residual 0, uniform random request scores and beams) so that the workload is the
-   co-simulation's; the actors' forward pass (paper-sized networks) is timed separately and reported as the
-   "with policy" figure. Goal: training-path steps/s ≥ 0.5× the co-simulation's.
+   trainer's: ``EnvPool.step`` (``IsacTorchEnv.step`` in process) on the base policy ``random`` (the same requests
+   and radio plans as the ``CoSimulation`` reference, which runs ``random`` itself), the :class:`TransitionBuilder`
+   (context gather, executed actions, the two time scales) and the replay-buffer insertions. The actions are
+   prepared outside the timing (zero CAV residuals, uniform random RSU residuals) so that the workload is the
+   co-simulation's; the actors' forward pass with exploration (paper-sized networks) is timed separately and
+   reported as the "with policy" figure. Goal: training-path steps/s ≥ 0.8× the co-simulation's.
 2. MADDPG updates/s with the paper's networks (2 hidden layers 512, 256, ReLU, Adam, minibatch 64, d and a from
-   the environment layout) at N = 16, 100 and 300 CAV agents, on synthetic transitions: our CAV update (the long-
-   and short-term CAV learners, one minibatch each) and the full round (+ the RSU learner), against TorchRL's own
+   the environment layout) at N = 16, 100 and 300 CAV agents, on synthetic transitions: our CAV update (the
+   long-term CAV learner, one minibatch) and the full round (+ the RSU learner), against TorchRL's own
    MADDPG recipe (``sota-implementations/multiagent/maddpg_iddpg.py``: ``MultiAgentMLP`` actor with shared
    parameters and ``TanhDelta``, centralised ``MultiAgentMLP`` critic, ``DDPGLoss`` + TD(0), ``SoftUpdate``, one
    Adam, gradient clipping), rebuilt here from TorchRL components with the same layer sizes, updating one group of
    N agents on minibatches of 64 joint transitions. Goal: ours ≥ 1.0× the recipe at N = 100.
    Our minibatch holds 64 *agent* transitions, the recipe's 64 joint ones (64·N agent rows), so the script also
    reports ours at a minibatch of 64·N agent transitions (equal agent samples per update; full runs only).
-3. Replay memory per stored transition and at the paper's buffer sizes (10⁴ long-term, 10⁶ short-term), measured
-   from filled storages.
+3. Replay memory per stored transition and at the default buffer sizes (``agents.buffer_long``, ``buffer_rare``,
+   ``buffer_short``), measured from filled storages.
 
     python scripts/bench_train.py [--quick] [--json OUT]
 """
@@ -45,7 +46,7 @@ TINY = REPO / "sumo_scenarios" / "tiny" / "tiny.sumocfg"
 def env_config(quick: bool, warmup_s: float, duration_s: float):
     from isac_cosim.config import load_config
 
-    sets = [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}"]
+    sets = [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}", "agents.base_policy=random"]
     return load_config(None if quick else URBAN / "paper.yaml", sets)
 
 
@@ -79,7 +80,9 @@ def time_training_path(quick: bool, cfg, seconds: float, repeats: int) -> tuple[
     from agents.training.envpool import EnvPool
     from isac_cosim.env.core import EnvCore
 
-    probe = EnvCore(scenario(quick), cfg)
+    from agents.policy import make_base_policy
+
+    probe = EnvCore(scenario(quick), cfg, base_policy=make_base_policy(cfg))
     lay = probe.layout
     pool = EnvPool(scenario(quick), cfg, 1, n_cav_slots=lay.n_cav)
     agent = Maddpg(AgentLayout.of(lay, cfg.agents, cfg.time.short_slots), cfg.agents)
@@ -93,9 +96,7 @@ def time_training_path(quick: bool, cfg, seconds: float, repeats: int) -> tuple[
         spent = acted = 0.0
         for _ in range(steps):
             phase = bool(obs["phase_long"][0])
-            cav = np.zeros((1, lay.n_cav, lay.cav_act_dim), np.float32)
-            cav[..., 2:] = rng.uniform(-1, 1, cav[..., 2:].shape)
-            cav_a = torch.from_numpy(cav)
+            cav_a = torch.zeros((1, lay.n_cav, lay.cav_act_dim))
             rsu_a = torch.from_numpy(rng.uniform(-1, 1, (1, lay.n_rsu, lay.rsu_act_dim)).astype(np.float32))
             t0 = time.perf_counter()
             agent.act(obs["cav", "observation"], obs["cav", "mask"], obs["rsu", "observation"], phase, explore=True)
@@ -227,19 +228,18 @@ def bench_updates(ns: list[int], seconds: float, rounds: int, equal_samples: boo
         rec = recipe(n, d["cav_obs_dim"], d["cav_act_dim"], 64)
         cav, full, theirs = [], [], []
         for _ in range(rounds):
-            cav.append(rate(lambda a=ours: a.update(["cav_long", "cav_short"]), seconds))
-            full.append(rate(lambda a=ours: a.update(["cav_long", "cav_short", "rsu"]), seconds))
+            cav.append(rate(lambda a=ours: a.update(["cav_long"]), seconds))
+            full.append(rate(lambda a=ours: a.update(["cav_long", "rsu"]), seconds))
             theirs.append(rate(rec, seconds))
         row = {"ours_cav_updates_per_s": statistics.median(cav), "ours_round_updates_per_s": statistics.median(full),
                "recipe_updates_per_s": statistics.median(theirs),
                "ratio_cav": statistics.median(a / b for a, b in zip(cav, theirs)),
                "ratio_round": statistics.median(a / b for a, b in zip(full, theirs)),
-               "critic_inputs_ours": ours.learners["cav_short"].critic_in_features,
+               "critic_inputs_ours": ours.learners["cav_long"].critic_in_features,
                "critic_inputs_recipe": n * (d["cav_obs_dim"] + d["cav_act_dim"])}
         if equal_samples:
             big = synthetic_agent(n, d, 4, 64 * n, capacity=max(4096, 64 * n))
-            row["ours_cav_updates_per_s_batch_64N"] = rate(lambda a=big: a.update(["cav_long", "cav_short"]),
-                                                                  seconds)
+            row["ours_cav_updates_per_s_batch_64N"] = rate(lambda a=big: a.update(["cav_long"]), seconds)
             row["ratio_cav_batch_64N"] = row["ours_cav_updates_per_s_batch_64N"] / row["recipe_updates_per_s"]
         out[str(n)] = row
         print(f"N = {n:3d}: ours CAV {row['ours_cav_updates_per_s']:7.1f}/s, full round "
@@ -257,7 +257,8 @@ def bench_memory() -> dict:
     d = dims(load_config(None, []))
     agent = synthetic_agent(300, d, 4, 64, capacity=2048)
     out: dict = {}
-    paper = {"cav_long": 10_000, "cav_short": 1_000_000, "rsu": 1_000_000}
+    defaults = load_config(None, []).agents
+    paper = {"cav_long": defaults.buffer_long + defaults.buffer_rare, "rsu": defaults.buffer_short}
     total = 0.0
     for name, learner in agent.learners.items():
         stored = learner.buffer.storage._storage
@@ -269,7 +270,7 @@ def bench_memory() -> dict:
         print(f"{name:9s}: {per:7.0f} B per transition; {paper[name]:>9,d} transitions = "
               f"{per * paper[name] / 1e9:.2f} GB")
     out["paper_total_gb"] = total
-    print(f"replay memory at the paper's sizes: {total:.2f} GB (independent of N: per-agent transitions)")
+    print(f"replay memory at the default sizes: {total:.2f} GB (independent of N: per-agent transitions)")
     return out
 
 
@@ -314,12 +315,12 @@ def main(argv: list[str] | None = None) -> int:
         c / (t + p) for c, t, p in zip(per_round["cosim"], per_round["train_env"], per_round["policy"]))
     result["env"] = env
     print(f"environment ({agents} agents): CoSimulation {env['cosim_steps_per_s']:.0f} steps/s, training path "
-          f"{env['train_env_steps_per_s']:.0f} steps/s = × {env['ratio_train_env']:.2f} (goal ≥ 0.5); with the "
+          f"{env['train_env_steps_per_s']:.0f} steps/s = × {env['ratio_train_env']:.2f} (goal ≥ 0.8); with the "
           f"policy forward {env['train_with_policy_steps_per_s']:.0f} steps/s = × {env['ratio_train_with_policy']:.2f}")
     ns = [16, 100] if quick else [16, 100, 300]
     result["updates"] = bench_updates(ns, 0.2 if quick else 3.0, 1 if quick else args.rounds, equal_samples=not quick)
     result["memory"] = bench_memory()
-    result["goals"] = {"ratio_train_env_min": 0.5, "update_ratio_at_100_min": 1.0}
+    result["goals"] = {"ratio_train_env_min": 0.8, "update_ratio_at_100_min": 1.0}
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return 0

@@ -1,8 +1,8 @@
 """What a trained checkpoint's actors output on real observations (saturation, state dependence).
 
-Runs the environment on a scenario with the heuristic controller for a short while, takes the observations of the
-live CAVs and RSUs, applies each checkpoint's actors (deterministic, as ``evaluate`` does) and prints per action
-head the mean, the standard deviation across agents and the share of agents with |a| > 0.9. A head whose share is
+Runs the environment on a scenario with its base controller (zero residuals) for a short while, takes the
+observations of the live CAVs and RSUs, applies each checkpoint's actors (deterministic, as ``evaluate`` does) and
+prints per action head the mean, the standard deviation across agents and the share of agents with |a| > 0.9. A head whose share is
 1 is saturated; a head whose standard deviation is ~0 ignores the state.
 
     python scripts/inspect_checkpoint.py CKPT.pt [CKPT.pt ...] [--scenario X.sumocfg] [--config Y.yaml]
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{env.layout.n_rsu} RSUs")
     for path, ck in zip(args.checkpoints, checkpoints):
         a_cav, a_rsu = ck.act(cav_obs, env.rsu_obs)
-        print(f"{path} (CAV action mode {ck.cav_action})")
+        print(f"{path} (CAV action {ck.action['cav_action']} on base {ck.base_policy!r})")
         for group, a in (("cav", a_cav), ("rsu", a_rsu)):
             for j in range(a.shape[1]):
                 print(f"  {group} a{j}: mean {a[:, j].mean():+.3f}  sd {a[:, j].std():.3f}  "

@@ -46,6 +46,7 @@ from tensordict import TensorDict
 
 from agents.checkpoint import action_settings, save_policy
 from agents.maddpg import AgentLayout, Maddpg, TransitionBuilder
+from agents.policy import make_base_policy
 from agents.training.curves import EPISODE_METRICS, REWARD_TERMS, CurveLog
 from agents.training.envpool import EnvPool
 from isac_cosim import __version__
@@ -174,7 +175,8 @@ class Trainer:
         self.setup = setup
         cfg = self.config = setup.config
         if pool is None:
-            probe = EnvCore(setup.scenario, cfg, route_files=setup.route_files)  # checks the inputs; no SUMO yet
+            probe = EnvCore(setup.scenario, cfg, route_files=setup.route_files,  # checks the inputs; no SUMO yet
+                            base_policy=make_base_policy(cfg))
             self.env_layout = probe.layout
             self.input_files = list(probe.run.scenario.input_files)
             self.short_slot_s = probe.run.long_slot_s / cfg.time.short_slots

@@ -33,9 +33,13 @@ def test_parallel_api_on_tiny_with_agents_entering_and_leaving():
         obs, _ = env.reset(seed=0)
         start = set(env.agents)
         while env.agents:
+            before = set(env.agents)
             obs, rew, term, trunc, info = env.step({a: action(a) for a in env.agents})
             entered |= set(env.agents) - start
-            left |= {a for a, t in term.items() if t}
+            if env.agents:
+                gone = before - set(env.agents)
+                assert all(trunc[a] and not term[a] for a in gone), "leaving the network is a truncation"
+                left |= gone
     finally:
         env.close()
     assert entered and left, "CAVs depart into and arrive out of the episode"
@@ -83,49 +87,63 @@ def test_time_scales_are_explicit_and_actions_are_checked():
     env.close()
 
 
-def test_rewards_equal_the_documented_formula_on_the_ground_truth():
-    """Every CAV reward of every step recomputed from SUMO's truth of that slot (env/core.py docstring):
-    w_ttc·min(Ξ, cap)/cap − w_risk·1[Ξ < Ξ_th] − w_spacing·|e|/d − w_velocity·|ẽ|/10, w_ttc without a leader;
-    RSUs pay a non-positive CRB/outage cost."""
-    env = parallel_env(TINY, time__duration_s=10, time__warmup_s=3)
+def _ttc(gap: float, v: float, v_other: float) -> float:
+    return 0.0 if gap <= 0 else (gap / (v - v_other) if v > v_other else np.inf)
+
+
+def test_rewards_equal_the_documented_formula_on_the_ground_truth_after_the_step():
+    """MODEL 14.1/14.3: every CAV reward recomputed from SUMO's truth at τ + 1 (the snapshot after the step that
+    executed the action), on the step that closes the long-term slot, and 0 on the others:
+    −w_risk(1 − Ξ/Ξ_th)₊ − w_collision·1[collision] − w_rear(1 − Ξ_rear/Ξ_th,rear)₊ − w_efficiency(1 − ϑ/ϑ_ref)₊.
+    RSUs pay a non-positive CRB/outage cost every slot (the base ``all`` requests every candidate)."""
+    from agents.policy import make_base_policy
+    from isac_cosim.config import load_config
+    from isac_cosim.env.pettingzoo import IsacParallelEnv
+
+    cfg = load_config(None, ["time.duration_s=10", "time.warmup_s=3", "agents.base_policy=all"])
+    env = IsacParallelEnv(TINY, cfg, base_policy=make_base_policy(cfg))
     env.reset(seed=2)
     core = env.core
     cfg = core.config
     w, sc = cfg.agents.reward, cfg.safety
 
-    def action(agent):
-        a = np.zeros(env.action_space(agent).shape, np.float32)
-        if agent.startswith("cav"):
-            a[2:] = 1.0  # request every candidate
-        return a
+    def thr(v: float) -> float:
+        return sc.react_s + v / sc.brake_mps2
 
-    checked, rsu_r, with_leader = 0, [], 0
+    checked, rsu_r, with_leader, zeros = 0, [], 0, 0
     while env.agents:
-        slot = core.t
         view = core.view
-        _, rew, _, _, _ = env.step({a: action(a) for a in env.agents})
-        snap = view.snapshot
-        elapsed = slot * core.sim.short_slot_s
-        for row, vid in zip(view.cav_rows.tolist(), view.cav_ids):
-            name = f"cav_{core.slot_of[vid]}" if vid in core.slot_of else None
-            if name not in rew:
-                continue
-            lead = snap.leader_index[row]
-            expected = w.w_ttc
-            if lead >= 0:
-                v, v_l = snap.speed_mps[row], snap.speed_mps[lead]
-                gap = snap.gap_m[row] - (v - v_l) * elapsed
-                ttc = 0.0 if gap <= 0 else (gap / (v - v_l) if v > v_l else np.inf)
-                d = sc.standstill_gap_m + sc.time_headway_s * v
-                risky = ttc < sc.react_s + v / sc.brake_mps2
-                expected = (w.w_ttc * min(ttc, w.ttc_cap_s) / w.ttc_cap_s - w.w_risk * risky
-                            - w.w_spacing * abs(gap - d) / d - w.w_velocity * abs(v - v_l) / 10.0)
-                with_leader += 1
-            assert rew[name] == pytest.approx(expected, rel=1e-5, abs=1e-5), (name, slot)
-            checked += 1
+        closes = core.t == core.n_short - 1
+        _, rew, _, _, _ = env.step({a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents})
         rsu_r += [r for a, r in rew.items() if a.startswith("rsu")]
+        if not closes:
+            zeros += sum(1 for a, r in rew.items() if a.startswith("cav") and r == 0.0)
+            assert all(r == 0.0 for a, r in rew.items() if a.startswith("cav")), "CAV rewards on closing steps only"
+            continue
+        snap = core.sim.snapshot  # τ + 1
+        hit = {v for c in snap.events.collisions for v in c[:2]}
+        for vid in view.cav_ids:
+            name = f"cav_{core.slot_of[vid]}" if vid in core.slot_of else None
+            rows = np.flatnonzero(snap.ids == vid)
+            if name not in rew or not rows.size:
+                continue
+            row = int(rows[0])
+            v = snap.speed_mps[row]
+            expected = -w.w_collision * (vid in hit)
+            lead = snap.leader_index[row]
+            if lead >= 0:
+                ttc = _ttc(snap.gap_m[row], v, snap.speed_mps[lead])
+                expected -= w.w_risk * max(0.0, 1.0 - ttc / thr(v))
+                with_leader += 1
+            fol = snap.follower_index[row]
+            if fol >= 0:
+                v_f = snap.speed_mps[fol]
+                expected -= w.w_rear * max(0.0, 1.0 - _ttc(snap.follower_gap_m[row], v_f, v) / thr(v_f))
+            expected -= w.w_efficiency * max(0.0, 1.0 - v / snap.allowed_speed_mps[row])
+            assert rew[name] == pytest.approx(expected, rel=1e-5, abs=1e-5), (name, snap.time_s)
+            checked += 1
     env.close()
-    assert checked > 500 and with_leader > 100, "the formula was checked on many CAV rewards, with leaders"
+    assert checked > 50 and with_leader > 10 and zeros > 200, (checked, with_leader, zeros)
     rsu_r = np.array(rsu_r)
     assert rsu_r.max() <= 0.0 and (rsu_r < 0).any(), "RSUs pay for CRBs"
 
@@ -148,10 +166,10 @@ def test_torchrl_env_passes_check_env_specs(scenario, overrides):
     env.close()
 
 
-def test_heuristic_cav_action_reproduces_the_cth_controller():
-    """Decoding ``heuristic_cav_action`` gives the CTH acceleration and lane-keeping steer wherever they lie inside
-    the action bounds (outside, they are clipped to the bound)."""
-    env = parallel_env(TINY, time__duration_s=30, time__warmup_s=10)
+def test_heuristic_cav_action_reproduces_the_base_controller():
+    """``heuristic_cav_action`` is zero in residual mode; in direct mode, decoding it gives the base controller's
+    acceleration and lane-keeping steer wherever they lie inside the action bounds (outside, the bound)."""
+    env = parallel_env(TINY, time__duration_s=30, time__warmup_s=10, agents__cav_action="direct")
     env.reset(seed=0)
     core = env.core
     for _ in range(3 * core.n_short):  # a few long-term slots, so that CAVs are bound and have leaders
@@ -159,8 +177,8 @@ def test_heuristic_cav_action_reproduces_the_cth_controller():
     bound = core._cav_slot >= 0
     assert bound.any()
     action = core.heuristic_cav_action()
-    assert np.all(np.abs(action) <= 1.0) and not action[:, 2:].any()
-    reference = core._controls(core.view, None)
+    assert np.all(np.abs(action) <= 1.0)
+    reference = core._base_controls
     decoded = core._controls(core.view, action.astype(np.float64))
     dyn = core.config.traffic.dynamics
     u = np.clip(reference.u_mps2, dyn.accel_min_mps2, dyn.accel_max_mps2)
@@ -169,3 +187,7 @@ def test_heuristic_cav_action_reproduces_the_cth_controller():
     np.testing.assert_allclose(decoded.u_mps2[bound], u[bound], atol=1e-5)
     np.testing.assert_allclose(decoded.alpha_rad[bound], alpha[bound], atol=1e-6)
     env.close()
+    residual = parallel_env(TINY, time__duration_s=5, time__warmup_s=10)
+    residual.reset(seed=0)
+    assert not residual.core.heuristic_cav_action().any()
+    residual.close()

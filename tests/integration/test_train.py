@@ -17,7 +17,8 @@ from scenario_paths import TINY
 pytestmark = pytest.mark.sumo
 
 SETS = ["time.warmup_s=8", "time.duration_s=2", "agents.hidden=[32,32]", "train.warmup_steps=100",
-        "train.log_every=100", "train.checkpoint_every=200", "train.update_every=5", "agents.target_update=soft"]
+        "train.log_every=100", "train.checkpoint_every=200", "train.update_every=5", "agents.target_update=soft",
+        "agents.batch_size=32"]
 """Episodes of 200 steps on tiny (8 s of SUMO warm-up, then 2 s); checkpoints at the episode boundaries."""
 
 
@@ -42,7 +43,10 @@ def test_train_on_tiny_writes_its_files_and_resumes_bit_for_bit(tmp_path, capsys
         assert (a / f).is_file(), f
     rows = list(csv.DictReader(open(a / "curves.csv")))
     assert [int(r["step"]) for r in rows] == [100, 200, 300, 400]
-    assert float(rows[-1]["cav_reward"]) > 0 and int(rows[-1]["cav_short_updates"]) > 0
+    assert float(rows[-1]["cav_reward"]) <= 0, "MODEL 14.3: zero in free, safe flow, negative with risk"
+    assert int(rows[-1]["cav_long_updates"]) > 0 and int(rows[-1]["rsu_updates"]) > 0
+    terms = sum(float(rows[-1][f"cav_r_{t}"]) for t in ("risk", "collision", "rear", "efficiency"))
+    assert terms == pytest.approx(float(rows[-1]["cav_reward"]), abs=1e-6), "the logged terms add up"
     episodes = list(csv.DictReader(open(a / "episodes.csv")))
     assert len(episodes) == 2 and all(float(e["ttc_mean_s"]) > 0 for e in episodes)
     assert [int(e["seed"]) for e in episodes] == [100000, 100001]
@@ -98,8 +102,16 @@ def test_train_rejects_bad_input(tmp_path, capsys):
     assert train(out, 40, *with_sets(*SETS)) == 0
     assert train(out, 40, *with_sets(*SETS)) == 2
     assert "already holds a training run" in capsys.readouterr().err
-    assert train(out, 80, "--resume", *with_sets("agents.critic_neighbours=2")) == 2
-    assert "agents.critic_neighbours = 4, this command gives 2" in capsys.readouterr().err
+    assert train(out, 80, "--resume", *with_sets("agents.action_penalty=0.5")) == 2
+    assert "agents.action_penalty = 0.0, this command gives 0.5" in capsys.readouterr().err
+    for bad, key in (("agents.residual_up_mps2=-0.5", "agents.residual_up_mps2"),
+                     ("agents.shield_react_s=0", "agents.shield_react_s"),
+                     ("agents.base_policy=ckpt:x.pt", "agents.base_policy")):
+        assert train(tmp_path / "bad", 10, *with_sets(bad)) == 2
+        err = capsys.readouterr().err
+        assert key in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert train(tmp_path / "bad", 10, *with_sets("agents.base_policy=magic")) == 2
+    assert "agents.base_policy: expected one of" in capsys.readouterr().err
     state = out / "checkpoints" / "step-0000000040" / "state.pt"
     state.write_bytes(state.read_bytes()[:1000])
     assert train(out, 80, "--resume") == 2
@@ -108,8 +120,8 @@ def test_train_rejects_bad_input(tmp_path, capsys):
 
 
 def test_trained_policy_runs_deterministically_in_its_action_mode(tmp_path):
-    """``run --policy ckpt:`` applies the checkpoint's CAV action mode over the run's, says so in metrics.json, and
-    two runs give the same metrics (no exploration noise)."""
+    """``run --policy ckpt:`` applies the checkpoint's action settings over the run's, names its base policy in
+    metrics.json, and two runs give the same metrics (no exploration noise)."""
     out = tmp_path / "t"
     assert train(out, 40, *with_sets(*SETS)) == 0
     metrics = []
@@ -120,7 +132,8 @@ def test_trained_policy_runs_deterministically_in_its_action_mode(tmp_path):
                      "--quiet"])
         assert code == 0
         metrics.append(json.loads((run_dir / "metrics.json").read_text()))
-    assert metrics[0]["cav_action"] == "residual" and metrics[0]["cav_action_source"] == "checkpoint"
+    assert metrics[0]["cav_action"] == "residual" and metrics[0]["policy_base"] == "none"
+    assert metrics[0]["residual_decisions"] > 0 and 0 <= metrics[0]["shield_clip_rate"] <= 1
     drop = ("wall_seconds",)
     assert {k: v for k, v in metrics[0].items() if k not in drop} == {k: v for k, v in metrics[1].items()
                                                                       if k not in drop}
@@ -158,7 +171,12 @@ def test_the_training_pool_gives_the_torchrl_environments_batches():
     finally:
         pool.close()
     assert bool(got[-1]["truncated"][0]), "the episode ends inside the window"
+    pool_only = {("cav", "left"), ("cav", "risky"), "closes_long"}
     for k, (g, w) in enumerate(zip(got, want)):
         for key in g.keys(True, True):
+            if key in pool_only:
+                continue
             ref = w.get(key)
             assert torch.equal(g.get(key)[0].reshape(ref.shape), ref), (k, key)
+        if k and not bool(g["truncated"][0]):
+            assert torch.equal(g.get(("cav", "left"))[0], w.get(("cav", "truncated"))), k
