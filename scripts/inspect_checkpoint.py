@@ -2,8 +2,8 @@
 
 Runs the environment on a scenario with its base controller (zero residuals) for a short while, takes the
 observations of the live CAVs and RSUs, applies each checkpoint's actors (deterministic, as ``evaluate`` does) and
-prints per action head the mean, the standard deviation across agents and the share of agents with |a| > 0.9. A head whose share is
-1 is saturated; a head whose standard deviation is ~0 ignores the state.
+prints per action head the mean, the standard deviation across agents and the share of agents with |a| > 0.9. A
+head whose share is 1 is saturated; a head whose standard deviation is ~0 ignores the state.
 
     python scripts/inspect_checkpoint.py CKPT.pt [CKPT.pt ...] [--scenario X.sumocfg] [--config Y.yaml]
                                          [--seed N] [--slots N]
