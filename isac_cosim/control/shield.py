@@ -31,7 +31,7 @@ import numpy as np
 
 from isac_cosim.config import Config
 from isac_cosim.control.controller import relevance, signal_stop
-from isac_cosim.sim.types import LongTermView
+from isac_cosim.sim.types import KnownVehicles, LongTermView, Observers, Relative
 
 
 @dataclass(frozen=True)
@@ -76,15 +76,16 @@ def rss_min_distance_m(accel_mps2: np.ndarray, speed_mps: np.ndarray, other_spee
     return v * rho + 0.5 * u * rho**2 + (v + rho * u) ** 2 / (2.0 * brake_mps2) - vf**2 / (2.0 * other_brake_mps2)
 
 
-def safe_accel_bound(view: LongTermView, config: Config) -> np.ndarray:
-    """min over the relevant vehicles (and a stop line that means stop) of u_safe,j, per CAV (n,); +inf where no
-    constraint applies. From the CAV's own knowledge only."""
-    agents, dyn, safety = config.agents, config.traffic.dynamics, config.safety
-    known, rel, obs = view.known, view.relative, view.observers
-    n = view.cav_rows.size
+def rss_accel_bound(known: KnownVehicles, rel: Relative, obs: Observers, signal_gap_m: np.ndarray,
+                    signal_stop: np.ndarray, config: Config) -> np.ndarray:
+    """min over the relevant vehicles of MODEL 7.4 (and a stop line that means stop) of u_safe,j, per CAV (n,);
+    +inf where no constraint applies. ``known``/``rel``/``obs``: the CAVs' own knowledge (P pairs, n CAVs);
+    ``signal_gap_m`` (n,) distance to the next stop line (inf: none), ``signal_stop`` (n,) its signal means stop."""
+    agents, dyn = config.agents, config.traffic.dynamics
+    n = obs.speed_mps.size
     out = np.full(n, np.inf)
     brake, other = abs(dyn.accel_min_mps2), abs(dyn.emergency_accel_mps2)
-    r = relevance(known, rel, obs, safety, config.control)
+    r = relevance(known, rel, obs, config.safety, config.control)
     sel = np.flatnonzero(r.relevant)
     if sel.size:
         c = known.cav[sel]
@@ -92,25 +93,32 @@ def safe_accel_bound(view: LongTermView, config: Config) -> np.ndarray:
         u = rss_max_accel(gap, obs.speed_mps[c], rel.speed_mps[sel], agents.shield_react_s, brake, other)
         np.minimum.at(out, c, u)
     if config.control.stop_at_signals and n:
-        snap, rows = view.snapshot, view.cav_rows
-        dist = snap.tls_distance_m[rows]
-        stop = signal_stop(snap.tls_state[rows], dist, snap.speed_mps[rows], safety) & np.isfinite(dist)
+        stop = np.asarray(signal_stop, bool) & np.isfinite(signal_gap_m)
         if stop.any():
-            u = rss_max_accel(dist[stop], snap.speed_mps[rows[stop]], np.zeros(int(stop.sum())),
+            u = rss_max_accel(np.asarray(signal_gap_m)[stop], obs.speed_mps[stop], np.zeros(int(stop.sum())),
                               agents.shield_react_s, brake, other)
             out[stop] = np.minimum(out[stop], u)
     return out
 
 
-def shielded_residual(view: LongTermView, u_ctrl_mps2: np.ndarray, emergency: np.ndarray, action: np.ndarray,
-                      config: Config) -> ResidualCommand:
-    """The executed command of n CAVs for residual actions ``action`` (n,) in [−1, 1] (module docstring)."""
+def safe_accel_bound(view: LongTermView, config: Config) -> np.ndarray:
+    """:func:`rss_accel_bound` of the view's CAVs (n,), on their own knowledge."""
+    snap, rows = view.snapshot, view.cav_rows
+    dist = snap.tls_distance_m[rows]
+    stop = signal_stop(snap.tls_state[rows], dist, snap.speed_mps[rows], config.safety)
+    return rss_accel_bound(view.known, view.relative, view.observers, dist, stop, config)
+
+
+def shielded_command(bound_u_mps2: np.ndarray, u_ctrl_mps2: np.ndarray, emergency: np.ndarray, action: np.ndarray,
+                     config: Config) -> ResidualCommand:
+    """The executed command of n CAVs (module docstring) given the shield's acceleration bound (n,) (``inf``: none),
+    the controller's command and emergency flag (n,) and the residual actions (n,) in [−1, 1]."""
     agents, dyn = config.agents, config.traffic.dynamics
     a = np.clip(np.asarray(action, float), -1.0, 1.0)
     u_ctrl = np.asarray(u_ctrl_mps2, float)
     delta = np.where(a >= 0.0, a * agents.residual_up_mps2, a * agents.residual_down_mps2)
     if agents.shield:
-        bound = np.clip(safe_accel_bound(view, config) - u_ctrl, 0.0, agents.residual_up_mps2)
+        bound = np.clip(np.asarray(bound_u_mps2, float) - u_ctrl, 0.0, agents.residual_up_mps2)
     else:
         bound = np.full(u_ctrl.shape, agents.residual_up_mps2)
     clipped = delta > bound
@@ -122,6 +130,13 @@ def shielded_residual(view: LongTermView, u_ctrl_mps2: np.ndarray, emergency: np
     return ResidualCommand(u, u_ctrl, executed, bound, clipped & ~emergency, emergency)
 
 
+def shielded_residual(view: LongTermView, u_ctrl_mps2: np.ndarray, emergency: np.ndarray, action: np.ndarray,
+                      config: Config) -> ResidualCommand:
+    """The executed command of the view's CAVs for residual actions ``action`` (n,) in [−1, 1]."""
+    bound = safe_accel_bound(view, config) if config.agents.shield else np.full(view.cav_rows.size, np.inf)
+    return shielded_command(bound, u_ctrl_mps2, emergency, action, config)
+
+
 def steer_residual_bound_rad(speed_mps: np.ndarray, config: Config) -> np.ndarray:
     """Per-CAV bound α_res (n,) of a steering residual: with lane keeping (natural frequency ω) a steady α holds an
     offset of about α·ϑ²/(D_v·ω²), so α_res = offset_max·D_v·ω²/ϑ² (ϑ ≥ 1 m/s), capped at α_max (MODEL 14.2)."""
@@ -130,5 +145,5 @@ def steer_residual_bound_rad(speed_mps: np.ndarray, config: Config) -> np.ndarra
     return np.minimum(config.agents.steer_offset_max_m * dyn.length_m * w * w / v**2, dyn.steer_max_rad)
 
 
-__all__ = ["ResidualCommand", "rss_max_accel", "rss_min_distance_m", "safe_accel_bound", "shielded_residual",
-           "steer_residual_bound_rad"]
+__all__ = ["ResidualCommand", "rss_accel_bound", "rss_max_accel", "rss_min_distance_m", "safe_accel_bound",
+           "shielded_command", "shielded_residual", "steer_residual_bound_rad"]

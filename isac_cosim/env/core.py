@@ -258,9 +258,9 @@ class EnvCore:
         self._episode += 1
         cfg = self.config
         run = replace(self.run, config=replace(cfg, seed=self._seed))
-        backend = make_backend(run, isolate=self.isolate)
+        backend = self._make_backend(run)
         self.sim = CoSimulation(backend, self.run.rsus, run.config, self.base, self.observers,
-                                road_map=self.run.scenario.road_map)
+                                road_map=self._road_map())
         self._finalizer = weakref.finalize(self, backend.close)
         self.sim.stop_when_empty = False  # an episode has a fixed length; empty slots count as steps
         self.sim.start()
@@ -291,6 +291,13 @@ class EnvCore:
         if self.sim is not None:
             self.sim.backend.close()
             self.sim = None
+
+    def _make_backend(self, run: PreparedRun):  # noqa: ANN202 - TrafficBackend
+        """The traffic backend of an episode (libsumo; tests substitute ``traffic/fake.py``'s)."""
+        return make_backend(run, isolate=self.isolate)
+
+    def _road_map(self):  # noqa: ANN202 - RoadMap | None
+        return self.run.scenario.road_map
 
     # ------------------------------------------------------------------------------------------ slots
     def _bind(self, view: LongTermView) -> np.ndarray:

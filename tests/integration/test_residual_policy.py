@@ -1,0 +1,206 @@
+"""The learned policy of MODEL 14 starts at its base and can only be shielded away from it (needs SUMO, except the
+two-worlds test):
+
+* step-0 identity: an untrained checkpoint (zero last layers) gives its base baseline's ``metrics.json`` exactly
+  (tiny, 2 seeds on ``none``, 1 on ``ttc``, whose requests and radio plan the environment then uses);
+* the reward of a long-term transition depends on its action (MODEL 14.1: computed after SUMO executed it);
+* an adversarial actor that always pushes (+1) is held by the shield: no collision, the clip rate reported;
+* no ground truth on the checkpoint's path: two worlds that differ only in a vehicle no sensor can measure give the
+  same observations and the same executed commands.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from agents.checkpoint import load_checkpoint, random_checkpoint
+from isac_cosim.config import load_config
+from isac_cosim.env.core import EnvCore
+from isac_cosim.runner import execute, prepare
+
+from scenario_paths import TINY
+
+torch.set_num_threads(1)
+
+SAFETY_AND_RADIO = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "rear_cr_ratio",
+                    "cutin_conflicts", "crb_theta_mean_rad2", "crb_d_mean_m2", "delivery_ratio",
+                    "hdv_estimates_delivered", "items_requested", "sum_rate_mbps", "sumo_override_ratio")
+IGNORED = {"wall_seconds", "policy", "policy_base", "clipped_actions", "cav_action", "residual_up_mps2",
+           "residual_down_mps2", "shield", "residual_decisions", "residual_mean_abs_mps2", "shield_clip_rate",
+           "emergency_rate"}
+
+
+def _run(tmp_path, name: str, policy: str, seed: int, *sets: str) -> dict:
+    cfg = load_config(None, ["time.warmup_s=6", "recording.enabled=false", f"seed={seed}", *sets])
+    run = prepare(TINY, cfg, policy=policy, duration_s=6.0)
+    execute(run, tmp_path / name, argv=["test"])
+    return json.loads((tmp_path / name / "metrics.json").read_text())
+
+
+def _checkpoint(tmp_path, base: str, **kwargs) -> str:
+    cfg = load_config(None, ["time.duration_s=3", f"agents.base_policy={base}"])
+    layout = EnvCore(TINY, cfg, base_policy=_base(cfg)).layout
+    return str(random_checkpoint(tmp_path / f"{base}.pt", layout, agents=cfg.agents, **kwargs))
+
+
+def _base(cfg):  # noqa: ANN001, ANN202
+    from agents.policy import make_base_policy
+
+    return make_base_policy(cfg)
+
+
+pytestmark = pytest.mark.sumo
+
+
+@pytest.mark.parametrize("base, seed", [("none", 0), ("none", 1), ("ttc", 0)])
+def test_an_untrained_checkpoint_is_its_base_exactly(tmp_path, base, seed):
+    ckpt = _checkpoint(tmp_path, base, zero=True)
+    want = _run(tmp_path, f"base{seed}", base, seed)
+    got = _run(tmp_path, f"ckpt{seed}", f"ckpt:{ckpt}", seed)
+    assert got["policy_base"] == base and got["residual_decisions"] > 0
+    assert got["residual_mean_abs_mps2"] == 0.0
+    for key in SAFETY_AND_RADIO:
+        assert key in want, key
+    diff = {k: (want.get(k), got.get(k)) for k in set(want) | set(got) if k not in IGNORED and want.get(k) != got.get(k)}
+    assert not diff, diff
+    if base == "ttc":
+        assert want["items_requested"] > 0, "the base's requests are used"
+
+
+def _long_rewards(action_value: float, slots_before: int = 40, seed: int = 3) -> tuple[dict, dict]:
+    """Drive tiny with zero residuals for ``slots_before`` long-term slots, then one long-term slot with every CAV's
+    residual at ``action_value``; the rewards of that transition and each CAV's speed at τ + 1."""
+    cfg = load_config(None, ["time.warmup_s=6", "time.duration_s=20"])
+    env = EnvCore(TINY, cfg)
+    try:
+        env.reset(seed)
+        lay = env.layout
+        zero_rsu = np.zeros((lay.n_rsu, lay.rsu_act_dim))
+        for _ in range(slots_before * env.n_short):
+            env.step(np.zeros((lay.n_cav, 2)), zero_rsu)
+        act = np.zeros((lay.n_cav, 2))
+        act[:, 0] = action_value
+        for _ in range(env.n_short):
+            res = env.step(act, zero_rsu)
+        assert res.closes_long
+        alive = np.flatnonzero(env.cav_alive)
+        rewards = {env.slot_vehicle[s]: float(res.cav_reward[s]) for s in alive}
+        snap = env.sim.snapshot
+        speeds = {v: float(snap.speed_mps[snap.ids == v][0]) for v in rewards if (snap.ids == v).any()}
+    finally:
+        env.close()
+    return rewards, speeds
+
+
+def test_two_actions_from_the_same_state_give_different_rewards_in_the_same_transition():
+    """MODEL 14.1: the reward is computed on the truth after SUMO executed the action, so braking (a₀ = −1) and
+    pushing (a₀ = +1, as far as the shield allows) from the same state give different speeds at τ + 1 and different
+    rewards for the same transition. (Computed on the snapshot at τ, as before, they would be equal.)"""
+    r_brake, v_brake = _long_rewards(-1.0)
+    r_push, v_push = _long_rewards(+1.0)
+    common = sorted(set(r_brake) & set(r_push))
+    assert common, "CAVs in the network"
+    assert all(v_brake[v] < v_push[v] for v in common if v in v_brake and v in v_push), "the action acted"
+    assert any(r_brake[v] != r_push[v] for v in common), (r_brake, r_push)
+
+
+def test_an_adversarial_actor_that_always_pushes_is_held_by_the_shield(tmp_path):
+    """Every CAV actor head saturated at +1 (accelerate): with the shield, no collision on tiny (2 seeds), and the
+    shield's clip rate is reported (it cut the residual)."""
+    path = _checkpoint(tmp_path, "none")
+    data = torch.load(path, weights_only=False)
+    head = data["cav_actor"]["heads"][0]
+    last = max((k for k in head if k.endswith(".weight")), key=lambda k: int(k.split(".")[0]))
+    head[last].zero_()
+    head[last.replace("weight", "bias")].fill_(10.0)  # tanh(10) ≈ 1: push, whatever the state
+    torch.save(data, path)
+    assert np.allclose(load_checkpoint(path).act(np.zeros((2, data["layout"]["cav_obs_dim"])),
+                                                 np.zeros((0, 1)))[0], 1.0, atol=1e-6)
+    for seed in (0, 1):
+        m = _run(tmp_path, f"push{seed}", f"ckpt:{path}", seed, "time.duration_s=20")
+        assert m["collisions"] == 0, m
+        assert m["shield_clip_rate"] > 0.0 and m["residual_mean_abs_mps2"] > 0.0, m
+        assert m["sumo_override_ratio"] < 0.01
+
+
+# ---------------------------------------------------------------------------------------------- two worlds
+def _fake_world(hidden_speed_mps: float):
+    from isac_cosim.traffic.fake import FakeVehicle
+
+    return [FakeVehicle("cav", True, x_m=0.0, lane=0, speed_mps=10.0),
+            FakeVehicle("truck", False, x_m=20.0, lane=0, speed_mps=10.0, length_m=16.0, width_m=2.6,
+                        speed_profile=lambda t: 10.0 - 0.5 * np.sin(t)),
+            FakeVehicle("hidden", False, x_m=50.0, lane=0, speed_mps=hidden_speed_mps,
+                        speed_profile=lambda t, v=hidden_speed_mps: v + 2.0 * np.sin(3.0 * t)),
+            FakeVehicle("side", False, x_m=25.0, lane=1, speed_mps=10.0, speed_profile=lambda t: 10.0 + np.sin(t)),
+            FakeVehicle("cav_b", True, x_m=-130.0, lane=1, speed_mps=11.0)]
+
+
+class _FakeEnv(EnvCore):
+    """The environment core over ``traffic/fake.py`` (straight lanes, no road map), one RSU."""
+
+    def __init__(self, hidden_speed_mps: float, config, base) -> None:  # noqa: ANN001
+        from isac_cosim.traffic.rsus import RsuSite
+
+        super().__init__(TINY, config, base_policy=base, n_cav_slots=4, duration_s=2.5)
+        self.hidden_speed_mps = hidden_speed_mps
+        self.run = replace(self.run, rsus=[RsuSite("rsu_0", np.array([-80.0, 10.0, 15.0]), np.array([1.0, 0.0, 0.0]),
+                                                   "test")])
+        self.layout = replace(self.layout, n_rsu=1)
+        self.rsu_obs = np.zeros((1, self.layout.rsu_obs_dim), np.float32)
+
+    def _make_backend(self, run):  # noqa: ANN001, ANN202
+        from isac_cosim.traffic.fake import FakeBackend
+
+        return FakeBackend(_fake_world(self.hidden_speed_mps), road_m=10_000, n_lanes=3)
+
+    def _road_map(self):  # noqa: ANN202
+        return None
+
+
+@pytest.mark.parametrize("base", ["none", "ttc"])
+def test_no_ground_truth_reaches_the_checkpoint_observations_or_its_executed_commands(tmp_path, monkeypatch, base):
+    """Two worlds that differ only in a car hidden behind a truck and beyond the RSU's coverage (128.5 m, as in
+    ``tests/sim/test_no_ground_truth.py``): a randomly initialised checkpoint on its base sees the same observations
+    and executes the same commands (shield and residual included), slot after slot; the hidden car's speed does
+    differ."""
+    from isac_cosim.sim.selection import Selection
+
+    init = Selection.__init__
+
+    def limited(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        init(self, *args, **kwargs)
+        self.coverage_m = min(self.coverage_m, 128.5)
+
+    monkeypatch.setattr(Selection, "__init__", limited)
+    cfg = load_config(None, ["radio.n_resource_units=16", "radio.cluster_size=1", f"agents.base_policy={base}",
+                             "time.warmup_s=0"])
+    runs = []
+    for hidden in (8.0, 14.0):
+        env = _FakeEnv(hidden, cfg, _base(cfg))
+        ckpt = load_checkpoint(random_checkpoint(tmp_path / f"r{hidden}.pt", env.layout, seed=3))
+        env.reset(0)
+        trace = []
+        while not env.finished:
+            obs = env.cav_obs.copy()
+            cav, rsu = ckpt.act(env.cav_obs, env.rsu_obs)
+            phase = env.t == 0
+            env.step(cav, rsu)
+            trace.append(obs)
+            if phase:
+                trace.append(env.cav_executed.copy())
+                trace.append(np.asarray(env.sim._commanded.speed_mps).copy())
+        hid = int(np.flatnonzero(env.sim.snapshot.ids == "hidden")[0])
+        runs.append((trace, env.sim.snapshot.speed_mps[hid], env.activity.summary()))
+        env.close()
+    (a, va, act_a), (b, vb, _) = runs
+    assert abs(va - vb) > 3.0, "the two worlds do differ"
+    assert act_a["residual_mean_abs_mps2"] > 0.0, "the random actor did act"
+    assert len(a) == len(b)
+    for xa, xb in zip(a, b):
+        np.testing.assert_array_equal(xa, xb)
