@@ -66,7 +66,8 @@ def test_an_untrained_checkpoint_is_its_base_exactly(tmp_path, base, seed):
     assert got["residual_mean_abs_mps2"] == 0.0
     for key in SAFETY_AND_RADIO:
         assert key in want, key
-    diff = {k: (want.get(k), got.get(k)) for k in set(want) | set(got) if k not in IGNORED and want.get(k) != got.get(k)}
+    diff = {k: (want.get(k), got.get(k)) for k in set(want) | set(got)
+            if k not in IGNORED and want.get(k) != got.get(k)}
     assert not diff, diff
     if base == "ttc":
         assert want["items_requested"] > 0, "the base's requests are used"
