@@ -11,7 +11,7 @@ policy outputs a = 0 and the environment then reproduces the base exactly. Learn
   action (MODEL 14.1, ``env/rewards.py``); the stored action is the *executed* (shielded) one; a collision
   terminates the transition, leaving the network truncates it (no transition: there is no state at τ + 1);
   γ = ``agents.gamma_long``; a stratified replay (``agents.buffer_long`` plus ``agents.buffer_rare`` for the rare
-  transitions: a risk, rear-risk or collision term below zero, the shield cutting or the emergency rule firing;
+  transitions: a risk, rear-risk or collision term below zero, or the emergency rule firing;
   ``agents.rare_fraction`` of each minibatch comes from the rare buffer);
 * ``rsu``: the 2·S beam offsets and power shares (a residual on the base's radio plan, MODEL 14.5); one
   transition per short-term slot; γ = ``agents.gamma_short``; buffer ``agents.buffer_short``.
@@ -507,7 +507,7 @@ class _Pending:
     terms: torch.Tensor | None = None
     """(n, 4) reward-term sums so far (``cav_long``)."""
     risky: torch.Tensor | None = None
-    """(n,) the shield cut or the emergency rule fired on this transition's action (``cav_long``)."""
+    """(n,) the emergency rule fired on this transition's action (``cav_long``)."""
     steps: int = 0
 
 
@@ -522,8 +522,8 @@ class TransitionBuilder:
     ``terminated`` is a collision in that step. Rows of CAVs that left the network (``("cav", "left")``) and
     bootstrapped transitions still open when the episode is truncated are dropped (their next state does not
     exist). ``rare`` marks the transitions for the rare stratum of the replay (a risk, rear or collision term below
-    zero, a termination, the shield or the emergency rule active). Only agents live at t are gathered (work
-    O(n_live·K) per step).
+    zero, a termination, the emergency rule active; not the shield's cuts, which exploration makes common). Only
+    agents live at t are gathered (work O(n_live·K) per step).
     """
 
     def __init__(self, agent: Maddpg) -> None:

@@ -5,7 +5,7 @@ channel (JSON messages with a JSON Schema, written unchunked so every message re
 
 * ``/train/progress`` (``curves.csv``): every ``train.log_every`` environment steps: counters, the mean CAV reward
   per long-term transition and its terms (``cav_r_risk``, ``cav_r_collision``, ``cav_r_rear``, ``cav_r_efficiency``,
-  MODEL 14.3), the share of long-term decisions where the shield cut or the emergency rule overrode, the mean RSU
+  MODEL 14.3), the share of long-term decisions where the shield cut the residual, the mean RSU
   reward per agent and step in the window, the exploration noise, each learner's updates, buffer size, last losses
   and mean Q, and the metrics of the last finished episode;
 * ``/train/episode`` (``episodes.csv``): one row per worker and episode: seed, mean CAV and RSU reward, and the
@@ -32,7 +32,7 @@ EPISODE_METRICS = ("ttc_mean_s", "ttc_p05_s", "cr_ratio", "collisions", "crb_the
 
 def progress_columns(learners: Sequence[str]) -> list[str]:
     cols = ["step", "iteration", "episode", "wall_s", "steps_per_s", "noise_std", "cav_reward", "rsu_reward",
-            *[f"cav_r_{t}" for t in REWARD_TERMS], "shield_active_rate"]
+            *[f"cav_r_{t}" for t in REWARD_TERMS], "shield_clip_rate"]
     for name in learners:
         cols += [f"{name}_updates", f"{name}_buffer", f"{name}_loss_value", f"{name}_loss_actor", f"{name}_q"]
     return cols + ["last_ttc_mean_s", "last_cr_ratio", "last_collisions"]

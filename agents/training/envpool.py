@@ -11,7 +11,8 @@ Batches are TensorDicts of batch size [W] with the environment's keys: ``("cav",
 "reward")`` (W, ·, 1), ``("cav", "reward_terms")`` (W, N, 4), ``("cav", "terminated")`` (W, N, 1) (a collision
 ended the long-term transition), ``("cav", "left")`` (W, N, 1) (the CAV left the network in the step),
 ``("cav", "executed")`` (W, N, 2) (the executed, shielded actions of the long-term slot), ``("cav", "risky")``
-(W, N) (the shield cut or the emergency rule fired) and ``"truncated"`` (W,).
+(W, N) (the emergency rule fired), ``("cav", "clipped")`` (W, N) (the shield cut the residual), ``"closes_long"``
+(W,) and ``"truncated"`` (W,).
 
 Each environment rides on the base policy ``agents.base_policy`` (``agents.policy.make_policy``), built in the
 process that runs it.
@@ -79,6 +80,7 @@ class _LocalEnv:
         out[("cav", "left")] = res.cav_left[:, None]
         out[("cav", "executed")] = self.core.cav_executed.copy()
         out[("cav", "risky")] = self.core.cav_risky.copy()
+        out[("cav", "clipped")] = self.core.cav_clipped.copy()
         out[("rsu", "reward")] = res.rsu_reward[:, None]
         out[("truncated",)] = np.array([res.truncated])
         out[("closes_long",)] = np.array([res.closes_long])

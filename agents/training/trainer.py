@@ -339,7 +339,7 @@ class Trainer:
         terms = (nxt["cav", "reward_terms"] * closing.unsqueeze(-1)).sum((0, 1))
         rsu_r = nxt["rsu", "reward"].squeeze(-1) * active[:, None]
         if self._last_phase_long:
-            self.window["clip"] += int((nxt["cav", "risky"] & live).sum())
+            self.window["clip"] += int((nxt["cav", "clipped"] & live).sum())
             self.window["decisions"] += int(live.sum())
         for stats in (self.window, self.ep_stats):
             stats["cav_sum"] += float(cav_r.sum())
@@ -392,7 +392,7 @@ class Trainer:
                "rsu_reward": win["rsu_sum"] / win["rsu_n"] if win["rsu_n"] else None}
         for name in REWARD_TERMS:
             row[f"cav_r_{name}"] = win.get(f"r_{name}", 0.0) / win["cav_n"] if win["cav_n"] else None
-        row["shield_active_rate"] = win["clip"] / win["decisions"] if win.get("decisions") else None
+        row["shield_clip_rate"] = win["clip"] / win["decisions"] if win.get("decisions") else None
         for name, learner in self.agent.learners.items():
             row.update({f"{name}_updates": learner.updates, f"{name}_buffer": len(learner),
                         f"{name}_loss_value": learner.last.get("loss_value"),

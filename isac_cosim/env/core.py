@@ -243,7 +243,9 @@ class EnvCore:
         """(N, 2) the CAV actions executed in the current long-term slot, in action units (the shielded residual;
         0 where the emergency rule overrode), set on the ``long`` phase."""
         self.cav_risky = np.zeros(n_cav, bool)
-        """(N,) the shield cut the residual, or the emergency rule fired, in the current long-term slot."""
+        """(N,) the emergency rule fired in the current long-term slot (a transition for the rare replay stratum)."""
+        self.cav_clipped = np.zeros(n_cav, bool)
+        """(N,) the shield cut the residual in the current long-term slot."""
         self.slot_vehicle: list[str | None] = [None] * n_cav
         self.clipped_total = 0
         self.activity = ResidualActivity()
@@ -274,6 +276,7 @@ class EnvCore:
         self.cav_pos_m[:] = 0.0
         self.cav_executed[:] = 0.0
         self.cav_risky[:] = False
+        self.cav_clipped[:] = False
         self.rsu_obs[:] = 0.0
         self.t = 0
         self.unbound = 0
@@ -413,13 +416,15 @@ class EnvCore:
         a = action[slots]
         self.cav_executed[:] = 0.0
         self.cav_risky[:] = False
+        self.cav_clipped[:] = False
         if agents.cav_action == "residual":
             cmd = shielded_residual(view, u[bound], emergency[bound], a[:, 0], cfg)
             u[bound] = cmd.u_mps2
             ex0 = np.where(cmd.delta_mps2 >= 0, cmd.delta_mps2 / agents.residual_up_mps2,
                            cmd.delta_mps2 / agents.residual_down_mps2)
             self.cav_executed[slots, 0] = ex0
-            self.cav_risky[slots] = cmd.clipped | cmd.emergency
+            self.cav_risky[slots] = cmd.emergency
+            self.cav_clipped[slots] = cmd.clipped
             self.activity.add(cmd)
             if agents.steer_residual:
                 lim = steer_residual_bound_rad(view.snapshot.speed_mps[view.cav_rows[bound]], cfg)

@@ -74,6 +74,7 @@ class GapToyPool:
         out.set(("cav", "left"), torch.zeros(*shape, 1, dtype=torch.bool))
         out.set(("cav", "executed"), self.executed.float())
         out.set(("cav", "risky"), torch.zeros(shape, dtype=torch.bool))
+        out.set(("cav", "clipped"), torch.zeros(shape, dtype=torch.bool))
         out.set("closes_long", torch.full((self.n,), closes))
         out.set(("rsu", "reward"), rsu_r.unsqueeze(-1).float())
         out.set("truncated", torch.full((self.n,), self.t >= self.episode_steps))

@@ -59,6 +59,7 @@ def scripted_result(t: int) -> TensorDict:
     _, sent, _ = scripted_step(t - t % T)
     nxt.set(("cav", "executed"), sent * 0.5)
     nxt.set(("cav", "risky"), torch.zeros(1, 3, dtype=torch.bool))
+    nxt.set(("cav", "clipped"), torch.zeros(1, 3, dtype=torch.bool))
     nxt.set(("cav", "reward"), torch.tensor([[[100.0 * t + i] for i in range(3)]]) * (opened[..., None] & closes))
     terms = torch.zeros(1, 3, 4)
     if t == 1:

@@ -145,11 +145,12 @@ def _fake_world(hidden_speed_mps: float):
 class _FakeEnv(EnvCore):
     """The environment core over ``traffic/fake.py`` (straight lanes, no road map), one RSU."""
 
-    def __init__(self, hidden_speed_mps: float, config, base) -> None:  # noqa: ANN001
+    def __init__(self, hidden_speed_mps: float, config, base, world=None, duration_s: float = 2.5) -> None:  # noqa
         from isac_cosim.traffic.rsus import RsuSite
 
-        super().__init__(TINY, config, base_policy=base, n_cav_slots=4, duration_s=2.5)
+        super().__init__(TINY, config, base_policy=base, n_cav_slots=4, duration_s=duration_s)
         self.hidden_speed_mps = hidden_speed_mps
+        self.world = world
         self.run = replace(self.run, rsus=[RsuSite("rsu_0", np.array([-80.0, 10.0, 15.0]), np.array([1.0, 0.0, 0.0]),
                                                    "test")])
         self.layout = replace(self.layout, n_rsu=1)
@@ -158,7 +159,8 @@ class _FakeEnv(EnvCore):
     def _make_backend(self, run):  # noqa: ANN001, ANN202
         from isac_cosim.traffic.fake import FakeBackend
 
-        return FakeBackend(_fake_world(self.hidden_speed_mps), road_m=10_000, n_lanes=3)
+        world = self.world() if self.world is not None else _fake_world(self.hidden_speed_mps)
+        return FakeBackend(world, road_m=10_000, n_lanes=3)
 
     def _road_map(self):  # noqa: ANN202
         return None
@@ -205,3 +207,45 @@ def test_no_ground_truth_reaches_the_checkpoint_observations_or_its_executed_com
     assert len(a) == len(b)
     for xa, xb in zip(a, b):
         np.testing.assert_array_equal(xa, xb)
+
+
+def _cut_in_world():
+    """A CAV at 12 m/s; an HDV 14 m ahead (centres) in the next lane at 11 m/s drifts in at 1 m/s from t = 0.5 s and,
+    once in the lane, brakes at 3 m/s² down to 2 m/s."""
+    from isac_cosim.traffic.fake import FakeVehicle
+
+    def speed(t: float) -> float:
+        return 11.0 if t < 2.5 else max(2.0, 11.0 - 3.0 * (t - 2.5))
+
+    return [FakeVehicle("cav", True, x_m=0.0, lane=0, speed_mps=12.0),
+            FakeVehicle("cutter", False, x_m=14.0, lane=1, speed_mps=11.0, speed_profile=speed,
+                        lateral_speed_profile=lambda t: -1.0 if 0.5 <= t < 3.5 else 0.0)]
+
+
+def _min_gap_under_push(a0: float, *sets: str) -> tuple[float, dict]:
+    cfg = load_config(None, ["time.warmup_s=0", *sets])
+    env = _FakeEnv(0.0, cfg, _base(cfg), world=_cut_in_world, duration_s=6.0)
+    push = np.zeros((env.layout.n_cav, 2))
+    push[:, 0] = a0
+    gaps = []
+    env.reset(0)
+    while not env.finished:
+        env.step(push, np.zeros((1, env.layout.rsu_act_dim)))
+        snap = env.sim.snapshot
+        cav = int(np.flatnonzero(snap.ids == "cav")[0])
+        if snap.leader_index[cav] >= 0:
+            gaps.append(float(snap.gap_m[cav]))
+    act = env.activity.summary()
+    env.close()
+    assert gaps, "the cutter became the CAV's leader"
+    return min(gaps), act
+
+
+def test_an_adversarial_push_is_held_by_the_shield_on_a_scripted_cut_in(tmp_path):
+    """The scripted cut-in with the CAV's residual at +1 (push) in every slot: the shielded residual keeps a positive
+    gap (the shield cut the push), while the paper's unshielded direct action holding u = +1 m/s² (a₀ = 0) runs into
+    the cutter, which shows the scene is dangerous."""
+    gap, act = _min_gap_under_push(1.0)
+    assert gap > 0.0 and act["shield_clip_rate"] > 0.0, (gap, act)
+    direct, _ = _min_gap_under_push(0.0, "agents.cav_action=direct")
+    assert direct <= 0.0, direct

@@ -171,7 +171,7 @@ def test_the_training_pool_gives_the_torchrl_environments_batches():
     finally:
         pool.close()
     assert bool(got[-1]["truncated"][0]), "the episode ends inside the window"
-    pool_only = {("cav", "left"), ("cav", "risky"), "closes_long"}
+    pool_only = {("cav", "left"), ("cav", "risky"), ("cav", "clipped"), "closes_long"}
     for k, (g, w) in enumerate(zip(got, want)):
         for key in g.keys(True, True):
             if key in pool_only:
