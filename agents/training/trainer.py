@@ -554,7 +554,9 @@ class Trainer:
             if saved.get(key) != now.get(key):
                 raise UserError(f"{path}: checkpoint trained with {key} = {saved.get(key)!r}, this run has "
                                 f"{now.get(key)!r}")
-        if state["scenario"] != str(self.setup.scenario):
+        same = (Path(state["scenario"]).name == Path(self.setup.scenario).name if ignore  # another machine's path
+                else state["scenario"] == str(self.setup.scenario))
+        if not same:
             raise UserError(f"{path}: checkpoint trained on {state['scenario']}, this run is on {self.setup.scenario}")
 
     def _replay_episode(self) -> None:
