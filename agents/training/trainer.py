@@ -546,7 +546,7 @@ class Trainer:
                 raise UserError(f"{path}: checkpoint {key} = {saved_layout.get(key)}, but the environment has {have} "
                                 "(the scenario, agents.n_cav_slots, agents.n_candidates, voi.n_slots or the package "
                                 "version differ)")
-        saved = _flat(state["config"])
+        saved = _flat(to_dict(load_config(None, [], extra=state["config"])))  # keys added since: their defaults
         now = _flat(to_dict(self.config))
         for key in sorted(set(saved) | set(now)):
             if key.startswith(ignore) if ignore else False:

@@ -180,3 +180,31 @@ def test_the_training_pool_gives_the_torchrl_environments_batches():
             assert torch.equal(g.get(key)[0].reshape(ref.shape), ref), (k, key)
         if k and not bool(g["truncated"][0]):
             assert torch.equal(g.get(("cav", "left"))[0], w.get(("cav", "truncated"))), k
+
+
+def test_the_committed_urban_training_state_warm_starts(tmp_path):
+    """The training state committed with the reported checkpoint (no replay buffers, a few MB) loads into a new run
+    of the same configuration on this machine (the warm restart across machines of MODEL 14/issue 18): the agent's
+    actors equal the committed policy's, and the counters go on from it."""
+    from agents.checkpoint import load_checkpoint
+    from agents.training.trainer import Trainer, TrainSetup
+    from isac_cosim.config import load_config
+
+    from scenario_paths import REPO
+
+    folder = REPO / "checkpoints" / "urban_4lane"
+    state_file = folder / "residual.state.pt"
+    assert state_file.stat().st_size < 8e6, "a few MB: no replay buffers"
+    cfg = load_config(folder / "residual.config.yaml")
+    setup = TrainSetup(REPO / "sumo_scenarios" / "urban_4lane" / "urban_4lane.sumocfg", cfg, None, tmp_path / "w",
+                       10**7, "cpu", False, warm_start=state_file)
+    tr = Trainer(setup)
+    tr._warm_start(state_file)
+    saved = torch.load(state_file, weights_only=False)
+    assert tr.frames == saved["frames"] > 0 and not tr.in_episode
+    policy = load_checkpoint(folder / "residual.pt")
+    obs = torch.randn(7, tr.env_layout.cav_obs_dim)
+    with torch.no_grad():
+        want = torch.from_numpy(policy.act(obs.numpy(), torch.zeros(0, tr.env_layout.rsu_obs_dim).numpy())[0])
+        got = tr.agent.actors["cav_long"](tr.agent._norm("cav", obs))
+    torch.testing.assert_close(got, want)
