@@ -268,6 +268,7 @@ class CoSimulation:
         self.stats.teleports += len(ev.teleport_start)
         self.stats.vehicle_seconds += snap.n_vehicles * self.long_slot_s
         self.stats.cav_seconds += int(np.count_nonzero(snap.is_cav)) * self.long_slot_s
+        self.stats.cav_speed_seconds_m += float(snap.speed_mps[snap.is_cav].sum()) * self.long_slot_s
         self.stats.hdv_seconds += int(np.count_nonzero(snap.role_labels() == "HDV")) * self.long_slot_s
 
     def _check_overrides(self, snap: TrafficSnapshot) -> None:

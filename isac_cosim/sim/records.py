@@ -79,14 +79,16 @@ def run_summary(truth: safety.SafetyAccumulator, own_view: safety.SafetyAccumula
     """The summary of a run (MODEL 7 metrics from the ground truth and, prefixed ``view_``, from the CAVs' own view;
     radio/VoI statistics; vehicles seen by role ("CAV", "HDV", "other": other traffic such as bicycles, trams or
     pedestrians' vehicles), and the mean number in the network of each (``vehicles_mean``, ``cavs_mean``,
-    ``hdvs_mean``); simulated seconds; RSU count). Used by the run and by replay."""
+    ``hdvs_mean``) and the CAVs' mean speed ``cav_speed_mean_mps``; simulated seconds; RSU count). Used by the run
+    and by replay."""
     out = {**truth.summary(), **own_view.summary("view_"), **stats.summary()}
     roles = list(roles)
     out.update(vehicles_seen=len(roles), cavs_seen=roles.count("CAV"), hdvs_seen=roles.count("HDV"),
                others_seen=roles.count("other"), sim_seconds=round(sim_seconds, 9), rsus=n_rsus)
     span = sim_seconds if sim_seconds > 0 else float("nan")
+    speed = stats.cav_speed_seconds_m / stats.cav_seconds if stats.cav_seconds else float("nan")
     out.update(vehicles_mean=stats.vehicle_seconds / span, cavs_mean=stats.cav_seconds / span,
-               hdvs_mean=stats.hdv_seconds / span)
+               hdvs_mean=stats.hdv_seconds / span, cav_speed_mean_mps=speed)
     return out
 
 
@@ -122,6 +124,9 @@ class RunStats:
     cav_seconds: float = 0.0
     """The same over CAVs (and below over HDVs): mean numbers in the network = these / simulated seconds."""
     hdv_seconds: float = 0.0
+    cav_speed_seconds_m: float = 0.0
+    """Σ over long-term slots of the CAVs' speeds × Δ (= metres driven): ``cav_speed_mean_mps`` = this / cav_seconds,
+    the traffic-efficiency side of a safety result (a policy that crawls is not safer for free)."""
     teleports: int = 0
     cutin_conflicts: int = 0
     rear_instances: int = 0

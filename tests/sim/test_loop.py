@@ -139,3 +139,4 @@ def test_other_traffic_is_counted_apart_from_cavs_and_hdvs():
     m = sim.run(1.0)
     assert (m["vehicles_seen"], m["cavs_seen"], m["hdvs_seen"], m["others_seen"]) == (3, 1, 1, 1)
     assert (m["vehicles_mean"], m["cavs_mean"], m["hdvs_mean"]) == pytest.approx((3.0, 1.0, 1.0))
+    assert m["cav_speed_mean_mps"] == pytest.approx(10.0), "the coasting CAV keeps its 10 m/s"
