@@ -381,8 +381,9 @@ class AgentsConfig:
     hidden: tuple[int, ...] = _knob((512, 256), "hidden layer sizes")
     batch_size: int = _pos(256, "minibatch size")
     buffer_long: int = _pos(200_000, "replay buffer, long-term CAV transitions (one per CAV per long-term slot)")
-    buffer_rare: int = _pos(50_000, "replay buffer of the rare long-term CAV transitions (negative reward, "
-                            "collision, shield or emergency active), kept apart so that they are not pushed out")
+    buffer_rare: int = _pos(50_000, "replay buffer of the rare long-term CAV transitions (a risk, rear-risk or "
+                            "collision term below zero, a collision, the emergency rule), kept apart so that they are "
+                            "not pushed out")
     rare_fraction: float = _knob(0.25, "share of each long-term CAV minibatch drawn from the rare buffer (when it "
                                  "holds enough; stratified replay)", _unit_interval, "a number in [0, 1]")
     buffer_short: int = _pos(100_000, "replay buffer, short-term transitions (RSU beams)")
