@@ -1,6 +1,7 @@
 """Reproduce the seed paper's figures: run every sweep, draw every figure, write the results page.
 
-Runs every sweep file in ``sumo_scenarios/urban_4lane/sweeps/`` (one per figure of the paper) with
+Runs every paper sweep file in ``sumo_scenarios/urban_4lane/sweeps/`` (``fig*.yaml``, one per figure of the paper;
+the folder's other sweeps, such as the equal-budget study ``budget.yaml``, are not the paper's) with
 ``isac-cosim sweep``'s machinery, draws its figures (``isac-cosim figures``), the convergence figures of a training
 run if one is given (``--training DIR``), and writes a results page (default ``docs/results.md``) with the figures
 and a table of the paper's claims beside what we measure: the paired relative change of the proposed policy against
@@ -36,6 +37,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = REPO / "sumo_scenarios" / "urban_4lane" / "sweeps"
+PAPER_SWEEPS = "fig*.yaml"
+"""The sweep files of the paper's figures in the sweeps folder (the others are studies of our own)."""
 BENCHMARKS = ("dou_lite", "liu_lite")
 """The paper's Benchmark 1 (Dou et al.) and Benchmark 2 (Liu et al.), as reconstructed in MODEL 12."""
 TTC, CRB_THETA, CRB_D, CR = "ttc_mean_s", "crb_theta_mean_rad2", "crb_d_mean_m2", "cr_ratio"
@@ -278,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="a shorter measured window [s] than the sweep files")
     ap.add_argument("--warmup", type=float, help="another warm-up [s] than the sweep files")
     ap.add_argument("--policies", help="comma-separated subset of the sweep files' policies (fewer points)")
-    ap.add_argument("--sweeps", default=str(SWEEPS), help="folder of sweep files (default: the urban_4lane ones)")
+    ap.add_argument("--sweeps", default=str(SWEEPS), help="folder of sweep files, of which the fig*.yaml ones run "
+                    "(default: the urban_4lane ones)")
     args = ap.parse_args(argv)
 
     from rich.console import Console
@@ -304,9 +308,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"reproduce_paper: error: --evaluation {ev}: no results.md (expected an `isac-cosim evaluate` "
                   "--out folder)", file=sys.stderr)
             return 2
-    files = sorted(Path(args.sweeps).glob("*.yaml"))
+    files = sorted(Path(args.sweeps).glob(PAPER_SWEEPS))
     if not files:
-        print(f"reproduce_paper: no sweep files in {args.sweeps}", file=sys.stderr)
+        print(f"reproduce_paper: no sweep files ({PAPER_SWEEPS}) in {args.sweeps}", file=sys.stderr)
         return 2
     try:
         sweeps = []
