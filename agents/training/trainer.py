@@ -474,17 +474,7 @@ class Trainer:
         path = folder / "state.pt"
         if not path.is_file():
             raise UserError(f"{path}: checkpoint not found")
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:  # a truncated or overwritten file: torch raises many kinds
-            raise UserError(f"{path}: damaged checkpoint, not readable ({type(exc).__name__})") from None
-        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            raise UserError(f"{path}: not a training checkpoint (expected format {STATE_FORMAT!r})")
-        try:
-            self._check_compatible(path, state)
-            self.agent.load_state_dict(state["agent"])
-        except (KeyError, TypeError, RuntimeError, ValueError) as exc:
-            raise UserError(f"{path}: damaged checkpoint ({str(exc).splitlines()[0][:160]})") from None
+        state = self._load_agent_state(path)
         if state["buffers"]:
             for learner in self.agent.learners.values():
                 for name, buf in learner.buffers().items():
@@ -512,21 +502,27 @@ class Trainer:
         self._session_start_frames = self.frames
         return self.frames
 
+    def _load_agent_state(self, path: Path, ignore: tuple[str, ...] = ()) -> dict:
+        """Read a training state, check it against this run (:meth:`_check_compatible`) and load the agent from it;
+        returns the state. One-line UserErrors for an unreadable, foreign, incompatible or damaged file."""
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as exc:  # a truncated or overwritten file: torch raises many kinds
+            raise UserError(f"{path}: damaged checkpoint, not readable ({type(exc).__name__})") from None
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+            raise UserError(f"{path}: not a training checkpoint (expected format {STATE_FORMAT!r})")
+        try:
+            self._check_compatible(path, state, ignore)
+            self.agent.load_state_dict(state["agent"])
+        except (KeyError, TypeError, RuntimeError, ValueError) as exc:
+            raise UserError(f"{path}: damaged checkpoint ({str(exc).splitlines()[0][:160]})") from None
+        return state
+
     def _warm_start(self, path: Path) -> None:
         """Start from a training state without its replay buffers (module docstring): the agent's networks,
         target networks, optimisers, normalisers and noise, the counters and the RNG state; the episode that was
         running is abandoned and the next one starts. The configuration may differ in ``train.*`` only."""
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as exc:  # a truncated or overwritten file: torch raises many kinds
-            raise UserError(f"{path}: damaged training state, not readable ({type(exc).__name__})") from None
-        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            raise UserError(f"{path}: not a training state (expected format {STATE_FORMAT!r})")
-        try:
-            self._check_compatible(path, state, ignore=("train.",))
-            self.agent.load_state_dict(state["agent"])
-        except (KeyError, TypeError, RuntimeError, ValueError) as exc:
-            raise UserError(f"{path}: damaged training state ({str(exc).splitlines()[0][:160]})") from None
+        state = self._load_agent_state(path, ignore=("train.",))
         torch.set_rng_state(state["rng"])
         self.frames, self.iteration = int(state["frames"]), int(state["iteration"])
         self.episode = int(state["episode"]) + (1 if state["in_episode"] else 0)
