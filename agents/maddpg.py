@@ -495,11 +495,11 @@ class _Pending:
     """Transitions opened at time t for the n agents live then, waiting for their reward and next state."""
 
     obs: torch.Tensor
-    """(n, R, 3 + d) context at t."""
+    """(n, R, 3 + d) context at t (``rsu``: the raw observations (M, R, d) of the live workers)."""
     action: torch.Tensor
     """(n, R, a) actions of the rows at t (for ``cav_long``: replaced by the executed ones after the first step)."""
-    world: torch.Tensor
-    """(n,) worker of each agent."""
+    world: torch.Tensor | None
+    """(n,) worker of each agent (``rsu``: the live workers (M,), None when every worker is)."""
     rows: torch.Tensor
     """(n, R) slots of the agent (column 0) and its context agents, to gather the next state."""
     reward: torch.Tensor
@@ -534,6 +534,12 @@ class TransitionBuilder:
 
     def reset(self) -> None:
         self.pending: dict[str, _Pending] = {}
+        self.short_rows: dict[str, list[list[torch.Tensor]]] = {}
+        """Per-short-slot transitions collected in the current long-term slot, per step [context (n, R, 3 + d),
+        actions (n, R, a), rewards (n, 1)(, next context)]; returned as one TensorDict when the slot closes."""
+        r = self.lay.n_rsu
+        self._rsu_rot = (torch.arange(r)[:, None] + torch.arange(r)[None, :]) % r
+        """(R, R) context rows of each RSU: row r of RSU i is RSU (i + r) mod R."""
         self.cav_idx: torch.Tensor | None = None
         self.cav_valid: torch.Tensor | None = None
 
@@ -563,68 +569,103 @@ class TransitionBuilder:
                 self.pending[name] = _Pending(ctx, act, cav_world, cav_rows, torch.zeros(n),
                                               torch.zeros(n, N_REWARD_TERMS), torch.zeros(n, dtype=torch.bool))
             else:
-                r = self.lay.n_rsu
-                world = torch.nonzero(active, as_tuple=True)[0].repeat_interleave(r)
-                rows = ((torch.arange(r)[:, None] + torch.arange(r)[None, :]) % r).repeat(world.shape[0] // r, 1) \
-                    if world.numel() else torch.zeros(0, r, dtype=torch.long)
-                valid = torch.ones(rows.shape, dtype=torch.bool)
-                ctx = context_rows(obs["rsu", "observation"], None, world, rows, valid)
-                self.pending[name] = _Pending(ctx, rsu_action[world[:, None], rows], world, rows,
-                                              torch.zeros(world.shape[0]))
+                everyone = bool(active.all())
+                world = None if everyone else torch.nonzero(active, as_tuple=True)[0]
+                rsu_obs, act = obs["rsu", "observation"], rsu_action
+                self.pending[name] = _Pending(rsu_obs if everyone else rsu_obs[world],
+                                              act if everyone else act[world], world, self._rsu_rot, torch.zeros(0))
+
+    def _rsu_context(self, obs: torch.Tensor) -> torch.Tensor:
+        """:func:`context_rows` of every RSU: obs (M, R, d) of M worker-steps → (M·R, R, 3 + d). Row r of RSU i is
+        RSU (i + r) mod R; every row is valid and has no geometry (channels 0..2 = 1, 0, 0)."""
+        feats = obs[:, self._rsu_rot].flatten(0, 1)
+        prefix = feats.new_zeros(*feats.shape[:2], CONTEXT_CHANNELS)
+        prefix[..., 0] = 1.0
+        return torch.cat([prefix, feats], dim=-1)
 
     def end(self, nxt: TensorDict, truncated: torch.Tensor) -> dict[str, TensorDict]:
-        """Add the step's rewards; close the transitions whose horizon is reached. ``truncated`` (W,) bool."""
+        """Add the step's rewards; close the transitions whose horizon is reached. ``truncated`` (W,) bool.
+
+        The per-short-slot RSU transitions are collected and returned together on the step that closes the long-term
+        slot or truncates the episode (one TensorDict and one buffer insertion per long-term slot instead of T; the
+        rows and their order are those of per-step emission, and the trainer updates once per long-term slot)."""
         out: dict[str, TensorDict] = {}
+        flush_short = bool(nxt["closes_long"].any()) or bool(truncated.any())
         for name in list(self.pending):
             spec, p = self.specs[name], self.pending[name]
+            if spec.group == "rsu":
+                del self.pending[name]
+                self._collect_rsu(spec, nxt, truncated, p)
+                continue
             own = p.rows[:, 0]
-            if spec.group == "cav" and p.steps == 0:
+            if p.steps == 0:
                 executed = nxt["cav", "executed"][p.world[:, None], p.rows]
                 p.action = executed * p.obs[..., :1].to(executed.dtype)  # channel 0: the row holds a live agent
                 p.risky = nxt["cav", "risky"][p.world, own].reshape(-1).bool()
-            p.reward += nxt[spec.group, "reward"][p.world, own, 0]
-            if p.terms is not None:
-                p.terms += nxt["cav", "reward_terms"][p.world, own]
             p.steps += 1
             if p.steps < spec.horizon:
-                continue
+                continue  # the environment's CAV rewards are 0 on the steps that do not close the slot
             del self.pending[name]
-            keep = ~truncated[p.world] if spec.bootstrapped else torch.ones(p.world.shape[0], dtype=torch.bool)
-            if spec.group == "cav":
-                keep &= ~nxt["cav", "left"][p.world, own, 0]
+            p.reward = nxt["cav", "reward"][p.world, own, 0]
+            p.terms = nxt["cav", "reward_terms"][p.world, own]
+            keep = ~truncated[p.world] & ~nxt["cav", "left"][p.world, own, 0]
             sel_all = bool(keep.all())
 
             def sel(x: torch.Tensor, keep: torch.Tensor = keep, all_: bool = sel_all) -> torch.Tensor:
                 return x if all_ else x[keep]
 
-            if spec.group == "cav":
-                term = sel(nxt["cav", "terminated"][p.world, own, 0]).unsqueeze(-1)
-            else:
-                term = torch.zeros(int(keep.sum()), 1, dtype=torch.bool)
+            term = sel(nxt["cav", "terminated"][p.world, own, 0]).unsqueeze(-1)
             data = {"observation": sel(p.obs), "action": sel(p.action), ("next", "reward"): sel(p.reward).unsqueeze(-1),
-                    ("next", "terminated"): term, ("next", "done"): term.clone()}
-            if spec.bootstrapped:
-                data[("next", "observation")] = sel(self._next_context(spec, nxt, p))
-            if p.terms is not None:
-                data["rare"] = sel((p.terms[:, :3] < 0).any(-1) | p.risky) | term[:, 0]
+                    ("next", "terminated"): term, ("next", "done"): term.clone(),
+                    ("next", "observation"): sel(self._next_context(spec, nxt, p)),
+                    "rare": sel((p.terms[:, :3] < 0).any(-1) | p.risky) | term[:, 0]}
             out[name] = TensorDict(data, batch_size=[term.shape[0]])
+        if flush_short:
+            for name in self.short_rows:
+                out[name] = self._short_transitions(name)
+            self.short_rows = {}
         if bool(nxt["phase_long"].any()):
             self.set_context(nxt["cav", "position"], nxt["cav", "mask"])
         return out
 
+    def _collect_rsu(self, spec: LearnerSpec, nxt: TensorDict, truncated: torch.Tensor, p: _Pending) -> None:
+        """One short-term slot's RSU transitions, kept as the raw (M, R, ·) arrays of the live workers (observation,
+        action, reward; the next observation if γ_short > 0, then without truncated workers) until :meth:`end`
+        returns the long-term slot's together (:meth:`_short_transitions` builds the contexts once)."""
+        reward = nxt["rsu", "reward"]
+        parts = [p.obs, p.action, reward if p.world is None else reward[p.world]]
+        if spec.bootstrapped:
+            nxt_obs = nxt["rsu", "observation"]
+            parts.append(nxt_obs if p.world is None else nxt_obs[p.world])
+            live = ~(truncated if p.world is None else truncated[p.world])
+            if not bool(live.all()):
+                parts = [x[live] for x in parts]
+        self.short_rows.setdefault(spec.name, []).append(parts)
+
+    def _short_transitions(self, name: str) -> TensorDict:
+        """The collected RSU transitions of the long-term slot (``short_rows``) as one TensorDict (M·R,): the rows
+        and their order (step, worker, RSU) are those of per-step emission."""
+        parts = [torch.cat(xs) if len(xs) > 1 else xs[0] for xs in zip(*self.short_rows[name])]
+        obs, act, reward = parts[:3]
+        n = obs.shape[0] * obs.shape[1]
+        term = torch.zeros(n, 1, dtype=torch.bool)
+        data = {"observation": self._rsu_context(obs), "action": act[:, self._rsu_rot].flatten(0, 1),
+                ("next", "reward"): reward.reshape(n, 1), ("next", "terminated"): term, ("next", "done"): term.clone()}
+        if len(parts) > 3:
+            data[("next", "observation")] = self._rsu_context(parts[3])
+        return TensorDict(data, batch_size=[n])
+
     def _next_context(self, spec: LearnerSpec, nxt: TensorDict, p: _Pending) -> torch.Tensor:
-        if spec.group == "cav":
-            valid = nxt["cav", "mask"][p.world[:, None], p.rows]
-            valid[:, 0] = True
-            return context_rows(nxt["cav", "observation"], nxt["cav", "position"], p.world, p.rows, valid)
-        ones = torch.ones(p.rows.shape, dtype=torch.bool)
-        return context_rows(nxt["rsu", "observation"], None, p.world, p.rows, ones)
+        valid = nxt["cav", "mask"][p.world[:, None], p.rows]
+        valid[:, 0] = True
+        return context_rows(nxt["cav", "observation"], nxt["cav", "position"], p.world, p.rows, valid)
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
         return {"pending": {k: vars(v).copy() for k, v in self.pending.items()}, "cav_idx": self.cav_idx,
-                "cav_valid": self.cav_valid}
+                "cav_valid": self.cav_valid, "short_rows": {k: list(v) for k, v in self.short_rows.items()}}
 
     def load_state_dict(self, state: dict) -> None:
         self.pending = {k: _Pending(**v) for k, v in state["pending"].items()}
         self.cav_idx, self.cav_valid = state["cav_idx"], state["cav_valid"]
+        self.short_rows = {k: list(v) for k, v in state.get("short_rows", {}).items()}

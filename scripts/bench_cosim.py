@@ -11,6 +11,13 @@ scenario, seed and SUMO options, it times:
 * the co-simulation at V ≈ 100, 300 and 1000 vehicles (``demand_v100``, ``demand_high``, ``demand_v1000``) to show
   how the cost grows with V, in rounds of all three (ratios to V300 taken within each round).
 
+``--compare-policies voi,voi_decision`` instead times only the co-simulation at V ≈ 300 with each of the named
+policies, in rounds (each round runs every policy in turn, the first one rotating), and reports each policy's
+per-component ms per simulated second (median over the rounds) and its ratio to the first policy within each round:
+the check that the decision VoI (MODEL 8.1) does not make the VoI component costlier than the paper's target. The
+decision VoI is computed by the ``voi_decision`` policy (``agents/baselines.py``), so it is timed as ``policy``;
+``voi_and_policy_ms`` (the sum of both components) is the figure to compare.
+
 Each timing is the median over ``--repeats`` runs; the runs with and without recording alternate in pairs and the
 overhead is the median of the per-pair ratios. Goals (issue 4/5): real-time factor ≥ 4 on one core,
 ≤ 5× the bare loop, cost from V = 300 to 1000 growing at most linearly, recording ≤ 10 % overhead.
@@ -115,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="runs per timing; the median is reported (default 3)")
     ap.add_argument("--no-scaling", action="store_true", help="skip the V = 100 / 1000 runs")
     ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--compare-policies", metavar="A,B,...", help="only time the co-simulation at V ≈ 300 with each "
+                    "of these policies, in rounds, and compare their components (module docstring)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="config override for every run, e.g. --set radio.n_resource_units=128 (repeatable)")
     args = ap.parse_args(argv)
@@ -126,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     repeats = 1 if args.quick else args.repeats
     warm = (lambda v: 20.0) if args.quick else (lambda v: DEMANDS[v][1])
 
+    if args.compare_policies:
+        return compare_policies([p.strip() for p in args.compare_policies.split(",") if p.strip()], warm(300),
+                                duration, repeats, overrides, args.json)
     run = _setup(DEMANDS[300][0], warm(300), duration, overrides=overrides)
     bare_wall, _ = median_of(lambda: bare_loop(run, duration), repeats)
     # Recording on/off in interleaved pairs (alternating which goes first): the overhead is the median of the
@@ -180,6 +192,41 @@ def main(argv: list[str] | None = None) -> int:
     _print(result)
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def compare_policies(policies: list[str], warmup_s: float, duration: float, repeats: int,
+                     overrides: tuple[str, ...], json_out: str | None) -> int:
+    """The ``--compare-policies`` mode (module docstring)."""
+    setups = {p: _setup(DEMANDS[300][0], warmup_s, duration, policy=p, overrides=overrides) for p in policies}
+    rounds = []
+    for i in range(repeats):
+        order = policies[i % len(policies):] + policies[:i % len(policies)]
+        rounds.append({p: cosim(setups[p], duration) for p in order})
+        print(f"round {i + 1}/{repeats}: " + ", ".join(
+            f"{p} {rounds[-1][p]['wall_s'] / duration * 1e3:.0f} ms/sim-s (voi "
+            f"{rounds[-1][p]['components_ms'].get('voi', 0.0):.1f})" for p in policies), flush=True)
+    out: dict = {"scenario": "urban_4lane, demand_high", "duration_s": duration, "repeats": repeats,
+                 "reference": policies[0], "policies": {}}
+    for p in policies:
+        comps = sorted({k for r in rounds for k in r[p]["components_ms"]})
+        out["policies"][p] = {
+            "vehicles_mean": statistics.median(r[p]["vehicles"] for r in rounds),
+            "wall_ms_per_sim_s": statistics.median(r[p]["wall_s"] for r in rounds) / duration * 1e3,
+            "components_ms": {k: statistics.median(r[p]["components_ms"].get(k, 0.0) for r in rounds) for k in comps},
+            "voi_and_policy_ms": statistics.median(
+                r[p]["components_ms"].get("voi", 0.0) + r[p]["components_ms"].get("policy", 0.0) for r in rounds),
+            "voi_ratio_to_reference": statistics.median(
+                r[p]["components_ms"].get("voi", 0.0) / max(r[policies[0]]["components_ms"].get("voi", 0.0), 1e-9)
+                for r in rounds),
+            "wall_ratio_to_reference": statistics.median(r[p]["wall_s"] / r[policies[0]]["wall_s"] for r in rounds)}
+    for p, r in out["policies"].items():
+        print(f"  {p:14s} {r['wall_ms_per_sim_s']:7.1f} ms per simulated second (× {r['wall_ratio_to_reference']:.2f}"
+              f" of {policies[0]}); VoI {r['components_ms'].get('voi', 0.0):6.1f} ms (× "
+              f"{r['voi_ratio_to_reference']:.2f}); VoI + policy {r['voi_and_policy_ms']:.1f} ms; "
+              + ", ".join(f"{k} {v:.1f}" for k, v in r["components_ms"].items()))
+    if json_out:
+        Path(json_out).write_text(json.dumps(out, indent=2))
     return 0
 
 

@@ -7,7 +7,10 @@
    (context gather, executed actions, the two time scales) and the replay-buffer insertions. The actions are
    prepared outside the timing (zero CAV residuals, uniform random RSU residuals) so that the workload is the
    co-simulation's; the actors' forward pass with exploration (paper-sized networks) is timed separately and
-   reported as the "with policy" figure. Goal: training-path steps/s ≥ 0.8× the co-simulation's.
+   reported as the "with policy" figure. The reference is built as ``isac-cosim run`` builds it, with the
+   scenario's road map (road-constrained tracks, as the environment has them; before 2026-12-23 it had none, so
+   it was cheaper than the co-simulation the training path runs). Goal: training-path steps/s ≥ 0.8× the
+   co-simulation's.
 2. MADDPG updates/s with the paper's networks (2 hidden layers 512, 256, ReLU, Adam, minibatch 64, d and a from
    the environment layout) at N = 16, 100 and 300 CAV agents, on synthetic transitions: our CAV update (the
    long-term CAV learner, one minibatch) and the full round (+ the RSU learner), against TorchRL's own
@@ -62,7 +65,7 @@ def time_cosim(quick: bool, cfg, seconds: float, repeats: int) -> list[float]:
 
     run = runner.prepare(scenario(quick), cfg, policy="random")
     backend = runner.make_backend(run)
-    sim = CoSimulation(backend, run.rsus, cfg, make_policy("random", cfg))
+    sim = CoSimulation(backend, run.rsus, cfg, make_policy("random", cfg), road_map=run.scenario.road_map)
     sim.start()
     sim.run(seconds)
     out = []

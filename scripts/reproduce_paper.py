@@ -206,6 +206,25 @@ def evaluation_section(ev_dir: Path, fig_dir: Path, rel: str) -> list[str]:
     return lines
 
 
+BUDGET_TABLE = REPO / "docs" / "eval" / "budget" / "table.md"
+BUDGET_FIGURE = REPO / "docs" / "figures" / "results" / "budget_tradeoff.png"
+
+
+def budget_section(page: Path) -> list[str]:
+    """The equal-budget study's section of the page (our study, not the paper's: ``scripts/budget_study.py`` writes
+    its table and figure); empty when the study has not been run."""
+    if not BUDGET_TABLE.exists():
+        return []
+    body = [ln for ln in BUDGET_TABLE.read_text().splitlines() if not ln.startswith("<!--")]
+    lines = ["## Request orderings at equal request budgets (issue 19; not a figure of the paper)", "",
+             "`python scripts/budget_study.py` (the sweeps `sumo_scenarios/urban_4lane/sweeps/budget.yaml` and "
+             "`budget_refs.yaml`, then this table and figure). `control.request_budget` caps the items each ordering "
+             "asks for per CAV and short-term slot (auto: what the RUs carry).", ""]
+    if BUDGET_FIGURE.exists():
+        lines += [f"![budget_tradeoff]({os.path.relpath(BUDGET_FIGURE, page.parent)})", ""]
+    return lines + body + [""]
+
+
 def write_page(path: Path, args, runs: list[dict], results: dict, training_figs: list[Path],  # noqa: ANN001
                training_missing: list[str], fig_dir: Path) -> None:
     rel = os.path.relpath(fig_dir, path.parent)
@@ -250,6 +269,8 @@ def write_page(path: Path, args, runs: list[dict], results: dict, training_figs:
         lines += ["## Policy evaluations", ""]
         for ev in args.evaluation:
             lines += evaluation_section(Path(ev), fig_dir, rel)
+    if not args.quick:
+        lines += budget_section(path)
     lines += ["## Training convergence (paper Figs. 1, 3 e–f, 4)", ""]
     if training_figs:
         for f in training_figs:

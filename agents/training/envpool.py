@@ -173,13 +173,26 @@ class EnvPool:
 
     @staticmethod
     def _stack(results: list[dict]) -> TensorDict:
-        data = {k if len(k) > 1 else k[0]: torch.from_numpy(np.stack([r[k] for r in results])) for k in results[0]}
-        td = TensorDict(data, batch_size=[len(results)])
-        td.set("phase_long", td.get("phase_long").reshape(len(results)))
-        for key in ("truncated", "closes_long"):
-            if key in td.keys():
-                td.set(key, td.get(key).reshape(len(results)))
-        return td
+        """The workers' answers as one TensorDict of batch size [W]. Built with ``TensorDict._new_unsafe`` (no
+        validation: the arrays come from :class:`_LocalEnv` with known shapes; about 7× cheaper than the checked
+        constructor, which cost ~0.4 ms per step at paper scale). ``tensordict`` is pinned in ``pyproject.toml``."""
+        w = len(results)
+
+        def stacked(key: tuple) -> torch.Tensor:
+            if w == 1:
+                return torch.from_numpy(results[0][key]).unsqueeze(0)
+            return torch.from_numpy(np.stack([r[key] for r in results]))
+
+        groups: dict[str, dict] = {}
+        source: dict = {}
+        for key in results[0]:
+            if len(key) == 2:
+                groups.setdefault(key[0], {})[key[1]] = stacked(key)
+            else:  # the per-worker flags phase_long, truncated, closes_long: (W,)
+                source[key[0]] = stacked(key).reshape(w)
+        for group, values in groups.items():
+            source[group] = TensorDict._new_unsafe(values, batch_size=[w])
+        return TensorDict._new_unsafe(source, batch_size=[w])
 
     def reset(self, seeds: Sequence[int]) -> TensorDict:
         """Start an episode on every worker with its seed."""

@@ -59,7 +59,8 @@ import numpy as np
 from isac_cosim.config import Config
 from isac_cosim.control.controller import heuristic_controls
 from isac_cosim.control.planning import default_radio_plan
-from isac_cosim.control.shield import ResidualCommand, shielded_residual, steer_residual_bound_rad
+from isac_cosim.control.shield import (ResidualCommand, safe_accel_bound, shielded_command,
+                                       steer_residual_bound_rad)
 from isac_cosim.env.rewards import TERMS, cav_rewards, rsu_rewards
 from isac_cosim.errors import UserError
 from isac_cosim.radio.geometry import distance_and_cosine
@@ -334,8 +335,12 @@ class EnvCore:
         self._base_controls = self.base.long_term(view)
         c = self._base_controls
         zero = np.zeros(view.cav_rows.size)
-        self._shield = shielded_residual(view, c.u_mps2, c.emergency if c.emergency is not None else zero.astype(bool),
-                                         zero, self.config)
+        cfg = self.config
+        self._bound_u = (safe_accel_bound(view, cfg) if cfg.agents.shield
+                         else np.full(view.cav_rows.size, np.inf))
+        """(n,) the shield's acceleration bound of the view's CAVs for this slot (reused by :meth:`_controls`)."""
+        self._shield = shielded_command(self._bound_u, c.u_mps2,
+                                        c.emergency if c.emergency is not None else zero.astype(bool), zero, cfg)
         self._long_features(view)
 
     # ------------------------------------------------------------------------------------------ step
@@ -418,7 +423,7 @@ class EnvCore:
         self.cav_risky[:] = False
         self.cav_clipped[:] = False
         if agents.cav_action == "residual":
-            cmd = shielded_residual(view, u[bound], emergency[bound], a[:, 0], cfg)
+            cmd = shielded_command(self._bound_u[bound], u[bound], emergency[bound], a[:, 0], cfg)
             u[bound] = cmd.u_mps2
             ex0 = np.where(cmd.delta_mps2 >= 0, cmd.delta_mps2 / agents.residual_up_mps2,
                            cmd.delta_mps2 / agents.residual_down_mps2)

@@ -10,7 +10,7 @@ from tensordict import TensorDict
 
 from agents.maddpg import (AgentLayout, Maddpg, TransitionBuilder, context_tensor, nearest_neighbours,
                            transition_bytes)
-from agents.networks import RunningNorm
+from agents.networks import CONTEXT_CHANNELS, RunningNorm
 from isac_cosim.config import load_config
 
 torch.set_num_threads(1)
@@ -106,6 +106,44 @@ def test_long_term_transitions_take_the_executed_action_and_the_reward_after_the
     ctx = long["observation"][:, 1]
     assert ctx[:, 0].tolist() == [1, 1, 1, 1] and ctx[:, 4].tolist() == [1, 0, 1, 1]
     assert ctx[:, 1].tolist() == pytest.approx([0.05, -0.05, 0.05, -0.25]), "relative x /100 m"
+
+
+def test_rsu_transitions_arrive_once_per_long_term_slot_with_every_short_slot_row():
+    """The builder returns the per-short-slot RSU transitions together on the step that closes the long-term slot (or
+    truncates the episode), in step order, each RSU with its rotated context; with γ_short > 0 each row has the next
+    short slot's context and the truncated step's rows are dropped."""
+    for gamma in (0.0, 0.5):
+        agent = make_agent(agents_config(f"agents.gamma_short={gamma}"), n_rsu=2)
+        builder = TransitionBuilder(agent)
+        counts = []
+        got = []
+        for t in range(6):
+            obs, cav_a, _ = scripted_step(t)
+            obs["rsu"] = TensorDict({"observation": torch.tensor([[[t, 0.0], [t, 1.0]]])}, [1, 2])
+            rsu_a = torch.tensor([[[t, 0.0], [t, 1.0]]])
+            builder.begin(obs, cav_a, rsu_a, bool(obs["phase_long"][0]), torch.tensor([True]))
+            nxt = scripted_result(t)
+            nxt["rsu"] = TensorDict({"observation": torch.tensor([[[t + 1, 0.0], [t + 1, 1.0]]]),
+                                     "reward": torch.tensor([[[-t], [-t - 0.5]]])}, [1, 2])
+            out = builder.end(nxt, nxt["truncated"])
+            counts.append(out["rsu"].batch_size[0] if "rsu" in out else 0)
+            if "rsu" in out:
+                got.append(out["rsu"])
+        rsu = torch.cat(got)
+        steps = 6 if gamma == 0 else 5
+        assert counts == ([0, 4, 0, 4, 0, 4] if gamma == 0 else [0, 4, 0, 4, 0, 2]), "per long-term slot"
+        assert rsu["next", "reward"].squeeze(-1).tolist() == [r for t in range(steps) for r in (-t, -t - 0.5)]
+        own = rsu["observation"][:, 0, CONTEXT_CHANNELS:]
+        assert own.tolist() == [[t, i] for t in range(steps) for i in (0, 1)], "row 0 is the RSU itself"
+        assert rsu["observation"][:, 1, CONTEXT_CHANNELS + 1].tolist() == [1, 0] * steps, "row 1: the other RSU"
+        assert (rsu["observation"][..., :CONTEXT_CHANNELS] == torch.tensor([1.0, 0.0, 0.0])).all()
+        assert rsu["action"][:, 0, 1].tolist() == [0.0, 1.0] * steps, "each RSU's own action first"
+        assert rsu["action"][:, 1, 1].tolist() == [1.0, 0.0] * steps
+        if gamma > 0:
+            assert rsu["next", "observation"][:, 0, CONTEXT_CHANNELS].tolist() == [t + 1 for t in range(steps)
+                                                                                  for _ in (0, 1)]
+        else:
+            assert ("next", "observation") not in rsu.keys(True)
 
 
 def test_rare_transitions_go_to_their_own_stratum_and_fill_a_share_of_each_batch():

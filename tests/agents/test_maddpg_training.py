@@ -134,7 +134,9 @@ def test_warmup_delays_updates_and_files_are_written(tmp_path):
 
 def test_a_checkpoint_before_any_transition_resumes(tmp_path):
     run(trainer(tmp_path / "e", 1, "agents.hidden=[8]", workers=1))
-    assert _state(tmp_path / "e")["buffer_sizes"] == {"cav_long": 0, "cav_long_rare": 0, "rsu": 1}
+    state = _state(tmp_path / "e")
+    assert state["buffer_sizes"] == {"cav_long": 0, "cav_long_rare": 0, "rsu": 0}
+    assert len(state["builder"]["short_rows"]["rsu"]) == 1, "the RSU rows of the open long-term slot are saved"
     run(trainer(tmp_path / "e", 4, "agents.hidden=[8]", resume=True, workers=1))
     assert _state(tmp_path / "e")["frames"] == 4
 

@@ -21,8 +21,9 @@ def test_worker_processes_match_in_process_environments():
     try:
         got = [pool.reset([7, 8])]
         g = torch.Generator().manual_seed(0)
-        actions = [(torch.rand(2, 11, 10, generator=g) * 2 - 1, torch.rand(2, 2, 16, generator=g) * 2 - 1)
-                   for _ in range(30)]
+        lay = pool.layout
+        actions = [(torch.rand(2, 11, lay.cav_act_dim, generator=g) * 2 - 1,
+                    torch.rand(2, lay.n_rsu, lay.rsu_act_dim, generator=g) * 2 - 1) for _ in range(30)]
         got += [pool.step(c, r) for c, r in actions]
     finally:
         pool.close()
