@@ -217,9 +217,10 @@ def budget_section(page: Path) -> list[str]:
         return []
     body = [ln for ln in BUDGET_TABLE.read_text().splitlines() if not ln.startswith("<!--")]
     lines = ["## Request orderings at equal request budgets (issue 19; not a figure of the paper)", "",
-             "`python scripts/budget_study.py` (the sweeps `sumo_scenarios/urban_4lane/sweeps/budget.yaml` and "
-             "`budget_refs.yaml`, then this table and figure). `control.request_budget` caps the items each ordering "
-             "asks for per CAV and short-term slot (auto: what the RUs carry).", ""]
+             "`python scripts/budget_study.py` (the sweeps `sumo_scenarios/urban_4lane/sweeps/budget.yaml`, "
+             "`budget_refs.yaml` and `budget_floor.yaml`, then this table and figure). `control.request_budget` caps "
+             "the items each ordering asks for per CAV and short-term slot (auto: what the RUs carry). What it shows: "
+             "README, \"Request orderings at equal request budgets\".", ""]
     if BUDGET_FIGURE.exists():
         lines += [f"![budget_tradeoff]({os.path.relpath(BUDGET_FIGURE, page.parent)})", ""]
     return lines + body + [""]

@@ -8,7 +8,8 @@ those of its references that make no requests (``budget_refs.yaml``: ``none``, `
   sim_seconds)`` (mean and 95 % Student-t CI);
 * the CR ratio and the 5th-percentile TTC (mean and CI);
 * the paired relative change of the CR ratio against ``random`` at the same budget and against ``none`` (same seed:
-  common random numbers, :func:`isac_cosim.experiments.compare.relative_change`).
+  common random numbers, :func:`isac_cosim.experiments.compare.relative_change`), and the paired difference of the
+  5th-percentile TTC against ``random`` at the same budget (seconds).
 
 :func:`plot_tradeoff` draws CR ratio and p5 TTC against the reports per CAV-second, one line per ordering through
 its budgets (1, 2, 4, … , auto), with the references as horizontal bands; :func:`tradeoff_markdown` writes the table.
@@ -66,6 +67,8 @@ class Cell:
     ttc_p05_s: Estimate
     vs_random: RelativeChange | None
     vs_none: RelativeChange | None
+    ttc_p05_vs_random_s: Estimate | None = None
+    """Paired difference of the p5 TTC against ``random`` at the same budget (mean over seeds, 95 % CI)."""
 
 
 def _budget_key(b: Any) -> tuple:
@@ -88,16 +91,19 @@ def tradeoff_cells(rows: Sequence[dict], refs: Sequence[dict] = (), axis: str = 
             sel = [r for r in ok if r["policy"] == policy and r.get(axis) == b]
             if not sel:
                 continue
-            vs_random = None
+            vs_random = ttc_diff = None
             if policy != "random":
                 vs_random = relative_change(ok, policy, "random", "cr_ratio", [axis], where={axis: b})
+                base = {r["seed"]: r.get("ttc_p05_s") for r in ok if r["policy"] == "random" and r.get(axis) == b}
+                ttc_diff = Estimate.of([r["ttc_p05_s"] - base[r["seed"]] for r in sel
+                                        if base.get(r["seed"]) is not None and r.get("ttc_p05_s") is not None])
             vs_none = None
             if none_rows:  # pair on the seed alone: `none` does not depend on the budget
                 pooled = [dict(r, **{axis: b}) for r in none_rows] + sel
                 vs_none = relative_change(pooled, policy, "none", "cr_ratio", [axis], where={axis: b}, dedupe=False)
             cells.append(Cell(policy, b, Estimate.of([r[REPORTS] for r in sel]),
                               Estimate.of([r.get("cr_ratio") for r in sel]),
-                              Estimate.of([r.get("ttc_p05_s") for r in sel]), vs_random, vs_none))
+                              Estimate.of([r.get("ttc_p05_s") for r in sel]), vs_random, vs_none, ttc_diff))
     for policy in sorted({r["policy"] for r in ref_ok}, key=lambda p: (REFERENCES.index(p) if p in REFERENCES
                                                                         else len(REFERENCES), p)):
         sel = [r for r in ref_ok if r["policy"] == policy]
@@ -118,6 +124,12 @@ def _pm(e: Estimate, scale: float = 1.0, digits: int = 2) -> str:
     return f"{e.mean * scale:.{digits}f} ± {e.ci * scale:.{digits}f}"
 
 
+def _signed(e: Estimate) -> str:
+    if not math.isfinite(e.mean):
+        return "—"
+    return f"{e.mean:+.2f}" + (f" ± {e.ci:.2f}" if math.isfinite(e.ci) else "")
+
+
 def _rel(c: RelativeChange | None) -> str:
     if c is None or c.n == 0 or not math.isfinite(c.mean):
         return "—"
@@ -128,11 +140,12 @@ def _rel(c: RelativeChange | None) -> str:
 def tradeoff_markdown(cells: Sequence[Cell]) -> str:
     """The table: one row per cell, CR in units of 10⁻⁴, paired changes in % with their 95 % CI half-width."""
     lines = ["| ordering | budget | seeds | HDV reports per CAV-s | CR ratio [10⁻⁴] | p5 TTC [s] | ΔCR vs random "
-             "(same budget) | ΔCR vs none |",
-             "|---|---|---|---|---|---|---|---|"]
+             "(same budget) | Δ p5 TTC vs random [s] | ΔCR vs none |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c in cells:
+        d_ttc = "—" if c.ttc_p05_vs_random_s is None else _signed(c.ttc_p05_vs_random_s)
         lines.append(f"| `{c.policy}` | {c.budget} | {c.cr.n} | {_pm(c.reports, digits=1)} | {_pm(c.cr, 1e4, 1)} | "
-                     f"{_pm(c.ttc_p05_s)} | {_rel(c.vs_random)} | {_rel(c.vs_none)} |")
+                     f"{_pm(c.ttc_p05_s)} | {_rel(c.vs_random)} | {d_ttc} | {_rel(c.vs_none)} |")
     return "\n".join(lines) + "\n"
 
 

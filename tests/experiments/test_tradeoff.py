@@ -43,7 +43,8 @@ def test_cells_pair_on_the_seed_within_a_budget_and_against_none():
     assert cells[5].vs_none.mean == pytest.approx((0.001 - 0.005) / 0.005)
     table = tradeoff_markdown(cells)
     assert table.count("\n") == 2 + len(cells)
-    assert "| `voi` | 1 | 3 | 0.5 ± 0.0 | 20.0 ± 24.8 | 9.00 ± 2.48 | -33 % ± 0 | -60 % ± 0 |" in table
+    assert voi1.ttc_p05_vs_random_s.mean == 0.0 and voi1.ttc_p05_vs_random_s.n == 3, "same p5 TTC on each seed"
+    assert "| `voi` | 1 | 3 | 0.5 ± 0.0 | 20.0 ± 24.8 | 9.00 ± 2.48 | -33 % ± 0 | +0.00 ± 0.00 | -60 % ± 0 |" in table
 
 
 def test_the_figure_is_written_as_png_and_pdf(tmp_path):
