@@ -102,6 +102,33 @@ class Relevance:
         return (self.rank > 0) | self.cutin
 
 
+def _cutin_condition(known: KnownVehicles, rel: Relative, obs: Observers, control: ControlConfig
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per known pair, from its own estimate alone: (whether it is predicted to cut in within H_cut (P,) bool, the
+    entry time (P,) [s], the gap at entry (P,) [m]). :func:`relevance` makes it a cut-in where it is not followed."""
+    c = known.cav
+    v = obs.speed_mps[c]
+    half_lane = 0.5 * obs.lane_width_m[c]
+    q = rel.lane_offset_m
+    near_side = np.abs(q) - 0.5 * known.width_m
+    to_edge = near_side - half_lane + CUTIN_CONFIDENCE * np.sqrt(np.maximum(rel.lane_offset_var_m2, 0.0))
+    toward = -np.sign(q) * rel.lateral_speed_mps - CUTIN_CONFIDENCE * np.sqrt(rel.lateral_speed_var_m2ps2)
+    adjacent = (np.abs(q) >= half_lane) & (near_side <= 3.0 * half_lane)
+    alongside_or_ahead = rel.gap_m > -(known.length_m + obs.length_m[c])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        entry = np.where(to_edge <= 0.0, 0.0, np.where(toward > MIN_LATERAL_SPEED_MPS, to_edge / toward, np.inf))
+    gap_entry = rel.gap_m + (rel.speed_mps - v) * np.where(np.isfinite(entry), entry, 0.0)
+    possible = adjacent & alongside_or_ahead & (entry <= control.cutin_horizon_s) & (gap_entry > -known.length_m)
+    return possible, entry, gap_entry
+
+
+def may_enter(known: KnownVehicles, rel: Relative, obs: Observers, control: ControlConfig) -> np.ndarray:
+    """(P,) bool: the known pairs that can enter the law whatever else the CAV knows, in its lane ahead (the ones
+    :func:`relevance` ranks) or predicted to cut in. A pair outside this set is never relevant and never changes
+    u or the emergency flag, however the CAV's other knowledge changes (the decision VoI drops it, MODEL 8.1)."""
+    return in_lane_ahead(rel, known, obs) | _cutin_condition(known, rel, obs, control)[0]
+
+
 def relevance(known: KnownVehicles, rel: Relative, obs: Observers, safety: SafetyConfig, control: ControlConfig
               ) -> Relevance:
     """Which known vehicles the law follows, with their gaps, desired gaps and TTCs (module docstring)."""
@@ -122,20 +149,10 @@ def relevance(known: KnownVehicles, rel: Relative, obs: Observers, safety: Safet
         rank[order[keep]] = k[keep]
         desired[order[keep]] = (k[keep] * (safety.standstill_gap_m + safety.time_headway_s * v[order[keep]])
                                 + before[keep])
-    half_lane = 0.5 * obs.lane_width_m[c]
-    q = rel.lane_offset_m
-    near_side = np.abs(q) - 0.5 * known.width_m
-    to_edge = near_side - half_lane + CUTIN_CONFIDENCE * np.sqrt(np.maximum(rel.lane_offset_var_m2, 0.0))
-    toward = -np.sign(q) * rel.lateral_speed_mps - CUTIN_CONFIDENCE * np.sqrt(rel.lateral_speed_var_m2ps2)
-    adjacent = (np.abs(q) >= half_lane) & (near_side <= 3.0 * half_lane)
-    alongside_or_ahead = rel.gap_m > -(known.length_m + obs.length_m[c])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        entry = np.where(to_edge <= 0.0, 0.0, np.where(toward > MIN_LATERAL_SPEED_MPS, to_edge / toward, np.inf))
+    possible, entry, gap_entry = _cutin_condition(known, rel, obs, control)
     closing = v - rel.speed_mps
     gap = rel.gap_m.copy()
-    cut = adjacent & alongside_or_ahead & (entry <= control.cutin_horizon_s) & (rank == 0)
-    gap_entry = rel.gap_m + (rel.speed_mps - v) * np.where(np.isfinite(entry), entry, 0.0)
-    cut &= gap_entry > -known.length_m
+    cut = possible & (rank == 0)
     gap[cut] = gap_entry[cut]
     desired[cut] = safety.standstill_gap_m + safety.time_headway_s * v[cut]
     with np.errstate(divide="ignore", invalid="ignore"):

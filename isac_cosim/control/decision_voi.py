@@ -18,7 +18,9 @@ truth: m_c, Σ_c are the network's (``Candidates.track_x``/``track_p``), k_v is 
 
 Batched over the P (CAV, candidate) pairs with a fresh network track, without per-vehicle loops: each pair becomes a
 virtual observer with v's pose and k_v ⊕ ĉ, and one call of the controller evaluates all P of them (cost O(Σ_pairs
-|k_v|): one controller term per (CAV, candidate, known vehicle), once per long-term slot).
+|k'_v|): one controller term per (CAV, candidate, known vehicle that can enter v's law), once per long-term slot;
+k'_v ⊂ k_v drops the known vehicles that are neither in v's lane ahead nor predicted to cut in, which cannot enter
+the law in either world, ``controller.may_enter``).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from isac_cosim.config import Config
-from isac_cosim.control.controller import anticipative_terms, signal_inputs
+from isac_cosim.control.controller import anticipative_terms, may_enter, signal_inputs
 from isac_cosim.growable import PairIndex
 from isac_cosim.sim import tracking
 from isac_cosim.sim.perception import relative_to
@@ -100,7 +102,10 @@ def command_change(view: LongTermView, cav: np.ndarray, target_index: np.ndarray
     rep = counts[cav]
     owner = np.repeat(np.arange(n_pairs), rep)
     src = starts[cav][owner] + np.arange(owner.size) - (np.cumsum(rep) - rep)[owner]
-    keep = ~(own[owner] & (src == pos[owner]))
+    # v's other known vehicles, without its own track of c (replaced by the fused one) and without the ones that can
+    # enter the law in neither world (controller.may_enter: a per-pair property of v's estimate, so the law of the
+    # augmented knowledge is the same with or without them; tested against the per-pair brute force)
+    keep = ~(own[owner] & (src == pos[owner])) & may_enter(known, view.relative, obs, config.control)[src]
     src, owner = src[keep], owner[keep]
 
     virtual = Observers(obs.xy_m[cav], obs.lane_heading_rad[cav], obs.lateral_offset_m[cav], obs.lane_width_m[cav],

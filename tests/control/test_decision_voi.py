@@ -141,3 +141,74 @@ def test_fusion_is_the_inverse_covariance_combination():
     np.testing.assert_allclose(pf, np.linalg.inv(info), rtol=1e-8, atol=1e-10)
     expected = np.linalg.solve(info, (np.linalg.inv(p) @ x[..., None] + np.linalg.inv(s) @ m[..., None]))[..., 0]
     np.testing.assert_allclose(xf, expected, rtol=1e-8, atol=1e-10)
+
+
+def test_the_batched_command_change_equals_the_per_pair_brute_force_on_a_crowded_scene():
+    """Three CAVs that know ten, eight and eight of ten HDVs (in their lane, beside, behind, drifting across), a
+    report of every HDV for each: the batched D of MODEL 8.1 (which drops the known vehicles that cannot enter the law,
+    ``controller.may_enter``) equals a per-pair evaluation of the controller on k_v ⊕ ĉ built by hand."""
+    from isac_cosim.control.controller import anticipative_terms, signal_inputs
+    from isac_cosim.control.decision_voi import command_change
+    from isac_cosim.sim.types import SOURCE_ISAC
+
+    rng = np.random.default_rng(6)
+    vehicles = [FakeVehicle(f"cav{i}", True, lane=i % 2, x_m=40.0 * i, speed_mps=12.0, desired_speed_mps=14.0)
+                for i in range(3)]
+    vehicles += [FakeVehicle(f"h{j}", False, lane=j % 3, x_m=-30.0 + 14.0 * j, speed_mps=11.0) for j in range(10)]
+    snap = FakeBackend(vehicles, road_m=10_000).start()
+    cav_rows = np.flatnonzero(snap.is_cav)
+    vidx = np.arange(snap.n_vehicles)
+    obs = Observers.of(snap, cav_rows, np.zeros(cav_rows.size))
+    hdv_rows = np.flatnonzero(~snap.is_cav)
+    cav_k, tgt, xs, ps = [], [], [], []
+    for k in range(cav_rows.size):
+        for r in (hdv_rows if k == 0 else rng.choice(hdv_rows, size=8, replace=False)):
+            x, p = track(snap.pos_m[r, 0] + rng.normal(0, 2), snap.pos_m[r, 1] + rng.normal(0, 0.4),
+                         11.0 + rng.normal(0, 2), vy=rng.choice([-1.5, 0.0, 0.0, 0.0, 1.5]), ax=rng.normal(0, 1.5),
+                         pos_std=rng.uniform(0.1, 1.0))
+            cav_k.append(k), tgt.append(r), xs.append(x), ps.append(p)
+    order = np.lexsort((np.array(tgt), np.array(cav_k)))  # the (CAV, target) key order KnownVehicles keeps
+    n = len(cav_k)
+    known = KnownVehicles(np.array(cav_k)[order], vidx[np.array(tgt)[order]], np.array(xs)[order],
+                          np.array(ps)[order], np.full(n, 4.5), np.full(n, 1.8), np.ones(n, np.int8), np.zeros(n))
+    rel = relative_to(known, obs)
+    shape = (cav_rows.size, 1)
+    cand = Candidates(np.full(shape, -1), np.full(shape, np.inf), np.zeros(shape, bool), np.zeros(shape, bool),
+                      *(np.full(shape, np.nan),) * 4, np.zeros(shape, bool), np.full(shape, np.inf),
+                      np.full(shape, np.inf), np.full(shape + (6,), np.nan), np.full(shape + (6, 6), np.nan),
+                      np.full(shape + (2,), np.nan))
+    view = LongTermView(snap.time_s, snap, cav_rows, tuple(f"cav{i}" for i in range(3)),
+                        leader_view(known, rel, obs, cav_rows.size), np.zeros(cav_rows.size), cand,
+                        np.full((cav_rows.size, 0), -1), np.zeros((cav_rows.size, 0)), CFG, known, rel, obs, vidx)
+    pairs_cav = np.repeat(np.arange(3), hdv_rows.size)  # every HDV, known to the CAV (8) or not (2)
+    pairs_tgt = np.tile(hdv_rows, 3)
+    reports = [track(snap.pos_m[r, 0] + rng.normal(0, 1), snap.pos_m[r, 1] + rng.normal(0, 1.5),
+                     11.0 + rng.normal(0, 3), vy=rng.normal(0, 1.2), ax=rng.uniform(-6, 2)) for r in pairs_tgt]
+    rep_x = np.array([x for x, _ in reports])
+    rep_p = np.array([p for _, p in reports])
+    size = np.tile([4.5, 1.8], (pairs_cav.size, 1))
+    got = command_change(view, pairs_cav, vidx[pairs_tgt], rep_x, rep_p, size, CFG)
+
+    free, stop_gap, stop = signal_inputs(view, CFG)
+    u0, e0, r0 = anticipative_terms(known, rel, obs, free, stop_gap, stop, CFG)
+    span = CFG.traffic.dynamics.accel_max_mps2 - CFG.traffic.dynamics.emergency_accel_mps2
+    want = []
+    for v, t, x, p in zip(pairs_cav, pairs_tgt, rep_x, rep_p):
+        rows = np.flatnonzero(known.cav == v)
+        mine = rows[known.target_index[rows] == t]
+        others = rows[known.target_index[rows] != t]
+        fx, fp = (fuse_report(known.x[mine], known.p[mine], x[None], p[None]) if mine.size
+                  else (x[None], p[None]))
+        one = Observers(*(getattr(obs, f)[[v]] for f in ("xy_m", "lane_heading_rad", "lateral_offset_m",
+                                                          "lane_width_m", "length_m", "speed_mps")))
+        aug = KnownVehicles(np.zeros(others.size + 1, np.int64), np.append(known.target_index[others], t),
+                            np.concatenate([known.x[others], fx]), np.concatenate([known.p[others], fp]),
+                            np.full(others.size + 1, 4.5), np.full(others.size + 1, 1.8),
+                            np.append(known.source[others], SOURCE_ISAC | (1 if mine.size else 0)).astype(np.int8),
+                            np.zeros(others.size + 1))
+        u1, e1, r1 = anticipative_terms(aug, relative_to(aug, one), one, free[[v]], stop_gap[[v]], stop[[v]], CFG)
+        d = (u1[0] - u0[v]) ** 2 + span**2 * abs(float(e1[0]) - float(e0[v]))
+        entered = r1.relevant[-1] or (mine.size and r0.relevant[mine[0]])
+        want.append(d if entered else 0.0)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert (np.array(want) > 0).sum() >= 3 and (np.array(want) == 0).sum() >= 1, "the scene has both kinds"
