@@ -66,13 +66,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     cells = tradeoff_cells(rows, refs)
     table = tradeoff_markdown(cells)
-    path = Path(args.table) if Path(args.table).is_absolute() else REPO / args.table
+    path = REPO / args.table  # an absolute path stays itself
     path.parent.mkdir(parents=True, exist_ok=True)
     seeds = max((c.cr.n for c in cells), default=0)
     path.write_text("<!-- written by scripts/budget_study.py; do not edit -->\n"
                     f"Request orderings at equal request budgets (urban_4lane high density, {seeds} seeds, 60 s "
                     "after a 120 s warm-up; mean ± 95 % CI; paired changes on the same seeds).\n\n" + table)
-    figure = Path(args.figure) if Path(args.figure).is_absolute() else REPO / args.figure
+    figure = REPO / args.figure
     files = plot_tradeoff(cells, figure, title="Request orderings at equal request budgets (urban_4lane, high "
                                                f"density, {seeds} seeds)")
     print(table)

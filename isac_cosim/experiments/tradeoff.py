@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from isac_cosim.experiments.compare import RelativeChange, relative_change
+from isac_cosim.experiments.figures import MARKERS, _plt, _policy_label, _save
 from isac_cosim.experiments.labels import metric_label
 from isac_cosim.experiments.stats import mean_ci95
 
@@ -153,16 +154,10 @@ def plot_tradeoff(cells: Sequence[Cell], out_png: str | Path, title: str | None 
     """Two panels (CR ratio, p5 TTC) against HDV reports per CAV-second; one line per ordering through its budgets
     with 95 % CIs on both axes, each point labelled with its budget; references as horizontal bands. Writes the
     PNG and a PDF beside it; returns both paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter, ScalarFormatter
 
-    from isac_cosim.experiments.figures import MARKERS, _policy_label
-
+    plt = _plt()
     out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.4), constrained_layout=True)
     panels = (("cr", "cr_ratio"), ("ttc_p05_s", "ttc_p05_s"))
     orderings = [p for p in dict.fromkeys(c.policy for c in cells if c.budget != "—")]
@@ -194,11 +189,9 @@ def plot_tradeoff(cells: Sequence[Cell], out_png: str | Path, title: str | None 
     axes[0].legend(fontsize=7.5, ncol=2, loc="upper left")
     if title:
         fig.suptitle(title, fontsize=10)
-    pdf = out_png.with_suffix(".pdf")
-    fig.savefig(out_png, dpi=150)
-    fig.savefig(pdf)
+    files = _save(fig, out_png)
     plt.close(fig)
-    return [out_png, pdf]
+    return files
 
 
 __all__ = ["AXIS", "Cell", "Estimate", "REPORTS", "plot_tradeoff", "reports_per_cav_s", "tradeoff_cells",
