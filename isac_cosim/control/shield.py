@@ -130,11 +130,10 @@ def shielded_command(bound_u_mps2: np.ndarray, u_ctrl_mps2: np.ndarray, emergenc
     return ResidualCommand(u, u_ctrl, executed, bound, clipped & ~emergency, emergency)
 
 
-def shielded_residual(view: LongTermView, u_ctrl_mps2: np.ndarray, emergency: np.ndarray, action: np.ndarray,
-                      config: Config) -> ResidualCommand:
-    """The executed command of the view's CAVs for residual actions ``action`` (n,) in [−1, 1]."""
-    bound = safe_accel_bound(view, config) if config.agents.shield else np.full(view.cav_rows.size, np.inf)
-    return shielded_command(bound, u_ctrl_mps2, emergency, action, config)
+def shield_bound(view: LongTermView, config: Config) -> np.ndarray:
+    """The bound (n,) of the view's CAVs that :func:`shielded_command` takes: :func:`safe_accel_bound`, or ``inf``
+    with ``agents.shield: false``. Computed once per long-term slot (``env/core.py``)."""
+    return safe_accel_bound(view, config) if config.agents.shield else np.full(view.cav_rows.size, np.inf)
 
 
 def steer_residual_bound_rad(speed_mps: np.ndarray, config: Config) -> np.ndarray:
@@ -146,4 +145,4 @@ def steer_residual_bound_rad(speed_mps: np.ndarray, config: Config) -> np.ndarra
 
 
 __all__ = ["ResidualCommand", "rss_accel_bound", "rss_max_accel", "rss_min_distance_m", "safe_accel_bound",
-           "shielded_command", "shielded_residual", "steer_residual_bound_rad"]
+           "shield_bound", "shielded_command", "steer_residual_bound_rad"]

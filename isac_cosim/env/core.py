@@ -59,8 +59,7 @@ import numpy as np
 from isac_cosim.config import Config
 from isac_cosim.control.controller import heuristic_controls
 from isac_cosim.control.planning import default_radio_plan
-from isac_cosim.control.shield import (ResidualCommand, safe_accel_bound, shielded_command,
-                                       steer_residual_bound_rad)
+from isac_cosim.control.shield import ResidualCommand, shield_bound, shielded_command, steer_residual_bound_rad
 from isac_cosim.env.rewards import TERMS, cav_rewards, rsu_rewards
 from isac_cosim.errors import UserError
 from isac_cosim.radio.geometry import distance_and_cosine
@@ -336,8 +335,7 @@ class EnvCore:
         c = self._base_controls
         zero = np.zeros(view.cav_rows.size)
         cfg = self.config
-        self._bound_u = (safe_accel_bound(view, cfg) if cfg.agents.shield
-                         else np.full(view.cav_rows.size, np.inf))
+        self._bound_u = shield_bound(view, cfg)
         """(n,) the shield's acceleration bound of the view's CAVs for this slot (reused by :meth:`_controls`)."""
         self._shield = shielded_command(self._bound_u, c.u_mps2,
                                         c.emergency if c.emergency is not None else zero.astype(bool), zero, cfg)
