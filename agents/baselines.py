@@ -41,7 +41,7 @@ from dataclasses import replace
 import numpy as np
 
 from isac_cosim.config import Config
-from isac_cosim.control.controller import heuristic_controls
+from isac_cosim.control.controller import heuristic_controls, heuristic_terms
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.neighbours import nearest
 from isac_cosim.sim.types import Controls, KnownVehicles, LongTermView, RadioPlan, ShortTermView
@@ -182,10 +182,20 @@ class ValueOfInformation(HeuristicPolicy):
         one, or the b of ``control.request_budget``)."""
         return "budget" if self.config.voi.selection == "fill" and self.request_cap is None else "equal"
 
+    @property
+    def spacing_voi(self) -> bool:
+        """The co-simulation estimates the spacing VoI only for the spacing target (``sim.types.needs_spacing_voi``)."""
+        return self.config.voi.target == "spacing"
+
     def long_term(self, view: LongTermView) -> Controls:
-        if self.config.voi.target == "decision":
-            self._decision = (view.snapshot.time_s, decision_voi_bits(view, self.config))
-        return super().long_term(view)
+        if self.config.voi.target != "decision":
+            return super().long_term(view)
+        u, alpha, emergency, relevance = heuristic_terms(view, self.config)  # u⁰, e⁰ of MODEL 8.1 too
+        bits = decision_voi_bits(view, self.config, (u, emergency, relevance))
+        self._decision = (view.snapshot.time_s, bits)
+        c = view.candidates
+        return Controls(u, alpha, self.subscribe(view), emergency,
+                        np.where(c.tracked | np.isfinite(c.age_s), bits, np.nan))
 
     def voi_bits(self, view: ShortTermView) -> np.ndarray:
         """(n_cav, C) the VoI of ``voi.target`` [bit] (NaN: none yet)."""

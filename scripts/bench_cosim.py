@@ -18,6 +18,8 @@ the check that the decision VoI (MODEL 8.1) does not make the VoI component cost
 decision VoI is computed by the ``voi_decision`` policy (``agents/baselines.py``), so it is timed as ``policy``;
 ``voi_and_policy_ms`` (the sum of both components) is the figure to compare.
 
+``--quick`` runs all of it on the tiny scenario for a few seconds (a smoke test for CI; no scaling runs).
+
 Each timing is the median over ``--repeats`` runs; the runs with and without recording alternate in pairs and the
 overhead is the median of the per-pair ratios. Goals (issue 4/5): real-time factor ≥ 4 on one core,
 ≤ 5× the bare loop, cost from V = 300 to 1000 growing at most linearly, recording ≤ 10 % overhead.
@@ -45,13 +47,21 @@ DEMANDS = {100: ("demand_v100.rou.xml", 120.0), 300: ("demand_high.rou.xml", 120
            1000: ("demand_v1000.rou.xml", 300.0)}
 
 
+TINY = REPO / "sumo_scenarios" / "tiny" / "tiny.sumocfg"
+QUICK = (5.0, 2.0)
+"""``--quick``: simulated seconds per run and warm-up on the tiny scenario (a smoke test of the script, no figures)."""
+QUICK_MODE = False
+"""Set by ``--quick``: every setup is the tiny scenario (its own demand, the default configuration)."""
+
+
 def _setup(route: str, warmup_s: float, duration_s: float, policy: str = "voi", overrides: tuple[str, ...] = ()):
     from isac_cosim import runner
     from isac_cosim.config import load_config
 
-    cfg = load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}",
-                                            *overrides])
-    return runner.prepare(CFG, cfg, [str(SCEN / route)], policy, duration_s)
+    timing = [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}", *overrides]
+    if QUICK_MODE:
+        return runner.prepare(TINY, load_config(None, timing), None, policy, duration_s)
+    return runner.prepare(CFG, load_config(SCEN / "paper.yaml", timing), [str(SCEN / route)], policy, duration_s)
 
 
 def bare_loop(run, duration_s: float) -> tuple[float, float]:
@@ -117,7 +127,8 @@ def median_of(fn, repeats: int) -> tuple[float, list]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="5 s runs after short warm-ups, one repeat (CI smoke)")
+    ap.add_argument("--quick", action="store_true", help="the tiny scenario only, 5 s runs after a 2 s warm-up, one "
+                    "repeat, no scaling runs (a smoke test of the script for CI; its figures mean nothing)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
     ap.add_argument("--repeats", type=int, default=3, help="runs per timing; the median is reported (default 3)")
     ap.add_argument("--no-scaling", action="store_true", help="skip the V = 100 / 1000 runs")
@@ -131,9 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    duration = 5.0 if args.quick else args.duration
+    global QUICK_MODE
+    QUICK_MODE = args.quick
+    duration = QUICK[0] if args.quick else args.duration
     repeats = 1 if args.quick else args.repeats
-    warm = (lambda v: 20.0) if args.quick else (lambda v: DEMANDS[v][1])
+    warm = (lambda v: QUICK[1]) if args.quick else (lambda v: DEMANDS[v][1])
 
     if args.compare_policies:
         return compare_policies([p.strip() for p in args.compare_policies.split(",") if p.strip()], warm(300),
@@ -170,7 +183,9 @@ def main(argv: list[str] | None = None) -> int:
                       "file_mb": rec_mb, "mb_per_sim_minute": rec_mb * 60.0 / duration},
         "goals": {"realtime_factor_min": 4.0, "ratio_to_bare_sumo_max": 5.0, "recording_overhead_max": 0.10},
     }
-    if not args.no_scaling:
+    if args.quick:
+        result["scenario"] = "tiny (--quick: a smoke test, not a measurement)"
+    if not args.no_scaling and not args.quick:
         # V ≈ 100, 300 and 1000 in rounds (each round runs all three in turn), so that the cost ratios to V300 are
         # taken within a round, like the recording pairs; reported: the median of the per-round ratios.
         setups = {v: (run if v == 300 else _setup(DEMANDS[v][0], warm(v), duration, overrides=overrides))
@@ -195,6 +210,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _voi_and_policy(r: dict) -> float:
+    """The VoI and policy components of one run [ms per simulated second]: where the decision VoI of MODEL 8.1 is
+    computed (in the policy) and the spacing VoI (in the co-simulation's selection)."""
+    return r["components_ms"].get("voi", 0.0) + r["components_ms"].get("policy", 0.0)
+
+
 def compare_policies(policies: list[str], warmup_s: float, duration: float, repeats: int,
                      overrides: tuple[str, ...], json_out: str | None) -> int:
     """The ``--compare-policies`` mode (module docstring)."""
@@ -206,7 +227,8 @@ def compare_policies(policies: list[str], warmup_s: float, duration: float, repe
         print(f"round {i + 1}/{repeats}: " + ", ".join(
             f"{p} {rounds[-1][p]['wall_s'] / duration * 1e3:.0f} ms/sim-s (voi "
             f"{rounds[-1][p]['components_ms'].get('voi', 0.0):.1f})" for p in policies), flush=True)
-    out: dict = {"scenario": "urban_4lane, demand_high", "duration_s": duration, "repeats": repeats,
+    scenario = "tiny (--quick)" if QUICK_MODE else "urban_4lane, demand_high"
+    out: dict = {"scenario": scenario, "duration_s": duration, "repeats": repeats,
                  "reference": policies[0], "policies": {}}
     for p in policies:
         comps = sorted({k for r in rounds for k in r[p]["components_ms"]})
@@ -214,16 +236,18 @@ def compare_policies(policies: list[str], warmup_s: float, duration: float, repe
             "vehicles_mean": statistics.median(r[p]["vehicles"] for r in rounds),
             "wall_ms_per_sim_s": statistics.median(r[p]["wall_s"] for r in rounds) / duration * 1e3,
             "components_ms": {k: statistics.median(r[p]["components_ms"].get(k, 0.0) for r in rounds) for k in comps},
-            "voi_and_policy_ms": statistics.median(
-                r[p]["components_ms"].get("voi", 0.0) + r[p]["components_ms"].get("policy", 0.0) for r in rounds),
+            "voi_and_policy_ms": statistics.median(_voi_and_policy(r[p]) for r in rounds),
             "voi_ratio_to_reference": statistics.median(
                 r[p]["components_ms"].get("voi", 0.0) / max(r[policies[0]]["components_ms"].get("voi", 0.0), 1e-9)
                 for r in rounds),
+            "voi_and_policy_ratio_to_reference": statistics.median(
+                _voi_and_policy(r[p]) / max(_voi_and_policy(r[policies[0]]), 1e-9) for r in rounds),
             "wall_ratio_to_reference": statistics.median(r[p]["wall_s"] / r[policies[0]]["wall_s"] for r in rounds)}
     for p, r in out["policies"].items():
         print(f"  {p:14s} {r['wall_ms_per_sim_s']:7.1f} ms per simulated second (× {r['wall_ratio_to_reference']:.2f}"
               f" of {policies[0]}); VoI {r['components_ms'].get('voi', 0.0):6.1f} ms (× "
-              f"{r['voi_ratio_to_reference']:.2f}); VoI + policy {r['voi_and_policy_ms']:.1f} ms; "
+              f"{r['voi_ratio_to_reference']:.2f}); VoI + policy {r['voi_and_policy_ms']:.1f} ms (× "
+              f"{r['voi_and_policy_ratio_to_reference']:.2f}); "
               + ", ".join(f"{k} {v:.1f}" for k, v in r["components_ms"].items()))
     if json_out:
         Path(json_out).write_text(json.dumps(out, indent=2))
@@ -231,7 +255,7 @@ def compare_policies(policies: list[str], warmup_s: float, duration: float, repe
 
 
 def _print(r: dict) -> None:
-    print(f"urban_4lane high density: {r['vehicles_mean']:.0f} vehicles, {r['rsus']} RSUs, M = {r['n_antennas']}, "
+    print(f"{r['scenario']}: {r['vehicles_mean']:.0f} vehicles, {r['rsus']} RSUs, M = {r['n_antennas']}, "
           f"K = {r['n_resource_units']}, T = {r['short_slots']}, policy voi, {r['duration_s']:.0f} s simulated, "
           f"median of {r['repeats']}")
     print(f"  co-simulation        {r['wall_s_median']:7.2f} s wall   real-time factor {r['realtime_factor']:5.2f}  "

@@ -225,9 +225,16 @@ def heuristic_controls(view: LongTermView, config: Config) -> tuple[np.ndarray, 
     """(u, α, emergency) of every CAV of the view (n_cav,) each: the anticipative controller on the CAV's own
     knowledge (``view.known``) and lane keeping. The controls of every heuristic baseline and the base of the RL
     environment's residual actions."""
+    u, alpha, emergency, _ = heuristic_terms(view, config)
+    return u, alpha, emergency
+
+
+def heuristic_terms(view: LongTermView, config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, Relevance]:
+    """:func:`heuristic_controls` and the :class:`Relevance` of the view's known pairs (what the decision VoI of
+    MODEL 8.1 compares against, ``decision_voi.decision_voi_bits``)."""
     snap, rows = view.snapshot, view.cav_rows
-    u, emergency = anticipative_acceleration(view.known, view.relative, view.observers, *signal_inputs(view, config),
-                                             config)
+    u, emergency, relevance_ = anticipative_terms(view.known, view.relative, view.observers,
+                                                  *signal_inputs(view, config), config)
     alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
                                config.control, config.traffic.dynamics)
-    return u, alpha, emergency
+    return u, alpha, emergency, relevance_

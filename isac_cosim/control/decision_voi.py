@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from isac_cosim.config import Config
-from isac_cosim.control.controller import anticipative_terms, may_enter, signal_inputs
+from isac_cosim.control.controller import Relevance, anticipative_terms, may_enter, signal_inputs
 from isac_cosim.growable import PairIndex
 from isac_cosim.sim import tracking
 from isac_cosim.sim.perception import relative_to
@@ -45,9 +45,14 @@ def decision_voi_bound_bits(config: Config) -> float:
     return 0.5 * float(np.log2(1.0 + 2.0 * span**2 / config.voi.decision_floor_mps2**2))
 
 
-def decision_voi_bits(view: LongTermView, config: Config) -> np.ndarray:
+World0 = tuple[np.ndarray, np.ndarray, Relevance]
+"""(u⁰ (n_cav,), e⁰ (n_cav,), the relevance of the view's known pairs): the controller on k_v
+(``controller.heuristic_terms``), when the caller has computed it already."""
+
+
+def decision_voi_bits(view: LongTermView, config: Config, world0: World0 | None = None) -> np.ndarray:
     """(n_cav, C) float64 VoI_dec(c → v) [bit] of every candidate of the view (module docstring); 0 where the slot is
-    empty or the network has no fresh track of the candidate."""
+    empty or the network has no fresh track of the candidate. ``world0``: the controller's terms on k_v, if known."""
     cand = view.candidates
     bits = np.zeros(cand.rows.shape)
     if cand.track_x is None:
@@ -57,7 +62,7 @@ def decision_voi_bits(view: LongTermView, config: Config) -> np.ndarray:
         return bits
     size = np.full((pc.size, 2), np.nan) if cand.track_size_m is None else cand.track_size_m[pc, pk]
     change = command_change(view, pc, view.vehicle_index[cand.rows[pc, pk]], cand.track_x[pc, pk],
-                            cand.track_p[pc, pk], size, config)
+                            cand.track_p[pc, pk], size, config, world0)
     bits[pc, pk] = 0.5 * np.log2(1.0 + change / config.voi.decision_floor_mps2**2)
     return bits
 
@@ -71,14 +76,16 @@ def fuse_report(x: np.ndarray, p: np.ndarray, report_x: np.ndarray, report_p: np
 
 
 def command_change(view: LongTermView, cav: np.ndarray, target_index: np.ndarray, report_x: np.ndarray,
-                   report_p: np.ndarray, report_size_m: np.ndarray, config: Config) -> np.ndarray:
+                   report_p: np.ndarray, report_size_m: np.ndarray, config: Config, world0: World0 | None = None
+                   ) -> np.ndarray:
     """D (P,) [m²/s⁴] of MODEL 8.1 for P (CAV position ``cav`` (P,), vehicle ``target_index`` (P,)) pairs whose report
     would be (``report_x`` (P, 6), ``report_p`` (P, 6, 6), (length, width) ``report_size_m`` (P, 2)); exactly 0 where
-    the vehicle enters the CAV's controller in neither world."""
+    the vehicle enters the CAV's controller in neither world. ``world0`` as in :func:`decision_voi_bits`."""
     dyn = config.traffic.dynamics
     known, obs = view.known, view.observers
     free, stop_gap, stop = signal_inputs(view, config)
-    u0, e0, r0 = anticipative_terms(known, view.relative, obs, free, stop_gap, stop, config)
+    u0, e0, r0 = (anticipative_terms(known, view.relative, obs, free, stop_gap, stop, config) if world0 is None
+                  else world0)
 
     n_pairs = cav.size
     counts = np.bincount(known.cav, minlength=obs.speed_mps.size)
@@ -113,10 +120,15 @@ def command_change(view: LongTermView, cav: np.ndarray, target_index: np.ndarray
     fused = KnownVehicles(np.arange(n_pairs), np.asarray(target_index, np.int64), fused_x, fused_p, length, width,
                           source, np.zeros(n_pairs))
     fused_rel = relative_to(fused, virtual)
+    # the controller reads the pairs, sizes and relative states, not the network-frame tracks: those of the augmented
+    # knowledge are NaN views, not gathered (Q × 42 floats per slot)
+    n_aug = src.size + n_pairs
     aug = KnownVehicles(*[np.concatenate([a, b]) for a, b in (
-        (owner, fused.cav), (known.target_index[src], fused.target_index), (known.x[src], fused_x),
-        (known.p[src], fused_p), (known.length_m[src], length), (known.width_m[src], width),
-        (known.source[src], source), (known.age_s[src], fused.age_s))])
+        (owner, fused.cav), (known.target_index[src], fused.target_index))],
+        np.broadcast_to(np.nan, (n_aug, tracking.STATE_DIM)),
+        np.broadcast_to(np.nan, (n_aug, tracking.STATE_DIM, tracking.STATE_DIM)),
+        *[np.concatenate([a, b]) for a, b in ((known.length_m[src], length), (known.width_m[src], width),
+                                              (known.source[src], source), (known.age_s[src], fused.age_s))])
     aug_rel = Relative(*[np.concatenate([getattr(view.relative, f)[src], getattr(fused_rel, f)])
                          for f in _RELATIVE_FIELDS])
     u1, e1, r1 = anticipative_terms(aug, aug_rel, virtual, free[cav], stop_gap[cav], stop[cav], config)

@@ -22,7 +22,7 @@ read the public state: :attr:`~CoSimulation.long_state` (:class:`~isac_cosim.sim
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -43,7 +43,7 @@ from isac_cosim.sim.registry import VehicleRegistry
 from isac_cosim.sim.selection import Selection, SelectionInputs
 from isac_cosim.sim.state import Broadcasts, LongSlotState
 from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView, Observers, Policy, RadioPlan,
-                                  ShortTermView)
+                                  ShortTermView, needs_spacing_voi)
 from isac_cosim.traffic.backend import TrafficBackend
 from isac_cosim.traffic.kinematics import CavDynamics
 from isac_cosim.traffic.roadmap import RoadMap
@@ -78,9 +78,11 @@ class CoSimulation:
     """MODEL 1 for one scenario; see the module docstring."""
 
     def __init__(self, backend: TrafficBackend, rsus: Sequence[RsuSite], config: Config, policy: Policy,
-                 observers: Sequence[Observer] = (), road_map: RoadMap | None = None) -> None:
+                 observers: Sequence[Observer] = (), road_map: RoadMap | None = None,
+                 spacing_voi: bool | None = None) -> None:
         """``road_map`` (the scenario's lanes, ``traffic/roadmap.py``) makes every track road-constrained; without one
-        (SUMO-free tests) tracks are isotropic."""
+        (SUMO-free tests) tracks are isotropic. ``spacing_voi``: estimate the spacing VoI of the HDV candidates
+        (MODEL 8); None = where the policy reads it (``sim.types.needs_spacing_voi``)."""
         self.backend = backend
         self.config = config
         self.policy = policy
@@ -107,6 +109,7 @@ class CoSimulation:
         self.stats = RunStats()
         self.timers = Timers()
         self.selection = Selection(config, self.long_slot_s)
+        self.spacing_voi = needs_spacing_voi(policy) if spacing_voi is None else spacing_voi
         self._roles: dict[str, str] = {}
         """SUMO id → "CAV", "HDV" or "other" of every vehicle seen."""
         self._is_cav: dict[str, bool] = {}
@@ -212,7 +215,8 @@ class CoSimulation:
         with self.timers("voi"):
             candidates, bc_rows, bc_voi = self.selection.update(snap, cav_rows, leader, SelectionInputs(
                 vehicle_index, rate_rows, self._last_u, heading_rel, self.perception.knowledge_age_s,
-                self.perception.tracks, observers, known, relative, self.rsu_pos_m, self.stats, self.long_slots))
+                self.perception.tracks, observers, known, relative, self.rsu_pos_m, self.long_slots,
+                self.spacing_voi))
         view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, heading_rel, candidates, bc_rows, bc_voi,
                             self.config, known, relative, observers, vehicle_index)
         self.long_state = LongSlotState(view, vehicle_index, antenna, snap.velocity_mps, clusters, rate_rows)
@@ -233,14 +237,28 @@ class CoSimulation:
         self._commanded = _Commanded(cav_ids, v_end, lateral_m, _edges(snap.lane_id[cav_rows]))
         self._last_u.set(state.vehicle_index[cav_rows], np.asarray(controls.u_mps2, float))
         state.broadcasts = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
+        candidates = self._scored_candidates(view.candidates, controls)
+        self.stats.add_voi(candidates.voi_bits[candidates.selected])
         record = LongSlotRecord(snap.time_s, snap, state.vehicle_index, cav_rows, controls, view.leader,
-                                view.candidates, self.registry.take_new(), view.cav_broadcast_rows,
+                                candidates, self.registry.take_new(), view.cav_broadcast_rows,
                                 view.cav_broadcast_voi_bits)
         if self.observers:
             with self.timers("observers"):
                 for obs in self.observers:
                     obs.on_long_slot(record)
         return record
+
+    def _scored_candidates(self, candidates: Candidates, controls: Controls) -> Candidates:
+        """The candidates with the VoI of the slot's decisions: the policy's own (``Controls.voi_bits``, selected
+        where ≥ DL_th) where it hands one back, else the co-simulation's spacing VoI (MODEL 8)."""
+        if controls.voi_bits is None:
+            return candidates
+        bits = np.asarray(controls.voi_bits, float)
+        if bits.shape != candidates.rows.shape:
+            raise ValueError(f"policy {self.policy.name}: voi_bits has shape {bits.shape}, expected "
+                             f"{candidates.rows.shape}")
+        selected = (candidates.rows >= 0) & (np.nan_to_num(bits, nan=-np.inf) >= self.config.voi.threshold_bits)
+        return replace(candidates, voi_bits=bits, selected=selected)
 
     def finish_long(self) -> None:
         """Hand the CAV motion to SUMO and step it (the end of long-term slot τ)."""

@@ -9,7 +9,8 @@ What enters (MODEL 8): the targets y and the own state x_v are the CAV's own vie
 to the CAV's lane) and the state of the link that would deliver it. Never the truth: a candidate the network has
 no fresh track of contributes no sample (and has no VoI yet: the policy's fallback rule ranks it). The candidates
 carry the network's tracks themselves (``Candidates.track_x``/``track_p``, predicted to τ): what a report would
-deliver, from which the policies compute the decision VoI of MODEL 8.1 (``control/decision_voi.py``).
+deliver, from which the policies compute the decision VoI of MODEL 8.1 (``control/decision_voi.py``). A policy that
+reads no spacing VoI (``sim.types.needs_spacing_voi``) leaves the short-term tracker unsampled.
 
 * Short term, per (CAV, HDV candidate): y = (e, ẽ) of the CAV H_voi later; x_v = (ϑ_v, e, ẽ) now;
   x_c = (gap, lane offset, speed along the lane, lateral speed, log(1 + last rate / 1 Mbit/s)).
@@ -35,7 +36,6 @@ from isac_cosim.radio.sensing import detection_range_m
 from isac_cosim.sim.neighbours import smallest, lookup, x_window
 from isac_cosim.sim.network import NetworkTracks
 from isac_cosim.sim.perception import relative_to
-from isac_cosim.sim.records import RunStats
 from isac_cosim.sim.types import Candidates, KnownVehicles, LeaderView, Observers, Relative
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 from isac_cosim.voi import VoITracker
@@ -70,8 +70,10 @@ class SelectionInputs:
     """``known`` in the CAVs' lane frames."""
     rsu_pos_m: np.ndarray
     """(R, 3) RSU positions (the acquisition coverage)."""
-    stats: RunStats
     slot_number: int
+    spacing_voi: bool = True
+    """Estimate the spacing VoI of the HDV candidates (``sim.types.needs_spacing_voi``); False leaves
+    ``Candidates.voi_bits`` NaN and ``selected`` False, and their tracker unsampled."""
 
 
 def view_targets(leader: LeaderView, speed_mps: np.ndarray, cap_gap_m: float, cfg: Config) -> np.ndarray:
@@ -150,17 +152,17 @@ class Selection:
         ttc = np.where(estimated, safety.time_to_collision_s(np.nan_to_num(gap_est), own_speed[:, None],
                                                              np.nan_to_num(speed_est)), np.inf)
         own_err = view_targets(leader, own_speed, cfg.perception.range_long_m, cfg)
-        own = np.concatenate([own_speed[:, None], own_err], axis=1)
-        rate = state.rate_rows[cav_rows]
-        keys = PairIndex.key(vidx[cav_rows[pc]], target_index)
-        features = np.stack([field["gap"][pc, pk], field["lat"][pc, pk], field["speed"][pc, pk],
-                             field["lat_speed"][pc, pk], np.log1p(rate[pc] / 1e6)], axis=1)
-        self.voi_short.observe(keys, own[pc], features, own_err[pc])
         bits = np.full(shape, np.nan)
-        if pc.size:
-            bits[pc, pk] = self._scores(self.voi_short, keys, state.slot_number)
+        if state.spacing_voi:
+            own = np.concatenate([own_speed[:, None], own_err], axis=1)
+            rate = state.rate_rows[cav_rows]
+            keys = PairIndex.key(vidx[cav_rows[pc]], target_index)
+            features = np.stack([field["gap"][pc, pk], field["lat"][pc, pk], field["speed"][pc, pk],
+                                 field["lat_speed"][pc, pk], np.log1p(rate[pc] / 1e6)], axis=1)
+            self.voi_short.observe(keys, own[pc], features, own_err[pc])
+            if pc.size:
+                bits[pc, pk] = self._scores(self.voi_short, keys, state.slot_number)
         selected = valid & (np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits)
-        state.stats.add_voi(bits[selected])
         age = np.full(shape, np.inf)
         if pc.size:
             age[pc, pk] = state.knowledge_age_s(snap.time_s, vidx[cav_rows[pc]], target_index)

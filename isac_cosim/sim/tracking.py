@@ -156,8 +156,21 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.nda
     r = np.ascontiguousarray(np.broadcast_to(np.asarray(r, np.float64), (x.shape[0], m, m)))
     x_out = np.empty_like(x)
     p_out = np.empty_like(p)
-    _update_kernel(x, p, z, h, r, x_out, p_out)
+    rows = _selected_rows(h)
+    if rows is None:
+        _update_kernel(x, p, z, h, r, x_out, p_out)
+    else:
+        _update_selection_kernel(x, p, z, rows, r, x_out, p_out)
     return x_out, p_out
+
+
+def _selected_rows(h: np.ndarray) -> np.ndarray | None:
+    """The state components (m,) that a shared H (1, m, 6) selects when it is rows of the identity (``H_POSITION``,
+    ``H_POSITION_VELOCITY``, I: every measurement of the project but the scalar ones), else None."""
+    if h.shape[0] != 1:
+        return None
+    rows = np.argmax(h[0], axis=1)
+    return rows if np.array_equal(h[0], np.eye(STATE_DIM)[rows]) else None
 
 
 @numba.njit(cache=True)
@@ -219,6 +232,69 @@ def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r
                 for a in range(m):
                     acc -= gain[i, a] * hk[a, j]
                 ikh[i, j] = acc
+        for i in range(6):
+            for j in range(6):
+                acc = 0.0
+                for c in range(6):
+                    acc += ikh[i, c] * p[k, c, j]
+                tmp[i, j] = acc
+        for i in range(6):
+            for j in range(i, 6):
+                acc = 0.0
+                for c in range(6):
+                    acc += tmp[i, c] * ikh[j, c]
+                for a in range(m):
+                    g = 0.0
+                    for b in range(m):
+                        g += r[k, a, b] * gain[j, b]
+                    acc += gain[i, a] * g
+                p_out[k, i, j] = acc
+                p_out[k, j, i] = acc
+
+
+@numba.njit(cache=True)
+def _update_selection_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, rows: np.ndarray, r: np.ndarray,
+                             x_out: np.ndarray, p_out: np.ndarray) -> None:
+    """:func:`_update_kernel` for H = I[rows]: the products with H's zeros and ones skipped. They are exact in floating
+    point, so the result is the same to the bit (but for the sign of an exact zero); the general kernel is the
+    reference in the tests."""
+    m = z.shape[1]
+    chol = np.empty((m, m))
+    gain = np.empty((6, m))
+    ikh = np.empty((6, 6))
+    tmp = np.empty((6, 6))
+    for k in range(x.shape[0]):
+        for a in range(m):  # Cholesky of S = H P Hᵀ + R = P[rows, rows] + R
+            for b in range(a + 1):
+                acc = r[k, a, b] + p[k, rows[a], rows[b]]
+                for c in range(b):
+                    acc -= chol[a, c] * chol[b, c]
+                if a == b:
+                    chol[a, a] = np.sqrt(acc)
+                else:
+                    chol[a, b] = acc / chol[b, b]
+        for i in range(6):  # gain row i solves S g = (P Hᵀ)[i] = P[i, rows]
+            for a in range(m):
+                acc = 0.0 + p[k, i, rows[a]]
+                for c in range(a):
+                    acc -= chol[a, c] * gain[i, c]
+                gain[i, a] = acc / chol[a, a]
+            for a in range(m - 1, -1, -1):
+                acc = gain[i, a]
+                for c in range(a + 1, m):
+                    acc -= chol[c, a] * gain[i, c]
+                gain[i, a] = acc / chol[a, a]
+        for i in range(6):
+            x_out[k, i] = x[k, i]
+        for a in range(m):
+            innov = z[k, a] - x[k, rows[a]]
+            for i in range(6):
+                x_out[k, i] += gain[i, a] * innov
+        for i in range(6):
+            for j in range(6):
+                ikh[i, j] = 1.0 if i == j else 0.0
+            for a in range(m):
+                ikh[i, rows[a]] -= gain[i, a]
         for i in range(6):
             for j in range(6):
                 acc = 0.0

@@ -156,7 +156,8 @@ class Candidates:
     lateral_m:  (n_cav, C) float64, its offset from the CAV's lane centre (network track; NaN untracked)
     speed_mps:  (n_cav, C) float64, its speed along the CAV's lane (network track; NaN untracked)
     lateral_speed_mps: (n_cav, C) float64, toward the left (network track; NaN untracked)
-    voi_bits:   (n_cav, C) float64, short-term VoI estimate (NaN where not estimated: fallback rule)
+    voi_bits:   (n_cav, C) float64, short-term (spacing) VoI estimate (NaN where not estimated: fallback rule; all
+                NaN where the policy does not use it, ``needs_spacing_voi``)
     selected:   (n_cav, C) bool, VoI ≥ DL_th (MODEL 8 ŝ_v)
     age_s:      (n_cav, C) float64, age of the CAV's information about the candidate (inf if none)
     ttc_s:      (n_cav, C) float64, TTC from the CAV's own speed and its own track of the candidate, else the
@@ -223,6 +224,11 @@ class Controls:
     emergency: np.ndarray | None = None
     """(n_cav,) bool: the emergency rule of MODEL 7.4 fired; only these CAVs may brake beyond ``accel_min`` (down to
     ``traffic.dynamics.emergency_accel_mps2``). None = none."""
+    voi_bits: np.ndarray | None = None
+    """(n_cav, C) [bit]: the VoI this policy ranks the candidates by in this slot, where it is not the co-simulation's
+    own (``Candidates.voi_bits``, the spacing VoI of MODEL 8), e.g. the decision VoI of MODEL 8.1; NaN = none. The
+    run's distribution of selected VoI (VoI ≥ DL_th) and the log's ``/voi/scores`` record it instead. None = the
+    co-simulation's own."""
 
 
 @dataclass(frozen=True)
@@ -298,6 +304,14 @@ class RadioPlan:
     """(L,) rows of the vehicles the ``liu`` mode's sensing beams illuminate (in round robin per RSU)."""
     doppler: bool = True
     """False: the network's tracks get speeds by differencing positions (benchmarks without Doppler)."""
+
+
+def needs_spacing_voi(policy: object) -> bool:
+    """Whether the co-simulation estimates the spacing VoI of the HDV candidates (MODEL 8, ``Candidates.voi_bits``
+    and ``selected``) for ``policy``: yes unless the policy declares ``spacing_voi = False`` (none of its decisions
+    reads them, e.g. ``voi_decision``, which ranks by the decision VoI of MODEL 8.1 and hands it back in
+    ``Controls.voi_bits``). The CAV broadcasts' VoI is always estimated."""
+    return bool(getattr(policy, "spacing_voi", True))
 
 
 @runtime_checkable

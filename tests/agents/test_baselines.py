@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -264,3 +265,45 @@ def test_voi_decision_ranks_by_the_decision_voi_and_dl_th_is_a_floor():
     assert set(got) == set(order[:2])
     policy, at = short_views("voi_decision", overrides=["voi.threshold_bits=100"])
     assert not policy.requests(at(0)).any()
+
+
+def test_voi_decision_runs_without_the_spacing_tracker_and_reports_its_own_voi():
+    """``voi_decision`` reads no spacing VoI, so the co-simulation leaves that tracker unsampled
+    (``needs_spacing_voi``): every decision and every metric but the VoI distribution is the same as with the tracker
+    forced on, and the distribution is the decision VoI it hands back (``Controls.voi_bits``, ≥ DL_th), not the
+    spacing VoI."""
+    def run(spacing_voi):
+        cfg = load_config(None, ["radio.n_resource_units=8", "radio.cluster_size=1", "radio.sense_rus=4",
+                                 "voi.min_samples=4", "voi.threshold_bits=0"])
+        vehicles = [FakeVehicle("cav", True, x_m=0.0, speed_mps=10.0, length_m=4.0)]
+        vehicles += [FakeVehicle(f"h{i}", False, x_m=x, lane=1, speed_mps=v, speed_profile=lambda t, v=v: v)
+                     for i, (x, v) in enumerate(zip((40.0, 70.0, 20.0, 90.0), (10.0, 5.0, 12.0, 3.0)))]
+        policy = make_policy("voi_decision", cfg)
+        sim = CoSimulation(FakeBackend(vehicles, road_m=10_000), RSU, cfg, policy, spacing_voi=spacing_voi)
+        seen = []
+
+        class Spy:
+            def on_long_slot(self, record):
+                seen.append((record.candidates.voi_bits.copy(), record.controls.voi_bits.copy()))
+
+            def on_short_slot(self, record):
+                pass
+
+        sim.observers.append(Spy())
+        sim.start()
+        return sim, sim.run(4.0), seen
+
+    lean, m_lean, seen = run(None)
+    full, m_full, _ = run(True)
+    assert not lean.spacing_voi and full.spacing_voi
+    assert len(lean.selection.voi_short) == 0 < len(full.selection.voi_short)
+    voi_keys = {k for k in m_full if k.startswith("voi_selected_")}
+    same = [json.dumps({k: v for k, v in m.items() if k not in voi_keys}, sort_keys=True) for m in (m_lean, m_full)]
+    assert same[0] == same[1]
+    assert m_lean["hdv_estimates_delivered"] > 0
+    logged = np.concatenate([np.nan_to_num(b, nan=-1.0).ravel() for b, _ in seen])
+    handed = np.concatenate([np.nan_to_num(b, nan=-1.0).ravel() for _, b in seen])
+    np.testing.assert_array_equal(logged, handed)
+    decision = handed[handed >= 0.0]
+    assert m_lean["voi_selected_count"] == decision.size > 0
+    assert m_lean["voi_selected_max_bits"] == pytest.approx(float(decision.astype(np.float32).max()))

@@ -18,7 +18,7 @@ pytestmark = pytest.mark.sumo
 @pytest.mark.parametrize("script, keys", [
     ("bench_traffic.py", {"bare_step_ms_median", "step_with_snapshot_and_actuation_ms_median", "ratio"}),
     ("bench_radio.py", {"cases"}),
-    ("bench_cosim.py", {"realtime_factor", "ratio_to_bare_sumo", "components_ms", "recording", "scaling"}),
+    ("bench_cosim.py", {"realtime_factor", "ratio_to_bare_sumo", "components_ms", "recording"}),
     ("bench_env.py", {"pettingzoo_ratio", "torchrl_ratio"}),
     ("bench_voi.py", {"new_over_old", "selected", "bound_bits", "estimate_at_or_below_its_bound"}),
 ])

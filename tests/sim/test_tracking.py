@@ -236,3 +236,23 @@ def test_network_tracks_recover_the_velocity_from_two_rsus_radial_speeds():
     assert fresh.tolist() == [True, False]
     tracks.forget(np.array([7]))
     assert not tracks.predict(np.array([7]), 2.5, 1.0)[0][0]
+
+
+@pytest.mark.parametrize("h", [tracking.H_POSITION, tracking.H_POSITION_VELOCITY, np.eye(6), np.eye(6)[[4, 1, 2]]],
+                         ids=["position", "position-velocity", "identity", "permuted"])
+def test_the_selection_kernel_equals_the_general_kernel_to_the_bit(h):
+    """H = rows of I takes the kernel without the products by H's zeros and ones; they are exact, so the result is
+    the general kernel's to the bit (the general kernel is forced through an H that is not a selection's shape)."""
+    rng = np.random.default_rng(21)
+    n, m = 60, h.shape[0]
+    x, p = _random_tracks(rng, n)
+    z = rng.normal(size=(n, m))
+    b = rng.normal(size=(n, m, m))
+    r = b @ b.transpose(0, 2, 1) + 0.5 * np.eye(m)
+    assert tracking._selected_rows(h[None]) is not None
+    fast = tracking.update(x, p, z, h, r)
+    general = tracking.update(x, p, z, np.broadcast_to(h, (n, m, 6)), r)  # per-track H: the general kernel
+    np.testing.assert_array_equal(fast[0], general[0])
+    np.testing.assert_array_equal(fast[1], general[1])
+    ref = reference_update(x, p, z, h, r)
+    np.testing.assert_allclose(fast[1], ref[1], rtol=1e-9, atol=1e-10)
