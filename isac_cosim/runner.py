@@ -1,7 +1,7 @@
 """One run of the co-simulation on a SUMO scenario, with its run directory (ARCHITECTURE "Contracts").
 
-:func:`prepare` resolves everything a run needs (scenario, RSUs, roles, backend, policy) and reports the defaults
-it applied; :func:`execute` runs it and writes the run directory:
+:func:`prepare` resolves everything a run needs (scenario, RSUs, roles, backend, policy) into a :class:`PolicyRun`
+and reports the defaults it applied; :func:`execute` runs it and writes the run directory:
 
 * ``config.yaml``: the resolved configuration (re-running with it and the same seed gives the same metrics);
 * ``manifest.json``: package version, seed, command line, SHA-256 of every input file, RSU layout;
@@ -22,6 +22,7 @@ import os
 import platform
 import sys
 import time
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -33,9 +34,27 @@ from isac_cosim.env.core import EnvCore
 from isac_cosim.recording import open_recorder
 from isac_cosim.signals import SigtermAsInterrupt
 from isac_cosim.sim.loop import CoSimulation
-from isac_cosim.traffic.setup import PreparedRun, make_backend, prepare
+from isac_cosim.traffic import setup
+from isac_cosim.traffic.setup import PreparedRun, make_backend
 
-__all__ = ["PreparedRun", "default_out_dir", "execute", "make_backend", "manifest", "prepare"]
+__all__ = ["PolicyRun", "PreparedRun", "default_out_dir", "execute", "make_backend", "manifest", "prepare"]
+
+
+@dataclass(kw_only=True)
+class PolicyRun(PreparedRun):
+    """A prepared run and the policy that drives its CAVs (the traffic layer's :class:`PreparedRun` knows no
+    policy). It is a :class:`PreparedRun`, so it goes wherever one goes (backend, recorder, environment)."""
+
+    policy_name: str
+    """A policy name or checkpoint path as ``agents.policy.make_policy`` takes it."""
+
+
+def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | None = None, policy: str | None = None,
+            duration_s: float | None = None) -> PolicyRun:
+    """Resolve the scenario and configuration (:func:`isac_cosim.traffic.setup.prepare`) and the policy (None =
+    ``agents.policy`` of the configuration). Raises ScenarioError/ConfigError with one-line messages."""
+    run = setup.prepare(sumocfg, config, route_files, duration_s=duration_s)
+    return PolicyRun(**{f.name: getattr(run, f.name) for f in fields(run)}, policy_name=policy or config.agents.policy)
 
 
 def sha256_of(path: Path) -> str:
@@ -46,13 +65,13 @@ def sha256_of(path: Path) -> str:
     return h.hexdigest()
 
 
-def default_out_dir(run: PreparedRun) -> Path:
+def default_out_dir(run: PolicyRun) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{run.scenario.sumocfg.stem}-{run.policy_name.replace(':', '_').replace('/', '_')}" \
         f"-seed{run.config.seed}-{stamp}"
 
 
-def manifest(run: PreparedRun, argv: Sequence[str]) -> dict:
+def manifest(run: PolicyRun, argv: Sequence[str]) -> dict:
     return {
         "package": "isac-cosim", "version": __version__, "seed": run.config.seed, "policy": run.policy_name,
         "command": list(argv), "started_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -66,7 +85,7 @@ def manifest(run: PreparedRun, argv: Sequence[str]) -> dict:
     }
 
 
-def execute(run: PreparedRun, out_dir: Path, *, argv: Sequence[str] = (), record: bool | None = None,
+def execute(run: PolicyRun, out_dir: Path, *, argv: Sequence[str] = (), record: bool | None = None,
             on_progress: Callable[[float], None] | None = None, observers: Sequence = ()) -> dict:
     """Run the co-simulation and write the run directory. Returns the metrics (also in metrics.json)."""
     from agents.policy import make_policy  # agents sits above the core (ARCHITECTURE): imported when a policy is built

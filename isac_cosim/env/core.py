@@ -219,7 +219,7 @@ class EnvCore:
                                 "(base_policy=agents.policy.make_policy(name, config)); only 'none' is built in")
             base_policy = OnboardController(self.config)
         self.base = base_policy
-        self.run = prepare(scenario, self.config, route_files, policy="env", duration_s=duration_s)
+        self.run = prepare(scenario, self.config, route_files, duration_s=duration_s)
         if self.run.duration_s is None:
             raise UserError(f"{self.run.scenario.sumocfg}: the environment needs an episode length: set "
                             "time.duration_s or an <end> in the .sumocfg")
@@ -262,7 +262,7 @@ class EnvCore:
         run = replace(self.run, config=replace(cfg, seed=self._seed))
         backend = self._make_backend(run)
         self.sim = CoSimulation(backend, self.run.rsus, run.config, self.base, self.observers,
-                                road_map=self._road_map())
+                                road_map=self._road_map(), spacing_voi=True)  # the observations carry it
         self._finalizer = weakref.finalize(self, backend.close)
         self.sim.stop_when_empty = False  # an episode has a fixed length; empty slots count as steps
         self.sim.start()

@@ -2,8 +2,9 @@
 
 :func:`prepare` resolves everything a run needs before the first SUMO step (scenario and demand swap, RSUs, role
 marking, Δ, duration) and lists the defaults it applied in ``PreparedRun.notes``; :func:`make_backend` starts the
-libsumo backend for it, in this process or in a child process (``traffic/remote.py``). Nothing here knows radio or
-RL: this is the traffic layer's entry point for the layers above.
+libsumo backend for it, in this process or in a child process (``traffic/remote.py``). Nothing here knows radio,
+RL or policies (``runner.prepare`` adds the run's policy): this is the traffic layer's entry point for the layers
+above.
 """
 
 from __future__ import annotations
@@ -30,14 +31,13 @@ class PreparedRun:
     scenario: Scenario
     config: Config
     rsus: list[RsuSite]
-    policy_name: str
     long_slot_s: float
     duration_s: float | None
     notes: list[str] = field(default_factory=list)
 
 
-def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | None = None,
-            policy: str | None = None, duration_s: float | None = None) -> PreparedRun:
+def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | None = None, *,
+            duration_s: float | None = None) -> PreparedRun:
     """Resolve the scenario and configuration (raises ScenarioError/ConfigError with one-line messages)."""
     scenario = load_scenario(sumocfg, route_files)
     notes: list[str] = list(scenario.notes)
@@ -54,7 +54,7 @@ def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | No
     duration = duration_s if duration_s is not None else config.time.duration_s
     if duration is None and scenario.end_s is not None:
         duration = max(scenario.end_s - scenario.begin_s - config.time.warmup_s, slot)
-    return PreparedRun(scenario, config, rsus, policy or config.agents.policy, slot, duration, notes)
+    return PreparedRun(scenario, config, rsus, slot, duration, notes)
 
 
 def make_backend(run: PreparedRun, log_file: Path | None = None, isolate: bool | None = None):
@@ -68,7 +68,7 @@ def make_backend(run: PreparedRun, log_file: Path | None = None, isolate: bool |
     if isolate:
         return ProcessBackend(functools.partial(_backend_in_child, str(run.scenario.sumocfg),
                                                 [str(p) for p in run.scenario.route_files], run.config,
-                                                run.policy_name, log_file))
+                                                log_file))
     cfg = run.config
     roles, _ = make_role_marker(cfg.traffic, cfg.seed, run.scenario.vtype_params())
     return sumo.SumoBackend(run.scenario, roles, seed=cfg.seed, step_length_s=run.long_slot_s,
@@ -78,8 +78,8 @@ def make_backend(run: PreparedRun, log_file: Path | None = None, isolate: bool |
                        extra_args=cfg.traffic.sumo_args, log_file=log_file)
 
 
-def _backend_in_child(sumocfg: str, route_files: list[str], config: Config, policy: str, log_file: Path | None):
-    return make_backend(prepare(sumocfg, config, route_files, policy), log_file, isolate=False)
+def _backend_in_child(sumocfg: str, route_files: list[str], config: Config, log_file: Path | None):
+    return make_backend(prepare(sumocfg, config, route_files), log_file, isolate=False)
 
 
 DEFAULT_EPISODE_S = 3600.0

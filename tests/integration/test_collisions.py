@@ -54,7 +54,7 @@ def sumo_events(path) -> list[tuple[str, str, str]]:  # noqa: ANN001
 def test_collisions_are_counted_once_per_event_as_sumo_lists_them(tmp_path):
     out = tmp_path / "collisions.xml"
     cfg = load_config(None, [f"traffic.sumo_args=[--collision-output, {out}]"])
-    run = prepare(TINY, cfg, policy="none", duration_s=30.0)
+    run = prepare(TINY, cfg, duration_s=30.0)
     sim = CoSimulation(make_backend(run), run.rsus, cfg, Reckless())
     try:
         m = sim.run(30.0)
@@ -74,7 +74,7 @@ def test_collisions_are_counted_once_per_event_as_sumo_lists_them(tmp_path):
 def test_sumo_never_overrides_a_baselines_cavs_on_tiny(policy):
     """MODEL 7.2: the speed and lateral position SUMO realises are the commanded ones (override ratio < 1 %)."""
     cfg = load_config()
-    run = prepare(TINY, cfg, policy=policy, duration_s=15.0)
+    run = prepare(TINY, cfg, duration_s=15.0)
     sim = CoSimulation(make_backend(run), run.rsus, cfg, make_policy(policy, cfg))
     try:
         m = sim.run(15.0)

@@ -295,7 +295,7 @@ def test_snapshot_tells_other_traffic_apart(tmp_path):
     from isac_cosim.config import Config
     from isac_cosim.traffic.setup import make_backend, prepare
 
-    run = prepare(rail_scenario(tmp_path), Config(), policy="nearest")
+    run = prepare(rail_scenario(tmp_path), Config())
     backend = make_backend(run, isolate=False)
     kind: dict[str, tuple[str, bool]] = {}
     try:
