@@ -63,6 +63,9 @@ class HeuristicPolicy:
 
     name = "heuristic"
     uses_v2x = True
+    reads_truth = False
+    """True only for the upper bounds that are handed the ground truth (``genie``, ``genie_leader``, MODEL 12); every
+    other baseline is held to the no-ground-truth test (``tests/sim/test_no_ground_truth.py``)."""
     split = "equal"
     """How the priority becomes requests: ``equal`` (MODEL 12 "equal split": every CAV asks for its own top
     candidate, and the round-robin RU scheduler shares the RUs out across CAVs and slots) or ``budget`` (the
@@ -304,6 +307,7 @@ class Genie(HeuristicPolicy):
 
     name = "genie"
     uses_v2x = False
+    reads_truth = True
 
     def knowledge(self, view: LongTermView) -> LongTermView:
         known = truth_knowledge(view, self.config.perception.share_range_m)
@@ -316,6 +320,7 @@ class GenieLeader(HeuristicPolicy):
 
     name = "genie_leader"
     uses_v2x = False
+    reads_truth = True
 
     def knowledge(self, view: LongTermView) -> LongTermView:
         snap, rows = view.snapshot, view.cav_rows

@@ -60,8 +60,16 @@ def decisions(policy: str, hidden_speed_mps: float, slots: int = 25) -> list:
     return out, sim.snapshot.speed_mps[hidden]
 
 
-@pytest.mark.parametrize("policy", ["none", "nearest", "voi", "voi_decision", "all", "ttc", "aoi", "random", "dou_lite",
-                                    "liu_lite"])
+TRUTHLESS = sorted(name for name, cls in BASELINES.items() if not cls.reads_truth)
+"""Every baseline not handed the truth: a new one is tested without being named here."""
+
+
+def test_only_the_upper_bounds_are_handed_the_truth():
+    assert sorted(set(BASELINES) - set(TRUTHLESS)) == ["genie", "genie_leader"]
+    assert len(TRUTHLESS) >= 10
+
+
+@pytest.mark.parametrize("policy", TRUTHLESS)
 def test_a_vehicle_no_sensor_can_measure_changes_no_decision(policy):
     a, speed_a = decisions(policy, 8.0)
     b, speed_b = decisions(policy, 14.0)
