@@ -10,17 +10,15 @@ from isac_cosim.config import Config, describe, dump_config, load_config
 from isac_cosim.errors import ConfigError
 
 
-def test_defaults_follow_model_3_and_7():
+def test_derived_radio_quantities_follow_model_3():
+    """λ, B, the symbol time and the noise per tone are computed from the numerology (the plain defaults are not
+    restated here: ``test_every_key_is_documented`` lists them)."""
     cfg = Config()
     r = cfg.radio
     assert r.wavelength_m == pytest.approx(10.71e-3, rel=1e-3)
     assert r.bandwidth_hz == pytest.approx(122.88e6)
     assert r.symbol_s == pytest.approx(8.92e-6, rel=1e-3)
     assert 10 * math.log10(r.noise_tone_w * 1e3) == pytest.approx(-114.2, abs=0.05)
-    d = cfg.traffic.dynamics
-    assert (d.lag_s, d.length_m, d.accel_min_mps2, d.accel_max_mps2, d.speed_max_mps) == (0.02, 4.0, -3.0, 5.0, 40.0)
-    s = cfg.safety
-    assert (s.standstill_gap_m, s.time_headway_s, s.react_s, s.brake_mps2) == (2.0, 1.0, 1.0, 3.0)
 
 
 def test_yaml_and_overrides(tmp_path):

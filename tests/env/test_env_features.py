@@ -2,16 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from isac_cosim.config import load_config
-from isac_cosim.env.core import voi_feature
-
-
-def test_voi_feature_is_linear_in_bits_and_zero_without_an_estimate():
-    bits = np.array([0.0, 0.5, 4.0, 25.0])
-    np.testing.assert_allclose(voi_feature(bits), bits / 10.0)
-    assert voi_feature(np.array([np.nan]))[0] == 0.0
 
 
 def test_cav_slot_estimate_counts_the_cavs_of_the_demand():
