@@ -32,7 +32,7 @@ import numpy as np
 
 from isac_cosim.config import RadioConfig
 from isac_cosim.radio import SlotGeometry, angle_mrt, evaluate_slot, make_scheduler, pair_geometry, serving_clusters
-from isac_cosim.radio.reference import reference_slot
+from isac_cosim.testing.radio_reference import reference_slot
 
 N_RSUS = 4
 N_VEHICLES = 300

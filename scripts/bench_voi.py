@@ -5,7 +5,7 @@ every batch of sample windows the short-term VoI tracker scores (each rescoring,
 On those same windows it then times
 
 * the MODEL 8 plug-in estimator (``isac_cosim.voi.estimator.estimate_voi_batch``, what the run uses), and
-* the hold-out estimator it replaced (``isac_cosim.voi.holdout.estimate_voi_batch``, kept for this comparison),
+* the hold-out estimator it replaced (``isac_cosim.testing.voi_holdout.estimate_voi_batch``, kept for this comparison),
 
 in alternating rounds (median over ``--repeats``), and reports the ratio new / old (goal: ≤ 1, no slower). It also
 prints the distribution of the VoI the run selected (median, p90, p99, max; goal: max below the bound and p99
@@ -90,7 +90,8 @@ def time_estimators(batches: list, repeats: int) -> tuple[list[float], list[floa
     """Seconds per round over every batch for (new, old), alternating; and the old estimator's estimates."""
     import numpy as np
 
-    from isac_cosim.voi import estimator, holdout
+    from isac_cosim.testing import voi_holdout as holdout
+    from isac_cosim.voi import estimator
 
     new_s, old_s = [], []
     old_bits = []

@@ -43,7 +43,7 @@ LAYERS: dict[str, int] = {
     "isac_cosim.env": 4, "isac_cosim.recording": 4,
     "agents": 5,
     "isac_cosim.runner": 6, "isac_cosim.report": 6, "isac_cosim.cli": 6, "isac_cosim.cliargs": 6,
-    "isac_cosim.experiments": 6, "isac_cosim.recording.cli": 6,
+    "isac_cosim.experiments": 6, "isac_cosim.testing": 6, "isac_cosim.recording.cli": 6,
 }
 """Layer rank of each package or module (the longest matching name decides; see :data:`EXACT`)."""
 

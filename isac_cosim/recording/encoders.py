@@ -12,7 +12,7 @@ computed once per long-term slot:
   (:class:`SafetySlots`, :class:`Requests`, :class:`RadioAllocation`, :class:`RadioSlots`) map it to one message.
   The radio streams cover every ``radio_decimation``-th short-term slot only.
 
-The stateful registries (:class:`VehicleRegistry`, :class:`LaneRegistry`) write rows for what is new in a slot
+The stateful registries (:class:`VehicleRegistryTopic`, :class:`LaneRegistry`) write rows for what is new in a slot
 and all rows at the start of every file; :class:`RunConfig` writes the ``/config`` message there.
 
 An encoder returns the message bytes, or None when there is nothing to write. Callers run them under
@@ -226,7 +226,7 @@ class Events:
 
     topic = "/events"
 
-    def __init__(self, registry: VehicleRegistry) -> None:
+    def __init__(self, registry: VehicleRegistryTopic) -> None:
         self._registry = registry
 
     def encode(self, record: LongSlotRecord, slot: LongSlot) -> bytes | None:
@@ -248,7 +248,7 @@ RegistryRow = tuple[int, str, str, str, "float | None"]
 """(index, SUMO id, role CAV/HDV/?, vtype, length [m] or None)."""
 
 
-class VehicleRegistry:
+class VehicleRegistryTopic:
     """``/vehicles/registry`` (JSON): vehicle index ↔ SUMO id, role, vtype and length.
 
     Rows are written for the indices handed out in a slot and, at the start of every file, for all indices so
@@ -480,5 +480,5 @@ LONG_SLOT_ENCODERS = (VehicleStates, LeaderViews, VoIScores, Actions, Events)
 SHORT_SLOT_ENCODERS = (SafetySlots, Requests, RadioAllocation, RadioSlots)
 
 __all__ = ["Actions", "Events", "LaneRegistry", "LeaderViews", "LongSlot", "ProtobufEncoder", "RadioAllocation",
-           "RadioRows", "RadioSlots", "Requests", "RunConfig", "SafetySlots", "ShortSlots", "VehicleRegistry",
+           "RadioRows", "RadioSlots", "Requests", "RunConfig", "SafetySlots", "ShortSlots", "VehicleRegistryTopic",
            "VehicleStates", "VoIScores"]

@@ -42,7 +42,7 @@ from isac_cosim.config import Config, RecordingConfig, to_dict
 from isac_cosim.recording import schemas
 from isac_cosim.recording.encoders import (Actions, Events, LaneRegistry, LeaderViews, LongSlot, RadioAllocation,
                                            RadioSlots, Requests, RunConfig, SafetySlots, ShortSlots,
-                                           VehicleRegistry, VehicleStates, VoIScores)
+                                           VehicleRegistryTopic, VehicleStates, VoIScores)
 from isac_cosim.recording.jsontext import flatten, json_values
 from isac_cosim.recording.segments import SegmentedWriter, seconds_to_ns
 from isac_cosim.signals import DeferredSignals, SigtermAsInterrupt
@@ -66,7 +66,7 @@ class Recorder:
         self.radio_mode = self.settings.radio
         self.decimation = self.settings.radio_decimation
         radio = self.radio_mode != "none"
-        self._registry = VehicleRegistry()
+        self._registry = VehicleRegistryTopic()
         self._lanes = LaneRegistry()
         self._config = RunConfig(to_dict(config), manifest, {
             "mode": self.radio_mode, "radio_decimation": self.decimation, "segment": None,
@@ -127,7 +127,7 @@ class Recorder:
         slot = self._slot = LongSlot.of(record, self._long, t_ns, lane)
         registry_message = self._registry.update(record, slot)
         if registry_message is not None:
-            write(VehicleRegistry.topic, t_ns, registry_message)
+            write(VehicleRegistryTopic.topic, t_ns, registry_message)
         if lanes_message is not None:
             write(LaneRegistry.topic, t_ns, lanes_message)
         for encoder in self._long_encoders:

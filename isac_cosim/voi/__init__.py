@@ -5,7 +5,6 @@
 * :mod:`~isac_cosim.voi.tracker` — :class:`VoITracker`, rolling sample windows per (CAV, candidate) pair with the
   target H_voi ahead, and cached scores.
 * :mod:`~isac_cosim.voi.compact` — ŝ_v = {c : VoI ≥ DL_th} and the compact augmented state.
-* :mod:`~isac_cosim.voi.holdout` — the hold-out estimator the project used before (benchmark reference only).
 
 Pure arrays in and out (ARCHITECTURE "Boundaries").
 """

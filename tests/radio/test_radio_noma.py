@@ -16,7 +16,7 @@ from isac_cosim.radio.channel import los_channel, ru_offsets_hz
 from isac_cosim.radio.geometry import SlotGeometry, pair_geometry
 from isac_cosim.radio.noma import (NomaPairs, noma_beams, noma_candidates, noma_far_share, pair_allocation,
                                    pair_demand, rate_sinr_target, sic_sinrs)
-from isac_cosim.radio.reference import reference_slot
+from isac_cosim.testing.radio_reference import reference_slot
 from isac_cosim.radio.slot import evaluate_slot
 
 from radio_scenarios import noma_scenario, random_overlay

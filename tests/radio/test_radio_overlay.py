@@ -12,7 +12,7 @@ from isac_cosim.radio.beams import Beams, angle_mrt, csi_mrt, project_power, raw
 from isac_cosim.radio.channel import los_channel, ru_offsets_hz
 from isac_cosim.radio.geometry import SlotGeometry, pair_geometry
 from isac_cosim.radio.overlay import SensingOverlay, liu_power_split, liu_share
-from isac_cosim.radio.reference import reference_slot
+from isac_cosim.testing.radio_reference import reference_slot
 from isac_cosim.radio.sensing import echo_beta2
 from isac_cosim.radio.slot import evaluate_slot
 

@@ -209,7 +209,7 @@ def test_a_keyboard_interrupt_inside_the_context_manager_finishes_the_log(tmp_pa
 def test_every_channel_has_exactly_one_encoder() -> None:
     from isac_cosim.recording import encoders, schemas
 
-    classes = [*encoders.LONG_SLOT_ENCODERS, *encoders.SHORT_SLOT_ENCODERS, encoders.VehicleRegistry,
+    classes = [*encoders.LONG_SLOT_ENCODERS, *encoders.SHORT_SLOT_ENCODERS, encoders.VehicleRegistryTopic,
                encoders.LaneRegistry, encoders.RunConfig]
     topics = [c.topic for c in classes]
     assert sorted(topics) == sorted([*schemas.PROTOBUF_CHANNELS, *schemas.JSON_CHANNELS])

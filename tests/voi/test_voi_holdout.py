@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from isac_cosim.voi.holdout import estimate_voi, estimate_voi_batch, holdout_split
+from isac_cosim.testing.voi_holdout import estimate_voi, estimate_voi_batch, holdout_split
 
 
 def test_matches_linear_gaussian_closed_form_within_5_percent(informative):
