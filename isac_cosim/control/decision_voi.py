@@ -30,7 +30,7 @@ import numpy as np
 from isac_cosim.config import Config
 from isac_cosim.control.controller import Relevance, anticipative_terms, may_enter, signal_inputs
 from isac_cosim.growable import PairIndex
-from isac_cosim.sim import tracking
+from isac_cosim.sim.perception import tracking
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.types import SOURCE_ISAC, KnownVehicles, LongTermView, Observers, Relative
 

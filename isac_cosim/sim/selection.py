@@ -34,7 +34,7 @@ from isac_cosim.config import Config
 from isac_cosim.growable import IndexedValues, PairIndex
 from isac_cosim.radio.sensing import detection_range_m
 from isac_cosim.sim.neighbours import smallest, lookup, x_window
-from isac_cosim.sim.network import NetworkTracks
+from isac_cosim.sim.perception.network import NetworkTracks
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.types import Candidates, KnownVehicles, LeaderView, Observers, Relative
 from isac_cosim.traffic.snapshot import TrafficSnapshot

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from isac_cosim.config import load_config
-from isac_cosim.sim.occlusion import visible_fractions
-from isac_cosim.sim.onboard import OnboardSensors
+from isac_cosim.sim.perception.occlusion import visible_fractions
+from isac_cosim.sim.perception.onboard import OnboardSensors
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
 
 CFG = load_config().perception

@@ -1,4 +1,5 @@
-"""The batched Kalman tracks (``sim/tracking.py``) and the network's tracks (``sim/network.py``) against closed forms,
+"""The batched Kalman tracks (``sim/perception/tracking.py``) and the network's tracks
+(``sim/perception/network.py``) against closed forms,
 batch least squares and Monte Carlo."""
 
 from __future__ import annotations
@@ -6,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isac_cosim.sim import tracking
-from isac_cosim.sim.network import NetworkTracks
+from isac_cosim.sim.perception import tracking
+from isac_cosim.sim.perception.network import NetworkTracks
 
 
 def reference_predict(x, p, dt, jerk_psd):
@@ -67,7 +68,7 @@ def test_compiled_update_equals_the_numpy_reference(m, shared):
 
 
 def test_compiled_radial_speed_updates_equal_sequential_scalar_updates():
-    from isac_cosim.sim.network import _radial_speed_updates
+    from isac_cosim.sim.perception.network import _radial_speed_updates
 
     rng = np.random.default_rng(13)
     x, p = _random_tracks(rng, 8)

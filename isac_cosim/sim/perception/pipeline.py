@@ -20,10 +20,10 @@ from __future__ import annotations
 import numpy as np
 
 from isac_cosim.config import PerceptionConfig
-from isac_cosim.sim import tracking
-from isac_cosim.sim.knowledge import Knowledge
-from isac_cosim.sim.network import NetworkTracks
-from isac_cosim.sim.onboard import OnboardMeasurements, OnboardSensors
+from isac_cosim.sim.perception import tracking
+from isac_cosim.sim.perception.knowledge import Knowledge
+from isac_cosim.sim.perception.network import NetworkTracks
+from isac_cosim.sim.perception.onboard import OnboardMeasurements, OnboardSensors
 from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, KnownVehicles, LeaderView, Observers, Relative
 from isac_cosim.traffic.roadmap import RoadMap
 from isac_cosim.traffic.snapshot import TrafficSnapshot

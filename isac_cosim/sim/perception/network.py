@@ -21,7 +21,7 @@ import numpy as np
 
 from isac_cosim.growable import Column, GrowableColumns
 from isac_cosim.radio.slot import RadioOutcome
-from isac_cosim.sim import tracking
+from isac_cosim.sim.perception import tracking
 from isac_cosim.traffic.roadmap import RoadMap
 
 INIT_SPEED_VAR_M2PS2 = 100.0

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from isac_cosim.growable import Column, GrowableColumns, PairIndex
-from isac_cosim.sim import tracking
+from isac_cosim.sim.perception import tracking
 from isac_cosim.sim.types import SOURCE_ISAC, SOURCE_ONBOARD, SOURCE_V2X, KnownVehicles
 from isac_cosim.traffic.roadmap import RoadMap
 
