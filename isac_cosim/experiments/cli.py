@@ -12,7 +12,9 @@ from isac_cosim.errors import UserError
 def add_commands(sub, parser_class) -> None:  # noqa: ANN001
     p = sub.add_parser("evaluate", help="compare policies on the same seeds with 95 %% confidence intervals",
                        description="Run every policy on seeds 0…N−1 (one process per run, in parallel) and write "
-                       "results.csv, results.json and results.png to --out.")
+                       "results.csv, results.json and results.png to --out. Exit code 0 when every run finished, 1 "
+                       "when some failed (recorded in results.json and results.md; the others finish), 2 for bad "
+                       "input.")
     p.add_argument("--scenario", required=True, help="a SUMO .sumocfg")
     p.add_argument("--policies", required=True, help="comma-separated: none,nearest,voi,all,random,aoi,ttc,genie,"
                    "dou_lite,liu_lite or ckpt:PATH")
@@ -26,7 +28,8 @@ def add_commands(sub, parser_class) -> None:  # noqa: ANN001
     p.add_argument("--jobs", type=int, help="parallel processes (default: the number of cores)")
     p.add_argument("--record", action="store_true", help="also write each run's MCAP log")
     p.add_argument("--resume", action="store_true", help="reuse the runs in --out that finished with the same "
-                   "settings (continue an interrupted evaluation, or add a policy and pair it with the earlier runs)")
+                   "settings (continue an interrupted or partly failed evaluation, or add a policy and pair it with "
+                   "the earlier runs)")
     p.set_defaults(handler=_cmd_evaluate)
 
     sw = sub.add_parser("sweep", help="run a grid of runs declared in a sweep file (resumable; local or Ray)",
@@ -57,13 +60,16 @@ def add_commands(sub, parser_class) -> None:  # noqa: ANN001
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    """Validate the policies and the scenario, run the evaluation with a progress bar (a line per failed run), print
+    its tables; exit code 0 when every run finished, 1 when some failed, 130 when interrupted."""
     from rich.console import Console
-    from rich.table import Table
+    from rich.progress import Progress
 
     from agents.policy import make_policy
     from isac_cosim import runner
     from isac_cosim.config import load_config
-    from isac_cosim.experiments.evaluate import METRICS, evaluate
+    from isac_cosim.experiments.evaluate import evaluate
+    from isac_cosim.signals import SigtermAsInterrupt
 
     if args.seeds < 1:
         raise UserError(f"--seeds: expected a positive integer, got {args.seeds}")
@@ -82,13 +88,43 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     total = len(policies) * len(seeds)
     console.print(f"[bold]isac-cosim evaluate[/] {args.scenario}: {len(policies)} policies × {len(seeds)} seeds "
                   f"= {total} runs, out {args.out}")
-    from rich.progress import Progress
-
     with Progress(console=console) as prog:
         task = prog.add_task("runs", total=total)
-        result = evaluate(args.scenario, policies, seeds, config, Path(args.out), route_files=routes,
-                           duration_s=args.duration, jobs=args.jobs, record=args.record, resume=args.resume,
-                           on_done=lambda job, m: prog.advance(task))
+
+        def on_start(to_run: int, reused: int) -> None:
+            if reused:
+                prog.console.print(f"resume: {reused} finished runs reused, {to_run} to run")
+            prog.advance(task, reused)
+
+        def on_point(point: dict, result: dict) -> None:
+            prog.advance(task)
+            if result.get("status") != "ok":
+                prog.console.print(f"[red]failed[/] {point['run_dir']}: {result.get('error')}")
+
+        try:
+            with SigtermAsInterrupt():
+                result = evaluate(args.scenario, policies, seeds, config, Path(args.out), route_files=routes,
+                                  duration_s=args.duration, jobs=args.jobs, record=args.record, resume=args.resume,
+                                  on_start=on_start, on_point=on_point)
+        except KeyboardInterrupt:
+            console.print(f"interrupted: finished runs are in {args.out}; continue with --resume")
+            return 130
+    print_evaluation(result)
+    failed = result["failed"]
+    console.print(f"{total - len(failed)} ok, {len(failed)} failed" + (" (not in the statistics; listed in "
+                  "results.md and results.json)" if failed else "") + f"; results: {Path(args.out) / 'results.csv'}, "
+                  f"results.json, results.md, results.png, results_paired.png")
+    return 1 if failed else 0
+
+
+def print_evaluation(result: dict) -> None:
+    """The per-policy table and the paired differences of an :func:`~isac_cosim.experiments.evaluate.evaluate`
+    result on stdout (mean ± 95 % CI of every metric in ``METRICS``)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from isac_cosim.experiments.evaluate import METRICS
+
     summary, paired, reference = result["summary"], result["paired"], result["reference"]
     table = Table(title="policies (mean ± 95 % CI across seeds)")
     table.add_column("policy")
@@ -108,8 +144,6 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         for policy, stats in paired.items():
             diff.add_row(policy, *[_cell(stats[m]) for m in METRICS])
         out_console.print(diff)
-    console.print(f"results: {Path(args.out) / 'results.csv'}, results.json, results.png, results_paired.png")
-    return 0
 
 
 def _positive_int(text: str) -> int:

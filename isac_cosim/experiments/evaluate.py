@@ -1,10 +1,14 @@
 """``isac-cosim evaluate``: every policy on the same seeds, in parallel processes, with 95 % confidence intervals.
 
-Each (policy, seed) job is a normal run (``runner.prepare`` + ``runner.execute``) in its own process (libsumo
-holds one simulation per process), writing ``OUT/runs/<policy>-seed<k>/``. The results are aggregated per
-policy into ``results.csv`` and ``results.json`` (mean and 95 % CI half-width across seeds of every metric in
-:data:`METRICS`), printed as a table, and drawn as a bar chart with error bars (``results.png``); the paired
-differences to the reference policy on the same seeds go to ``results.json`` and ``results_paired.png``.
+An evaluation is a sweep without axes: each (policy, seed) is a sweep point (:func:`evaluation_points`), run by the
+sweep's executor (:func:`~isac_cosim.experiments.executor.run_points`: a normal run, ``runner.prepare`` +
+``runner.execute``, in its own process, since libsumo holds one simulation per process), writing
+``OUT/runs/<policy>-seed<k>/`` and ``OUT/points/<point_id>.json``, with the sweep's resume rule
+(:func:`~isac_cosim.experiments.executor.finished_result`) and failure rule (a failed run is recorded, the others
+finish). The finished runs are aggregated per policy into ``results.csv`` and ``results.json`` (mean and 95 % CI
+half-width across seeds of every metric in :data:`METRICS`; the failed runs with their errors), printed as a table,
+and drawn as a bar chart with error bars (``results.png``); the paired differences to the reference policy on the
+same seeds go to ``results.json`` and ``results_paired.png``.
 """
 
 from __future__ import annotations
@@ -13,16 +17,13 @@ import csv
 import dataclasses
 import json
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable, Sequence
 
-from isac_cosim.config import Config, load_config, to_dict
-from isac_cosim.errors import UserError
+from isac_cosim.config import Config, to_dict
+from isac_cosim.experiments.executor import OnPoint, run_points
 from isac_cosim.experiments.stats import mean_ci95
+from isac_cosim.experiments.sweep import Point, point_id
 
 METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "cutin_conflicts", "rear_cr_ratio",
            "delivery_ratio", "sumo_override_ratio", "voi_selected_median_bits", "crb_theta_mean_rad2",
@@ -33,31 +34,39 @@ sum rate and rate-constraint outage). ``results.json`` also holds the per-seed r
 paired differences to the reference policy (``none`` when evaluated, else the first)."""
 
 
-@dataclass(frozen=True)
-class Job:
-    scenario: str
-    route_files: tuple[str, ...] | None
-    config: Config
-    policy: str
-    seed: int
-    duration_s: float | None
-    out_dir: str
-    record: bool
+def evaluation_points(scenario: str, policies: Sequence[str], seeds: Sequence[int], config: Config, out: Path,
+                      route_files: Sequence[str] | None = None, duration_s: float | None = None) -> list[Point]:
+    """The (policy, seed) runs of an evaluation as sweep points (seed-major, as they are started), each in
+    ``out/runs/<policy>-seed<k>``; the duration override is part of each point's id."""
+    routes = tuple(route_files) if route_files else None
+    points = []
+    for seed in seeds:
+        cfg = to_dict(dataclasses.replace(config, seed=seed))
+        for policy in policies:
+            points.append(Point(point_id(str(scenario), routes, cfg, policy, duration_s), str(scenario), routes, cfg,
+                                policy, seed, str(out / "runs" / f"{_safe(policy)}-seed{seed}"),
+                                duration_s=duration_s))
+    return points
 
 
-def run_job(job: Job) -> dict:
-    """One (policy, seed) run in this process; returns its metrics."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    import torch
+def split_results(points: Sequence[Point], results: dict[str, dict],
+                  policies: Sequence[str]) -> tuple[dict[str, list[dict]], list[dict]]:
+    """({policy: metrics of its finished runs, by seed}, [{policy, seed, run_dir, error} of each failed run]).
 
-    torch.set_num_threads(1)
-    from isac_cosim import runner
-
-    cfg = dataclasses.replace(job.config, seed=job.seed)
-    run = runner.prepare(job.scenario, cfg, list(job.route_files) if job.route_files else None, job.policy,
-                         job.duration_s)
-    metrics = runner.execute(run, Path(job.out_dir), argv=["evaluate", job.policy, str(job.seed)], record=job.record)
-    return metrics
+    A failed run is left out of the statistics (and out of the pairs on its seed) and listed instead."""
+    per_run: dict[str, list[dict]] = {p: [] for p in policies}
+    failed = []
+    for p in points:
+        r = results.get(p.point_id)
+        if r is not None and r.get("status") == "ok":
+            per_run[p.policy].append(r.get("metrics") or {})
+        else:
+            error = (r.get("error") or "failed") if r is not None else "no result"
+            failed.append({"policy": p.policy, "seed": p.seed, "run_dir": p.run_dir, "error": error})
+    for runs in per_run.values():
+        runs.sort(key=lambda m: m.get("seed", 0))
+    failed.sort(key=lambda f: (list(policies).index(f["policy"]), f["seed"]))
+    return per_run, failed
 
 
 def aggregate(results: dict[str, list[dict]]) -> dict[str, dict[str, dict[str, float]]]:
@@ -96,7 +105,10 @@ def _finite(v) -> bool:  # noqa: ANN001
 
 
 def write_results(out: Path, summary: dict, per_run: dict[str, list[dict]], paired: dict | None = None,
-                  reference: str | None = None) -> None:
+                  reference: str | None = None, failed: Sequence[dict] = ()) -> None:
+    """``results.csv`` (per policy: mean and CI of every metric, finished seeds), ``results.json`` (and the per-seed
+    runs, the paired differences, ``failed_runs`` when a run failed) and ``results.md`` (the two tables, then the
+    failed runs)."""
     with open(out / "results.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["policy"] + [f"{m}_{k}" for m in METRICS for k in ("mean", "ci95")] + ["seeds"])
@@ -114,8 +126,21 @@ def write_results(out: Path, summary: dict, per_run: dict[str, list[dict]], pair
                "paired_differences": {p: {m: {k: clean(v) for k, v in d.items()} for m, d in s.items()}
                                       for p, s in (paired or {}).items()},
                "runs": {p: [{k: clean(v) for k, v in r.items()} for r in runs] for p, runs in per_run.items()}}
+    if failed:
+        payload["failed_runs"] = list(failed)
     (out / "results.json").write_text(json.dumps(payload, indent=2))
-    (out / "results.md").write_text(absolute_table_markdown(payload) + "\n" + paired_table_markdown(payload))
+    (out / "results.md").write_text(absolute_table_markdown(payload) + "\n" + paired_table_markdown(payload)
+                                    + failed_runs_markdown(payload))
+
+
+def failed_runs_markdown(payload: dict) -> str:
+    """The failed runs of ``results.json`` (left out of both tables), one line each; empty when none failed."""
+    failed = payload.get("failed_runs") or []
+    if not failed:
+        return ""
+    lines = [f"\nFailed runs (not in the tables): {len(failed)}", ""]
+    lines += [f"* `{f['policy']}` seed {f['seed']}: {f['error']} (`{f['run_dir']}`)" for f in failed]
+    return "\n".join(lines) + "\n"
 
 
 ABSOLUTE_COLUMNS = (("cr_ratio", "CR [10⁻⁴]", 1e4, 2), ("ttc_mean_s", "mean TTC [s]", 1.0, 2),
@@ -253,88 +278,30 @@ def plot_paired(out: Path, paired: dict, reference: str) -> Path | None:
     return path
 
 
-def finished_metrics(job: Job) -> dict | None:
-    """The metrics of an earlier run of exactly this job in ``job.out_dir``, or None when it must run (again).
-
-    Reused only when that run finished (no ``error``, not ``interrupted``) with the same policy, seed, duration,
-    resolved configuration (its ``config.yaml`` read through the loader, so a key added to the schema since then
-    counts as its default) and input files (SHA-256 in its manifest). A changed checkpoint file or changed code is
-    not detected: start a new ``--out`` after changing either."""
-    from isac_cosim.runner import sha256_of  # runner loads torch: imported in the worker, after the thread setting
-
-    d = Path(job.out_dir)
-    try:
-        metrics = json.loads((d / "metrics.json").read_text())
-        man = json.loads((d / "manifest.json").read_text())
-        # through the loader: a key added to the schema since that run compares as its default
-        cfg = to_dict(load_config(d / "config.yaml"))
-    except (OSError, ValueError, UserError):
-        return None
-    if metrics.get("interrupted") or metrics.get("error") or metrics.get("policy") != job.policy \
-            or metrics.get("seed") != job.seed or man.get("duration_s") != job.duration_s:
-        return None
-    if json.loads(json.dumps(cfg)) != json.loads(json.dumps(to_dict(dataclasses.replace(job.config, seed=job.seed)))):
-        return None
-    try:
-        if any(sha256_of(Path(f)) != h for f, h in man.get("inputs", {}).items()):
-            return None
-    except OSError:
-        return None
-    if job.route_files and not all(any(Path(f).resolve() == Path(r).resolve() for f in man.get("inputs", {}))
-                                   for r in job.route_files):
-        return None
-    return metrics
-
-
 def evaluate(scenario: str, policies: Sequence[str], seeds: Sequence[int], config: Config, out: Path, *,
              route_files: Sequence[str] | None = None, duration_s: float | None = None, jobs: int | None = None,
-             record: bool = False, on_done: Callable[[Job, dict], None] | None = None,
-             resume: bool = False) -> dict:
-    """Run every policy on every seed (processes in parallel) and write the results; returns the summary.
+             record: bool = False, resume: bool = False, backend: str = "local", ray_address: str | None = None,
+             on_start: Callable[[int, int], None] | None = None, on_point: OnPoint | None = None) -> dict:
+    """Run every policy on every seed (:func:`evaluation_points` on the sweep's executor, ``jobs`` at once on
+    ``backend``) and write the results; returns {summary, paired, reference, failed, outcome}.
 
-    With ``resume``, runs already finished in ``out/runs`` with the same settings (:func:`finished_metrics`) are
-    reused instead of rerun: an interrupted evaluation continues, and a policy added later (a new checkpoint)
-    runs alone yet is paired with the earlier runs on the same seeds."""
-    out.mkdir(parents=True, exist_ok=True)
-    work = [Job(str(scenario), tuple(route_files) if route_files else None, config, p, s, duration_s,
-                str(out / "runs" / f"{_safe(p)}-seed{s}"), record) for s in seeds for p in policies]
-    per_run: dict[str, list[dict]] = {p: [] for p in policies}
-    if resume:
-        todo = []
-        for job in work:
-            m = finished_metrics(job)
-            if m is None:
-                todo.append(job)
-                continue
-            per_run[job.policy].append(m)
-            if on_done:
-                on_done(job, m)
-        work = todo
-    n_jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
-    if n_jobs == 1:
-        for job in work:
-            m = run_job(job)
-            per_run[job.policy].append(m)
-            if on_done:
-                on_done(job, m)
-    else:
-        with ProcessPoolExecutor(max_workers=n_jobs, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(run_job, job): job for job in work}
-            for fut in as_completed(futures):
-                job = futures[fut]
-                m = fut.result()
-                per_run[job.policy].append(m)
-                if on_done:
-                    on_done(job, m)
-    for p in per_run:
-        per_run[p].sort(key=lambda m: m.get("seed", 0))
+    A failed run is recorded (its point file and ``failed_runs`` in ``results.json``, listed in ``results.md``), the
+    others finish, and the statistics cover the finished runs. With ``resume``, runs already finished in ``out``
+    (:func:`~isac_cosim.experiments.executor.finished_result`) are reused instead of rerun: an interrupted or
+    partly failed evaluation continues, and a policy added later (a new checkpoint) runs alone yet is paired with
+    the earlier runs on the same seeds. ``on_start(to_run, reused)`` and ``on_point(task, result)`` as for
+    :func:`~isac_cosim.experiments.executor.run_points`."""
+    points = evaluation_points(scenario, policies, seeds, config, out, route_files, duration_s)
+    outcome, results = run_points(points, out, record=record, command="evaluate", backend=backend, workers=jobs,
+                                  resume=resume, ray_address=ray_address, on_start=on_start, on_point=on_point)
+    per_run, failed = split_results(points, results, policies)
     summary = aggregate(per_run)
     reference = "none" if "none" in per_run else policies[0]
     paired = paired_differences(per_run, reference) if len(per_run) > 1 else {}
-    write_results(out, summary, per_run, paired, reference)
+    write_results(out, summary, per_run, paired, reference, failed)
     plot_results(out, summary)
     plot_paired(out, paired, reference)
-    return {"summary": summary, "paired": paired, "reference": reference}
+    return {"summary": summary, "paired": paired, "reference": reference, "failed": failed, "outcome": outcome}
 
 
 def _label(policy: str) -> str:

@@ -24,12 +24,13 @@ THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THRE
 """One BLAS/torch thread per point: the sweep's parallelism is across points (one CPU each)."""
 
 
-def task_of(point, record: bool) -> dict:  # noqa: ANN001
-    """The JSON-able task of a :class:`~isac_cosim.experiments.sweep.Point`."""
+def task_of(point, record: bool, command: str = "sweep") -> dict:  # noqa: ANN001
+    """The JSON-able task of a :class:`~isac_cosim.experiments.sweep.Point`; ``command`` (``sweep`` or
+    ``evaluate``) heads the command line in the run's manifest."""
     return {"point_id": point.point_id, "scenario": point.scenario,
             "route_files": list(point.route_files) if point.route_files else None, "config": point.config,
-            "policy": point.policy, "seed": point.seed, "run_dir": str(Path(point.run_dir).resolve()),
-            "record": record}
+            "policy": point.policy, "seed": point.seed, "duration_s": point.duration_s,
+            "run_dir": str(Path(point.run_dir).resolve()), "record": record, "command": command}
 
 
 def execute_point(task: dict) -> dict:
@@ -50,9 +51,9 @@ def execute_point(task: dict) -> dict:
             sys.modules["torch"].set_num_threads(1)
         try:
             cfg = load_config(None, extra=task["config"])
-            run = runner.prepare(task["scenario"], cfg, task["route_files"], task["policy"])
-            metrics = runner.execute(run, run_dir, argv=["sweep", task["point_id"], task["policy"], str(task["seed"])],
-                                     record=task["record"])
+            run = runner.prepare(task["scenario"], cfg, task["route_files"], task["policy"], task.get("duration_s"))
+            argv = [task.get("command", "sweep"), task["point_id"], task["policy"], str(task["seed"])]
+            metrics = runner.execute(run, run_dir, argv=argv, record=task["record"])
             status = "ok"
         except (UserError, NumericalError) as exc:
             error = str(exc)

@@ -96,7 +96,9 @@ class Study:
 @dataclass(frozen=True)
 class Point:
     """One run: a policy and a seed on one resolved configuration. ``point_id`` hashes everything that can change
-    its metrics, so a finished point of an earlier run of the sweep is recognised on ``--resume``."""
+    its metrics, so a finished point of an earlier run of the sweep is recognised on ``--resume``
+    (:func:`~isac_cosim.experiments.executor.finished_result`). ``isac-cosim evaluate`` runs points too: one per
+    (policy, seed), without axes."""
 
     point_id: str
     scenario: str
@@ -107,6 +109,9 @@ class Point:
     run_dir: str
     memberships: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     """(study, ((axis, value), ...)) of every study this point belongs to."""
+    duration_s: float | None = None
+    """Simulated seconds after warm-up overriding ``config`` (``evaluate --duration``); None: the configuration's
+    ``time.duration_s``, else the scenario's end (``runner.prepare``)."""
 
 
 @dataclass
@@ -382,10 +387,15 @@ def _axis(name: str, data: Any, base: Path, where: str, config_path: Path | None
 
 
 # --------------------------------------------------------------------------------------------- points
-def point_id(scenario: str, route_files: tuple[str, ...] | None, config: dict, policy: str) -> str:
-    """A stable hash of everything that determines a point's metrics (the seed is inside ``config``)."""
-    blob = json.dumps({"scenario": scenario, "route_files": list(route_files) if route_files else None,
-                       "config": config, "policy": policy}, sort_keys=True, default=str)
+def point_id(scenario: str, route_files: tuple[str, ...] | None, config: dict, policy: str,
+             duration_s: float | None = None) -> str:
+    """A stable hash of everything that determines a point's metrics (the seed is inside ``config``; a duration
+    override is hashed only when given, so the ids of sweep points, which have none, stay as they were)."""
+    fields = {"scenario": scenario, "route_files": list(route_files) if route_files else None, "config": config,
+              "policy": policy}
+    if duration_s is not None:
+        fields["duration_s"] = duration_s
+    blob = json.dumps(fields, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

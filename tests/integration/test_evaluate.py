@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 
@@ -55,14 +56,18 @@ def test_evaluate_writes_results_with_intervals(tmp_path):
     again = json.loads((out / "results.json").read_text())
     assert again["runs"]["none"] == data["runs"]["none"] and set(again["paired_differences"]) == {"nearest", "ttc"}
     assert again["runs"]["nearest"][1]["cr_ratio"] == data["runs"]["nearest"][1]["cr_ratio"], "same seed, same run"
-    # a different duration is a different run: nothing is reused
+    # a different duration or configuration is a different run: nothing is reused
     from isac_cosim.config import load_config
-    from isac_cosim.experiments.evaluate import Job, finished_metrics
+    from isac_cosim.experiments.evaluate import evaluation_points
+    from isac_cosim.experiments.executor import finished_run
 
-    job = Job(str(TINY), None, load_config(None, []), "none", 0, 4.0, str(out / "runs" / "none-seed0"), False)
-    assert finished_metrics(job) is not None
-    assert finished_metrics(Job(**{**job.__dict__, "duration_s": 5.0})) is None
-    assert finished_metrics(Job(**{**job.__dict__, "config": load_config(None, ["radio.n_symbols=7"])})) is None
+    def point(duration_s=4.0, overrides=()):
+        return evaluation_points(str(TINY), ["none"], [0], load_config(None, list(overrides)), out,
+                                 duration_s=duration_s)[0]
+
+    assert finished_run(point()) is not None
+    assert finished_run(point(duration_s=5.0)) is None
+    assert finished_run(point(overrides=["radio.n_symbols=7"])) is None
 
 
 @pytest.mark.parametrize("policies, message", [("none,magic", "unknown policy 'magic'"),
@@ -86,3 +91,40 @@ def test_checkpoint_policies_run_and_mismatches_are_rejected(tmp_path):
     proc = evaluate(tmp_path, "--policies", f"ckpt:{ckpt}", "--set", "agents.n_candidates=3", "--out",
                     str(tmp_path / "bad"))
     assert proc.returncode == 2 and "checkpoint cav_obs_dim" in proc.stderr
+
+
+FAILING_RUN = '''
+import os
+
+if os.environ.get("ISAC_TEST_FAIL_RUN"):
+    from isac_cosim import runner
+
+    _execute = runner.execute
+
+    def execute(run, out_dir, **kw):
+        if out_dir.name == os.environ["ISAC_TEST_FAIL_RUN"]:
+            raise RuntimeError("injected failure")
+        return _execute(run, out_dir, **kw)
+
+    runner.execute = execute
+'''
+
+
+def test_a_run_that_raises_is_recorded_and_the_others_finish(tmp_path):
+    """A real run's exception in its child process: recorded with its traceback, the other run finishes, exit 1."""
+    shadow = tmp_path / "inject"
+    shadow.mkdir()
+    (shadow / "sitecustomize.py").write_text(FAILING_RUN)
+    env = {**os.environ, "ISAC_TEST_FAIL_RUN": "nearest-seed0",
+           "PYTHONPATH": os.pathsep.join([str(shadow), os.environ.get("PYTHONPATH", "")])}
+    out = tmp_path / "ev"
+    proc = subprocess.run([sys.executable, "-m", "isac_cosim.cli", "evaluate", "--scenario", str(TINY), "--policies",
+                           "none,nearest", "--seeds", "1", "--duration", "2", "--out", str(out), "--jobs", "2"],
+                          capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert proc.returncode == 1, proc.stderr
+    assert "RuntimeError: injected failure" in proc.stderr and "1 ok, 1 failed" in proc.stderr
+    data = json.loads((out / "results.json").read_text())
+    assert [(f["policy"], f["seed"], f["error"]) for f in data["failed_runs"]] == [
+        ("nearest", 0, "RuntimeError: injected failure")]
+    assert [r["seed"] for r in data["runs"]["none"]] == [0] and data["runs"]["nearest"] == []
+    assert "injected failure" in (out / "runs" / "nearest-seed0" / "error.txt").read_text()
