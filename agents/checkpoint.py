@@ -15,22 +15,27 @@ A checkpoint is a ``torch.save`` dict. Format ``"isac-cosim/policy-v3"`` (writte
 * ``meta``: free-form (trainer, seed, steps).
 
 The formats ``policy-v1`` and ``policy-v2`` (actors of the unshielded residual with learned request scores, before
-MODEL 14) are refused with a message that says so. A ``ckpt:`` policy is evaluated through the environment core
-(``isac_cosim/env/core.py``) on its base policy, deterministically (no exploration noise), so that it sees exactly
-the observations it was trained on. Errors (missing file, not a checkpoint, an old or damaged one, a layout that
-does not match the environment's spaces) are one-line :class:`UserError` messages.
+MODEL 14) are refused with a message that says so. A ``ckpt:`` policy (:class:`CheckpointPolicy`) is a plain policy
+of the co-simulation on its base policy, deterministic (no exploration noise); its observations are the
+environment's (``isac_cosim/env/policy.py`` shares the environment core's encoding), so it sees exactly what it was
+trained on. Errors (missing file, not a checkpoint, an old or damaged one, a layout that does not match the
+environment's spaces) are one-line :class:`UserError` messages.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
+from isac_cosim.config import Config
+from isac_cosim.env.policy import ActorPolicy
 from isac_cosim.errors import UserError
+from isac_cosim.sim.types import Policy
 
 FORMAT = "isac-cosim/policy-v3"
 OLD_FORMATS = ("isac-cosim/policy-v1", "isac-cosim/policy-v2")
@@ -41,7 +46,9 @@ ACTION_KEYS = ("base_policy", "cav_action", "residual_up_mps2", "residual_down_m
 ACTION_MODES = ("residual", "direct")
 
 
-def mlp(in_dim: int, out_dim: int, hidden: list[int]):  # noqa: ANN201 - torch.nn.Sequential
+def mlp(in_dim: int, out_dim: int, hidden: list[int]):
+    """An actor head of the checkpoint format: ``Linear, ReLU`` per hidden size, then ``Linear, Tanh`` (outputs in
+    [−1, 1]); (…, in_dim) → (…, out_dim). Same layout as ``agents.networks.actor_mlp``, so trained state dicts load."""
     import torch.nn as nn
 
     layers: list[nn.Module] = []
@@ -56,10 +63,10 @@ def mlp(in_dim: int, out_dim: int, hidden: list[int]):  # noqa: ANN201 - torch.n
 class _Actor:
     """A group's deterministic actor: optional standardisation, then its heads, concatenated."""
 
-    def __init__(self, heads: list, loc: Any = None, scale: Any = None) -> None:  # noqa: ANN401 - torch tensors
+    def __init__(self, heads: list, loc: Any = None, scale: Any = None) -> None:
         self.heads, self.loc, self.scale = heads, loc, scale
 
-    def __call__(self, x):  # noqa: ANN001, ANN204 - torch.Tensor
+    def __call__(self, x):
         import torch
 
         if self.loc is not None:
@@ -67,13 +74,16 @@ class _Actor:
         return torch.cat([h(x) for h in self.heads], dim=-1)
 
 
-def action_settings(agents: Any) -> dict[str, Any]:  # noqa: ANN401 - isac_cosim.config.AgentsConfig
+def action_settings(agents: Any) -> dict[str, Any]:
     """The :data:`ACTION_KEYS` of an ``AgentsConfig`` as a plain dict."""
     return {k: getattr(agents, k) for k in ACTION_KEYS}
 
 
 @dataclass
 class Checkpoint:
+    """A loaded policy checkpoint (module docstring): its ``layout`` (:data:`LAYOUT_KEYS`), the CAV and RSU actors
+    (observations (…, d) → actions in [−1, 1]), the trainer's ``meta`` and the action settings."""
+
     path: Path
     layout: dict[str, int]
     cav_actor: Any
@@ -84,6 +94,7 @@ class Checkpoint:
 
     @property
     def base_policy(self) -> str:
+        """The baseline the checkpoint's residuals ride on (``agents.base_policy`` at training, MODEL 14.2)."""
         return str(self.action["base_policy"])
 
     def check_layout(self, layout: Any) -> None:
@@ -94,22 +105,30 @@ class Checkpoint:
                 raise UserError(f"{self.path}: checkpoint {key} = {want}, but the environment has {have} "
                                 "(agents.n_candidates, voi.n_slots or the package version differ)")
 
-    def apply_action_mode(self, config: Any) -> Any:  # noqa: ANN401 - isac_cosim.config.Config
+    def apply_action_mode(self, config: Any) -> Any:
         """``config`` with the checkpoint's :data:`ACTION_KEYS` (the meaning of its actions wins)."""
         agents = dataclasses.replace(config.agents, **self.action)
         return dataclasses.replace(config, agents=agents)
 
     def act(self, cav_obs: np.ndarray, rsu_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Deterministic actions (N, a_cav), (R, a_rsu) in [−1, 1]."""
+        return self.act_cav(cav_obs), self.act_rsu(rsu_obs)
+
+    def act_cav(self, cav_obs: np.ndarray) -> np.ndarray:
+        """Deterministic CAV actions (N, a_cav) in [−1, 1] of observations (N, d_cav)."""
         import torch
 
         with torch.no_grad():
-            a_cav = self.cav_actor(torch.from_numpy(np.ascontiguousarray(cav_obs, np.float32))).numpy()
-            if rsu_obs.shape[0]:
-                a_rsu = self.rsu_actor(torch.from_numpy(np.ascontiguousarray(rsu_obs, np.float32))).numpy()
-            else:
-                a_rsu = np.zeros((0, self.layout["rsu_act_dim"]), np.float32)
-        return a_cav, a_rsu
+            return self.cav_actor(torch.from_numpy(np.ascontiguousarray(cav_obs, np.float32))).numpy()
+
+    def act_rsu(self, rsu_obs: np.ndarray) -> np.ndarray:
+        """Deterministic RSU actions (R, a_rsu) in [−1, 1] of observations (R, d_rsu)."""
+        import torch
+
+        if not rsu_obs.shape[0]:
+            return np.zeros((0, self.layout["rsu_act_dim"]), np.float32)
+        with torch.no_grad():
+            return self.rsu_actor(torch.from_numpy(np.ascontiguousarray(rsu_obs, np.float32))).numpy()
 
 
 def save_policy(path: str | Path, layout: Any, hidden: Sequence[int], cav_heads: list[dict], rsu_heads: list[dict],
@@ -133,7 +152,7 @@ def save_policy(path: str | Path, layout: Any, hidden: Sequence[int], cav_heads:
     return path
 
 
-def random_checkpoint(path: str | Path, layout: Any, hidden: Sequence[int] = (64, 64), seed: int = 0,  # noqa: ANN401
+def random_checkpoint(path: str | Path, layout: Any, hidden: Sequence[int] = (64, 64), seed: int = 0,
                       agents: Any = None, zero: bool = False) -> Path:
     """A checkpoint of randomly initialised actors (``zero``: with their last layer at zero, i.e. untrained residual
     actors, which drive exactly like their base) for tests and smoke runs. ``agents``: the ``AgentsConfig`` whose
@@ -172,6 +191,8 @@ def _heads(data: dict, group: str, in_dim: int, out_dim: int) -> list:
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Read a ``policy-v3`` checkpoint (module docstring) into a :class:`Checkpoint`; its actors run on CPU.
+    Raises a one-line UserError for a missing, foreign, old (v1, v2) or damaged file."""
     import torch
 
     p = Path(path)
@@ -210,18 +231,13 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     return Checkpoint(p, layout, actors[0], actors[1], dict(data.get("meta", {})), action)
 
 
-class CheckpointPolicy:
-    """A trained policy. It acts on environment observations, so the runner drives it through the environment core
-    (``env_driven``) on its base policy (:attr:`Checkpoint.base_policy`) instead of :meth:`CoSimulation.step`."""
+class CheckpointPolicy(ActorPolicy):
+    """A trained policy as a plain :class:`~isac_cosim.sim.types.Policy` (``env/policy.py``): its actors on the
+    environment's observations, residuals on its base policy (:attr:`Checkpoint.base_policy`), with the action
+    settings it was trained with (``config``: :meth:`Checkpoint.apply_action_mode`). Built by
+    ``agents.policy.make_policy("ckpt:PATH", config, run=run)``."""
 
-    env_driven = True
-
-    def __init__(self, checkpoint: Checkpoint) -> None:
+    def __init__(self, checkpoint: Checkpoint, base: Policy, config: Config, n_cav_slots: int | None) -> None:
+        super().__init__(f"ckpt:{checkpoint.path}", base, config, checkpoint.act_cav, checkpoint.act_rsu,
+                         n_cav_slots)
         self.checkpoint = checkpoint
-        self.name = f"ckpt:{checkpoint.path}"
-
-    def reset(self, seed: int) -> None:
-        pass
-
-    def act(self, cav_obs: np.ndarray, rsu_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.checkpoint.act(cav_obs, rsu_obs)

@@ -17,29 +17,35 @@ from types import SimpleNamespace
 
 from agents.baselines import BASELINES
 from isac_cosim.config import Config
-from isac_cosim.env.core import layout_dims
-from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan,  # noqa: F401
-                                  ShortTermView)
+from isac_cosim.env.core import estimate_cav_slots, layout_dims
 from isac_cosim.errors import UserError
+from isac_cosim.sim.types import Candidates, Controls, LeaderView, LongTermView, Policy, RadioPlan, ShortTermView
+from isac_cosim.traffic.setup import PreparedRun
 
 __all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "RadioPlan", "ShortTermView",
            "make_base_policy", "make_policy", "policy_names"]
 
 
 def policy_names() -> list[str]:
+    """The names of the built-in baselines (MODEL 12), sorted; ``make_policy`` also takes ``ckpt:PATH``."""
     return sorted(BASELINES)
 
 
-def make_policy(name: str, config: Config) -> Policy:
+def make_policy(name: str, config: Config, *, run: PreparedRun | None = None) -> Policy:
     """A policy by name: a baseline of MODEL 12 (``none``, ``nearest``, ...) or ``ckpt:PATH`` (a trained agent).
 
+    A checkpoint's policy rides on the base policy and with the action settings it was trained with
+    (:meth:`~agents.checkpoint.Checkpoint.apply_action_mode`), and sizes its CAV slots as the environment does
+    (``agents.n_cav_slots``, else the estimate from ``run``'s demand; without either it can be built, not run).
     Checkpoints need torch (about a second to import), so ``agents.checkpoint`` is imported only for them."""
     if name.startswith("ckpt:"):
         from agents.checkpoint import CheckpointPolicy, load_checkpoint
 
         checkpoint = load_checkpoint(name[len("ckpt:"):])
         checkpoint.check_layout(SimpleNamespace(**layout_dims(config)))
-        return CheckpointPolicy(checkpoint)
+        meaning = checkpoint.apply_action_mode(config)
+        n_slots = config.agents.n_cav_slots or (estimate_cav_slots(run) if run is not None else None)
+        return CheckpointPolicy(checkpoint, make_base_policy(meaning), meaning, n_slots)
     try:
         cls = BASELINES[name]
     except KeyError:

@@ -15,25 +15,25 @@ SIGTERM is turned into KeyboardInterrupt, so an interrupted run still writes its
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import json
-import math
-import os
 import platform
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy
 
 from isac_cosim import __version__
 from isac_cosim.config import Config, dump_config, to_dict
-from isac_cosim.env.core import EnvCore
+from isac_cosim.files import sha256_of
+from isac_cosim.jsonio import json_safe
 from isac_cosim.recording import open_recorder
 from isac_cosim.signals import SigtermAsInterrupt
 from isac_cosim.sim.loop import CoSimulation
+from isac_cosim.sim.types import Policy, ReportsRunMetrics
+from isac_cosim.threads import pin_threads
 from isac_cosim.traffic import setup
 from isac_cosim.traffic.setup import PreparedRun, make_backend
 
@@ -57,21 +57,16 @@ def prepare(sumocfg: str | Path, config: Config, route_files: Sequence[str] | No
     return PolicyRun(**{f.name: getattr(run, f.name) for f in fields(run)}, policy_name=policy or config.agents.policy)
 
 
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def default_out_dir(run: PolicyRun) -> Path:
+    """``runs/<scenario>-<policy>-seed<N>-<YYYYmmdd-HHMMSS>`` (``:`` and ``/`` of a ``ckpt:`` policy as ``_``)."""
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{run.scenario.sumocfg.stem}-{run.policy_name.replace(':', '_').replace('/', '_')}" \
         f"-seed{run.config.seed}-{stamp}"
 
 
 def manifest(run: PolicyRun, argv: Sequence[str]) -> dict:
+    """The run's ``manifest.json``: package version, seed, policy, command line, start time, Python/NumPy and
+    platform, scenario, slot timing, SHA-256 of every input file and the RSU sites."""
     return {
         "package": "isac-cosim", "version": __version__, "seed": run.config.seed, "policy": run.policy_name,
         "command": list(argv), "started_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -90,19 +85,18 @@ def execute(run: PolicyRun, out_dir: Path, *, argv: Sequence[str] = (), record: 
     """Run the co-simulation and write the run directory. Returns the metrics (also in metrics.json)."""
     from agents.policy import make_policy  # agents sits above the core (ARCHITECTURE): imported when a policy is built
 
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    pin_threads()
     out_dir.mkdir(parents=True, exist_ok=True)
     dump_config(run.config, out_dir / "config.yaml")
     man = manifest(run, argv or sys.argv)
     (out_dir / "manifest.json").write_text(json.dumps(man, indent=2))
-    policy = make_policy(run.policy_name, run.config)
+    policy = make_policy(run.policy_name, run.config, run=run)
     obs = list(observers)
     recorder = None
     if run.config.recording.enabled if record is None else record:
         recorder = open_recorder(out_dir, run, man)
         obs.append(recorder)
-    driver_cls = _EnvDriver if getattr(policy, "env_driven", False) else _CosimDriver
-    driver = driver_cls(run, policy, obs, out_dir / "sumo.log")
+    driver = _Driver(run, policy, obs, out_dir / "sumo.log")
     t0 = time.perf_counter()
     interrupted = False
     error: str | None = None
@@ -122,12 +116,12 @@ def execute(run: PolicyRun, out_dir: Path, *, argv: Sequence[str] = (), record: 
         if error is not None:  # the summary so far, marked; the log is aborted (a readable .part), not finalised
             try:
                 metrics = driver.summary()
-            except Exception:  # noqa: BLE001 - the original error is what the user must see
+            except Exception:
                 metrics = {}
             metrics["error"] = error
-        metrics.update(driver.extra(), wall_seconds=round(time.perf_counter() - t0, 3),
+        metrics.update(policy_metrics(policy), wall_seconds=round(time.perf_counter() - t0, 3),
                        interrupted=interrupted or error is not None, policy=run.policy_name, seed=run.config.seed)
-        (out_dir / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
+        (out_dir / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2))
         if recorder is not None:
             if error is None:
                 recorder.close(metrics)
@@ -138,10 +132,10 @@ def execute(run: PolicyRun, out_dir: Path, *, argv: Sequence[str] = (), record: 
     return metrics
 
 
-class _CosimDriver:
-    """A heuristic policy: :meth:`CoSimulation.run` asks it for every decision."""
+class _Driver:
+    """:meth:`CoSimulation.run` asks the policy for every decision (a baseline or a checkpoint's actors alike)."""
 
-    def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
+    def __init__(self, run: PreparedRun, policy: Policy, observers: list, log_file: Path) -> None:
         self.run_spec = run
         self.backend = make_backend(run, log_file=log_file)
         self.sim = CoSimulation(self.backend, run.rsus, run.config, policy, observers, run.scenario.road_map)
@@ -156,52 +150,13 @@ class _CosimDriver:
     def close(self) -> None:
         self.backend.close()
 
-    def extra(self) -> dict:
-        return {}
 
-
-class _EnvDriver:
-    """A trained policy acts on environment observations, so it runs through the environment core and sees
-    exactly the observations it was trained on."""
-
-    def __init__(self, run: PreparedRun, policy, observers: list, log_file: Path) -> None:  # noqa: ANN001
-        from agents.policy import make_base_policy  # agents sits above the core (ARCHITECTURE)
-
-        self.run_spec = run
-        self.policy = policy
-        config = policy.checkpoint.apply_action_mode(run.config)  # the meaning it was trained with wins
-        self.core = EnvCore(run.scenario.sumocfg, config, route_files=[str(p) for p in run.scenario.route_files],
-                            duration_s=run.duration_s, observers=observers, base_policy=make_base_policy(config))
-        policy.checkpoint.check_layout(self.core.layout)
-
-    def run(self, on_progress: Callable[[float], None] | None) -> dict:
-        core = self.core
-        core.reset(self.run_spec.config.seed)
-        while not core.finished:
-            core.step(*self.policy.act(core.cav_obs, core.rsu_obs))
-            if on_progress is not None and core.t == 0:
-                on_progress(core.sim.sim_seconds)
-        return core.sim.summary()
-
-    def summary(self) -> dict:
-        return self.core.sim.summary() if self.core.sim is not None else {}
-
-    def close(self) -> None:
-        self.core.close()
-
-    def extra(self) -> dict:
-        """``policy_base`` (the baseline it rides on), the action settings and the residual's activity (MODEL
-        14.6: mean |Δ|, the share of long-term decisions where the shield cut and where the emergency rule fired)."""
-        agents = self.core.config.agents
-        return {"policy_base": agents.base_policy, "clipped_actions": self.core.clipped_total,
-                "cav_action": agents.cav_action, "residual_up_mps2": agents.residual_up_mps2,
-                "residual_down_mps2": agents.residual_down_mps2, "shield": agents.shield,
-                **self.core.activity.summary()}
-
-
-def _json_safe(d: dict) -> dict:
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+def policy_metrics(policy: Policy) -> dict:
+    """The policy's own entries of ``metrics.json`` (:class:`~isac_cosim.sim.types.ReportsRunMetrics`: a checkpoint's
+    ``policy_base``, action settings and the residual's activity, MODEL 14.6); none for a baseline."""
+    return policy.run_metrics() if isinstance(policy, ReportsRunMetrics) else {}
 
 
 def config_summary(config: Config) -> dict:
+    """The resolved configuration as a plain dict (what ``config.yaml`` holds)."""
     return to_dict(config)

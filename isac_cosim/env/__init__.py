@@ -16,8 +16,10 @@
 ``section__key=value`` config overrides (e.g. ``time__duration_s=20``) or the keywords ``route_files``,
 ``duration_s``, ``n_cav_slots``, ``isolate`` (run SUMO in a child process; default: only when this process
 already runs one), ``base_policy`` (the baseline the actions are residuals on, e.g.
-``agents.policy.make_policy("ttc", config)``; default: the built-in ``none``). The observation, action, reward
-and phase conventions are documented in ``env/core.py``.
+``agents.policy.make_policy("ttc", config)``; default: the built-in ``none``). The observation features, their
+scales and ranges (the spaces' bounds) are the table of ``env/features.py`` (listed in ``docs/observations.md``);
+the action, reward and phase conventions are documented in ``env/core.py`` and ``env/actions.py``. A trained
+checkpoint runs in a plain co-simulation as the policy of ``env/policy.py``, on the same observations.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ before mutating it.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -16,6 +17,7 @@ from pettingzoo import ParallelEnv
 
 from isac_cosim.config import Config
 from isac_cosim.env.core import EnvCore
+from isac_cosim.env.features import cav_layout, rsu_layout
 
 
 class IsacParallelEnv(ParallelEnv):
@@ -25,7 +27,7 @@ class IsacParallelEnv(ParallelEnv):
 
     def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
                  duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None,
-                 base_policy=None):  # noqa: ANN001 - sim.types.Policy
+                 base_policy=None):
         super().__init__()
         self.core = EnvCore(scenario, config, route_files=route_files, duration_s=duration_s,
                             n_cav_slots=n_cav_slots, isolate=isolate, base_policy=base_policy)
@@ -38,19 +40,25 @@ class IsacParallelEnv(ParallelEnv):
         self._cav_index = {a: i for i, a in enumerate(self.cav_names)}
         self._rsu_index = {a: i for i, a in enumerate(self.rsu_names)}
         self._index = self._cav_index | self._rsu_index
+        cav, rsu = cav_layout(lay.n_slots, lay.n_candidates), rsu_layout()
         self._spaces = {
-            "cav": (spaces.Box(-np.inf, np.inf, (lay.cav_obs_dim,), np.float32),
+            "cav": (spaces.Box(cav.low(), cav.high(), (lay.cav_obs_dim,), np.float32),
                     spaces.Box(-1.0, 1.0, (lay.cav_act_dim,), np.float32)),
-            "rsu": (spaces.Box(-np.inf, np.inf, (lay.rsu_obs_dim,), np.float32),
+            "rsu": (spaces.Box(rsu.low(), rsu.high(), (lay.rsu_obs_dim,), np.float32),
                     spaces.Box(-1.0, 1.0, (lay.rsu_act_dim,), np.float32)),
         }
+        """Observation bounds: each feature's range (``env/features.py``: its clip bounds, ±inf where unclipped)."""
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - PettingZoo's documented pattern; one env per process
+    @functools.cache  # noqa: B019 - PettingZoo's documented pattern; one env per process
     def observation_space(self, agent: str) -> spaces.Box:
+        """The agent's observation box: (cav_obs_dim,) for ``cav_i``, (rsu_obs_dim,) for ``rsu_r``, float32,
+        bounded by each feature's range (``env/features.py``)."""
         return self._spaces[agent.split("_")[0]][0]
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
+        """The agent's action box in [−1, 1]: (2,) for a CAV (acceleration and steering residuals, MODEL 14.2),
+        (2·S,) for an RSU (offset and power of each served vehicle, MODEL 14.5)."""
         return self._spaces[agent.split("_")[0]][1]
 
     def _live(self) -> list[str]:
@@ -73,6 +81,9 @@ class IsacParallelEnv(ParallelEnv):
         return self._obs(self.agents), infos
 
     def step(self, actions: dict[str, Any]):
+        """One short-term slot with the actions of the live agents (missing ones: 0). Returns the PettingZoo
+        (observations, rewards, terminations, truncations, infos) of the agents live before or after the step; a CAV
+        that left the network is truncated, one that collided terminated."""
         core = self.core
         lay = core.layout
         before = bool(self.agents)
@@ -123,7 +134,10 @@ class IsacParallelEnv(ParallelEnv):
         return obs, rewards, term, trunc, infos
 
     def close(self) -> None:
+        """Close the co-simulation (SUMO) of the current episode."""
         self.core.close()
 
     def state(self) -> np.ndarray:
+        """The global state for centralised critics: every CAV slot's observation, then every RSU's, flattened:
+        (N·cav_obs_dim + R·rsu_obs_dim,) float32."""
         return np.concatenate([self.core.cav_obs.ravel(), self.core.rsu_obs.ravel()])

@@ -21,6 +21,7 @@ slot's beams.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,7 +97,21 @@ def cav_rewards(snap: TrafficSnapshot, rows: np.ndarray, collided: np.ndarray, c
     return CavRewardTerms(risk, col, rear, eff, risk + col + rear + eff)
 
 
-def rsu_rewards(outcome, failed_cav_rows: np.ndarray, clusters: np.ndarray, n_rsu: int,  # noqa: ANN001
+def transition_rewards(snap: TrafficSnapshot, cav_ids: Sequence[str], config: Config
+                       ) -> tuple[np.ndarray, np.ndarray, CavRewardTerms]:
+    """The rewards of the long-term transitions τ → τ + 1 of the CAVs ``cav_ids`` (n,) that acted in τ, on the snapshot
+    at τ + 1 (MODEL 14.1). Returns ``here`` (n,): the CAV is still in the network (a CAV that left forms no
+    transition), ``hit`` (n_here,): it was in a collision in the step (the transition terminates), and the reward
+    terms of the CAVs here."""
+    ids = list(cav_ids)
+    rows = snap.index_of(ids) if ids else np.zeros(0, np.int64)
+    here = rows >= 0
+    collided_ids = {v for c in snap.events.collisions for v in c[:2]}
+    hit = np.array([v in collided_ids for v in np.asarray(ids, dtype=object)[here].tolist()], bool)
+    return here, hit, cav_rewards(snap, rows[here], hit, config)
+
+
+def rsu_rewards(outcome, failed_cav_rows: np.ndarray, clusters: np.ndarray, n_rsu: int,
                 config: Config) -> np.ndarray:
     """(R,) RSU rewards of one short-term slot from its radio ``outcome`` (``RadioOutcome``), the CAV rows whose
     delivery failed and the serving clusters (V, C) of the long-term slot."""
@@ -116,4 +131,4 @@ def rsu_rewards(outcome, failed_cav_rows: np.ndarray, clusters: np.ndarray, n_rs
     return out
 
 
-__all__ = ["CavRewardTerms", "TERMS", "cav_rewards", "graded_risk", "rsu_rewards"]
+__all__ = ["CavRewardTerms", "TERMS", "cav_rewards", "graded_risk", "rsu_rewards", "transition_rewards"]

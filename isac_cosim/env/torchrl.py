@@ -21,8 +21,8 @@ Train with ``use_mask``-style losses: multiply per-agent losses by the time-t ``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -32,6 +32,19 @@ from torchrl.envs import EnvBase
 
 from isac_cosim.config import Config
 from isac_cosim.env.core import EnvCore
+from isac_cosim.env.features import FeatureLayout, cav_layout, rsu_layout
+
+
+def observation_spec(features: FeatureLayout, k: int) -> Bounded | Unbounded:
+    """The spec of k observation vectors with these features: ``Bounded`` by the features' ranges
+    (``env/features.py``) where every range is finite, else ``Unbounded``. TorchRL's ``Bounded.rand()`` draws uniformly
+    in [low, high], which is NaN for an infinite bound (``Unbounded`` draws normals), so a vector with an unclipped
+    feature keeps ``Unbounded``; both groups have such features (e.g. the own speed), so the specs are unchanged."""
+    low, high = features.low(), features.high()
+    if np.isfinite(low).all() and np.isfinite(high).all():
+        return Bounded(torch.from_numpy(low).expand(k, -1).clone(), torch.from_numpy(high).expand(k, -1).clone(),
+                       (k, features.width), dtype=torch.float32)
+    return Unbounded((k, features.width), dtype=torch.float32)
 
 
 class IsacTorchEnv(EnvBase):
@@ -41,16 +54,16 @@ class IsacTorchEnv(EnvBase):
 
     def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
                  duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None,
-                 device: str | torch.device = "cpu", base_policy=None):  # noqa: ANN001 - sim.types.Policy
+                 device: str | torch.device = "cpu", base_policy=None):
         super().__init__(device=device, batch_size=torch.Size([]))
         self.core = EnvCore(scenario, config, route_files=route_files, duration_s=duration_s,
                             n_cav_slots=n_cav_slots, isolate=isolate, base_policy=base_policy)
         lay = self.core.layout
         n, r = lay.n_cav, lay.n_rsu
 
-        def group(k: int, obs_dim: int, act_dim: int) -> tuple[Composite, Composite, Composite, Composite]:
-            obs = Composite(observation=Unbounded((k, obs_dim), dtype=torch.float32),
-                            mask=Binary(shape=(k,), dtype=torch.bool), shape=(k,))
+        def group(k: int, features: FeatureLayout, act_dim: int) -> tuple[Composite, Composite, Composite, Composite]:
+            obs = Composite(observation=observation_spec(features, k), mask=Binary(shape=(k,), dtype=torch.bool),
+                            shape=(k,))
             act = Composite(action=Bounded(-1.0, 1.0, (k, act_dim), dtype=torch.float32), shape=(k,))
             rew = Composite(reward=Unbounded((k, 1), dtype=torch.float32), shape=(k,))
             done = Composite(done=Binary(shape=(k, 1), dtype=torch.bool),
@@ -58,11 +71,11 @@ class IsacTorchEnv(EnvBase):
                              truncated=Binary(shape=(k, 1), dtype=torch.bool), shape=(k,))
             return obs, act, rew, done
 
-        cav = group(n, lay.cav_obs_dim, lay.cav_act_dim)
+        cav = group(n, cav_layout(lay.n_slots, lay.n_candidates), lay.cav_act_dim)
         cav[0]["position"] = Unbounded((n, 2), dtype=torch.float32)
         cav[0]["executed"] = Bounded(-1.0, 1.0, (n, lay.cav_act_dim), dtype=torch.float32)
         cav[2]["reward_terms"] = Unbounded((n, 4), dtype=torch.float32)
-        rsu = group(r, lay.rsu_obs_dim, lay.rsu_act_dim)
+        rsu = group(r, rsu_layout(), lay.rsu_act_dim)
         self.observation_spec = Composite(cav=cav[0], rsu=rsu[0], phase_long=Binary(shape=(1,), dtype=torch.bool))
         self.action_spec = Composite(cav=cav[1], rsu=rsu[1])
         self.reward_spec = Composite(cav=cav[2], rsu=rsu[2])
@@ -74,7 +87,7 @@ class IsacTorchEnv(EnvBase):
     def _observation(self, cav_term: np.ndarray, cav_left: np.ndarray, truncated: bool) -> dict:
         core = self.core
         r = self._r
-        cav_term = torch.from_numpy(cav_term.copy()).unsqueeze(-1)
+        term_c = torch.from_numpy(cav_term.copy()).unsqueeze(-1)
         trunc_c = torch.from_numpy(cav_left.copy()).unsqueeze(-1) | truncated
         trunc_r = torch.full((r, 1), truncated)
         return {
@@ -82,7 +95,7 @@ class IsacTorchEnv(EnvBase):
                     "mask": torch.from_numpy(core.cav_alive.copy()),
                     "position": torch.from_numpy(core.cav_pos_m.copy()),
                     "executed": torch.from_numpy(core.cav_executed.copy()),
-                    "terminated": cav_term, "truncated": trunc_c, "done": cav_term | trunc_c},
+                    "terminated": term_c, "truncated": trunc_c, "done": term_c | trunc_c},
             "rsu": {"observation": torch.from_numpy(core.rsu_obs.copy()), "mask": torch.ones(r, dtype=torch.bool),
                     "terminated": torch.zeros(r, 1, dtype=torch.bool), "truncated": trunc_r, "done": trunc_r.clone()},
             "phase_long": torch.tensor([core.t == 0]),
@@ -117,7 +130,8 @@ class IsacTorchEnv(EnvBase):
 
     _next_seed: int | None = None
 
-    def close(self, *, raise_if_closed: bool = True) -> None:  # noqa: D401 - TorchRL signature
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        """Close the co-simulation (SUMO), then TorchRL's own bookkeeping."""
         self.core.close()
         super().close(raise_if_closed=raise_if_closed) if "raise_if_closed" in EnvBase.close.__code__.co_varnames \
             else super().close()

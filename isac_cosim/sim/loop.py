@@ -22,8 +22,8 @@ read the public state: :attr:`~CoSimulation.long_state` (:class:`~isac_cosim.sim
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -42,8 +42,17 @@ from isac_cosim.sim.records import LongSlotRecord, Observer, RunStats, ShortSlot
 from isac_cosim.sim.registry import VehicleRegistry
 from isac_cosim.sim.selection import Selection, SelectionInputs
 from isac_cosim.sim.state import Broadcasts, LongSlotState
-from isac_cosim.sim.types import (Candidates, Controls, LeaderView, LongTermView, Observers, Policy, RadioPlan,
-                                  ShortTermView, needs_spacing_voi)
+from isac_cosim.sim.types import (
+    Candidates,
+    Controls,
+    LeaderView,
+    LongTermView,
+    Observers,
+    Policy,
+    RadioPlan,
+    ShortTermView,
+    needs_spacing_voi,
+)
 from isac_cosim.traffic.backend import TrafficBackend
 from isac_cosim.traffic.kinematics import CavDynamics
 from isac_cosim.traffic.roadmap import RoadMap
@@ -82,11 +91,15 @@ class CoSimulation:
                  spacing_voi: bool | None = None) -> None:
         """``road_map`` (the scenario's lanes, ``traffic/roadmap.py``) makes every track road-constrained; without one
         (SUMO-free tests) tracks are isotropic. ``spacing_voi``: estimate the spacing VoI of the HDV candidates
-        (MODEL 8); None = where the policy reads it (``sim.types.needs_spacing_voi``)."""
+        (MODEL 8); None = where the policy reads it (``sim.types.needs_spacing_voi``). A policy that is also an
+        :class:`Observer` (a learned policy whose observation holds the last slot's outcome, ``env/policy.py``)
+        receives every record too, after ``observers``."""
         self.backend = backend
         self.config = config
         self.policy = policy
         self.observers = list(observers)
+        if isinstance(policy, Observer):
+            self.observers.append(policy)
         self.rsu_ids = [s.rsu_id for s in rsus]
         self.rsu_pos_m = np.array([s.pos_m for s in rsus], float).reshape(-1, 3)
         self.rsu_axis = np.array([s.axis for s in rsus], float).reshape(-1, 3)
@@ -132,8 +145,23 @@ class CoSimulation:
         self._commanded: _Commanded | None = None
         self._leader_before: dict[str, str] = {}
 
+    @property
+    def _long(self) -> LongSlotState:
+        """The current long-term slot's state; a phase called out of order is a clear error."""
+        if self.long_state is None:
+            raise RuntimeError("no long-term slot is open: call prepare_long() first")
+        return self.long_state
+
+    @property
+    def _short(self) -> ShortTermView:
+        """The current short-term slot's view (set by :meth:`prepare_short`)."""
+        if self.short_view is None:
+            raise RuntimeError("no short-term slot is open: call prepare_short() first")
+        return self.short_view
+
     # ------------------------------------------------------------------------------------------ lifecycle
     def start(self) -> TrafficSnapshot:
+        """Start the traffic backend (SUMO warm-up included) and keep its first snapshot; returns it."""
         with self.timers("traffic"):
             self.snapshot = self.backend.start()
         self.start_time_s = self.snapshot.time_s
@@ -155,6 +183,7 @@ class CoSimulation:
 
     @property
     def sim_seconds(self) -> float:
+        """Simulated seconds run so far: long-term slots × Δ (the warm-up not counted)."""
         return self.long_slots * self.long_slot_s
 
     def summary(self) -> dict:
@@ -218,13 +247,13 @@ class CoSimulation:
                 self.perception.tracks, observers, known, relative, self.rsu_pos_m, self.long_slots,
                 self.spacing_voi))
         view = LongTermView(snap.time_s, snap, cav_rows, cav_ids, leader, heading_rel, candidates, bc_rows, bc_voi,
-                            self.config, known, relative, observers, vehicle_index)
+                            self.config, known, relative, observers, vehicle_index, rate_rows)
         self.long_state = LongSlotState(view, vehicle_index, antenna, snap.velocity_mps, clusters, rate_rows)
         return view
 
     def commit_long(self, controls: Controls) -> LongSlotRecord:
         """Apply the long-term decision: MODEL 7 integration and the V2X broadcasts of this slot."""
-        state = self.long_state
+        state = self._long
         view = state.view
         snap, cav_rows, cav_ids = view.snapshot, view.cav_rows, view.cav_ids
         self._check_controls(controls, cav_ids, snap.time_s)
@@ -262,9 +291,11 @@ class CoSimulation:
 
     def finish_long(self) -> None:
         """Hand the CAV motion to SUMO and step it (the end of long-term slot τ)."""
+        if self._kinematics is None:
+            raise RuntimeError("finish_long() before commit_long(): no CAV motion to hand to SUMO")
         v_end, dq = self._kinematics
         with self.timers("traffic"):
-            self.backend.apply(self.long_state.view.cav_ids, v_end, dq)
+            self.backend.apply(self._long.view.cav_ids, v_end, dq)
             self.snapshot = self.backend.step()
         self._check_snapshot(self.snapshot)
         self.long_slots += 1
@@ -341,7 +372,7 @@ class CoSimulation:
     def prepare_short(self, t: int) -> ShortTermView:
         """The view of short-term slot t: extrapolated positions p(τ) + ṗ(τ)·tδ (MODEL 1) and radio state."""
         cfg = self.config
-        state = self.long_state
+        state = self._long
         view = state.view
         snap = view.snapshot
         elapsed = t * self.short_slot_s
@@ -359,8 +390,8 @@ class CoSimulation:
 
     def commit_short(self, requests: np.ndarray, plan: RadioPlan) -> ShortSlotRecord:
         """Run short-term slot t with these requests β (n_cav, C) and this radio plan."""
-        state = self.long_state
-        short = self.short_view
+        state = self._long
+        short = self._short
         snap, cav_rows = short.snapshot, short.cav_rows
         candidates = short.candidates
         req = np.asarray(requests, bool) & (candidates.rows >= 0)
@@ -389,7 +420,7 @@ class CoSimulation:
 
     def _candidate_age(self, view: LongTermView, time_s: float) -> np.ndarray:
         """(n_cav, C) age of each CAV's knowledge of each candidate (inf: none within the track timeout)."""
-        state = self.long_state
+        state = self._long
         if state.candidate_last_s is None:
             cand = view.candidates.rows
             vidx = state.vehicle_index
@@ -409,7 +440,7 @@ class CoSimulation:
         target = pos[rows].copy()
         hdv = np.flatnonzero(~snap.is_cav[rows])
         if hdv.size:
-            fresh, xy = self.perception.tracks.predict_position(self.long_state.vehicle_index[rows[hdv]],
+            fresh, xy = self.perception.tracks.predict_position(self._long.vehicle_index[rows[hdv]],
                                                                 snap.time_s + elapsed, self.config.perception.max_age_s)
             target[hdv[fresh], :2] = xy[fresh]
         return target
@@ -427,7 +458,7 @@ class CoSimulation:
                                                            len(self.rsu_ids), self.short_slot_s)
         return proc
 
-    def _radio(self, snap: TrafficSnapshot, short: ShortTermView, state: LongSlotState, plan: RadioPlan):  # noqa: ANN202
+    def _radio(self, snap: TrafficSnapshot, short: ShortTermView, state: LongSlotState, plan: RadioPlan):
         """The plan's radio procedure over the vehicles with demand (and overlay targets); returns (outcome,
         snapshot rows of the vehicles that took part, allocation)."""
         demand = np.asarray(plan.demand_ru, np.int64)
@@ -461,7 +492,7 @@ class CoSimulation:
         return outcome, active, result.allocation
 
     def _update_tracks(self, snap: TrafficSnapshot, time_s: float, pos: np.ndarray, vehicle_index: np.ndarray,
-                       active: np.ndarray, outcome, doppler: bool) -> None:  # noqa: ANN001 - RadioOutcome
+                       active: np.ndarray, outcome, doppler: bool) -> None:
         """This slot's detections into the network's tracks, and the fused CRBs of each sensed vehicle (for the
         run's CRB statistics of delivered reports)."""
         index = vehicle_index[active]
@@ -474,7 +505,7 @@ class CoSimulation:
             self._crb_d.set(index[valid], fused_bound(pv, outcome.crb_d_m2[det], active.size)[valid])
 
     def _deliver(self, time_s: float, cav_rows: np.ndarray, candidates: Candidates, rc: np.ndarray, rk: np.ndarray,
-                 n_req: np.ndarray, state: LongSlotState, outcome, active: np.ndarray  # noqa: ANN001
+                 n_req: np.ndarray, state: LongSlotState, outcome, active: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
         """MODEL 5 delivery test per CAV: its bundle (open broadcasts + requested reports) arrives iff δ·R ≥ 8000·n.
         Returns the CAVs (positions in the view's CAV order) whose bundle was delivered and failed."""
@@ -495,7 +526,7 @@ class CoSimulation:
         if pending.cav.size:
             sel = np.flatnonzero(pending.open & got[pending.cav])
             if sel.size:
-                snap = self.long_state.view.snapshot
+                snap = self._long.view.snapshot
                 senders = pending.rows[sel]
                 self.perception.receive_broadcasts(vidx[cav_rows[pending.cav[sel]]], vidx[senders],
                                                    pending.estimates[sel], snap.time_s, time_s,

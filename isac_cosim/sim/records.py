@@ -4,17 +4,18 @@ run summary (shared by the run and by ``isac-cosim replay``) and per-component t
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
-from typing import Iterator, Protocol, Sequence
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from isac_cosim import safety
-from isac_cosim.safety import COLLISION_CLASSES, INVOLVEMENT
-from isac_cosim.sim.types import Candidates, Controls, LeaderView
 from isac_cosim.radio.allocation import Allocation
 from isac_cosim.radio.slot import RadioOutcome
+from isac_cosim.safety import COLLISION_CLASSES, INVOLVEMENT
+from isac_cosim.sim.types import Candidates, Controls, LeaderView
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 
 
@@ -63,18 +64,22 @@ class ShortSlotRecord:
     included in its slot 0)."""
 
 
+@runtime_checkable
 class Observer(Protocol):
-    """Receives the records of every slot (e.g. the MCAP recorder).
+    """Receives the records of every slot (e.g. the MCAP recorder; a policy that is also an observer, such as a learned
+    policy whose observation holds the previous slot's outcome, receives them after the others).
 
     The arrays in a record are handed over: the co-simulation never changes them afterwards, and observers must
     not change them either (a recorder may keep a long-term slot's records until the next one)."""
 
-    def on_long_slot(self, record: LongSlotRecord) -> None: ...
+    def on_long_slot(self, record: LongSlotRecord) -> None:
+        """The record of a long-term slot, after its decision (:meth:`CoSimulation.commit_long`)."""
 
-    def on_short_slot(self, record: ShortSlotRecord) -> None: ...
+    def on_short_slot(self, record: ShortSlotRecord) -> None:
+        """The record of a short-term slot, after its radio and deliveries (:meth:`CoSimulation.commit_short`)."""
 
 
-def run_summary(truth: safety.SafetyAccumulator, own_view: safety.SafetyAccumulator, stats: "RunStats",
+def run_summary(truth: safety.SafetyAccumulator, own_view: safety.SafetyAccumulator, stats: RunStats,
                 roles: Sequence[str], sim_seconds: float, n_rsus: int) -> dict:
     """The summary of a run (MODEL 7 metrics from the ground truth and, prefixed ``view_``, from the CAVs' own view;
     radio/VoI statistics; vehicles seen by role ("CAV", "HDV", "other": other traffic such as bicycles, trams or
@@ -163,10 +168,15 @@ class RunStats:
         return {"median": float(p50), "p90": float(p90), "p99": float(p99), "max": float(values.max())}
 
     def add(self, delta: dict) -> None:
+        """Add the counter increments ``delta`` ({field name: increment}, e.g. a record's ``stats_delta``)."""
         for k, v in delta.items():
             setattr(self, k, getattr(self, k) + v)
 
     def summary(self) -> dict[str, float]:
+        """The radio, VoI and collision part of the run summary (``metrics.json``): delivery ratio, rate
+        outage, mean CRBs [rad², m²], sum rate [Mbit/s], detection ratio, the selected VoI's mean and quantiles [bit],
+        collisions (per vehicle-hour, by class and involvement, MODEL 7.5), rear CR ratio, SUMO override ratio
+        (MODEL 7.2). Ratios without a denominator are NaN (undefined) or 0 (nothing to miss)."""
         nan = float("nan")
         return {
             "delivery_ratio": self.items_delivered / self.items_requested if self.items_requested else nan,

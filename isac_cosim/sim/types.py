@@ -12,9 +12,10 @@ in ``snapshot`` is there for the vehicle's own state and for upper-bound baselin
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -80,14 +81,17 @@ class KnownVehicles:
 
     @property
     def size(self) -> int:
+        """P, the number of (CAV, target) tracks."""
         return int(self.cav.size)
 
-    def take(self, sel: np.ndarray) -> "KnownVehicles":
+    def take(self, sel: np.ndarray) -> KnownVehicles:
+        """The tracks ``sel`` (a boolean mask (P,) or row indices), order kept."""
         return KnownVehicles(self.cav[sel], self.target_index[sel], self.x[sel], self.p[sel], self.length_m[sel],
                              self.width_m[sel], self.source[sel], self.age_s[sel])
 
     @classmethod
-    def empty(cls) -> "KnownVehicles":
+    def empty(cls) -> KnownVehicles:
+        """No tracks (P = 0)."""
         z, f = np.zeros(0, np.int64), np.zeros(0)
         return cls(z, z, np.zeros((0, 6)), np.zeros((0, 6, 6)), f, f, np.zeros(0, np.int8), f)
 
@@ -106,7 +110,9 @@ class Observers:
     speed_mps: np.ndarray
 
     @classmethod
-    def of(cls, snap: TrafficSnapshot, cav_rows: np.ndarray, heading_rel_rad: np.ndarray) -> "Observers":
+    def of(cls, snap: TrafficSnapshot, cav_rows: np.ndarray, heading_rel_rad: np.ndarray) -> Observers:
+        """The poses of the CAVs at snapshot rows ``cav_rows`` (n,); ``heading_rel_rad`` (n,) their heading
+        relative to the lane [rad], which gives the lane direction."""
         return cls(snap.pos_m[cav_rows, :2], snap.heading_rad[cav_rows] - heading_rel_rad,
                    snap.lateral_offset_m[cav_rows], snap.lane_width_m[cav_rows], snap.length_m[cav_rows],
                    snap.speed_mps[cav_rows])
@@ -209,8 +215,10 @@ class LongTermView:
     """``known`` in each CAV's lane frame (gaps, lane offsets, speeds along the lane)."""
     observers: Observers = field(default=None)  # type: ignore[assignment]
     """The CAVs' own poses (exact: a CAV knows itself)."""
-    vehicle_index: np.ndarray = field(default=None)  # type: ignore[assignment]
+    vehicle_index: np.ndarray = field(default=None)  # type: ignore[arg-type]
     """(V,) int64 stable index of every snapshot row (``KnownVehicles.target_index`` refers to it)."""
+    last_rate_bps: np.ndarray = field(default=None)  # type: ignore[arg-type]
+    """(V,) rate each vehicle got in the last short-term slot before τ (0 if none), snapshot rows."""
 
 
 @dataclass(frozen=True)
@@ -257,14 +265,14 @@ class ShortTermView:
     sensing_budget: int
     """How many HDVs the RUs can illuminate this slot at ``radio.sense_rus`` RUs each (an upper bound)."""
     config: Config
-    predict_u: Callable[[np.ndarray], np.ndarray] = field(repr=False, compare=False, default=None)
+    predict_u: Callable[[np.ndarray], np.ndarray] = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
     """rows (n,) → (R, n) direction cosines toward the vehicles' predicted positions, as the RSUs' trackers see
     them (CAVs: their broadcasts; HDVs: the network's track, MODEL 1/6). Computed on demand."""
 
-    age_fn: Callable[[], np.ndarray] = field(repr=False, compare=False, default=None)
+    age_fn: Callable[[], np.ndarray] = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
     """() → (n_cav, C) age of each CAV's information about each candidate now (inf if none)."""
 
-    predict_pos: Callable[[np.ndarray], np.ndarray] = field(repr=False, compare=False, default=None)
+    predict_pos: Callable[[np.ndarray], np.ndarray] = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
     """rows (n,) → (n, 3) antenna positions the RSUs' trackers predict for these vehicles now (what ``predict_u``
     steers at)."""
 
@@ -331,3 +339,12 @@ class Policy(Protocol):
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:
         """RU demand, weights and beams for this slot, given the requests."""
+
+
+@runtime_checkable
+class ReportsRunMetrics(Protocol):
+    """A policy that reports its own entries of a run's ``metrics.json`` (e.g. a learned policy: its base, its action
+    settings and the residual's activity, MODEL 14.6)."""
+
+    def run_metrics(self) -> dict:
+        """The policy's metrics of the run so far (JSON values)."""

@@ -9,7 +9,6 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from isac_cosim.env import parallel_env
-
 from scenario_paths import TINY, URBAN
 
 pytestmark = pytest.mark.sumo
@@ -174,12 +173,12 @@ def test_heuristic_cav_action_reproduces_the_base_controller():
     core = env.core
     for _ in range(3 * core.n_short):  # a few long-term slots, so that CAVs are bound and have leaders
         env.step({a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents})
-    bound = core._cav_slot >= 0
+    bound = core.agents.slot_of_view >= 0
     assert bound.any()
     action = core.heuristic_cav_action()
     assert np.all(np.abs(action) <= 1.0)
-    reference = core._base_controls
-    decoded = core._controls(core.view, action.astype(np.float64))
+    reference = core.agents.base_controls
+    decoded = core.agents.cav_command(core.view, action.astype(np.float64))
     dyn = core.config.traffic.dynamics
     u = np.clip(reference.u_mps2, dyn.accel_min_mps2, dyn.accel_max_mps2)
     alpha = np.clip(reference.alpha_rad, -dyn.steer_max_rad, dyn.steer_max_rad)
@@ -191,3 +190,37 @@ def test_heuristic_cav_action_reproduces_the_base_controller():
     residual.reset(seed=0)
     assert not residual.core.heuristic_cav_action().any()
     residual.close()
+
+
+def test_every_observation_lies_in_its_features_range_on_tiny():
+    """On tiny (base ``all``, so that the compact state and the RSUs' served lists fill; random actions, the steering
+    residual on), every CAV and RSU observation of every step is finite and inside the ranges of the feature table
+    (``env/features.py``), which are the observation spaces' bounds; the clipped features do reach into their
+    ranges."""
+    from agents.policy import make_base_policy
+    from isac_cosim.config import load_config
+    from isac_cosim.env.core import EnvCore
+    from isac_cosim.env.features import cav_layout, rsu_layout
+
+    cfg = load_config(None, ["time.duration_s=6", "time.warmup_s=8", "agents.base_policy=all",
+                             "agents.steer_residual=true"])
+    env = EnvCore(TINY, cfg, base_policy=make_base_policy(cfg))
+    cav, rsu = cav_layout(cfg.voi.n_slots, cfg.agents.n_candidates), rsu_layout()
+    rng = np.random.default_rng(0)
+    env.reset(4)
+    lay = env.layout
+    seen = {"cav": [], "rsu": []}
+    while not env.finished:
+        for group, obs, features in (("cav", env.cav_obs, cav), ("rsu", env.rsu_obs, rsu)):
+            assert np.isfinite(obs).all(), group
+            low, high = features.low(), features.high()
+            bad = np.flatnonzero(((obs < low) | (obs > high)).any(axis=0))
+            assert not bad.size, [features.names()[j] for j in bad]
+            seen[group].append(obs.copy())
+        env.step(rng.uniform(-1, 1, (lay.n_cav, 2)), rng.uniform(-1, 1, (lay.n_rsu, lay.rsu_act_dim)))
+    env.close()
+    obs = np.concatenate(seen["cav"])
+    names = cav.names()
+    for name in ("compact0_along", "cand0_voi", "leader_gap", "last_rate"):
+        assert np.any(obs[:, names.index(name)] != 0.0), name
+    assert np.any(np.concatenate(seen["rsu"])[:, rsu.names().index("served0_rus")] > 0.0)

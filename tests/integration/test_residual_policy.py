@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 import torch
 
+import two_worlds
 from agents.checkpoint import load_checkpoint, random_checkpoint
 from isac_cosim.config import load_config
 from isac_cosim.env.core import EnvCore
 from isac_cosim.runner import execute, prepare
-
 from scenario_paths import TINY
 
 torch.set_num_threads(1)
@@ -48,7 +48,7 @@ def _checkpoint(tmp_path, base: str, **kwargs) -> str:
     return str(random_checkpoint(tmp_path / f"{base}.pt", layout, agents=cfg.agents, **kwargs))
 
 
-def _base(cfg):  # noqa: ANN001, ANN202
+def _base(cfg):
     from agents.policy import make_base_policy
 
     return make_base_policy(cfg)
@@ -129,40 +129,93 @@ def test_an_adversarial_actor_that_always_pushes_is_held_by_the_shield(tmp_path)
         assert m["sumo_override_ratio"] < 0.01
 
 
+# ---------------------------------------------------------------------------------------------- one driver
+class _Commands:
+    """Records every long-term slot's executed controls."""
+
+    def __init__(self) -> None:
+        self.u: list[np.ndarray] = []
+        self.alpha: list[np.ndarray] = []
+
+    def on_long_slot(self, record) -> None:
+        self.u.append(np.asarray(record.controls.u_mps2, float).copy())
+        self.alpha.append(np.asarray(record.controls.alpha_rad, float).copy())
+
+    def on_short_slot(self, record) -> None:
+        pass
+
+
+def _same(a: dict, b: dict) -> dict:
+    """The entries of two metric dicts that differ (NaN equals NaN)."""
+    def eq(x, y) -> bool:
+        return x == y or (isinstance(x, float) and isinstance(y, float) and np.isnan(x) and np.isnan(y))
+    return {k: (a.get(k), b.get(k)) for k in set(a) | set(b) if not eq(a.get(k), b.get(k))}
+
+
+@pytest.mark.parametrize("base, sets", [("none", ()), ("ttc", ("agents.steer_residual=true",)),
+                                        ("all", ("agents.cav_action=direct",))])
+def test_a_checkpoint_as_a_plain_policy_drives_exactly_like_the_environment_core_driven_by_its_actors(
+        tmp_path, base, sets):
+    """Item 2 of issue 23: a checkpoint is a plain Policy of ``CoSimulation`` (``env/policy.py``). Against the
+    environment core stepped with the checkpoint's actions on its observations (how ``isac-cosim run`` drove it
+    before), a randomly initialised checkpoint gives the same commands in every long-term slot, the same run summary
+    and the same residual activity."""
+    from agents.policy import make_policy
+    from isac_cosim.sim.loop import CoSimulation
+    from isac_cosim.traffic.setup import make_backend
+
+    cfg = load_config(None, ["time.warmup_s=8", "recording.enabled=false", f"agents.base_policy={base}", *sets])
+    layout = EnvCore(TINY, cfg, base_policy=_base(cfg), duration_s=4.0).layout
+    path = random_checkpoint(tmp_path / "r.pt", layout, seed=5, agents=cfg.agents)
+    ckpt = load_checkpoint(path)
+    run = prepare(TINY, load_config(None, ["time.warmup_s=8", "recording.enabled=false"]), policy=f"ckpt:{path}",
+                  duration_s=4.0)
+    meaning = ckpt.apply_action_mode(run.config)
+    env_cmds = _Commands()
+    core = EnvCore(TINY, meaning, route_files=[str(p) for p in run.scenario.route_files], duration_s=4.0,
+                   observers=[env_cmds], base_policy=_base(meaning))
+    core.reset(run.config.seed)
+    while not core.finished:
+        core.step(*ckpt.act(core.cav_obs, core.rsu_obs))
+    want, want_activity = core.sim.summary(), core.activity.summary()
+    core.close()
+    policy = make_policy(run.policy_name, run.config, run=run)
+    cmds = _Commands()
+    backend = make_backend(run)
+    try:
+        sim = CoSimulation(backend, run.rsus, run.config, policy, [cmds], run.scenario.road_map)
+        got = sim.run(run.duration_s)
+    finally:
+        backend.close()
+    assert len(cmds.u) == len(env_cmds.u) > 0
+    for a, b in zip(env_cmds.u + env_cmds.alpha, cmds.u + cmds.alpha):
+        np.testing.assert_array_equal(a, b)
+    assert not _same(want, got), _same(want, got)
+    metrics = policy.run_metrics()
+    assert {k: metrics[k] for k in want_activity} == want_activity
+    assert (want_activity["residual_decisions"] > 0) == (meaning.agents.cav_action == "residual")
+    assert metrics["policy_base"] == base and metrics["clipped_actions"] == core.clipped_total == 0
+
+
 # ---------------------------------------------------------------------------------------------- two worlds
-def _fake_world(hidden_speed_mps: float):
-    from isac_cosim.traffic.fake import FakeVehicle
-
-    return [FakeVehicle("cav", True, x_m=0.0, lane=0, speed_mps=10.0),
-            FakeVehicle("truck", False, x_m=20.0, lane=0, speed_mps=10.0, length_m=16.0, width_m=2.6,
-                        speed_profile=lambda t: 10.0 - 0.5 * np.sin(t)),
-            FakeVehicle("hidden", False, x_m=50.0, lane=0, speed_mps=hidden_speed_mps,
-                        speed_profile=lambda t, v=hidden_speed_mps: v + 2.0 * np.sin(3.0 * t)),
-            FakeVehicle("side", False, x_m=25.0, lane=1, speed_mps=10.0, speed_profile=lambda t: 10.0 + np.sin(t)),
-            FakeVehicle("cav_b", True, x_m=-130.0, lane=1, speed_mps=11.0)]
-
-
 class _FakeEnv(EnvCore):
     """The environment core over ``traffic/fake.py`` (straight lanes, no road map), one RSU."""
 
-    def __init__(self, hidden_speed_mps: float, config, base, world=None, duration_s: float = 2.5) -> None:  # noqa
-        from isac_cosim.traffic.rsus import RsuSite
-
+    def __init__(self, hidden_speed_mps: float, config, base, world=None, duration_s: float = 2.5) -> None:
         super().__init__(TINY, config, base_policy=base, n_cav_slots=4, duration_s=duration_s)
         self.hidden_speed_mps = hidden_speed_mps
         self.world = world
-        self.run = replace(self.run, rsus=[RsuSite("rsu_0", np.array([-80.0, 10.0, 15.0]), np.array([1.0, 0.0, 0.0]),
-                                                   "test")])
+        self.run = replace(self.run, rsus=list(two_worlds.RSU))
         self.layout = replace(self.layout, n_rsu=1)
         self.rsu_obs = np.zeros((1, self.layout.rsu_obs_dim), np.float32)
 
-    def _make_backend(self, run):  # noqa: ANN001, ANN202
+    def _make_backend(self, run):
         from isac_cosim.traffic.fake import FakeBackend
 
-        world = self.world() if self.world is not None else _fake_world(self.hidden_speed_mps)
-        return FakeBackend(world, road_m=10_000, n_lanes=3)
+        vehicles = self.world() if self.world is not None else two_worlds.world(self.hidden_speed_mps)
+        return FakeBackend(vehicles, road_m=10_000, n_lanes=3)
 
-    def _road_map(self):  # noqa: ANN202
+    def _road_map(self):
         return None
 
 
@@ -172,15 +225,7 @@ def test_no_ground_truth_reaches_the_checkpoint_observations_or_its_executed_com
     ``tests/sim/test_no_ground_truth.py``): a randomly initialised checkpoint on its base sees the same observations
     and executes the same commands (shield and residual included), slot after slot; the hidden car's speed does
     differ."""
-    from isac_cosim.sim.selection import Selection
-
-    init = Selection.__init__
-
-    def limited(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
-        init(self, *args, **kwargs)
-        self.coverage_m = min(self.coverage_m, 128.5)
-
-    monkeypatch.setattr(Selection, "__init__", limited)
+    two_worlds.limit_coverage(monkeypatch)
     cfg = load_config(None, ["radio.n_resource_units=16", "radio.cluster_size=1", f"agents.base_policy={base}",
                              "time.warmup_s=0"])
     runs = []
@@ -204,6 +249,50 @@ def test_no_ground_truth_reaches_the_checkpoint_observations_or_its_executed_com
     (a, va, act_a), (b, vb, _) = runs
     assert abs(va - vb) > 3.0, "the two worlds do differ"
     assert act_a["residual_mean_abs_mps2"] > 0.0, "the random actor did act"
+    assert len(a) == len(b)
+    for xa, xb in zip(a, b):
+        np.testing.assert_array_equal(xa, xb)
+
+
+@pytest.mark.parametrize("base", ["none", "ttc"])
+def test_no_ground_truth_reaches_the_checkpoint_as_a_plain_policy(tmp_path, monkeypatch, base):
+    """The two worlds above, with the checkpoint as a plain policy of ``CoSimulation`` (how ``isac-cosim run`` drives
+    it): the same CAV and RSU observations and the same executed commands, slot after slot."""
+    from agents.checkpoint import CheckpointPolicy
+    from isac_cosim.sim.loop import CoSimulation
+    from isac_cosim.traffic.fake import FakeBackend
+
+    two_worlds.limit_coverage(monkeypatch)
+    cfg = load_config(None, ["radio.n_resource_units=16", "radio.cluster_size=1", f"agents.base_policy={base}",
+                             "time.warmup_s=0"])
+    rsus = list(two_worlds.RSU)
+    layout = replace(_FakeEnv(0.0, cfg, _base(cfg)).layout, n_rsu=1)
+    ckpt = load_checkpoint(random_checkpoint(tmp_path / "r.pt", layout, seed=3, agents=cfg.agents))
+
+    class Trace:
+        def __init__(self, policy) -> None:
+            self.policy, self.items = policy, []
+
+        def on_long_slot(self, record) -> None:
+            st = self.policy.agents
+            self.items += [st.cav_obs.copy(), st.cav_executed.copy(), np.asarray(record.controls.u_mps2).copy()]
+
+        def on_short_slot(self, record) -> None:
+            self.items.append(self.policy.agents.rsu_obs.copy())
+            self.served = getattr(self, "served", 0) + int(self.policy.agents.rsu_obs[0, 0] == 1.0)
+
+    runs = []
+    for hidden in (8.0, 14.0):
+        policy = CheckpointPolicy(ckpt, _base(cfg), cfg, 4)
+        trace = Trace(policy)
+        sim = CoSimulation(FakeBackend(two_worlds.world(hidden), road_m=10_000, n_lanes=3), rsus, cfg, policy, [trace])
+        sim.run(2.5)
+        hid = int(np.flatnonzero(sim.snapshot.ids == "hidden")[0])
+        runs.append((trace.items, sim.snapshot.speed_mps[hid], policy.run_metrics(), trace.served))
+    (a, va, act_a, served), (b, vb, _, _) = runs
+    assert abs(va - vb) > 3.0, "the two worlds do differ"
+    assert act_a["residual_mean_abs_mps2"] > 0.0, "the random actor did act"
+    assert served > 0 or base == "none", "with requests (ttc), the RSU observed the vehicles it served"
     assert len(a) == len(b)
     for xa, xb in zip(a, b):
         np.testing.assert_array_equal(xa, xb)

@@ -17,30 +17,14 @@ from agents.baselines import BASELINES
 from isac_cosim.config import load_config
 from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
-from isac_cosim.traffic.rsus import RsuSite
-
-RSU = [RsuSite("rsu_0", np.array([-80.0, 10.0, 15.0]), np.array([1.0, 0.0, 0.0]), "test")]
-
-
-def world(hidden_speed_mps: float) -> list[FakeVehicle]:
-    """A CAV behind a 16 m truck; the 'hidden' car drives ahead of the truck in the same lane, where the truck covers
-    it from the CAV's sensors, and beyond the RSU's coverage (128 m), so the network cannot sense it either. The
-    truck and the other HDVs follow scripted speeds (they do not react to the hidden car); the hidden car is 14 m
-    ahead of the truck, slower (8 m/s) in one world and faster (14 m/s) in the other."""
-    return [FakeVehicle("cav", True, x_m=0.0, lane=0, speed_mps=10.0),
-            FakeVehicle("truck", False, x_m=20.0, lane=0, speed_mps=10.0, length_m=16.0, width_m=2.6,
-                        speed_profile=lambda t: 10.0 - 0.5 * np.sin(t)),
-            FakeVehicle("hidden", False, x_m=50.0, lane=0, speed_mps=hidden_speed_mps,
-                        speed_profile=lambda t, v=hidden_speed_mps: v + 2.0 * np.sin(3.0 * t)),
-            FakeVehicle("side", False, x_m=25.0, lane=1, speed_mps=10.0, speed_profile=lambda t: 10.0 + np.sin(t)),
-            FakeVehicle("cav_b", True, x_m=-130.0, lane=1, speed_mps=11.0)]
+from two_worlds import COVERAGE_M, RSU, world
 
 
 def decisions(policy: str, hidden_speed_mps: float, slots: int = 25) -> list:
     cfg = load_config(None, ["radio.n_resource_units=16", "radio.cluster_size=1"])
     pol = BASELINES[policy](cfg)
     sim = CoSimulation(FakeBackend(world(hidden_speed_mps), road_m=10_000, n_lanes=3), RSU, cfg, pol)
-    sim.selection.coverage_m = min(sim.selection.coverage_m, 128.5)
+    sim.selection.coverage_m = min(sim.selection.coverage_m, COVERAGE_M)
     sim.start()
     out = []
     for _ in range(slots):
