@@ -6,13 +6,22 @@
 * :class:`DeferredSignals`: SIGINT and SIGTERM are held while the block runs and delivered right after it, so
   the ``KeyboardInterrupt`` cannot land in the middle of a write (e.g. inside the mcap ``Writer``, leaving a torn
   record in its open chunk). Costs two ``pthread_sigmask`` calls per block.
+* :class:`StopFlag`: SIGINT and SIGTERM only set a flag, which a loop checks where stopping is safe (the trainer,
+  after each iteration); a second SIGINT interrupts at once.
+* :func:`ignore_interrupt`: a worker process ignores SIGINT (Ctrl-C reaches the whole process group; the parent
+  stops its workers).
 """
 
 from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Callable
 from types import FrameType
+from typing import Any
+
+_Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
+"""What ``signal.signal`` installs and returns: a callable, ``SIG_DFL``/``SIG_IGN``, or None (not set from Python)."""
 
 DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 """The signals :class:`DeferredSignals` holds."""
@@ -33,7 +42,7 @@ class SigtermAsInterrupt:
     __slots__ = ("_old",)
 
     def __init__(self) -> None:
-        self._old: object = None
+        self._old: _Handler = None
 
     def __enter__(self) -> SigtermAsInterrupt:
         if threading.current_thread() is threading.main_thread() and \
@@ -41,16 +50,20 @@ class SigtermAsInterrupt:
             self._old = signal.signal(signal.SIGTERM, raise_interrupt)
         return self
 
-    def __exit__(self, *exc: object) -> bool:
+    def __exit__(self, *exc: object) -> None:
         if self._old is not None:
             signal.signal(signal.SIGTERM, self._old)
             self._old = None
-        return False
 
 
 class DeferredSignals:
     """Context manager: SIGINT and SIGTERM are blocked for the calling thread inside the block (POSIX
-    ``pthread_sigmask``) and delivered when it ends. A no-op where the platform has no signal masks."""
+    ``pthread_sigmask``) and delivered when it ends. A no-op where the platform has no signal masks.
+
+    The mask is per thread: a process-directed signal (``kill PID``, Ctrl-C) may be taken by another thread of the
+    process that does not block it (a BLAS or torch worker thread), and Python then runs its handler in the main
+    thread at once, inside the block. The recorder's processes keep one BLAS thread (``threads.pin_threads``), which
+    leaves no such thread in the common case; the guarantee is not absolute."""
 
     __slots__ = ("_old",)
     enabled = hasattr(signal, "pthread_sigmask")
@@ -58,10 +71,45 @@ class DeferredSignals:
     def __enter__(self) -> None:
         self._old = signal.pthread_sigmask(signal.SIG_BLOCK, DEFERRED_SIGNALS) if self.enabled else None
 
-    def __exit__(self, *exc: object) -> bool:
+    def __exit__(self, *exc: object) -> None:
         if self._old is not None:
             signal.pthread_sigmask(signal.SIG_SETMASK, self._old)
-        return False
 
 
-__all__ = ["DEFERRED_SIGNALS", "DeferredSignals", "SigtermAsInterrupt", "raise_interrupt"]
+class StopFlag:
+    """Context manager: inside the block SIGINT and SIGTERM set :attr:`reason` (the signal's name, e.g.
+    ``"SIGTERM"``) instead of interrupting; a second SIGINT raises ``KeyboardInterrupt``. The old handlers are
+    restored after. Outside the main thread (no handlers can be set there) the flag stays None."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._old: dict[int, _Handler] = {}
+
+    def __enter__(self) -> StopFlag:
+        for sig in self.SIGNALS:
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread
+                pass
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.reason is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.reason = signal.Signals(signum).name
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+
+
+def ignore_interrupt() -> None:
+    """Ignore SIGINT in this process: a worker, which its parent stops (Ctrl-C reaches the whole process group)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+__all__ = ["DEFERRED_SIGNALS", "DeferredSignals", "SigtermAsInterrupt", "StopFlag", "ignore_interrupt",
+           "raise_interrupt"]

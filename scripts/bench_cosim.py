@@ -29,16 +29,16 @@ overhead is the median of the per-pair ratios. Goals (issue 4/5): real-time fact
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from isac_cosim.testing import bench
+from isac_cosim.threads import pin_threads
+
+pin_threads()
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "sumo_scenarios" / "urban_4lane"
@@ -126,13 +126,12 @@ def median_of(fn, repeats: int) -> tuple[float, list]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="the tiny scenario only, 5 s runs after a 2 s warm-up, one "
-                    "repeat, no scaling runs (a smoke test of the script for CI; its figures mean nothing)")
+    ap = bench.parser(__doc__, "the tiny scenario only, 5 s runs after a 2 s warm-up, one repeat, no scaling runs (a "
+                      "smoke test of the script for CI; its figures mean nothing)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per timing; the median is reported (default 3)")
+    bench.add_repeats(ap, "runs per timing; the median is reported (default 3)")
     ap.add_argument("--no-scaling", action="store_true", help="skip the V = 100 / 1000 runs")
-    ap.add_argument("--json", help="write the results here")
+    bench.add_json(ap)
     ap.add_argument("--compare-policies", metavar="A,B,...", help="only time the co-simulation at V ≈ 300 with each "
                     "of these policies, in rounds, and compare their components (module docstring)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -205,8 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         result["scaling"] = scaling
         result["scaling_at_most_linear"] = scaling[2]["cost_ratio_to_V300"] <= scaling[2]["vehicle_ratio_to_V300"]
     _print(result)
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    bench.write_json(args.json, result)
     return 0
 
 
@@ -249,8 +247,7 @@ def compare_policies(policies: list[str], warmup_s: float, duration: float, repe
               f"{r['voi_ratio_to_reference']:.2f}); VoI + policy {r['voi_and_policy_ms']:.1f} ms (× "
               f"{r['voi_and_policy_ratio_to_reference']:.2f}); "
               + ", ".join(f"{k} {v:.1f}" for k, v in r["components_ms"].items()))
-    if json_out:
-        Path(json_out).write_text(json.dumps(out, indent=2))
+    bench.write_json(json_out, out)
     return 0
 
 

@@ -22,15 +22,15 @@ Goals (issue 6): raw env ≤ 1.3× and TorchRL ≤ 2× the co-simulation, per si
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from isac_cosim.testing import bench
+from isac_cosim.threads import pin_threads
+
+pin_threads()
 
 import numpy as np  # noqa: E402
 
@@ -43,25 +43,6 @@ def config(warmup_s: float, duration_s: float):
 
     return load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}",
                                              "agents.base_policy=random"])
-
-
-def time_cosim(cfg, seconds: float, repeats: int) -> list[float]:
-    from agents.policy import make_policy
-    from isac_cosim import runner
-    from isac_cosim.sim.loop import CoSimulation
-
-    run = runner.prepare(SCEN / "urban_4lane.sumocfg", cfg, policy="random")
-    backend = runner.make_backend(run)
-    sim = CoSimulation(backend, run.rsus, cfg, make_policy("random", cfg), road_map=run.scenario.road_map)
-    sim.start()
-    sim.run(seconds)  # the env paths discard their first window too
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sim.run(sim.sim_seconds + seconds)
-        out.append((time.perf_counter() - t0) / seconds)
-    backend.close()
-    return out
 
 
 def _actions(env, rng: np.random.Generator, heuristic: bool) -> dict[str, np.ndarray]:
@@ -127,14 +108,13 @@ def time_torchrl(cfg, seconds: float, repeats: int) -> list[float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="short warm-up and windows (CI smoke)")
+    ap = bench.parser(__doc__, "short warm-up and windows (CI smoke)")
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per window (default 5)")
-    ap.add_argument("--repeats", type=int, default=3, help="windows per path; the median is reported (default 3)")
+    bench.add_repeats(ap, "windows per path; the median is reported (default 3)")
     ap.add_argument("--rounds", type=int, default=3,
                     help="rounds of all paths in turn (fresh SUMO each); ratios are per round, then the median "
                          "(robust to this VM's drift; default 3)")
-    ap.add_argument("--json", help="write the results here")
+    bench.add_json(ap)
     args = ap.parse_args(argv)
     import torch
 
@@ -146,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     per_round: dict[str, list[float]] = {p: [] for p in paths}
     n_agents = 0
     for k in range(rounds):
-        per_round["cosim"].append(statistics.median(time_cosim(cfg, seconds, repeats)))
+        per_round["cosim"].append(statistics.median(bench.cosim_window_s(SCEN / "urban_4lane.sumocfg", cfg, seconds,
+                                                                          repeats)))
         pz, n_agents = time_pettingzoo(cfg, seconds, repeats)
         per_round["pettingzoo"].append(statistics.median(pz))
         per_round["torchrl"].append(statistics.median(time_torchrl(cfg, seconds, repeats)))
@@ -160,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         result[f"{p}_ms_per_sim_s_rounds"] = [v * 1e3 for v in per_round[p]]
     for p in paths[1:]:
         name = p.replace("_actions", "") + "_ratio" if p != "pettingzoo_random_actions" else "pettingzoo_random_ratio"
-        result[name] = statistics.median(a / c for a, c in zip(per_round[p], per_round["cosim"]))
+        result[name] = bench.median_ratio(per_round[p], per_round["cosim"])
     result["goals"] = {"pettingzoo_ratio_max": 1.3, "torchrl_ratio_max": 2.0}
     print(f"agents (CAV slots + RSUs): {n_agents}; wall ms per simulated second (median over {rounds} rounds of the "
           f"median of {repeats} windows); ratio = median of the per-round ratios")
@@ -171,8 +152,7 @@ def main(argv: list[str] | None = None) -> int:
           "  (goal ≤ 2)")
     print(f"  PettingZoo, random (u,α) {result['pettingzoo_random_actions_ms_per_sim_s']:8.1f}   × "
           f"{result['pettingzoo_random_ratio']:.2f}  (different traffic; reference only)")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    bench.write_json(args.json, result)
     return 0
 
 

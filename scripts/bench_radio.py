@@ -11,7 +11,7 @@ inputs and in the same run:
 
 and checks that the two implementations agree (max relative difference over all outcome arrays).
 
-    OPENBLAS_NUM_THREADS=1 python scripts/bench_radio.py [--quick] [--json OUT] [--ks 64,256,1024]
+    python scripts/bench_radio.py [--quick] [--json OUT] [--ks 64,256,1024]
 
 FLOP estimate: the floating-point operations the vectorised slot performs, counted per array element and
 stage (geometry R·V, beam responses and SINR A·R with A active (vehicle, RU) entries, sensing P pairs); the
@@ -22,17 +22,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from isac_cosim.config import RadioConfig
 from isac_cosim.radio import SlotGeometry, angle_mrt, evaluate_slot, make_scheduler, pair_geometry, serving_clusters
+from isac_cosim.testing import bench
 from isac_cosim.testing.radio_reference import reference_slot
+from isac_cosim.threads import pin_threads
 
 N_RSUS = 4
 N_VEHICLES = 300
@@ -56,17 +55,6 @@ def scenario(n_ru: int, seed: int = 0) -> dict:
     steer = pair_geometry(geom).u + 1e-3 * rng.standard_normal((N_RSUS, N_VEHICLES))
     return dict(rsu=rsu, axis=axis, pos=pos, vel=vel, is_cav=is_cav, steer=np.clip(steer, -1.0, 1.0),
                 clusters=serving_clusters(rsu, pos, CLUSTER_SIZE), demand=np.full(N_VEHICLES, max(1, n_ru // 32)))
-
-
-def timed(fn, repeats: int) -> tuple[float, object]:
-    """Median wall time [ms] of ``fn()`` over ``repeats`` calls (after one warm-up) and its last result."""
-    out = fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times), out
 
 
 def max_rel_diff(a: object, b: object) -> float:
@@ -105,7 +93,7 @@ def run_case(n_ru: int, repeats: int, ref_repeats: int) -> dict:
     cfg = RadioConfig(n_resource_units=n_ru, n_antennas=N_ANTENNAS, cluster_size=CLUSTER_SIZE)
     s = scenario(n_ru)
     scheduler = make_scheduler(cfg.scheduler, cfg.ru_pattern)
-    alloc_ms, alloc = timed(lambda: scheduler.schedule(s["demand"], s["clusters"], N_RSUS, n_ru), repeats)
+    alloc_ms, alloc = bench.median_ms(lambda: scheduler.schedule(s["demand"], s["clusters"], N_RSUS, n_ru), repeats)
 
     rng = np.random.default_rng(7)
 
@@ -117,8 +105,8 @@ def run_case(n_ru: int, repeats: int, ref_repeats: int) -> dict:
         geom = SlotGeometry(s["rsu"], s["axis"], s["pos"], s["vel"], s["is_cav"])
         return reference_slot(geom, angle_mrt(s["steer"]), alloc, cfg, np.random.default_rng(7))
 
-    slot_ms, _ = timed(slot, repeats)
-    ref_ms, ref = timed(reference, ref_repeats)
+    slot_ms, _ = bench.median_ms(slot, repeats)
+    ref_ms, ref = bench.median_ms(reference, ref_repeats)
     rng = np.random.default_rng(7)
     out = slot()
     flops = flop_estimate(N_RSUS, N_VEHICLES, int(alloc.rho.sum()), int(out.pair_rsu.size))
@@ -135,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="write the results as JSON to this file")
     parser.add_argument("--ks", default="64,256,1024", help="comma-separated K values (default 64,256,1024)")
     args = parser.parse_args(argv)
+    pin_threads()
     repeats, ref_repeats = (5, 1) if args.quick else (1000, 9)
     cases = [run_case(int(k), repeats, ref_repeats) for k in args.ks.split(",")]
     header = (f"{'K':>5} {'slot ms':>9} {'alloc ms':>9} {'ref ms':>9} {'speedup':>8} {'max rel diff':>13} "
@@ -145,8 +134,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{c['reference_slot_ms_median']:>9.1f} {c['speedup']:>8.0f} {c['max_rel_diff']:>13.2e} "
               f"{c['active_entries']:>8} {c['sensed_pairs']:>6} {c['flops_per_slot'] / 1e3:>7.0f} "
               f"{c['gflops_achieved']:>8.3f}")
-    if args.json:
-        args.json.write_text(json.dumps({"cases": cases}, indent=2) + "\n")
+    bench.write_json(args.json, {"cases": cases}, end="\n")
     return 0
 
 

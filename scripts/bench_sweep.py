@@ -14,8 +14,6 @@ without the sweep machinery): what two processes of this workload can gain on th
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import statistics
 import sys
@@ -23,7 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from isac_cosim.testing import bench
+from isac_cosim.threads import pin_threads
+
+pin_threads()
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "sumo_scenarios" / "tiny" / "tiny.sumocfg"
@@ -77,11 +78,10 @@ def run_once(data: dict, workers: int, tmp: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="4 points of 2 s, one round (CI smoke)")
-    ap.add_argument("--repeats", type=int, default=3, help="rounds (default 3)")
+    ap = bench.parser(__doc__, "4 points of 2 s, one round (CI smoke)")
+    bench.add_repeats(ap, "rounds (default 3)")
     ap.add_argument("--points-duration", type=float, default=10.0, help="simulated seconds per point (default 10)")
-    ap.add_argument("--json", help="write the results here")
+    bench.add_json(ap)
     args = ap.parse_args(argv)
     data = grid(2.0, [8], 2) if args.quick else grid(args.points_duration, [8, 16, 32], 2)
     repeats = 1 if args.quick else args.repeats
@@ -117,8 +117,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{result['plain_run_parallelism_median']:.2f}, two spinning processes: × "
           f"{result['spin_parallelism_median']:.2f}; load averages: "
           + ", ".join(f"{v:.2f}" for v in result["load_before_runs"]))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    bench.write_json(args.json, result)
     return 0
 
 

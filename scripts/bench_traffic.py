@@ -9,15 +9,15 @@ vehicles a step (snapshot plus CAV actuation) costs at most 2.5× the bare ``sim
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from isac_cosim.testing import bench
+from isac_cosim.threads import pin_threads
+
+pin_threads()
 
 import numpy as np  # noqa: E402
 
@@ -26,11 +26,10 @@ URBAN = REPO / "sumo_scenarios" / "urban_4lane" / "urban_4lane.sumocfg"
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="fewer steps and a shorter warm-up (CI smoke)")
+    ap = bench.parser(__doc__, "fewer steps and a shorter warm-up (CI smoke)")
     ap.add_argument("--steps", type=int, default=600, help="timed steps per loop (default 600)")
     ap.add_argument("--warmup", type=float, default=150.0, help="simulated seconds before timing (default 150)")
-    ap.add_argument("--json", help="write the results here")
+    bench.add_json(ap)
     args = ap.parse_args(argv)
     steps, warm = (60, 30.0) if args.quick else (args.steps, args.warmup)
 
@@ -81,8 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bare simulationStep                 {bare_ms:7.3f} ms (median of {steps})")
     print(f"step + snapshot + CAV actuation     {full_ms:7.3f} ms (median of {steps})")
     print(f"ratio                               {result['ratio']:7.2f}  (goal ≤ 2.5)")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    bench.write_json(args.json, result)
     return 0
 
 

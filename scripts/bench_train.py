@@ -28,15 +28,15 @@
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from isac_cosim.testing import bench
+from isac_cosim.threads import pin_threads
+
+pin_threads()
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
@@ -58,32 +58,12 @@ def scenario(quick: bool) -> Path:
 
 
 # ---------------------------------------------------------------------------------------------- 1. environment
-def time_cosim(quick: bool, cfg, seconds: float, repeats: int) -> list[float]:
-    from agents.policy import make_policy
-    from isac_cosim import runner
-    from isac_cosim.sim.loop import CoSimulation
-
-    run = runner.prepare(scenario(quick), cfg, policy="random")
-    backend = runner.make_backend(run)
-    sim = CoSimulation(backend, run.rsus, cfg, make_policy("random", cfg), road_map=run.scenario.road_map)
-    sim.start()
-    sim.run(seconds)
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sim.run(sim.sim_seconds + seconds)
-        out.append((time.perf_counter() - t0) / seconds)
-    backend.close()
-    return out
-
-
 def time_training_path(quick: bool, cfg, seconds: float, repeats: int) -> tuple[list[float], list[float], int]:
     """(training-path s per simulated second, policy forward s per simulated second, agents)."""
     from agents.maddpg import AgentLayout, Maddpg, TransitionBuilder
+    from agents.policy import make_base_policy
     from agents.training.envpool import EnvPool
     from isac_cosim.env.core import EnvCore
-
-    from agents.policy import make_base_policy
 
     probe = EnvCore(scenario(quick), cfg, base_policy=make_base_policy(cfg))
     lay = probe.layout
@@ -236,8 +216,7 @@ def bench_updates(ns: list[int], seconds: float, rounds: int, equal_samples: boo
             theirs.append(rate(rec, seconds))
         row = {"ours_cav_updates_per_s": statistics.median(cav), "ours_round_updates_per_s": statistics.median(full),
                "recipe_updates_per_s": statistics.median(theirs),
-               "ratio_cav": statistics.median(a / b for a, b in zip(cav, theirs)),
-               "ratio_round": statistics.median(a / b for a, b in zip(full, theirs)),
+               "ratio_cav": bench.median_ratio(cav, theirs), "ratio_round": bench.median_ratio(full, theirs),
                "critic_inputs_ours": ours.learners["cav_long"].critic_in_features,
                "critic_inputs_recipe": n * (d["cav_obs_dim"] + d["cav_act_dim"])}
         if equal_samples:
@@ -278,13 +257,12 @@ def bench_memory() -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="tiny scenario, short windows (CI smoke)")
+    ap = bench.parser(__doc__, "tiny scenario, short windows (CI smoke)")
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per environment window")
-    ap.add_argument("--repeats", type=int, default=3, help="environment windows per round (median)")
+    bench.add_repeats(ap, "environment windows per round (median)")
     ap.add_argument("--rounds", type=int, default=3, help="rounds of each comparison; ratios are per round, then "
                     "the median")
-    ap.add_argument("--json", help="write the results here")
+    bench.add_json(ap)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     import logging
@@ -299,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     per_round: dict[str, list[float]] = {"cosim": [], "train_env": [], "policy": []}
     agents = 0
     for k in range(rounds):
-        per_round["cosim"].append(statistics.median(time_cosim(quick, cfg, seconds, repeats)))
+        per_round["cosim"].append(statistics.median(bench.cosim_window_s(scenario(quick), cfg, seconds, repeats)))
         env_t, act_t, agents = time_training_path(quick, cfg, seconds, repeats)
         per_round["train_env"].append(statistics.median(env_t))
         per_round["policy"].append(statistics.median(act_t))
@@ -313,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     env["cosim_steps_per_s"] = slots / (env["cosim_ms_per_sim_s"] / 1e3)
     env["train_env_steps_per_s"] = slots / (env["train_env_ms_per_sim_s"] / 1e3)
     env["train_with_policy_steps_per_s"] = slots / ((env["train_env_ms_per_sim_s"] + env["policy_ms_per_sim_s"]) / 1e3)
-    env["ratio_train_env"] = statistics.median(c / t for c, t in zip(per_round["cosim"], per_round["train_env"]))
+    env["ratio_train_env"] = bench.median_ratio(per_round["cosim"], per_round["train_env"])
     env["ratio_train_with_policy"] = statistics.median(
         c / (t + p) for c, t, p in zip(per_round["cosim"], per_round["train_env"], per_round["policy"]))
     result["env"] = env
@@ -324,8 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     result["updates"] = bench_updates(ns, 0.2 if quick else 3.0, 1 if quick else args.rounds, equal_samples=not quick)
     result["memory"] = bench_memory()
     result["goals"] = {"ratio_train_env_min": 0.8, "update_ratio_at_100_min": 1.0}
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    bench.write_json(args.json, result)
     return 0
 
 

@@ -17,15 +17,15 @@ the same windows (its heavy tail is why it was replaced).
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from isac_cosim.testing import bench
+from isac_cosim.threads import pin_threads
+
+pin_threads()
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "sumo_scenarios" / "urban_4lane"
@@ -36,11 +36,11 @@ def record_windows(duration_s: float, warmup_s: float, seed: int) -> tuple[list,
     (P, F, D), bits (P,), bound (P,))], the run summary, the ms per simulated second of the loop's components)."""
     import numpy as np
 
+    from agents.policy import make_policy
     from isac_cosim import runner
     from isac_cosim.config import load_config
     from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.voi import tracker as tracker_module
-    from agents.policy import make_policy
 
     cfg = load_config(SCEN / "paper.yaml", [f"time.warmup_s={warmup_s}", f"seed={seed}"])
     run = runner.prepare(SCEN / "urban_4lane.sumocfg", cfg, None, "voi", duration_s)
@@ -51,11 +51,11 @@ def record_windows(duration_s: float, warmup_s: float, seed: int) -> tuple[list,
     original_scatter, original_plugin = tracker_module.window_scatter, tracker_module.plugin_voi
     pending: dict = {}
 
-    def scatter(samples, valid=None):  # noqa: ANN001, ANN202
+    def scatter(samples, valid=None):
         pending["samples"] = np.array(samples)
         return original_scatter(samples, valid)
 
-    def plugin(n, scat, own_dim, cand_dim, floor, method="mi"):  # noqa: ANN001, ANN202
+    def plugin(n, scat, own_dim, cand_dim, floor, method="mi"):
         bits, stderr, bound = original_plugin(n, scat, own_dim, cand_dim, floor, method)
         if pending.get("tracker") is short:
             batches.append((own_dim, cand_dim, np.asarray(floor, float), pending["samples"], bits, bound))
@@ -63,7 +63,7 @@ def record_windows(duration_s: float, warmup_s: float, seed: int) -> tuple[list,
 
     original_scores = type(short).scores
 
-    def scores(self, keys, *, refresh=True):  # noqa: ANN001, ANN202
+    def scores(self, keys, *, refresh=True):
         pending["tracker"] = self
         return original_scores(self, keys, refresh=refresh)
 
@@ -81,12 +81,12 @@ def record_windows(duration_s: float, warmup_s: float, seed: int) -> tuple[list,
     return batches, summary, ms
 
 
-def split(own_dim: int, cand_dim: int, samples):  # noqa: ANN001, ANN201
+def split(own_dim: int, cand_dim: int, samples):
     return (samples[:, :, own_dim + cand_dim:], samples[:, :, :own_dim],
             samples[:, :, own_dim:own_dim + cand_dim])
 
 
-def time_estimators(batches: list, repeats: int) -> tuple[list[float], list[float], "object"]:
+def time_estimators(batches: list, repeats: int) -> tuple[list[float], list[float], object]:
     """Seconds per round over every batch for (new, old), alternating; and the old estimator's estimates."""
     import numpy as np
 
@@ -111,13 +111,12 @@ def time_estimators(batches: list, repeats: int) -> tuple[list[float], list[floa
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--quick", action="store_true", help="5 s after a 30 s warm-up, one repeat (CI smoke)")
+    p = bench.parser(__doc__, "5 s after a 30 s warm-up, one repeat (CI smoke)")
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds after the warm-up (default 60)")
     p.add_argument("--warmup", type=float, default=120.0, help="warm-up seconds (default 120)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--repeats", type=int, default=3, help="timing rounds per estimator; the median is reported")
-    p.add_argument("--json", help="write the results here")
+    bench.add_repeats(p, "timing rounds per estimator; the median is reported")
+    bench.add_json(p)
     args = p.parse_args(argv)
     if args.quick:
         args.duration, args.warmup, args.repeats = 5.0, 30.0, 1
@@ -159,8 +158,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{result['estimate_at_or_below_its_bound']}")
     print("  hold-out on the same windows [bit]  median {:.3g}, p90 {:.3g}, p99 {:.3g}, max {:.3g}".format(*old_q))
     print(f"  VoI share of the loop: {ms.get('voi', float('nan')):.1f} of {sum(ms.values()):.1f} ms per simulated s")
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    bench.write_json(args.json, result)
     return 0
 
 

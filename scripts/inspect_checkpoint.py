@@ -12,9 +12,10 @@ head whose share is 1 is saturated; a head whose standard deviation is ~0 ignore
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
+
+from isac_cosim.threads import pin_threads
 
 REPO = Path(__file__).resolve().parents[1]
 SCEN = REPO / "sumo_scenarios" / "urban_4lane"
@@ -29,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=7, help="episode seed (default 7: not an evaluation seed)")
     ap.add_argument("--slots", type=int, default=20, help="short-term slots driven by the controller first")
     args = ap.parse_args(argv)
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    pin_threads()
     import numpy as np
     import torch
 

@@ -18,17 +18,18 @@ time).
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
-import json
 import os
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from isac_cosim.experiments.reproduce import git_commit
+from isac_cosim.testing import bench
+from isac_cosim.threads import pin_threads
+
+pin_threads()
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -89,14 +90,6 @@ def measure(quick: bool, repeats: int, duration_s: float) -> dict:
             "load_before_rounds": [rd["load_before"] for rd in rounds], "rows": rows}
 
 
-def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 GROUPS = {"vehicles": ("vehicles in the network V (mean over the run)", "vehicles_mean"),
           "rsus": ("RSUs R (V ≈ 300)", "value"),
           "resource_units": ("resource units K (V ≈ 300)", "value")}
@@ -153,7 +146,7 @@ def write_page(result: dict, page: Path, fig_files: list[Path]) -> None:
     comps = [c for c in COMPONENT_ORDER if any(c in r["components_ms"] for r in result["rows"])]
     lines = ["# Performance: the co-simulation's cost against vehicles, RSUs and resource units", "",
              f"Produced by `scripts/perf_report.py{' --quick' if result['quick'] else ''}` on "
-             f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} at commit {_git_commit()}, "
+             f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} at commit {git_commit(REPO)}, "
              f"{os.cpu_count()} cores; load average before each round: "
              + ", ".join(f"{v:.2f}" for v in result["load_before_rounds"]) + ".", ""]
     if result["quick"]:
@@ -193,11 +186,10 @@ def write_page(result: dict, page: Path, fig_files: list[Path]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="2 s runs, a few settings, one round (CI smoke)")
-    ap.add_argument("--repeats", type=int, default=3, help="rounds (default 3)")
+    ap = bench.parser(__doc__, "2 s runs, a few settings, one round (CI smoke)")
+    bench.add_repeats(ap, "rounds (default 3)")
     ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run (default 30)")
-    ap.add_argument("--json", help="write the raw results here")
+    bench.add_json(ap, "write the raw results here")
     ap.add_argument("--out", default=str(REPO / "docs" / "performance.md"),
                     help="the page (default docs/performance.md)")
     ap.add_argument("--figures", help="figure folder (default: figures/performance beside the page)")
@@ -211,8 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     fig_dir = Path(args.figures) if args.figures else page.parent / "figures" / "performance"
     files = figures(result, fig_dir)
     write_page(result, page, files)
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    bench.write_json(args.json, result)
     for r in result["rows"]:
         print(f"{r['group']:>15s} {r['value']:>5}: V {r['vehicles_mean']:6.0f}, co-sim {r['cosim_ms_per_sim_s']:7.0f} "
               f"ms/s, bare {r['bare_ms_per_sim_s']:5.0f} ms/s, ratio {r['ratio_to_bare']:5.2f}")

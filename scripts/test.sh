@@ -7,4 +7,5 @@ python3 -m venv .venv
 .venv/bin/python -m pip install --quiet -e '.[dev]'
 export OPENBLAS_NUM_THREADS=1
 .venv/bin/ruff check .
+.venv/bin/python -m mypy
 .venv/bin/python -m pytest -m "not slow" -q

@@ -1,4 +1,5 @@
-"""The shared signal helpers: SIGTERM as KeyboardInterrupt inside a block, and SIGINT/SIGTERM held around a write."""
+"""The shared signal helpers: SIGTERM as KeyboardInterrupt inside a block, SIGINT/SIGTERM held around a write, and
+SIGINT/SIGTERM as a stop flag."""
 
 from __future__ import annotations
 
@@ -11,13 +12,13 @@ import threading
 
 import pytest
 
-from isac_cosim.signals import DeferredSignals, SigtermAsInterrupt
+from isac_cosim.signals import DeferredSignals, SigtermAsInterrupt, StopFlag
 
 posix_only = pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="needs POSIX signal masks")
 
 
 @pytest.fixture()
-def default_sigterm():  # noqa: ANN201
+def default_sigterm():
     old = signal.signal(signal.SIGTERM, signal.SIG_DFL)
     yield
     signal.signal(signal.SIGTERM, old)
@@ -46,7 +47,7 @@ def test_sigterm_raises_keyboard_interrupt_inside_the_block_and_the_default_retu
 def test_a_handler_of_the_application_is_left_alone_and_nesting_is_harmless(default_sigterm) -> None:
     calls = []
 
-    def mine(signum, frame) -> None:  # noqa: ANN001
+    def mine(signum, frame) -> None:
         calls.append(signum)
 
     signal.signal(signal.SIGTERM, mine)
@@ -80,13 +81,15 @@ def test_outside_the_main_thread_nothing_is_installed(default_sigterm) -> None:
 def test_deferred_signals_arrive_after_the_block(sig) -> None:
     events = []
 
-    def note(signum, frame) -> None:  # noqa: ANN001
+    def note(signum, frame) -> None:
         events.append(("signal", signum))
 
     old = signal.signal(sig, note)
     try:
         with DeferredSignals():
-            os.kill(os.getpid(), sig)
+            # to this thread: a process-directed kill may be taken by another thread that does not block it (a BLAS
+            # or torch worker), and Python then runs the handler at once (the note in signals.DeferredSignals)
+            signal.pthread_kill(threading.main_thread().ident, sig)
             for _ in range(1000):
                 pass
             events.append(("end of block", None))
@@ -97,3 +100,18 @@ def test_deferred_signals_arrive_after_the_block(sig) -> None:
         assert not signal.pthread_sigmask(signal.SIG_BLOCK, []) & {signal.SIGINT, signal.SIGTERM}
     finally:
         signal.signal(sig, old)
+
+
+def test_the_stop_flag_names_the_first_signal_and_a_second_sigint_interrupts(default_sigterm) -> None:
+    old_int = signal.getsignal(signal.SIGINT)
+    with StopFlag() as stop:
+        assert stop.reason is None
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(1000):
+            pass
+        assert stop.reason == "SIGTERM"
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):
+                pass
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and signal.getsignal(signal.SIGINT) is old_int

@@ -18,7 +18,9 @@ def _steps(text: str) -> int:
     return value
 
 
-def add_commands(sub, parser_class) -> None:  # noqa: ANN001
+def add_commands(sub, parser_class) -> None:
+    """Register ``train`` (two-time-scale MADDPG, paper Algorithm 1) on the top-level subparsers of
+    ``isac-cosim``."""
     p = sub.add_parser("train", help="train the two-time-scale MADDPG agents (CAVs and RSUs) on a scenario",
                        description="Train the CAV and RSU agents with two-time-scale MADDPG (paper Algorithm 1). "
                        "Writes OUT/config.yaml, manifest.json, curves.csv, episodes.csv, train.mcap (/train/* "
@@ -56,7 +58,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from agents.training.trainer import Trainer, resolve
+    from isac_cosim.threads import pin_threads
 
+    pin_threads()
     torch.set_num_threads(1)
     routes = [p for p in args.route_files.split(",") if p] if args.route_files else None
     setup = resolve(args.scenario, args.config, args.set, routes, args.out, args.steps, args.resume, args.device,

@@ -1,7 +1,10 @@
 """Learning curves of a training run: ``curves.csv`` and ``episodes.csv``, mirrored to ``train.mcap``.
 
 Two row kinds, each a CSV file (flushed after every row, so a killed run leaves complete rows) and an MCAP
-channel (JSON messages with a JSON Schema, written unchunked so every message reaches the file at once):
+channel (JSON messages with a JSON Schema, non-finite values as null). ``train.mcap`` is written by the log's
+crash-safe writer (:class:`~isac_cosim.recording.mcapfile.McapFile`: as ``train.mcap.part``, unchunked so every
+message reaches the file at once, fsynced and renamed to ``train.mcap`` when the run closes its logs; a killed run
+leaves the ``.part``, readable by scanning):
 
 * ``/train/progress`` (``curves.csv``): every ``train.log_every`` environment steps: counters, the mean CAV reward
   per long-term transition and its terms (``cav_r_risk``, ``cav_r_collision``, ``cav_r_rear``, ``cav_r_efficiency``,
@@ -12,18 +15,21 @@ channel (JSON messages with a JSON Schema, written unchunked so every message re
   run summary's safety and radio metrics (TTC, CR ratio, collisions, CRB, delivery ratio).
 
 The MCAP log time is the training experience in simulated time: environment steps × δ. On ``--resume`` both CSV
-files are cut back to the checkpoint and ``train.mcap`` is rewritten from them, so the files always agree.
+files are cut back to the checkpoint (rewritten under a temporary name and renamed, so a kill leaves the old or the
+new file) and ``train.mcap`` is rewritten from them, so the files always agree.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import json
-import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
-from isac_cosim import __version__
+from isac_cosim.files import write_atomic
+from isac_cosim.jsonio import json_text
+from isac_cosim.recording.mcapfile import McapFile
 
 EPISODE_METRICS = ("ttc_mean_s", "ttc_p05_s", "cr_ratio", "collisions", "crb_theta_mean_rad2", "crb_d_mean_m2",
                    "delivery_ratio", "spacing_error_mean_m", "velocity_error_mean_mps", "voi_selected_mean_bits")
@@ -31,6 +37,9 @@ EPISODE_METRICS = ("ttc_mean_s", "ttc_p05_s", "cr_ratio", "collisions", "crb_the
 
 
 def progress_columns(learners: Sequence[str]) -> list[str]:
+    """The columns of ``curves.csv`` (``progress`` rows): step counters, wall time, noise, mean rewards and
+    their terms, the shield's clip rate, per learner its updates, buffer size, losses and mean Q, then the last
+    episode's TTC, CR ratio and collisions."""
     cols = ["step", "iteration", "episode", "wall_s", "steps_per_s", "noise_std", "cav_reward", "rsu_reward",
             *[f"cav_r_{t}" for t in REWARD_TERMS], "shield_clip_rate"]
     for name in learners:
@@ -48,18 +57,23 @@ def _schema(title: str, columns: Sequence[str]) -> bytes:
     return json.dumps({"title": title, "type": "object", "properties": props}).encode()
 
 
-def _clean(row: dict) -> dict:
-    out = {}
-    for k, v in row.items():
-        v = float(v) if v is not None and not isinstance(v, (int, float)) else v
-        out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
-    return out
+def _numbers(row: dict) -> dict:
+    """The row's values as JSON numbers: scalars of NumPy or torch as float, None as it is."""
+    return {k: v if v is None or isinstance(v, (int, float)) else float(v) for k, v in row.items()}
+
+
+def _write_csv(path: Path, columns: Sequence[str], rows: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 class CurveLog:
     """The two CSV files and ``train.mcap`` of a run directory (module docstring)."""
 
     TOPICS = {"progress": ("/train/progress", "curves.csv"), "episode": ("/train/episode", "episodes.csv")}
+    MCAP_NAME = "train.mcap"
 
     def __init__(self, out_dir: Path, learners: Sequence[str], short_slot_s: float, resume_step: int | None) -> None:
         self.out_dir = out_dir
@@ -73,10 +87,7 @@ class CurveLog:
                 with open(path, newline="") as f:
                     rows = [r for r in csv.DictReader(f) if int(float(r["step"])) <= resume_step]
             kept[kind] = rows
-            with open(path, "w", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=self.columns[kind])
-                writer.writeheader()
-                writer.writerows(rows)
+            write_atomic(path, functools.partial(_write_csv, columns=self.columns[kind], rows=rows))
         self._files = {kind: open(out_dir / name, "a", newline="") for kind, (_, name) in self.TOPICS.items()}
         self._writers = {kind: csv.DictWriter(f, fieldnames=self.columns[kind]) for kind, f in self._files.items()}
         self._open_mcap()
@@ -85,20 +96,20 @@ class CurveLog:
                 self._mcap_row(kind, {k: (float(v) if v not in ("", None) else None) for k, v in r.items()})
 
     def _open_mcap(self) -> None:
-        from mcap.writer import Writer
-
-        self._stream = open(self.out_dir / "train.mcap", "wb")
-        self._mcap = Writer(self._stream, use_chunking=False)
-        self._mcap.start(profile="", library=f"isac-cosim/{__version__}")
+        """A new ``train.mcap.part`` (the previous session's ``train.mcap`` is removed: it is rewritten from the
+        CSV files)."""
+        path = self.out_dir / self.MCAP_NAME
+        path.unlink(missing_ok=True)
+        self._mcap = McapFile(path, chunked=False)
         self._channels = {}
         for kind, (topic, _) in self.TOPICS.items():
-            schema = self._mcap.register_schema(topic.strip("/").replace("/", "."), "jsonschema",
-                                                _schema(topic, self.columns[kind]))
-            self._channels[kind] = self._mcap.register_channel(topic, "json", schema)
+            schema = self._mcap.schema(topic.strip("/").replace("/", "."), "jsonschema",
+                                       _schema(topic, self.columns[kind]))
+            self._channels[kind] = self._mcap.channel(topic, "json", schema)
 
     def _mcap_row(self, kind: str, row: dict) -> None:
         t = int(row.get("step") or 0) * self.slot_ns
-        self._mcap.add_message(self._channels[kind], t, json.dumps(_clean(row)).encode(), t)
+        self._mcap.write(self._channels[kind], t, json_text(_numbers(row)).encode())
 
     def write(self, kind: str, row: dict) -> None:
         """Append one row (missing columns stay empty) to the CSV and the MCAP log, and flush both."""
@@ -106,10 +117,10 @@ class CurveLog:
         self._writers[kind].writerow({k: ("" if v is None else v) for k, v in row.items()})
         self._files[kind].flush()
         self._mcap_row(kind, row)
-        self._stream.flush()
+        self._mcap.flush()
 
     def close(self) -> None:
+        """Close the CSV files and finish the MCAP log (``train.mcap``)."""
         for f in self._files.values():
             f.close()
-        self._mcap.finish()
-        self._stream.close()
+        self._mcap.close()

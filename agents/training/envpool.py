@@ -2,9 +2,9 @@
 :class:`isac_cosim.env.torchrl.IsacTorchEnv`, W at a time).
 
 ``workers = 1`` steps the environment in the trainer's process; ``workers > 1`` runs one environment per child
-process (``spawn``; libsumo holds one simulation per process) behind a pipe. Each call sends every worker its
-command, then collects the answers in worker order, so the result does not depend on timing: the same seeds and
-actions give the same batch with any number of processes.
+process (``spawn``; libsumo holds one simulation per process) behind a pipe (:mod:`isac_cosim.workers`). Each call
+sends every worker its command, then collects the answers in worker order, so the result does not depend on timing:
+the same seeds and actions give the same batch with any number of processes.
 
 Batches are TensorDicts of batch size [W] with the environment's keys: ``("cav", "observation"|"mask"|"position")``
 (W, N, …), ``("rsu", "observation")`` (W, R, e), ``"phase_long"`` (W,) and, after a step, ``("cav"|"rsu",
@@ -20,23 +20,21 @@ process that runs it.
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-import signal
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 
 from agents.policy import make_base_policy
+from isac_cosim import workers
 from isac_cosim.config import Config
 from isac_cosim.env.core import EnvCore
 from isac_cosim.errors import UserError
-
+from isac_cosim.threads import pin_threads
 
 
 @dataclass(frozen=True)
@@ -94,31 +92,21 @@ class _LocalEnv:
         self.core.close()
 
 
-def _worker(spec: EnvSpec, conn) -> None:  # noqa: ANN001 - multiprocessing Connection
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+def _error(exc: Exception) -> tuple[str, bool, str]:
+    """What the trainer raises for a worker's exception: (its type's name, whether it is a UserError, the message or
+    the traceback)."""
+    message = str(exc) if isinstance(exc, UserError) else traceback.format_exc(limit=4)
+    return type(exc).__name__, isinstance(exc, UserError), message
+
+
+def _layout(env: _LocalEnv) -> object:
+    return env.layout
+
+
+def _worker(spec: EnvSpec, conn) -> None:
+    pin_threads()
     torch.set_num_threads(1)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the trainer stops the workers
-    env = None
-    try:
-        env = _LocalEnv(spec)
-        conn.send(("ok", env.layout))
-        while True:
-            cmd, *args = conn.recv()
-            if cmd == "close":
-                break
-            conn.send(("ok", getattr(env, cmd)(*args)))
-    except EOFError:
-        pass
-    except Exception as exc:  # report to the trainer, which raises it there
-        message = str(exc) if isinstance(exc, UserError) else traceback.format_exc(limit=4)
-        try:
-            conn.send(("error", (type(exc).__name__, isinstance(exc, UserError), message)))
-        except (BrokenPipeError, OSError):
-            pass
-    finally:
-        if env is not None:
-            env.close()
-        conn.close()
+    workers.serve(conn, lambda: _LocalEnv(spec), hello=_layout, error=_error, stop_on_error=True)
 
 
 class EnvPool:
@@ -135,12 +123,8 @@ class EnvPool:
             self._local = _LocalEnv(self.spec)
             self.layout = self._local.layout
             return
-        ctx = mp.get_context("spawn")
         for _ in range(self.n):
-            parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_worker, args=(self.spec, child), daemon=True)
-            proc.start()
-            child.close()
+            proc, parent = workers.start(_worker, self.spec)
             self._procs.append(proc)
             self._conns.append(parent)
         layouts = self._gather()
@@ -168,7 +152,7 @@ class EnvPool:
         if self._local is not None:
             return [getattr(self._local, cmd)(*per_worker[0])]
         for conn, args in zip(self._conns, per_worker):
-            conn.send((cmd, *args))
+            conn.send((cmd, args))
         return self._gather()
 
     @staticmethod
@@ -209,12 +193,14 @@ class EnvPool:
         return self._call("summary", [()] * self.n)
 
     def close(self) -> None:
+        """Stop the environments: close the in-process one, or ask each worker process to close and join it
+        (terminated after 10 s); idempotent."""
         if self._local is not None:
             self._local.close()
             self._local = None
         for conn in self._conns:
             try:
-                conn.send(("close",))
+                conn.send((workers.CLOSE, ()))
             except (BrokenPipeError, OSError):
                 pass
         for proc in self._procs:

@@ -28,18 +28,16 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import hashlib
 import json
 import logging
-import os
 import platform
 import shutil
-import signal
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Protocol
 
 import torch
 from tensordict import TensorDict
@@ -51,8 +49,11 @@ from agents.training.curves import EPISODE_METRICS, REWARD_TERMS, CurveLog
 from agents.training.envpool import EnvPool
 from isac_cosim import __version__
 from isac_cosim.config import Config, dump_config, load_config, to_dict
-from isac_cosim.env.core import EnvCore
+from isac_cosim.env.core import EnvCore, Layout
 from isac_cosim.errors import UserError
+from isac_cosim.files import sha256_of
+from isac_cosim.signals import StopFlag
+from isac_cosim.threads import pin_threads
 
 STATE_FORMAT = "isac-cosim/train-v1"
 LATEST = "LATEST"
@@ -131,44 +132,34 @@ def resolve(scenario: str, config_path: str | None, overrides: Sequence[str], ro
                       device, resume, tuple(argv), ws if warm_start is not None else None)
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+class TrainingPool(Protocol):
+    """An environment pool given to the :class:`Trainer` instead of the scenario's (tests, e.g.
+    ``tests/agents/gap_toy.py``): :class:`EnvPool`'s methods, its ``layout`` and ``n``, and the short-term slot."""
 
+    n: int
+    """W, the number of environments stepped in lockstep."""
+    layout: Layout
+    """The sizes of the agent groups and of their vectors (``env.core.Layout``)."""
+    short_slot_s: float
+    """The short-term slot length [s] (the curves' time axis)."""
 
-class _StopFlag:
-    """SIGINT/SIGTERM set a flag that the loop checks after each iteration (a second SIGINT interrupts at once)."""
+    def reset(self, seeds: Sequence[int]) -> TensorDict:
+        """Start an episode in each environment (``seeds`` (W,)); the first batch [W] (:class:`EnvPool`)."""
 
-    def __init__(self) -> None:
-        self.reason: str | None = None
-        self._old: dict = {}
+    def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor) -> TensorDict:
+        """One short-term slot with the actions (W, N, 2) and (W, R, 2·S); the next batch [W] (:class:`EnvPool`)."""
 
-    def __enter__(self) -> "_StopFlag":
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread
-                pass
-        return self
+    def summaries(self) -> list[dict]:
+        """The run summary of each environment's episode, W dicts (``metrics.json`` keys)."""
 
-    def _handle(self, signum, frame) -> None:  # noqa: ANN001
-        if self.reason is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        self.reason = signal.Signals(signum).name
-
-    def __exit__(self, *exc) -> bool:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        return False
+    def close(self) -> None:
+        """Stop the environments."""
 
 
 class Trainer:
     """See the module docstring."""
 
-    def __init__(self, setup: TrainSetup, pool: EnvPool | None = None) -> None:
+    def __init__(self, setup: TrainSetup, pool: TrainingPool | None = None) -> None:
         """``pool``: an environment pool to train on instead of the scenario's (tests: any object with the
         :class:`EnvPool` methods and ``layout``, ``short_slot_s``)."""
         logging.getLogger("torchrl").setLevel(logging.WARNING)
@@ -195,7 +186,7 @@ class Trainer:
         self.agent_layout = AgentLayout.of(self.env_layout, cfg.agents, cfg.time.short_slots)
         self.agent = Maddpg(self.agent_layout, cfg.agents, self.device, scratch)
         self.builder = TransitionBuilder(self.agent)
-        self.pool: EnvPool | None = None
+        self.pool: TrainingPool | EnvPool | None = None
         self.frames = 0
         self.iteration = 0
         self.episode = 0
@@ -229,7 +220,29 @@ class Trainer:
         if self.in_episode:
             self._replay_episode()
 
+    @property
+    def _pool(self) -> TrainingPool | EnvPool:
+        """The environment pool (started by :meth:`open`)."""
+        if self.pool is None:
+            raise RuntimeError("the trainer is not open: call open() first")
+        return self.pool
+
+    @property
+    def _log(self) -> CurveLog:
+        """The training curves' log (opened by :meth:`open`)."""
+        if self.log is None:
+            raise RuntimeError("the trainer is not open: call open() first")
+        return self.log
+
+    @property
+    def _obs(self) -> TensorDict:
+        """The current observation batch [W] (set when an episode starts)."""
+        if self.obs is None:
+            raise RuntimeError("no episode is running: the trainer is not open")
+        return self.obs
+
     def close(self) -> None:
+        """Stop the environment pool and close the curves' log (idempotent); a later :meth:`open` starts again."""
         if self.pool is not None:
             self.pool.close()
             self.pool = None
@@ -245,7 +258,7 @@ class Trainer:
         now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         man = old or {"package": "isac-cosim", "version": __version__, "kind": "train", "started_utc": now,
                       "command": list(self.setup.argv or sys.argv), "scenario": str(self.setup.scenario),
-                      "inputs": {str(p): _sha256(p) for p in self.input_files},
+                      "inputs": {str(p): sha256_of(p) for p in self.input_files},
                       "python": platform.python_version(), "torch": torch.__version__,
                       "torchrl": torchrl.__version__, "platform": platform.platform(), "device": self.setup.device,
                       "workers": self.n_workers, "cav_action": self.config.agents.cav_action,
@@ -264,7 +277,7 @@ class Trainer:
         total = self.setup.steps
         tc = self.config.train
         row: dict = {}
-        with _StopFlag() as stop:
+        with StopFlag() as stop:
             while self.frames < total and stop.reason is None:
                 self._iterate()
                 if self.frames // tc.log_every > (self.frames - self.n_workers) // tc.log_every:
@@ -282,6 +295,8 @@ class Trainer:
         return row
 
     def status(self) -> dict:
+        """The progress bar's fields: environment steps, episode, the window's mean CAV reward, the last episode's
+        mean TTC [s] and CR ratio, and the exploration noise's std."""
         ep = self.last_episode
         n = max(self.window["cav_n"], 1)
         return {"step": self.frames, "episode": self.episode, "cav_reward": self.window["cav_sum"] / n,
@@ -292,7 +307,7 @@ class Trainer:
         return [base + episode * self.n_workers + w for w in range(self.n_workers)]
 
     def _start_episode(self) -> None:
-        self.obs = self.pool.reset(self._episode_seeds(self.episode))
+        self.obs = self._pool.reset(self._episode_seeds(self.episode))
         self.active = torch.ones(self.n_workers, dtype=torch.bool)
         self.in_episode = True
         self.builder.reset()
@@ -303,7 +318,7 @@ class Trainer:
     def _iterate(self) -> None:
         if not self.in_episode:
             self._start_episode()
-        obs, active = self.obs, self.active
+        obs, active = self._obs, self.active
         phase_long = bool(obs["phase_long"].any())
         live = obs["cav", "mask"] & active[:, None]
         self.agent.observe(obs["cav", "observation"], live, obs["rsu", "observation"][active])
@@ -312,7 +327,7 @@ class Trainer:
         self._last_phase_long = phase_long
         self.action_log.append((cav_a.clone(), rsu_a.clone()))
         self.builder.begin(obs, cav_a, rsu_a, phase_long, active)
-        nxt = self.pool.step(cav_a, rsu_a)
+        nxt = self._pool.step(cav_a, rsu_a)
         truncated = nxt["truncated"] & active
         for name, transitions in self.builder.end(nxt, truncated).items():
             self.agent.learners[name].add(transitions)
@@ -354,7 +369,7 @@ class Trainer:
         self.ep_worker["rsu_n"] += active.double() * rsu_r.shape[1]
 
     def _end_episode(self) -> None:
-        summaries = self.pool.summaries()
+        summaries = self._pool.summaries()
         seeds = self._episode_seeds(self.episode)
         metrics: dict[str, list] = {m: [] for m in EPISODE_METRICS}
         for w, summary in enumerate(summaries):
@@ -366,7 +381,7 @@ class Trainer:
                 row[m] = summary.get(m)
                 if isinstance(summary.get(m), (int, float)):
                     metrics[m].append(float(summary[m]))
-            self.log.write("episode", row)
+            self._log.write("episode", row)
         self.last_episode = {m: (sum(v) / len(v) if v else None) for m, v in metrics.items()}
         self.episode += 1
         self.in_episode = False
@@ -400,12 +415,13 @@ class Trainer:
         row.update({"last_ttc_mean_s": self.last_episode.get("ttc_mean_s"),
                     "last_cr_ratio": self.last_episode.get("cr_ratio"),
                     "last_collisions": self.last_episode.get("collisions")})
-        self.log.write("progress", row)
+        self._log.write("progress", row)
         self._reset_window()
         return row
 
     @property
     def frames_this_session(self) -> int:
+        """Environment steps taken since this process started or resumed the run (for the step rate)."""
         return self.frames - getattr(self, "_session_start_frames", 0)
 
     # ------------------------------------------------------------------------------------------ checkpoints
@@ -557,11 +573,12 @@ class Trainer:
 
     def _replay_episode(self) -> None:
         """Bring the environments back to the checkpoint's step of the current episode (module docstring)."""
-        obs = self.pool.reset(self._episode_seeds(self.episode))
+        pool, saved = self._pool, self._obs
+        obs = pool.reset(self._episode_seeds(self.episode))
         for cav_a, rsu_a in self.action_log:
-            obs = self.pool.step(cav_a, rsu_a)
+            obs = pool.step(cav_a, rsu_a)
         obs = obs.select("cav", "rsu", "phase_long")
-        same = all(torch.equal(obs.get(k), self.obs.get(k)) for k in self.obs.keys(True, True))
+        same = all(torch.equal(obs.get(k), saved.get(k)) for k in saved.keys(True, True))
         if not same:
             raise UserError(f"{self.setup.out_dir}: replaying episode {self.episode} did not reproduce the "
                             "checkpoint's observations (scenario files or SUMO changed?); cannot resume bit for bit")
@@ -569,7 +586,7 @@ class Trainer:
 
 def train(setup: TrainSetup, on_progress: Callable[[dict], None] | None = None) -> dict:
     """Run (or resume) a training run; returns the last progress row."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    pin_threads()
     trainer = Trainer(setup)
     try:
         trainer.open()

@@ -10,5 +10,6 @@
 * ``results``: point files and ``results.parquet`` / ``results.csv``;
 * ``figures``: figures of sweep results and of training learning curves (``isac-cosim figures``);
 * ``compare``: paired relative change of one policy against another (the results page's claims);
+* ``reproduce``: the paper's sweeps, figures, claims table and results page (``isac-cosim reproduce``);
 * ``stats``: mean and Student-t 95 % CI; ``labels``: axis labels with units; ``cli``: the commands.
 """

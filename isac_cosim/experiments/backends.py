@@ -14,11 +14,13 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from io import BufferedWriter
 from pathlib import Path
-from typing import Callable
+from typing import Any
 
 from isac_cosim.errors import UserError
-from isac_cosim.experiments.point import THREAD_ENV
+from isac_cosim.threads import THREAD_ENV
 
 OnResult = Callable[[dict, dict], None]
 """Called with (task, result) for each finished point."""
@@ -68,7 +70,7 @@ def run_local(tasks: list[dict], workers: int, on_result: OnResult, poll_s: floa
     marked interrupted, and the exception propagates; children also get SIGTERM if this process is killed.
     """
     pending = list(tasks)
-    running: dict[subprocess.Popen, tuple[dict, Path, object]] = {}
+    running: dict[subprocess.Popen, tuple[dict, Path, BufferedWriter]] = {}
     env = _child_env()
     try:
         while pending or running:
@@ -135,7 +137,7 @@ def run_ray(tasks: list[dict], workers: int | None, on_result: OnResult, address
     started = False
     if not ray.is_initialized():
         address = address or os.environ.get("RAY_ADDRESS") or None
-        kwargs = {"log_to_driver": False, "logging_level": logging.WARNING, "include_dashboard": False}
+        kwargs: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING, "include_dashboard": False}
         if address is None:
             kwargs["num_cpus"] = workers or os.cpu_count() or 1
         ray.init(address=address, **kwargs)

@@ -9,7 +9,8 @@ from pathlib import Path
 from isac_cosim.errors import UserError
 
 
-def add_commands(sub, parser_class) -> None:  # noqa: ANN001
+def add_commands(sub, parser_class) -> None:
+    """Register ``evaluate``, ``sweep`` and ``figures`` on the top-level subparsers of ``isac-cosim``."""
     p = sub.add_parser("evaluate", help="compare policies on the same seeds with 95 %% confidence intervals",
                        description="Run every policy on seeds 0…N−1 (one process per run, in parallel) and write "
                        "results.csv, results.json and results.png to --out. Exit code 0 when every run finished, 1 "
@@ -184,13 +185,18 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 1 if outcome.failed else 0
 
 
-def run_sweep_with_progress(sweep, out: Path, console, **kwargs):  # noqa: ANN001, ANN201
+def run_sweep_with_progress(sweep, out: Path, console, **kwargs):
     """:func:`~isac_cosim.experiments.executor.run_sweep` with a header, a progress bar over points and a line per
     failed point on ``console`` (a rich Console); SIGTERM interrupts it like Ctrl-C. Returns the SweepOutcome."""
-    import signal
-
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
-        TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TaskID,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     from isac_cosim.experiments.executor import run_sweep
 
@@ -202,28 +208,27 @@ def run_sweep_with_progress(sweep, out: Path, console, **kwargs):  # noqa: ANN00
                   f"backend {kwargs.get('backend', 'local')}, out {out}")
     progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                         TimeRemainingColumn(), console=console)
-    state = {"task": None, "ok": 0, "failed": 0}
+    state = {"ok": 0, "failed": 0}
+    bar: TaskID | None = None
 
     def on_start(to_run: int, skipped: int) -> None:
+        nonlocal bar
         if skipped:
             console.print(f"resume: {skipped} finished points skipped, {to_run} to run")
-        state["task"] = progress.add_task("points", total=to_run)
+        bar = progress.add_task("points", total=to_run)
 
     def on_point(task: dict, result: dict) -> None:
         state["ok" if result.get("status") == "ok" else "failed"] += 1
-        progress.update(state["task"], advance=1, description=f"points (ok {state['ok']}, failed {state['failed']})")
+        if bar is None:
+            raise RuntimeError("a point finished before the sweep started (on_start was not called)")
+        progress.update(bar, advance=1, description=f"points (ok {state['ok']}, failed {state['failed']})")
         if result.get("status") != "ok":
             progress.console.print(f"[red]failed[/] {task['run_dir']}: {result.get('error')}")
 
-    def on_term(signum, frame):  # noqa: ANN001
-        raise KeyboardInterrupt(f"signal {signum}")
+    from isac_cosim.signals import SigtermAsInterrupt
 
-    old = signal.signal(signal.SIGTERM, on_term)
-    try:
-        with progress:
-            return run_sweep(sweep, out, on_start=on_start, on_point=on_point, **kwargs)
-    finally:
-        signal.signal(signal.SIGTERM, old)
+    with SigtermAsInterrupt(), progress:
+        return run_sweep(sweep, out, on_start=on_start, on_point=on_point, **kwargs)
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:

@@ -2,25 +2,28 @@
 
 Rows are paired on (study, every axis value, seed): both policies ran the same configuration with the same seed
 (common random numbers), so the paired difference Δ = proposed − benchmark removes the traffic variability shared by
-both. Over the n pairs,
+both. Over the n pairs (:func:`paired_values`),
 
-    relative change = mean(Δ) / mean(benchmark),
-    95 % CI         = [mean(Δ) ∓ t₀.₉₇₅(n−1) · sd(Δ)/√n] / |mean(benchmark)|,
+    relative change R = mean(Δ) / mean(benchmark),
+    95 % CI           = R ∓ t₀.₉₇₅(n−1) · sd(Δ − R · benchmark) / (√n · |mean(benchmark)|),
 
-which treats mean(benchmark) as known (its own uncertainty is ignored: the interval is a little narrow when the
-benchmark's mean is itself noisy). The same ratio per axis value ("cell") gives the range over the axis, the
-counterpart of "up to X %" claims.
+the delta method for a ratio of paired means (:func:`~isac_cosim.experiments.stats.ratio_ci95`), which accounts for
+the uncertainty of the benchmark's mean as well as the difference's. The same ratio per axis value ("cell") gives
+the range over the axis, the counterpart of "up to X %" claims.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
+import pandas as pd
 
-from isac_cosim.experiments.stats import t975
+from isac_cosim.experiments.stats import ratio_ci95
+from isac_cosim.experiments.tables import column, numbers, one_per_key, runs_frame, where_mask
 
 
 @dataclass(frozen=True)
@@ -33,7 +36,7 @@ class RelativeChange:
     ci_low: float
     ci_high: float
     cells: dict[Any, float] = field(default_factory=dict)
-    """Relative change per cell (tuple of axis values), same formula within the cell."""
+    """Relative change per cell (tuple of axis values), mean(Δ) / mean(benchmark) within the cell."""
 
     @property
     def cell_min(self) -> float:
@@ -44,57 +47,59 @@ class RelativeChange:
         return max(self.cells.values()) if self.cells else math.nan
 
 
-def _finite(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+def paired_values(rows: pd.DataFrame | Iterable[dict], proposed: str, benchmark: str, metric: str,
+                  cell_columns: Sequence[str], where: dict[str, Any] | None = None,
+                  dedupe: bool = True) -> pd.DataFrame:
+    """The pairs of :func:`relative_change`: one row per (``cell_columns``, seed) where both policies finished
+    (status ok) a run matching ``where`` ({column: value}, :func:`~isac_cosim.experiments.tables.where_mask`) with a
+    finite ``metric``, in the order of the proposed policy's rows; columns ``cell_columns``, seed, point_id (the
+    proposed run's), proposed and benchmark (the metric's values).
+
+    A policy with several rows for one key counts with its last. With ``dedupe`` a proposed run that belongs to two
+    studies (same point_id) is counted once."""
+    keys = list(dict.fromkeys([*cell_columns, "seed"]))
+    frame = runs_frame(rows)
+    frame = frame[(column(frame, "status") == "ok") & where_mask(frame, where or {})]
+    frame = frame.reindex(columns=list(dict.fromkeys([*keys, "policy", "point_id", metric])))
+    ours = one_per_key(frame[frame["policy"] == proposed], keys)
+    theirs = one_per_key(frame[frame["policy"] == benchmark], keys)
+    pairs = ours[[*keys, "point_id"]].assign(proposed=numbers(ours[metric])).merge(
+        theirs[keys].assign(benchmark=numbers(theirs[metric])), on=keys, how="inner")
+    pairs = pairs[pairs["proposed"].notna() & pairs["benchmark"].notna()]
+    if dedupe:
+        pairs = pairs[~(pairs["point_id"].notna() & pairs["point_id"].duplicated())]
+    return pairs.reset_index(drop=True)
 
 
-def relative_change(rows: Sequence[dict], proposed: str, benchmark: str, metric: str, cell_columns: Sequence[str],
-                    where: dict[str, Any] | None = None, dedupe: bool = True) -> RelativeChange:
-    """Paired relative change of ``metric`` (see the module docstring) over the rows with status ok that match
-    ``where`` ({column: value}); pairs are keyed on ``cell_columns`` + seed. With ``dedupe`` a point that belongs
-    to two studies (same point_id) is counted once."""
-
-    def matches(r: dict) -> bool:
-        if r.get("status") != "ok":
-            return False
-        for k, v in (where or {}).items():
-            rv = r.get(k)
-            if not (rv == v or (_finite(rv) and _finite(v) and math.isclose(rv, v))):
-                return False
-        return True
-
-    def key(r: dict) -> tuple:
-        return tuple(r.get(c) for c in cell_columns) + (r.get("seed"),)
-
-    ours = {key(r): r for r in rows if r.get("policy") == proposed and matches(r)}
-    theirs = {key(r): r for r in rows if r.get("policy") == benchmark and matches(r)}
-    seen: set = set()
-    pairs: list[tuple[tuple, float, float]] = []
-    for k, r in ours.items():
-        b = theirs.get(k)
-        if b is None or not (_finite(r.get(metric)) and _finite(b.get(metric))):
-            continue
-        if dedupe:
-            pid = r.get("point_id")
-            if pid is not None and pid in seen:
-                continue
-            seen.add(pid)
-        pairs.append((k[:-1], float(r[metric]), float(b[metric])))
-    n = len(pairs)
-    if n == 0:
+def relative_change(rows: pd.DataFrame | Iterable[dict], proposed: str, benchmark: str, metric: str,
+                    cell_columns: Sequence[str], where: dict[str, Any] | None = None,
+                    dedupe: bool = True) -> RelativeChange:
+    """Paired relative change of ``metric`` (see the module docstring) over the pairs of :func:`paired_values`
+    (rows as :func:`~isac_cosim.experiments.results.read_results` gives them, or their DataFrame); pairs are keyed on
+    ``cell_columns`` + seed."""
+    pairs = paired_values(rows, proposed, benchmark, metric, cell_columns, where, dedupe)
+    if pairs.empty:
         return RelativeChange(metric, 0, math.nan, math.nan, math.nan)
-    d = np.array([p - b for _, p, b in pairs])
-    base = float(np.mean([b for _, _, b in pairs]))
-    cells: dict[Any, float] = {}
-    for cell in dict.fromkeys(c for c, _, _ in pairs):
-        cd = [(p - b, b) for c, p, b in pairs if c == cell]
-        cb = float(np.mean([b for _, b in cd]))
-        cells[cell] = float(np.mean([x for x, _ in cd])) / cb if cb != 0 else math.nan
-    if base == 0:
+    d = pairs["proposed"] - pairs["benchmark"]
+    cells = {(): _ratio_of_means(d, pairs["benchmark"])}
+    if cell_columns:
+        cells = {_cell_key(key): _ratio_of_means(d[g.index], g["benchmark"])
+                 for key, g in pairs.groupby(list(cell_columns), sort=False, dropna=False)}
+    mean, half, n = ratio_ci95(d.to_numpy(), pairs["benchmark"].to_numpy())
+    if not math.isfinite(mean):
         return RelativeChange(metric, n, math.nan, math.nan, math.nan, cells)
-    mean = float(d.mean()) / base
-    half = t975(n - 1) * float(d.std(ddof=1)) / math.sqrt(n) / abs(base) if n > 1 else math.nan
     return RelativeChange(metric, n, mean, mean - half, mean + half, cells)
+
+
+def _ratio_of_means(d: pd.Series, y: pd.Series) -> float:
+    y_mean = float(np.mean(y.to_numpy()))
+    return float(np.mean(d.to_numpy())) / y_mean if y_mean != 0 else math.nan
+
+
+def _cell_key(key: Any) -> tuple:
+    """A group key of the cell columns as a tuple of Python values (None where missing)."""
+    values = key if isinstance(key, tuple) else (key,)
+    return tuple(None if pd.isna(v) else v.item() if isinstance(v, np.generic) else v for v in values)
 
 
 def verdict(change: RelativeChange, claimed_sign: int) -> str:

@@ -8,22 +8,28 @@ sweep's executor (:func:`~isac_cosim.experiments.executor.run_points`: a normal 
 finish). The finished runs are aggregated per policy into ``results.csv`` and ``results.json`` (mean and 95 % CI
 half-width across seeds of every metric in :data:`METRICS`; the failed runs with their errors), printed as a table,
 and drawn as a bar chart with error bars (``results.png``); the paired differences to the reference policy on the
-same seeds go to ``results.json`` and ``results_paired.png``.
+same seeds go to ``results.json`` and ``results_paired.png``, their relative changes (with the delta-method CI of a
+ratio of paired means) to ``results.json`` and the paired table of ``results.md``. The statistics are computed on
+tables of the runs (:func:`runs_table`, :func:`paired_runs`) grouped by policy.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any
+
+import pandas as pd
 
 from isac_cosim.config import Config, to_dict
 from isac_cosim.experiments.executor import OnPoint, run_points
-from isac_cosim.experiments.stats import mean_ci95
+from isac_cosim.experiments.stats import mean_ci95_table, ratio_ci95
 from isac_cosim.experiments.sweep import Point, point_id
+from isac_cosim.experiments.tables import numbers, one_per_key
+from isac_cosim.jsonio import finite
 
 METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions", "cutin_conflicts", "rear_cr_ratio",
            "delivery_ratio", "sumo_override_ratio", "voi_selected_median_bits", "crb_theta_mean_rad2",
@@ -31,7 +37,7 @@ METRICS = ("cr_ratio", "ttc_mean_s", "ttc_p05_s", "tet_s_per_veh_h", "collisions
 """Per-policy statistics of ``results.*`` (MODEL 7.5, 8: CR ratio, mean and 5th-percentile TTC, TET, collision
 events, cut-in conflicts, rear CR ratio, delivery ratio, SUMO override ratio, median selected VoI, mean CRB θ and d,
 sum rate and rate-constraint outage). ``results.json`` also holds the per-seed runs and the
-paired differences to the reference policy (``none`` when evaluated, else the first)."""
+paired differences to the reference policy (``none`` when evaluated, else the first) with their relative changes."""
 
 
 def evaluation_points(scenario: str, policies: Sequence[str], seeds: Sequence[int], config: Config, out: Path,
@@ -55,7 +61,7 @@ def split_results(points: Sequence[Point], results: dict[str, dict],
 
     A failed run is left out of the statistics (and out of the pairs on its seed) and listed instead."""
     per_run: dict[str, list[dict]] = {p: [] for p in policies}
-    failed = []
+    failed: list[dict[str, Any]] = []
     for p in points:
         r = results.get(p.point_id)
         if r is not None and r.get("status") == "ok":
@@ -69,15 +75,36 @@ def split_results(points: Sequence[Point], results: dict[str, dict],
     return per_run, failed
 
 
+def runs_table(results: dict[str, list[dict]]) -> pd.DataFrame:
+    """The finished runs of ``results`` ({policy: metrics of its runs}) as one table: a row per run, with its policy
+    and its metrics (seed among them)."""
+    return pd.DataFrame.from_records([{**r, "policy": policy} for policy, runs in results.items() for r in runs])
+
+
+def _statistics(table: pd.DataFrame, policies: Sequence[str]) -> dict[str, dict[str, dict[str, float]]]:
+    """{policy: {metric: {mean, ci95, n}}} of a :func:`~isac_cosim.experiments.stats.mean_ci95_table` by policy (a
+    policy or metric without a value: NaN, n = 0)."""
+    found = table.to_dict("index")
+    return {p: {m: dict(found.get((p, m), {"mean": math.nan, "ci95": math.nan, "n": 0})) for m in METRICS}
+            for p in policies}
+
+
 def aggregate(results: dict[str, list[dict]]) -> dict[str, dict[str, dict[str, float]]]:
     """{policy: {metric: {mean, ci95, n}}} over the seeds of each policy."""
-    out: dict[str, dict[str, dict[str, float]]] = {}
-    for policy, runs in results.items():
-        out[policy] = {}
-        for m in METRICS:
-            mean, ci, n = mean_ci95(r.get(m) for r in runs)
-            out[policy][m] = {"mean": mean, "ci95": ci, "n": n}
-    return out
+    return _statistics(mean_ci95_table(runs_table(results), ["policy"], METRICS), list(results))
+
+
+REFERENCE_SUFFIX = " (reference)"
+"""Suffix of the reference's metric columns in :func:`paired_runs`."""
+
+
+def paired_runs(results: dict[str, list[dict]], reference: str) -> pd.DataFrame:
+    """Every run of a policy other than ``reference`` beside the reference's run on the same seed (runs without a
+    partner left out): its policy, seed and metrics, then the reference's metrics with :data:`REFERENCE_SUFFIX`.
+    Each policy's runs keep their order; a reference run repeated on a seed counts with its last."""
+    runs = runs_table(results).reindex(columns=["policy", "seed", *METRICS])
+    ref = one_per_key(runs[runs["policy"] == reference], ["seed"]).drop(columns="policy")
+    return runs[runs["policy"] != reference].merge(ref, on="seed", how="inner", suffixes=("", REFERENCE_SUFFIX))
 
 
 def paired_differences(results: dict[str, list[dict]], reference: str) -> dict[str, dict[str, dict[str, float]]]:
@@ -86,45 +113,51 @@ def paired_differences(results: dict[str, list[dict]], reference: str) -> dict[s
     All policies share SUMO's seed, demand and radio noise streams, so the per-seed difference removes most of the
     traffic variability that dominates the unpaired intervals.
     """
-    ref = {r.get("seed"): r for r in results[reference]}
+    pairs = paired_runs(results, reference)
+    diffs = pd.DataFrame({"policy": pairs["policy"], **{m: numbers(pairs[m]) - numbers(pairs[m + REFERENCE_SUFFIX])
+                                                        for m in METRICS}})
+    return _statistics(mean_ci95_table(diffs, ["policy"], METRICS), [p for p in results if p != reference])
+
+
+def relative_differences(results: dict[str, list[dict]],
+                         reference: str) -> dict[str, dict[str, dict[str, float]]]:
+    """{policy: {metric: {mean, ci95, n}}} of the relative change mean(policy − reference) / mean(reference) over
+    the seeds both ran, with the 95 % CI half-width of the delta method
+    (:func:`~isac_cosim.experiments.stats.ratio_ci95`: the uncertainty of the reference's mean included); NaN where
+    the reference's mean is 0."""
+    pairs = paired_runs(results, reference)
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for policy, runs in results.items():
-        if policy == reference:
-            continue
+    for policy in (p for p in results if p != reference):
+        own = pairs[pairs["policy"] == policy]
         out[policy] = {}
         for m in METRICS:
-            diffs = [r[m] - ref[r["seed"]][m] for r in runs
-                     if r.get("seed") in ref and _finite(r.get(m)) and _finite(ref[r["seed"]].get(m))]
-            mean, ci, n = mean_ci95(diffs)
+            y = numbers(own[m + REFERENCE_SUFFIX])
+            mean, ci, n = ratio_ci95((numbers(own[m]) - y).to_numpy(), y.to_numpy())
             out[policy][m] = {"mean": mean, "ci95": ci, "n": n}
     return out
 
 
-def _finite(v) -> bool:  # noqa: ANN001
-    return isinstance(v, (int, float)) and math.isfinite(v)
-
-
 def write_results(out: Path, summary: dict, per_run: dict[str, list[dict]], paired: dict | None = None,
                   reference: str | None = None, failed: Sequence[dict] = ()) -> None:
-    """``results.csv`` (per policy: mean and CI of every metric, finished seeds), ``results.json`` (and the per-seed
-    runs, the paired differences, ``failed_runs`` when a run failed) and ``results.md`` (the two tables, then the
+    """``results.csv`` (per policy: mean and CI of every metric to 6 significant digits, finished seeds),
+    ``results.json`` (and the per-seed runs, the paired differences, their relative changes
+    (:func:`relative_differences`), ``failed_runs`` when a run failed) and ``results.md`` (the two tables, then the
     failed runs)."""
-    with open(out / "results.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["policy"] + [f"{m}_{k}" for m in METRICS for k in ("mean", "ci95")] + ["seeds"])
-        for policy, stats in summary.items():
-            w.writerow([policy] + [_fmt(stats[m][k]) for m in METRICS for k in ("mean", "ci95")]
-                       + [len(per_run[policy])])
+    columns = ["policy"] + [f"{m}_{k}" for m in METRICS for k in ("mean", "ci95")] + ["seeds"]
+    table = pd.DataFrame([[policy] + [stats[m][k] for m in METRICS for k in ("mean", "ci95")] + [len(per_run[policy])]
+                          for policy, stats in summary.items()], columns=columns)
+    table.to_csv(out / "results.csv", index=False, float_format="%.6g", lineterminator="\r\n")
+    relative = relative_differences(per_run, reference) if paired and reference in per_run else {}
 
-    def clean(v):  # noqa: ANN001, ANN202
-        return None if isinstance(v, float) and not math.isfinite(v) else v
-
-    payload = {"metrics": list(METRICS),
+    clean = finite
+    payload: dict[str, Any] = {"metrics": list(METRICS),
                "policies": {p: {m: {k: clean(v) for k, v in d.items()} for m, d in s.items()}
                             for p, s in summary.items()},
                "paired_reference": reference,
                "paired_differences": {p: {m: {k: clean(v) for k, v in d.items()} for m, d in s.items()}
                                       for p, s in (paired or {}).items()},
+               "relative_differences": {p: {m: {k: clean(v) for k, v in d.items()} for m, d in s.items()}
+                                        for p, s in relative.items()},
                "runs": {p: [{k: clean(v) for k, v in r.items()} for r in runs] for p, runs in per_run.items()}}
     if failed:
         payload["failed_runs"] = list(failed)
@@ -178,10 +211,12 @@ TABLE_COLUMNS = (("cr_ratio", "Δ CR [10⁻⁴]", 1e4, 2), ("ttc_mean_s", "Δ me
 
 def paired_table_markdown(payload: dict) -> str:
     """The paired differences of ``results.json`` as a Markdown table: per policy mean ± 95 % CI of (policy −
-    reference) on the same seeds, the relative CR change mean(Δ)/mean(reference), and the policy's own delivery
-    ratio and SUMO override ratio; a first line with the reference's absolute values."""
+    reference) on the same seeds, the relative CR change mean(Δ)/mean(reference) ± its delta-method CI
+    (``relative_differences``, :func:`relative_differences`), and the policy's own delivery ratio and SUMO override
+    ratio; a first line with the reference's absolute values."""
     ref = payload.get("paired_reference")
     policies, paired = payload.get("policies", {}), payload.get("paired_differences", {})
+    relative = payload.get("relative_differences", {})
     if not ref or ref not in policies:
         return "No paired reference.\n"
 
@@ -207,23 +242,18 @@ def paired_table_markdown(payload: dict) -> str:
     header = ["policy", TABLE_COLUMNS[0][1], "CR change"] + [c[1] for c in TABLE_COLUMNS[1:]] + [
         "delivery ratio", "SUMO override ratio"]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    ref_cr = base["cr_ratio"]["mean"]
     for policy, diffs in paired.items():
         cr = diffs["cr_ratio"]
-        rel = "—"
-        if cr.get("mean") is not None and ref_cr:
-            ci = cr.get("ci95")
-            rel = f"{100 * cr['mean'] / ref_cr:+.0f} %" + (f" ± {100 * ci / ref_cr:.0f}" if ci is not None else "")
+        change = relative.get(policy, {}).get("cr_ratio", {})
+        ratio, ci = change.get("mean"), change.get("ci95")
+        rel = "—" if ratio is None or not math.isfinite(ratio) else f"{100 * ratio:+.0f} %" + (
+            f" ± {100 * ci:.0f}" if ci is not None and math.isfinite(ci) else "")
         cells = [f"`{policy}`", pm(cr, 1e4, 2), rel] + [pm(diffs[m], s, d) for m, _, s, d in TABLE_COLUMNS[1:]]
         own = policies.get(policy, {})
         cells += [num(own.get("delivery_ratio", {}).get("mean"), 1, 3, False),
                   num(own.get("sumo_override_ratio", {}).get("mean"), 100, 2, False) + " %"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def _fmt(v: float) -> str:
-    return "" if not math.isfinite(v) else f"{v:.6g}"
 
 
 def plot_results(out: Path, summary: dict) -> Path:
@@ -302,6 +332,23 @@ def evaluate(scenario: str, policies: Sequence[str], seeds: Sequence[int], confi
     plot_results(out, summary)
     plot_paired(out, paired, reference)
     return {"summary": summary, "paired": paired, "reference": reference, "failed": failed, "outcome": outcome}
+
+
+def rewrite_tables(out: Path, figures: bool = True) -> dict:
+    """Recompute the statistics and rewrite the tables (and figures) of a finished evaluation in ``out`` from the
+    per-seed runs its ``results.json`` holds, without running anything: for an evaluation whose run folders are gone
+    (a committed ``docs/eval/...``) after the statistics code changed. Returns {summary, paired, reference}."""
+    payload = json.loads((out / "results.json").read_text())
+    per_run = {p: [{k: (math.nan if v is None else v) for k, v in r.items()} for r in runs]
+               for p, runs in payload["runs"].items()}
+    reference = payload.get("paired_reference") or next(iter(per_run))
+    summary = aggregate(per_run)
+    paired = paired_differences(per_run, reference) if len(per_run) > 1 else {}
+    write_results(out, summary, per_run, paired, reference, payload.get("failed_runs", ()))
+    if figures:
+        plot_results(out, summary)
+        plot_paired(out, paired, reference)
+    return {"summary": summary, "paired": paired, "reference": reference}
 
 
 def _label(policy: str) -> str:

@@ -12,17 +12,25 @@ import functools
 import json
 import os
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
 
 from isac_cosim.config import load_config, to_dict
 from isac_cosim.errors import UserError
 from isac_cosim.experiments import backends
 from isac_cosim.experiments.point import task_of
-from isac_cosim.experiments.results import (build_rows, json_safe, load_point_results, point_file, write_json_atomic,
-                                            write_tables, FIXED_COLUMNS)
+from isac_cosim.experiments.results import (
+    FIXED_COLUMNS,
+    build_rows,
+    load_point_results,
+    point_file,
+    write_json_atomic,
+    write_tables,
+)
 from isac_cosim.experiments.sweep import Point, Sweep
+from isac_cosim.files import sha256_of
+from isac_cosim.jsonio import json_safe
 
 OnPoint = Callable[[dict, dict], None]
 """Called with (task, result) after each point that ran."""
@@ -63,6 +71,8 @@ def accumulate_wall_s(out: Path, wall_s: float) -> float:
 
 
 def axis_names(sweep: Sweep) -> list[str]:
+    """The names of every axis of the sweep's studies, each once, in order of first appearance (the results
+    table's axis columns)."""
     names: list[str] = []
     for s in sweep.studies:
         for a in s.axes:
@@ -258,6 +268,4 @@ def _stamp(path: str) -> tuple[int, int]:
 @functools.lru_cache(maxsize=1024)
 def _sha256(path: str, mtime_ns: int, size_bytes: int) -> str:
     """SHA-256 of a file, computed once per (path, modification time, size): a sweep's points share their inputs."""
-    from isac_cosim.runner import sha256_of
-
     return sha256_of(Path(path))

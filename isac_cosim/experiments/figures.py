@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ def _plt():
     return plt
 
 
-def _save(fig, path_png: Path) -> list[Path]:  # noqa: ANN001
+def _save(fig, path_png: Path) -> list[Path]:
     path_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path_png, dpi=130)
     pdf = path_png.with_suffix(".pdf")
@@ -164,7 +165,7 @@ def plot_sweep(rows: list[dict], meta: dict | None, out: Path) -> list[Path]:
             continue
         for axis in study["axes"]:
             others = [a for a in study["axes"] if a["name"] != axis["name"]]
-            combos = [()]
+            combos: list[tuple] = [()]
             for o in others:
                 combos = [c + (v,) for c in combos for v in o["values"]]
             combos = [c for c in combos if any(all(_same(r.get(o["name"]), v) for o, v in zip(others, c))
@@ -173,7 +174,7 @@ def plot_sweep(rows: list[dict], meta: dict | None, out: Path) -> list[Path]:
     return files
 
 
-def _sweep_figure(plt, meta: dict, study: dict, axis: dict, others: list[dict], combos: list[tuple],  # noqa: ANN001
+def _sweep_figure(plt, meta: dict, study: dict, axis: dict, others: list[dict], combos: list[tuple],
                   srows: list[dict], metrics: list[str], policies: list[str], colors, out: Path) -> list[Path]:
     values = list(axis["values"])
     numeric = _numeric_values(values)
@@ -184,7 +185,7 @@ def _sweep_figure(plt, meta: dict, study: dict, axis: dict, others: list[dict], 
     fig, axs = plt.subplots(len(combos), len(metrics), figsize=(4.4 * len(metrics), 3.5 * len(combos) + 0.9),
                             squeeze=False, constrained_layout=True)
     seeds = sorted({r["seed"] for r in srows})
-    handles = {}
+    handles: dict[str, Any] = {}
     for i, combo in enumerate(combos):
         crow = [r for r in srows if all(_same(r.get(o["name"]), v) for o, v in zip(others, combo))]
         for j, metric in enumerate(metrics):

@@ -18,13 +18,15 @@ import time
 import traceback
 from pathlib import Path
 
-from isac_cosim.experiments.results import json_safe, write_json_atomic
+from isac_cosim.experiments.results import write_json_atomic
+from isac_cosim.jsonio import json_safe
+from isac_cosim.signals import raise_interrupt
+from isac_cosim.threads import THREAD_ENV, pin_threads
 
-THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """One BLAS/torch thread per point: the sweep's parallelism is across points (one CPU each)."""
 
 
-def task_of(point, record: bool, command: str = "sweep") -> dict:  # noqa: ANN001
+def task_of(point, record: bool, command: str = "sweep") -> dict:
     """The JSON-able task of a :class:`~isac_cosim.experiments.sweep.Point`; ``command`` (``sweep`` or
     ``evaluate``) heads the command line in the run's manifest."""
     return {"point_id": point.point_id, "scenario": point.scenario,
@@ -37,6 +39,7 @@ def execute_point(task: dict) -> dict:
     """Run one point here; returns {point_id, status, error, metrics, wall_s, host}."""
     for k, v in THREAD_ENV.items():
         os.environ.setdefault(k, v)
+    pin_threads()
     t0 = time.perf_counter()
     run_dir = Path(task["run_dir"])
     if task.get("clear_run_dir") and run_dir.exists():
@@ -95,10 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m isac_cosim.experiments.point TASK.json RESULT.json PARENT_PID`` (the local backend's child)."""
     task_path, result_path, parent = (argv if argv is not None else sys.argv[1:])[:3]
 
-    def term(signum, frame):  # noqa: ANN001
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    signal.signal(signal.SIGTERM, term)
+    signal.signal(signal.SIGTERM, raise_interrupt)
     _die_with_parent(int(parent))
     task = json.loads(Path(task_path).read_text())
     result = execute_point(task)

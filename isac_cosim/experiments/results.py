@@ -16,38 +16,30 @@ complete point files and complete tables; ``--resume`` reads the point files.
 
 from __future__ import annotations
 
-import csv
 import json
-import math
-import os
-import secrets
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
+from isac_cosim.files import write_atomic
+from isac_cosim.jsonio import json_safe  # noqa: F401 - point.py and executor.py import it from here
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 FIXED_COLUMNS = ("study", "policy", "seed", "status", "error", "run_dir", "point_id", "wall_s")
 SKIPPED_METRICS = ("policy", "seed", "interrupted")
 """Keys of metrics.json that are not metrics (the row holds policy and seed already)."""
 META_KEY = b"isac_cosim.sweep"
-
-
-def json_safe(d: dict) -> dict:
-    """NaN and ±inf as null (JSON has no NaN)."""
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
-
-
-def _write_atomic(path: Path, write) -> None:  # noqa: ANN001
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+"""Key of the sweep's metadata (JSON) in the schema of results.parquet."""
+TEXT_COLUMNS = ("study", "policy", "status", "error", "run_dir", "point_id")
+FIXED_KINDS = {**{c: "str" for c in TEXT_COLUMNS}, "seed": "int", "wall_s": "float"}
+"""Kind of each of :data:`FIXED_COLUMNS` in the tables, whatever it holds (a point id may be all digits); the kind
+of an axis or a metric column is inferred from its values (:func:`~isac_cosim.experiments.tables.column_kind`)."""
 
 
 def write_json_atomic(path: Path, payload: Any) -> None:
-    _write_atomic(path, lambda p: p.write_text(json.dumps(payload, indent=2, default=str)))
+    write_atomic(path, lambda p: p.write_text(json.dumps(payload, indent=2, default=str)))
 
 
 def point_file(out: Path, point_id: str) -> Path:
@@ -68,41 +60,40 @@ def load_point_results(out: Path) -> dict[str, dict]:
 
 
 def build_rows(points: Sequence, results: dict[str, dict], out: Path, metrics: Sequence[str] | None,
-               axis_names: Sequence[str]) -> tuple[list[dict], list[str]]:
-    """One row per (study, point) with a result; returns (rows, metric columns).
+               axis_names: Sequence[str]) -> tuple[pd.DataFrame, list[str]]:
+    """The runs table: one row per (study, point) with a result, in the points' order; returns (table, metric
+    columns).
 
-    ``metrics``: the sweep's named metrics, or None for every numeric metric found in the results (in the order
-    first seen)."""
+    Columns: study, every axis (null where the row's study has no such axis), policy, seed, status, error, run_dir
+    (relative to ``out`` where it lies below it), point_id, wall_s, then the metrics, each with its type in
+    ``results.parquet`` (:func:`~isac_cosim.experiments.tables.typed`). ``metrics``: the sweep's named metrics, or
+    None for every numeric metric found in the results (in the order first seen; a null counts as a missing
+    number)."""
+    from isac_cosim.experiments.tables import typed
+
     if metrics is None:
-        names: list[str] = []
-        for p in points:
-            for k, v in results.get(p.point_id, {}).get("metrics", {}).items():
-                if k not in names and k not in SKIPPED_METRICS and _numeric(v):
-                    names.append(k)
-        metric_cols = names
+        metric_cols = list(dict.fromkeys(k for p in points for k, v in _metrics(results.get(p.point_id)).items()
+                                         if k not in SKIPPED_METRICS and _numeric(v)))
     else:
         metric_cols = list(metrics)
-    rows = []
-    for p in points:
-        r = results.get(p.point_id)
-        if r is None:
-            continue
-        run_dir = Path(p.run_dir)
-        try:
-            run_dir = run_dir.resolve().relative_to(out.resolve())
-        except ValueError:
-            pass
-        for study, axis_vals in p.memberships:
-            row: dict[str, Any] = {"study": study}
-            row.update({a: None for a in axis_names})
-            row.update(dict(axis_vals))
-            row.update(policy=p.policy, seed=p.seed, status=r["status"], error=r.get("error"), run_dir=str(run_dir),
-                       point_id=p.point_id, wall_s=r.get("wall_s"))
-            m = r.get("metrics") or {}
-            for k in metric_cols:
-                row[k] = m.get(k)
-            rows.append(row)
-    return rows, metric_cols
+    root = out.resolve()
+    records = [{"study": study, **dict(axis_vals), "policy": p.policy, "seed": p.seed, "status": r["status"],
+                "error": r.get("error"), "run_dir": _relative(p.run_dir, root), "point_id": p.point_id,
+                "wall_s": r.get("wall_s"), **{k: _metrics(r).get(k) for k in metric_cols}}
+               for p in points if (r := results.get(p.point_id)) is not None for study, axis_vals in p.memberships]
+    return typed(records, ["study", *axis_names, *FIXED_COLUMNS[1:], *metric_cols], FIXED_KINDS), metric_cols
+
+
+def _metrics(result: dict | None) -> dict:
+    return (result or {}).get("metrics") or {}
+
+
+def _relative(run_dir: str, root: Path) -> str:
+    """``run_dir`` relative to the resolved folder ``root`` where it lies below it, else as given."""
+    try:
+        return str(Path(run_dir).resolve().relative_to(root))
+    except ValueError:
+        return str(Path(run_dir))
 
 
 def _numeric(v: Any) -> bool:
@@ -110,55 +101,35 @@ def _numeric(v: Any) -> bool:
     return v is None or isinstance(v, (int, float))
 
 
-def _column_kind(values: Iterable[Any]) -> str:
-    """int, float or str: the parquet type of a column holding these values (None is missing)."""
-    vals = [v for v in values if v is not None]
-    if not all(isinstance(v, (int, float)) for v in vals):
-        return "str"
-    if vals and all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
-        return "int"
-    return "float"
-
-
-def write_tables(out: Path, rows: list[dict], columns: list[str], meta: dict) -> None:
-    """Write results.parquet and results.csv atomically (all rows, these columns in this order)."""
+def write_tables(out: Path, rows: pd.DataFrame | Iterable[dict], columns: Sequence[str], meta: dict) -> None:
+    """Write results.parquet (the sweep's metadata in its schema under :data:`META_KEY`) and results.csv atomically:
+    every row of the runs table ``rows`` (:func:`build_rows`), these columns in this order, each of the type
+    :func:`~isac_cosim.experiments.tables.typed` gives it (a column the rows lack is null)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    kinds = {c: ("int" if c == "seed" else "float" if c == "wall_s" else "str" if c in FIXED_COLUMNS
-                 else _column_kind(r.get(c) for r in rows)) for c in columns}
-    types = {"int": pa.int64(), "float": pa.float64(), "str": pa.string()}
+    from isac_cosim.experiments.tables import arrow_schema, typed
 
-    def cast(v: Any, kind: str) -> Any:
-        if v is None or (isinstance(v, float) and not math.isfinite(v)):
-            return None
-        if kind == "float":
-            return float(v)
-        if kind == "int":
-            return int(v)
-        return v if isinstance(v, str) else json.dumps(v) if isinstance(v, (list, dict)) else str(v)
-
-    schema = pa.schema([(c, types[kinds[c]]) for c in columns], metadata={META_KEY: json.dumps(meta).encode()})
-    table = pa.Table.from_pylist([{c: cast(r.get(c), kinds[c]) for c in columns} for r in rows], schema=schema)
-    _write_atomic(out / "results.parquet", lambda p: pq.write_table(table, p))
-
-    def write_csv(p: Path) -> None:
-        with open(p, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(columns)
-            for r in rows:
-                w.writerow(["" if (v := cast(r.get(c), kinds[c])) is None else repr(v) if isinstance(v, float) else v
-                            for c in columns])
-
-    _write_atomic(out / "results.csv", write_csv)
+    table = typed(rows, columns, FIXED_KINDS)
+    arrow = pa.Table.from_pandas(table, schema=arrow_schema(table), preserve_index=False)
+    arrow = arrow.replace_schema_metadata({META_KEY: json.dumps(meta).encode()})
+    write_atomic(out / "results.parquet", lambda p: pq.write_table(arrow, p))
+    write_atomic(out / "results.csv", lambda p: table.to_csv(p, index=False, lineterminator="\r\n"))
 
 
 def read_results(path: str | Path) -> tuple[list[dict], dict | None]:
     """(rows, sweep metadata or None) from a sweep folder, a results.parquet or a results.csv.
 
-    The parquet file is preferred; the CSV is read with numbers converted back. The metadata comes from
-    ``sweep.json`` beside the table, else from the parquet schema."""
+    The parquet file is preferred. The CSV is read by Arrow with the fixed columns of their kind
+    (:data:`FIXED_KINDS`); every other column is inferred, so an axis or a metric comes back with the type the
+    parquet file gives it (integer, number, or text when it mixes numbers and names). Missing values are None. The
+    metadata comes from ``sweep.json`` beside the table, else from the parquet schema."""
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+    import pyarrow.parquet as pq
+
     from isac_cosim.errors import UserError
+    from isac_cosim.experiments.tables import ARROW_TYPES
 
     p = Path(path)
     folder = p if p.is_dir() else p.parent
@@ -179,8 +150,6 @@ def read_results(path: str | Path) -> tuple[list[dict], dict | None]:
         except ValueError:
             meta = None
     if table_path.suffix == ".parquet":
-        import pyarrow.parquet as pq
-
         try:
             table = pq.read_table(table_path)
         except Exception as exc:  # pyarrow raises several types for a damaged file
@@ -190,18 +159,11 @@ def read_results(path: str | Path) -> tuple[list[dict], dict | None]:
         return table.to_pylist(), meta
     if table_path.suffix != ".csv":
         raise UserError(f"{table_path}: expected results.parquet or results.csv")
-    with open(table_path, newline="") as f:
-        rows = [{k: _from_text(k, v) for k, v in r.items()} for r in csv.DictReader(f)]
-    return rows, meta
-
-
-def _from_text(column: str, text: str | None) -> Any:
-    if text is None or text == "":
-        return None
-    if column in ("study", "policy", "status", "error", "run_dir", "point_id"):
-        return text
+    types = {c: ARROW_TYPES[kind] for c, kind in FIXED_KINDS.items()}
     try:
-        v = float(text)
-    except ValueError:
-        return text
-    return int(v) if column == "seed" else v
+        table = pa_csv.read_csv(table_path, parse_options=pa_csv.ParseOptions(newlines_in_values=True),
+                                convert_options=pa_csv.ConvertOptions(column_types=types, null_values=[""],
+                                                                      strings_can_be_null=True))
+    except pa.ArrowInvalid as exc:
+        raise UserError(f"{table_path}: not a readable CSV results table ({exc})") from None
+    return table.to_pylist(), meta

@@ -47,15 +47,19 @@ import dataclasses
 import hashlib
 import itertools
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from isac_cosim.config import Config, load_config, to_dict
 from isac_cosim.errors import ConfigError, ScenarioError, UserError
 from isac_cosim.experiments.labels import key_label
+
+if TYPE_CHECKING:
+    from isac_cosim.sim.types import Policy
 
 TOP_KEYS = ("name", "title", "scenario", "config", "route_files", "set", "seeds", "policies", "metrics", "plot",
             "record", "axes", "studies")
@@ -77,17 +81,24 @@ class AxisValue:
 
 @dataclass(frozen=True)
 class Axis:
+    """One swept quantity of a study: its ``name`` (a results column), its ``label`` (for the figures) and its
+    values, in the order of the sweep file."""
+
     name: str
     label: str
     values: tuple[AxisValue, ...]
 
     @property
     def numeric(self) -> bool:
+        """Every value is a number (not a bool): the figures put the axis on a numeric x-axis."""
         return all(isinstance(v.value, (int, float)) and not isinstance(v.value, bool) for v in self.values)
 
 
 @dataclass(frozen=True)
 class Study:
+    """A named group of axes of a sweep (its figures: one per axis); a sweep with top-level ``axes`` has one study,
+    :data:`MAIN_STUDY`. Its points are the grid of its axes' values × policies × seeds."""
+
     name: str
     title: str
     axes: tuple[Axis, ...]
@@ -391,8 +402,8 @@ def point_id(scenario: str, route_files: tuple[str, ...] | None, config: dict, p
              duration_s: float | None = None) -> str:
     """A stable hash of everything that determines a point's metrics (the seed is inside ``config``; a duration
     override is hashed only when given, so the ids of sweep points, which have none, stay as they were)."""
-    fields = {"scenario": scenario, "route_files": list(route_files) if route_files else None, "config": config,
-              "policy": policy}
+    fields: dict[str, object] = {"scenario": scenario, "route_files": list(route_files) if route_files else None,
+                                 "config": config, "policy": policy}
     if duration_s is not None:
         fields["duration_s"] = duration_s
     blob = json.dumps(fields, sort_keys=True, default=str)
@@ -439,14 +450,15 @@ def _check_points(sweep: Sweep, src: str, check_policies: bool) -> None:
     point runs."""
     from isac_cosim import runner
 
-    make_policy = None
-    if check_policies:
+    build_policy: Callable[[str, Config], Policy] | None = None
+    if check_policies and sweep.points:  # a parsed sweep has points: non-empty seeds, policies and axes
         from agents.policy import make_policy  # agents sits above the core (ARCHITECTURE): imported when checking
 
-        base = load_config(None, extra=sweep.points[0].config) if sweep.points else None
+        build_policy = make_policy
+        base = load_config(None, extra=sweep.points[0].config)
         for i, policy in enumerate(sweep.policies):
             try:
-                make_policy(policy, base)
+                build_policy(policy, base)
             except (ConfigError, UserError) as exc:
                 raise UserError(f"{src}: policies[{i}]: {exc}") from None
     seen: set[str] = set()
@@ -462,7 +474,7 @@ def _check_points(sweep: Sweep, src: str, check_policies: bool) -> None:
                                        for s, vals in p.memberships[:1])
         try:
             runner.prepare(p.scenario, cfg, list(p.route_files) if p.route_files else None, p.policy)
-            if make_policy is not None and p.policy.startswith("ckpt:"):
-                make_policy(p.policy, cfg)
+            if build_policy is not None and p.policy.startswith("ckpt:"):
+                build_policy(p.policy, cfg)
         except (ScenarioError, ConfigError, UserError) as exc:
             raise UserError(f"{where}: {p.policy + ': ' if p.policy.startswith('ckpt:') else ''}{exc}") from None

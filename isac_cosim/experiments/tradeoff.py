@@ -11,6 +11,7 @@ those of its references that make no requests (``budget_refs.yaml``: ``none``, `
   common random numbers, :func:`isac_cosim.experiments.compare.relative_change`), and the paired difference of the
   5th-percentile TTC against ``random`` at the same budget (seconds).
 
+The cells are the groups of the runs' DataFrame by (ordering, budget); the pairs are merges on the seed.
 :func:`plot_tradeoff` draws CR ratio and p5 TTC against the reports per CAV-second, one line per ordering through
 its budgets (1, 2, 4, … , auto), with the references as horizontal bands; :func:`tradeoff_markdown` writes the table.
 """
@@ -18,14 +19,19 @@ its budgets (1, 2, 4, … , auto), with the references as horizontal bands; :fun
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
 
 from isac_cosim.experiments.compare import RelativeChange, relative_change
 from isac_cosim.experiments.figures import MARKERS, _plt, _policy_label, _save
 from isac_cosim.experiments.labels import metric_label
 from isac_cosim.experiments.stats import mean_ci95
+from isac_cosim.experiments.tables import column, numbers, one_per_key, runs_frame
 
 AXIS = "control.request_budget"
 REPORTS = "hdv_reports_per_cav_s"
@@ -37,11 +43,14 @@ ORDER = ("random", "aoi", "nearest", "ttc", "voi", "voi_decision", "voi_decision
 
 def reports_per_cav_s(row: dict) -> float:
     """HDV reports delivered per CAV-second of one run (NaN when a column is missing or there was no CAV)."""
-    try:
-        den = float(row["cavs_mean"]) * float(row["sim_seconds"])
-        return float(row["hdv_estimates_delivered"]) / den if den > 0 else math.nan
-    except (KeyError, TypeError, ValueError):
-        return math.nan
+    return float(reports_column(runs_frame([row])).iloc[0])
+
+
+def reports_column(runs: pd.DataFrame) -> pd.Series:
+    """:data:`REPORTS` of every run of ``runs``: ``hdv_estimates_delivered / (cavs_mean · sim_seconds)``, NaN where
+    a column is missing or there was no CAV."""
+    cav_seconds = numbers(column(runs, "cavs_mean")) * numbers(column(runs, "sim_seconds"))
+    return (numbers(column(runs, "hdv_estimates_delivered")) / cav_seconds).where(cav_seconds > 0)
 
 
 @dataclass(frozen=True)
@@ -53,7 +62,7 @@ class Estimate:
     n: int
 
     @classmethod
-    def of(cls, values: Sequence[float]) -> "Estimate":
+    def of(cls, values: Sequence[float]) -> Estimate:
         return cls(*mean_ci95(values))
 
 
@@ -80,40 +89,59 @@ def _policy_key(p: str) -> tuple:
     return (ORDER.index(p), p) if p in ORDER else (len(ORDER), p)
 
 
-def tradeoff_cells(rows: Sequence[dict], refs: Sequence[dict] = (), axis: str = AXIS) -> list[Cell]:
-    """The cells of the budget sweep ``rows`` (status ok), then one per reference policy of ``refs``."""
-    ok = [dict(r, **{REPORTS: reports_per_cav_s(r)}) for r in rows if r.get("status") == "ok"]
-    ref_ok = [dict(r, **{REPORTS: reports_per_cav_s(r)}) for r in refs if r.get("status") == "ok"]
-    none_rows = [r for r in ref_ok if r.get("policy") == "none"]
+def _finished(rows: pd.DataFrame | Iterable[dict]) -> pd.DataFrame:
+    """The runs with status ok, with their :data:`REPORTS`."""
+    runs = runs_frame(rows)
+    runs = runs[column(runs, "status") == "ok"]
+    return runs.assign(**{REPORTS: reports_column(runs)})
+
+
+def _python(v: Any) -> Any:
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _paired_difference(runs: pd.DataFrame, reference: pd.DataFrame | None, metric: str) -> Estimate:
+    """Mean and CI of ``metric`` of ``runs`` minus that of ``reference`` on the same seed (the reference's last run
+    of a seed counts)."""
+    if reference is None:
+        return Estimate.of([])
+    base = one_per_key(reference.reindex(columns=["seed", metric]), ["seed"])
+    pairs = runs.reindex(columns=["seed", metric]).merge(base, on="seed", how="inner", suffixes=("", " (reference)"))
+    return Estimate.of((numbers(pairs[metric]) - numbers(pairs[f"{metric} (reference)"])).to_numpy())
+
+
+def _estimates(runs: pd.DataFrame) -> tuple[Estimate, Estimate, Estimate]:
+    """(reports, CR ratio, p5 TTC) of the runs of one cell."""
+    reports, cr, ttc = (Estimate.of(numbers(column(runs, c)).to_numpy()) for c in (REPORTS, "cr_ratio", "ttc_p05_s"))
+    return reports, cr, ttc
+
+
+def tradeoff_cells(rows: pd.DataFrame | Iterable[dict], refs: pd.DataFrame | Iterable[dict] = (),
+                   axis: str = AXIS) -> list[Cell]:
+    """The cells of the budget sweep ``rows`` (status ok; one per ordering and budget, a run without a budget left
+    out), then one per reference policy of ``refs``."""
+    ok, ref_ok = _finished(rows), _finished(refs)
+    none_rows = ref_ok[column(ref_ok, "policy") == "none"]
+    by_cell = {(policy, _python(b)): sel
+               for (policy, b), sel in ok.groupby([column(ok, "policy"), column(ok, axis)], sort=False)}
     cells: list[Cell] = []
-    budgets = sorted({r.get(axis) for r in ok}, key=_budget_key)
-    for policy in sorted({r["policy"] for r in ok}, key=_policy_key):
-        for b in budgets:
-            sel = [r for r in ok if r["policy"] == policy and r.get(axis) == b]
-            if not sel:
-                continue
-            vs_random = ttc_diff = None
-            if policy != "random":
-                vs_random = relative_change(ok, policy, "random", "cr_ratio", [axis], where={axis: b})
-                base = {r["seed"]: r.get("ttc_p05_s") for r in ok if r["policy"] == "random" and r.get(axis) == b}
-                ttc_diff = Estimate.of([r["ttc_p05_s"] - base[r["seed"]] for r in sel
-                                        if base.get(r["seed"]) is not None and r.get("ttc_p05_s") is not None])
-            vs_none = None
-            if none_rows:  # pair on the seed alone: `none` does not depend on the budget
-                pooled = [dict(r, **{axis: b}) for r in none_rows] + sel
-                vs_none = relative_change(pooled, policy, "none", "cr_ratio", [axis], where={axis: b}, dedupe=False)
-            cells.append(Cell(policy, b, Estimate.of([r[REPORTS] for r in sel]),
-                              Estimate.of([r.get("cr_ratio") for r in sel]),
-                              Estimate.of([r.get("ttc_p05_s") for r in sel]), vs_random, vs_none, ttc_diff))
-    for policy in sorted({r["policy"] for r in ref_ok}, key=lambda p: (REFERENCES.index(p) if p in REFERENCES
-                                                                        else len(REFERENCES), p)):
-        sel = [r for r in ref_ok if r["policy"] == policy]
+    for policy, b in sorted(by_cell, key=lambda key: (_policy_key(key[0]), _budget_key(key[1]))):
+        sel = by_cell[(policy, b)]
+        vs_random = ttc_diff = None
+        if policy != "random":
+            vs_random = relative_change(ok, policy, "random", "cr_ratio", [axis], where={axis: b})
+            ttc_diff = _paired_difference(sel, by_cell.get(("random", b)), "ttc_p05_s")
         vs_none = None
-        if policy != "none" and none_rows:
+        if not none_rows.empty:  # pair on the seed alone: `none` does not depend on the budget
+            pooled = pd.concat([none_rows.assign(**{axis: b}), sel])
+            vs_none = relative_change(pooled, policy, "none", "cr_ratio", [axis], where={axis: b}, dedupe=False)
+        cells.append(Cell(policy, b, *_estimates(sel), vs_random, vs_none, ttc_diff))
+    by_ref = dict(list(ref_ok.groupby(column(ref_ok, "policy"), sort=False)))
+    for policy in sorted(by_ref, key=lambda p: (REFERENCES.index(p) if p in REFERENCES else len(REFERENCES), p)):
+        vs_none = None
+        if policy != "none" and not none_rows.empty:
             vs_none = relative_change(ref_ok, policy, "none", "cr_ratio", [], dedupe=False)
-        cells.append(Cell(policy, "—", Estimate.of([r[REPORTS] for r in sel]),
-                          Estimate.of([r.get("cr_ratio") for r in sel]),
-                          Estimate.of([r.get("ttc_p05_s") for r in sel]), None, vs_none))
+        cells.append(Cell(policy, "—", *_estimates(by_ref[policy]), None, vs_none))
     return cells
 
 

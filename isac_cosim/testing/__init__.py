@@ -5,4 +5,6 @@ utilities apart): nothing in the runtime packages imports this package (``tests/
   ``radio.slot.evaluate_slot`` is checked against.
 * :mod:`~isac_cosim.testing.voi_holdout` — the hold-out VoI estimator that MODEL 8's plug-in estimator replaced
   (``scripts/bench_voi.py`` compares them).
+* :mod:`~isac_cosim.testing.bench` — the benchmark scripts' harness (common flags, medians over rounds, the JSON file,
+  the co-simulation reference timing).
 """

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,7 @@ from isac_cosim.radio.geometry import SlotGeometry
 from isac_cosim.radio.noma import NomaPairs
 from isac_cosim.radio.overlay import SensingOverlay
 from isac_cosim.radio.slot import RadioOutcome, check_slot_inputs
+
 
 def steering(u: float, m: int) -> np.ndarray:
     """ā(u) = [e^{−jπ·i·u}]_i, i < M (MODEL 4)."""
@@ -107,11 +109,11 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
             return np.zeros(m, dtype=np.complex128)
         v = served[(r, k)]
         if beams.kind == "raw":
-            return beams.weights[r, k]
+            return beams.raw_weights[r, k]
         scale = 1.0 if beams.power_scale is None else float(beams.power_scale[r, v])
         p = config.rsu_power_w / n_ru * scale
         if beams.kind == "angle_mrt":
-            return math.sqrt(p / m) * steering(float(beams.steer_u[r, v]), m)
+            return math.sqrt(p / m) * steering(float(beams.steering[r, v]), m)
         h = channel(r, v, k)
         if beams.kind == "csi_mrt":
             return math.sqrt(p) * h / np.linalg.norm(h)
@@ -217,8 +219,8 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
         crb_th = crb_u / (1 - u[r][v] ** 2) if abs(u[r][v]) < 1 else math.inf
         crb_d = c**2 / (32 * math.pi**2 * brms2) * inv_snr if brms2 > 0 else math.inf
         crb_v = lam**2 / (32 * math.pi**2 * t_rms2) * inv_snr
-        row = dict(n_ru=n_rus, gain=sum(tone_gain), snr=snr, brms2=brms2, crb_u=crb_u, crb_th=crb_th, crb_d=crb_d,
-                   crb_v=crb_v,
+        row: dict[str, Any] = dict(n_ru=n_rus, gain=sum(tone_gain), snr=snr, brms2=brms2, crb_u=crb_u, crb_th=crb_th,
+                                   crb_d=crb_d, crb_v=crb_v,
                    var_u=crb_u + floor_th**2 * (1 - u[r][v] ** 2), var_th=crb_th + floor_th**2,
                    var_d=crb_d + config.floor_range_m**2, var_v=crb_v + config.floor_speed_mps**2,
                    detected=snr >= 10 ** (config.detection_snr_db / 10), d_hat=math.nan, u_hat=math.nan,
@@ -235,8 +237,9 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
                 q_hat = math.sqrt(max(d_hat**2 * (1 - u_hat**2) - dz[r][v] ** 2, 0.0))
                 row.update(d_hat=d_hat, x_hat=rsu_pos[r][0] + s_hat * ex + q_hat * nx,
                            y_hat=rsu_pos[r][1] + s_hat * ey + q_hat * ny)
-                q = abs(perp[r][v])
-                jac = np.array([[u[r][v], d[r][v]], [d[r][v] * (1 - u[r][v] ** 2) / q, -d[r][v] ** 2 * u[r][v] / q]])
+                q_m = abs(perp[r][v])
+                jac = np.array([[u[r][v], d[r][v]],
+                                [d[r][v] * (1 - u[r][v] ** 2) / q_m, -d[r][v] ** 2 * u[r][v] / q_m]])
                 world = np.array([[ex, nx], [ey, ny]]) @ jac
                 row["cov"] = world @ np.diag([row["var_d"], row["var_u"]]) @ world.T
         rows.append(row)
@@ -246,13 +249,13 @@ def reference_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation,
     est_cov = np.full((n_veh, 2, 2), np.nan)
     est_valid = np.zeros(n_veh, dtype=bool)
     for v in range(n_veh):
-        mine = [rows[p] for p, (_, w) in enumerate(pairs) if w == v and rows[p]["cov"] is not None]
-        if not mine:
+        detections = [rows[p] for p, (_, w) in enumerate(pairs) if w == v and rows[p]["cov"] is not None]
+        if not detections:
             continue
-        origin = np.array([mine[0]["x_hat"], mine[0]["y_hat"]])
+        origin = np.array([detections[0]["x_hat"], detections[0]["y_hat"]])
         info = np.zeros((2, 2))
         eta = np.zeros(2)
-        for row in mine:
+        for row in detections:
             lam_p = np.linalg.inv(np.array(row["cov"]))
             info += lam_p
             eta += lam_p @ (np.array([row["x_hat"], row["y_hat"]]) - origin)

@@ -16,17 +16,20 @@ def rows_for(values):
             for (p, m, seed), v in values.items()]
 
 
-def test_relative_change_is_the_mean_paired_difference_over_the_benchmark_mean_with_a_t_interval():
+def test_relative_change_is_the_mean_paired_difference_over_the_benchmark_mean_with_a_delta_method_interval():
     bench = {(8, 0): 2.0, (8, 1): 4.0, (16, 0): 3.0, (16, 1): 5.0}
     prop = {(8, 0): 2.5, (8, 1): 4.6, (16, 0): 3.55, (16, 1): 5.45}
     rows = rows_for({("b", *k): v for k, v in bench.items()} | {("p", *k): v for k, v in prop.items()})
     rows.append({"study": "s", "m": 16, "policy": "p", "seed": 2, "status": "ok", "ttc": 9.0})  # no partner
     rows.append({"study": "s", "m": 8, "policy": "b", "seed": 3, "status": "failed", "ttc": None})
     change = relative_change(rows, "p", "b", "ttc", ["m"])
-    d = np.array([0.5, 0.6, 0.55, 0.45])
-    assert change.n == 4 and change.mean == pytest.approx(d.mean() / 3.5)
-    half = 3.182446305 * d.std(ddof=1) / 2 / 3.5
-    assert (change.ci_low, change.ci_high) == pytest.approx((d.mean() / 3.5 - half, d.mean() / 3.5 + half))
+    d, y = np.array([0.5, 0.6, 0.55, 0.45]), np.array([2.0, 4.0, 3.0, 5.0])
+    r = d.mean() / 3.5
+    assert change.n == 4 and change.mean == pytest.approx(r)
+    # Var(R) ≈ [Var(d̄) + R² Var(ȳ) − 2R Cov(d̄, ȳ)] / ȳ², with t(3)
+    cov = np.cov(d, y, ddof=1)
+    half = 3.182446305 * np.sqrt((cov[0, 0] + r**2 * cov[1, 1] - 2 * r * cov[0, 1]) / 4) / 3.5
+    assert (change.ci_low, change.ci_high) == pytest.approx((r - half, r + half))
     assert change.cells == pytest.approx({(8,): 0.55 / 3.0, (16,): 0.5 / 4.0})
     assert change.cell_max == pytest.approx(0.55 / 3.0) and verdict(change, +1) == "as claimed"
     assert verdict(change, -1) == "opposite"

@@ -24,7 +24,7 @@ def fake_backend(fail: set[tuple[str, int]], started: list[tuple[str, int]]):
     """A stand-in for ``backends.run_local``: every task gets a result at once, ``failed`` (with an error, as
     ``point.execute_point`` reports an exception) for the (policy, seed) in ``fail``."""
 
-    def run_local(tasks, workers, on_result, poll_s=0.05):  # noqa: ANN001, ANN202
+    def run_local(tasks, workers, on_result, poll_s=0.05):
         for task in tasks:
             started.append((task["policy"], task["seed"]))
             if (task["policy"], task["seed"]) in fail:

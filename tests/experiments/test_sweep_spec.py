@@ -170,22 +170,15 @@ def test_sweep_series_are_the_mean_and_t_interval_over_seeds():
 
 
 def test_reproduce_paper_shrinks_a_sweep_to_fewer_policies_seeds_and_seconds():
-    import importlib.util
-    import sys
+    from isac_cosim.experiments.reproduce import shrink
 
-    from scenario_paths import REPO
-
-    spec = importlib.util.spec_from_file_location("reproduce_paper", REPO / "scripts" / "reproduce_paper.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # its dataclasses look their module up
-    spec.loader.exec_module(mod)
     data = {"policies": ["voi", "none", {"name": "ckpt:x.pt", "optional": True}, "all"], "seeds": 5,
             "set": {"radio.n_antennas": 32}}
-    out = mod.shrink(data, 1, 20.0, None, ["voi", "ckpt:x.pt"])
+    out = shrink(data, 1, 20.0, None, ["voi", "ckpt:x.pt"])
     assert out["policies"] == ["voi", {"name": "ckpt:x.pt", "optional": True}] and out["seeds"] == 1
     assert out["set"] == {"radio.n_antennas": 32, "time.duration_s": 20.0}
     assert data["policies"][3] == "all" and data["seeds"] == 5, "the sweep file's data is not modified"
-    assert mod.shrink(data, None, None, None)["policies"] == data["policies"]
+    assert shrink(data, None, None, None)["policies"] == data["policies"]
 
 
 def test_a_resumed_sweeps_wall_time_adds_up_and_a_skip_only_run_adds_nothing(tmp_path):

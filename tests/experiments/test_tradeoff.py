@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from isac_cosim.experiments.tradeoff import (AXIS, plot_tradeoff, reports_per_cav_s, tradeoff_cells,
-                                             tradeoff_markdown)
+from isac_cosim.experiments.tradeoff import AXIS, plot_tradeoff, reports_per_cav_s, tradeoff_cells, tradeoff_markdown
 
 
 def row(policy: str, budget, seed: int, cr: float, delivered: float, **kw) -> dict:
@@ -34,9 +34,11 @@ def test_cells_pair_on_the_seed_within_a_budget_and_against_none():
     voi1 = cells[2]
     assert voi1.cr.n == 3, "the failed point is left out"
     assert voi1.reports.mean == pytest.approx(0.5) and voi1.reports.ci == pytest.approx(0.0)
-    # paired: voi − random = −0.001 on every seed; mean(random) = 0.003 → −1/3 with a zero-width CI
+    # paired: voi − random = −0.001 on every seed; mean(random) = 0.003 → −1/3. The difference is exact, but the
+    # benchmark's mean is not (0.002, 0.003, 0.004): the delta method's half-width is t(2)·sd(d − R·y)/(√3·ȳ)
     assert voi1.vs_random.n == 3 and voi1.vs_random.mean == pytest.approx(-1 / 3)
-    assert voi1.vs_random.ci_high - voi1.vs_random.ci_low == pytest.approx(0.0, abs=1e-12)
+    half = 4.302653 * np.std([-0.001 + y / 3 for y in (0.002, 0.003, 0.004)], ddof=1) / math.sqrt(3) / 0.003
+    assert (voi1.vs_random.ci_high - voi1.vs_random.ci_low) / 2 == pytest.approx(half, rel=1e-6)
     # against none (paired on the seed, none does not depend on the budget): −0.003 / 0.005
     assert voi1.vs_none.n == 3 and voi1.vs_none.mean == pytest.approx(-0.6)
     assert cells[0].vs_random is None
@@ -44,7 +46,15 @@ def test_cells_pair_on_the_seed_within_a_budget_and_against_none():
     table = tradeoff_markdown(cells)
     assert table.count("\n") == 2 + len(cells)
     assert voi1.ttc_p05_vs_random_s.mean == 0.0 and voi1.ttc_p05_vs_random_s.n == 3, "same p5 TTC on each seed"
-    assert "| `voi` | 1 | 3 | 0.5 ± 0.0 | 20.0 ± 24.8 | 9.00 ± 2.48 | -33 % ± 0 | +0.00 ± 0.00 | -60 % ± 0 |" in table
+    assert "| `voi` | 1 | 3 | 0.5 ± 0.0 | 20.0 ± 24.8 | 9.00 ± 2.48 | -33 % ± 28 | +0.00 ± 0.00 | -60 % ± 30 |" in table
+
+
+def test_a_proportional_change_has_a_sharp_relative_interval():
+    """voi's CR is 2/3 of random's on every seed: the relative change is −1/3 exactly, whatever the seeds' spread."""
+    rows = [row("random", 1, s, cr=0.003 * (s + 1), delivered=100.0) for s in range(4)]
+    rows += [row("voi", 1, s, cr=0.002 * (s + 1), delivered=100.0) for s in range(4)]
+    change = tradeoff_cells(rows)[1].vs_random
+    assert change.mean == pytest.approx(-1 / 3) and change.ci_high - change.ci_low == pytest.approx(0.0, abs=1e-12)
 
 
 def test_the_figure_is_written_as_png_and_pdf(tmp_path):

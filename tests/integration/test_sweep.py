@@ -112,7 +112,11 @@ def test_resume_after_a_kill_skips_the_finished_points(tmp_path):
     assert 3 <= len(finished) < 8, "killed part-way"
     time.sleep(1.0)
     assert not _children_of(out), "a killed sweep leaves no point running"
-    assert len(rows_of(out)) == len(finished), "the tables hold every point finished before the kill"
+    # a point is recorded (its point file), then the tables are rewritten: the kill lands as soon as the third point
+    # file exists, so the tables may lack that last point (the resume rebuilds them), but no earlier one
+    in_tables = {r["point_id"] for r in rows_of(out)}
+    assert in_tables <= set(finished)
+    assert len(in_tables) >= len(finished) - 1, "the tables hold every point finished before the last one"
     run_mtimes = {r["point_id"]: os.stat(out / r["run_dir"] / "metrics.json").st_mtime_ns for r in rows_of(out)}
 
     resumed = sweep_cli(tmp_path, path, "--out", out, "--workers", "2", "--resume")
