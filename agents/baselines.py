@@ -42,14 +42,21 @@ import numpy as np
 
 from isac_cosim.config import Config
 from isac_cosim.control.controller import heuristic_controls, heuristic_terms
-from isac_cosim.sim.perception import relative_to
-from isac_cosim.sim.neighbours import nearest
-from isac_cosim.sim.types import Controls, KnownVehicles, LongTermView, RadioPlan, ShortTermView
 from isac_cosim.control.decision_voi import decision_voi_bits
-from isac_cosim.control.planning import (budgeted, default_radio_plan, items_per_ru, leader_subscription,
-                                         not_refreshed, request_cap, top_per_cav)
+from isac_cosim.control.planning import (
+    budgeted,
+    default_radio_plan,
+    items_per_ru,
+    leader_subscription,
+    not_refreshed,
+    request_cap,
+    top_per_cav,
+)
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi
 from isac_cosim.radio.sensing import echo_beta2, echo_snr_tot
+from isac_cosim.sim.neighbours import nearest
+from isac_cosim.sim.perception import relative_to
+from isac_cosim.sim.types import Controls, KnownVehicles, LongTermView, RadioPlan, ShortTermView
 
 
 class HeuristicPolicy:

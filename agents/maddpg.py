@@ -68,7 +68,8 @@ class ImmediateReward(TD0Estimator):
     """The TD target of a learner with γ = 0: y = r. (TD(0) with γ = 0 gives the same value but evaluates the target
     networks on a next state first; this skips that, so γ = 0 transitions carry no next state.)"""
 
-    def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):  # noqa: ANN001, ANN201
+    def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
+        """The TD target y = r, the batch's ``('next', 'reward')`` (B, 1); no network is evaluated."""
         return tensordict.get(("next", self.tensor_keys.reward))
 
 
@@ -99,6 +100,7 @@ class LearnerSpec:
 
     @property
     def bootstrapped(self) -> bool:
+        """γ > 0: the target bootstraps on the next state (target networks and a stored next observation)."""
         return self.gamma > 0.0
 
 
@@ -114,7 +116,7 @@ def transition_bytes(spec: LearnerSpec) -> int:
 class Learner:
     """Actor, critic, loss, target updater, optimisers and replay buffer of one time scale of one group."""
 
-    def __init__(self, spec: LearnerSpec, actor_net: nn.Module, cfg: AgentsConfig, device: torch.device,
+    def __init__(self, spec: LearnerSpec, actor_net: nn.Sequential, cfg: AgentsConfig, device: torch.device,
                  scratch_dir: str | None = None) -> None:
         self.spec, self.cfg, self.device = spec, cfg, device
         self.actor_net = actor_net
@@ -146,9 +148,9 @@ class Learner:
         if spec.bootstrapped:
             self.target = (SoftUpdate(loss, tau=cfg.tau) if cfg.target_update == "soft"
                            else HardUpdate(loss, value_network_update_interval=cfg.target_update_every))
-        fused = {"fused": True} if device.type in ("cpu", "cuda") else {}
-        self.actor_opt = torch.optim.Adam(actor_net.parameters(), lr=cfg.lr_actor, **fused)
-        self.critic_opt = torch.optim.Adam(list(critic_params.values(True, True)), lr=cfg.lr_critic, **fused)
+        fused = True if device.type in ("cpu", "cuda") else None  # None: Adam's default
+        self.actor_opt = torch.optim.Adam(actor_net.parameters(), lr=cfg.lr_actor, fused=fused)
+        self.critic_opt = torch.optim.Adam(list(critic_params.values(True, True)), lr=cfg.lr_critic, fused=fused)
         def buffer(name: str, capacity: int) -> TensorDictReplayBuffer:
             storage = (LazyMemmapStorage(capacity, scratch_dir=f"{scratch_dir}/{name}", device="cpu")
                        if scratch_dir else LazyTensorStorage(capacity, device="cpu"))
@@ -211,16 +213,16 @@ class Learner:
         """A minibatch: ``rare_fraction`` of it from the rare stratum when that holds enough rows, the rest from the
         main buffer (all from the main buffer otherwise; all from the rare one while the main one is empty)."""
         self.flush()
-        bs = self.cfg.batch_size
-        k = int(round(bs * self.cfg.rare_fraction)) if self.rare is not None else 0
-        n_rare = len(self.rare) if self.rare is not None else 0
-        if k == 0 or n_rare < k:
-            if len(self.buffer) == 0 and n_rare:
-                return self.rare.sample(bs)
+        bs, rare = self.cfg.batch_size, self.rare
+        k = int(round(bs * self.cfg.rare_fraction)) if rare is not None else 0
+        n_rare = len(rare) if rare is not None else 0
+        if rare is None or k == 0 or n_rare < k:
+            if len(self.buffer) == 0 and rare is not None and n_rare:
+                return rare.sample(bs)
             return self.buffer.sample(bs)
         if len(self.buffer) == 0:
-            return self.rare.sample(bs)
-        return torch.cat([self.buffer.sample(bs - k), self.rare.sample(k)])
+            return rare.sample(bs)
+        return torch.cat([self.buffer.sample(bs - k), rare.sample(k)])
 
     # ------------------------------------------------------------------------------------------ update
     def prepare(self, batch: TensorDict, obs_norm: RunningNorm | None) -> TensorDict:
@@ -274,6 +276,8 @@ class Learner:
                 "hard_counter": getattr(self.target, "counter", None)}
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` saved: loss modules (networks and targets), optimisers, reward
+        normaliser, update counters and the hard target update's counter."""
         self.loss.load_state_dict(state["loss"])
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
@@ -298,7 +302,9 @@ class AgentLayout:
     n_short: int
 
     @classmethod
-    def of(cls, layout, cfg: AgentsConfig, n_short: int) -> "AgentLayout":  # noqa: ANN001 - env.core.Layout
+    def of(cls, layout, cfg: AgentsConfig, n_short: int) -> AgentLayout:
+        """The agent's sizes from the environment's ``layout`` (``env.core.Layout``), K =
+        ``agents.critic_neighbours`` context CAVs and T = ``n_short`` short-term slots per long-term slot."""
         return cls(layout.n_cav, layout.n_rsu, layout.cav_obs_dim, layout.cav_act_dim, layout.rsu_obs_dim,
                    layout.rsu_act_dim, cfg.critic_neighbours, n_short)
 
@@ -317,7 +323,7 @@ class Maddpg:
         self.lay, self.cfg = lay, cfg
         self.device = torch.device(device)
         hidden = list(cfg.hidden)
-        self.actors: dict[str, nn.Module] = {
+        self.actors: dict[str, nn.Sequential] = {
             "cav_long": zero_last_layer(actor_mlp(lay.cav_obs_dim, LONG_ACTION_DIM, hidden)).to(self.device)}
         specs = [LearnerSpec("cav_long", "cav", lay.cav_obs_dim, LONG_ACTION_DIM, 1 + lay.n_neighbours,
                              cfg.gamma_long, cfg.buffer_long, lay.n_short)]
@@ -400,6 +406,7 @@ class Maddpg:
 
     @property
     def noise_std(self) -> float:
+        """The exploration noise's current standard deviation (the CAV actors'; decays per iteration)."""
         return float(self.noise["cav"].sigma)
 
     # ------------------------------------------------------------------------------------------ learning
@@ -415,6 +422,8 @@ class Maddpg:
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
+        """Everything that resumes training but the replay buffers: actors, learners (:meth:`Learner.state_dict`),
+        observation normalisers, noise modules and the OU noise state."""
         return {"actors": {k: v.state_dict() for k, v in self.actors.items()},
                 "learners": {k: v.state_dict() for k, v in self.learners.items()},
                 "obs_norm": {k: v.state_dict() for k, v in self.obs_norm.items()},
@@ -422,6 +431,7 @@ class Maddpg:
                 "ou": None if self.ou is None else self.ou.clone()}
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` saved (the same layout and configuration)."""
         for key, part in (("actors", self.actors), ("obs_norm", self.obs_norm), ("noise", self.noise)):
             for name, module in part.items():
                 module.load_state_dict(state[key][name])
@@ -511,6 +521,13 @@ class _Pending:
     steps: int = 0
 
 
+def _cav_world(p: _Pending) -> torch.Tensor:
+    """(n,) the worker of each agent of CAV transitions ``p`` (only RSU transitions may have None)."""
+    if p.world is None:
+        raise RuntimeError("a CAV transition without the workers of its agents")
+    return p.world
+
+
 class TransitionBuilder:
     """Turns environment steps into per-agent transitions for each learner (two time scales, Algorithm 1).
 
@@ -551,6 +568,14 @@ class TransitionBuilder:
         self.cav_idx = torch.cat([own, nbr], dim=-1)
         self.cav_valid = torch.cat([torch.ones(w, n, 1, dtype=torch.bool), ok & cav_mask.unsqueeze(-1)], dim=-1)
 
+    @property
+    def _cav_context(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(``cav_idx``, ``cav_valid``), each (W, N, 1 + K): the context slots of each CAV and their validity (set by
+        :meth:`set_context`)."""
+        if self.cav_idx is None or self.cav_valid is None:
+            raise RuntimeError("no CAV context: call set_context() first")
+        return self.cav_idx, self.cav_valid
+
     def begin(self, obs: TensorDict, cav_action: torch.Tensor, rsu_action: torch.Tensor, phase_long: bool,
               active: torch.Tensor) -> None:
         """Open the transitions of this step. ``active`` (W,) bool: workers whose episode is still running."""
@@ -561,8 +586,9 @@ class TransitionBuilder:
                 if not phase_long:
                     continue
                 cav_world, cav_slot = torch.nonzero(obs["cav", "mask"] & active[:, None], as_tuple=True)
-                cav_rows = self.cav_idx[cav_world, cav_slot]
-                cav_valid = self.cav_valid[cav_world, cav_slot]
+                cav_idx, cav_valid_all = self._cav_context
+                cav_rows = cav_idx[cav_world, cav_slot]
+                cav_valid = cav_valid_all[cav_world, cav_slot]
                 ctx = context_rows(obs["cav", "observation"], obs["cav", "position"], cav_world, cav_rows, cav_valid)
                 act = cav_action[cav_world[:, None], cav_rows] * cav_valid.unsqueeze(-1)
                 n = cav_world.shape[0]
@@ -597,18 +623,21 @@ class TransitionBuilder:
                 del self.pending[name]
                 self._collect_rsu(spec, nxt, truncated, p)
                 continue
-            own = p.rows[:, 0]
+            own, world = p.rows[:, 0], _cav_world(p)
             if p.steps == 0:
-                executed = nxt["cav", "executed"][p.world[:, None], p.rows]
+                executed = nxt["cav", "executed"][world[:, None], p.rows]
                 p.action = executed * p.obs[..., :1].to(executed.dtype)  # channel 0: the row holds a live agent
-                p.risky = nxt["cav", "risky"][p.world, own].reshape(-1).bool()
+                p.risky = nxt["cav", "risky"][world, own].reshape(-1).bool()
             p.steps += 1
             if p.steps < spec.horizon:
                 continue  # the environment's CAV rewards are 0 on the steps that do not close the slot
             del self.pending[name]
-            p.reward = nxt["cav", "reward"][p.world, own, 0]
-            p.terms = nxt["cav", "reward_terms"][p.world, own]
-            keep = ~truncated[p.world] & ~nxt["cav", "left"][p.world, own, 0]
+            p.reward = nxt["cav", "reward"][world, own, 0]
+            p.terms = terms = nxt["cav", "reward_terms"][world, own]
+            if p.risky is None:
+                raise RuntimeError(f"{name}: a CAV transition without its risky flags")
+            risky = p.risky
+            keep = ~truncated[world] & ~nxt["cav", "left"][world, own, 0]
             sel_all = bool(keep.all())
 
             def sel(x: torch.Tensor, keep: torch.Tensor = keep, all_: bool = sel_all) -> torch.Tensor:
@@ -618,7 +647,7 @@ class TransitionBuilder:
             data = {"observation": sel(p.obs), "action": sel(p.action), ("next", "reward"): sel(p.reward).unsqueeze(-1),
                     ("next", "terminated"): term, ("next", "done"): term.clone(),
                     ("next", "observation"): sel(self._next_context(spec, nxt, p)),
-                    "rare": sel((p.terms[:, :3] < 0).any(-1) | p.risky) | term[:, 0]}
+                    "rare": sel((terms[:, :3] < 0).any(-1) | risky) | term[:, 0]}
             out[name] = TensorDict(data, batch_size=[term.shape[0]])
         if flush_short:
             for name in self.short_rows:
@@ -656,16 +685,19 @@ class TransitionBuilder:
         return TensorDict(data, batch_size=[n])
 
     def _next_context(self, spec: LearnerSpec, nxt: TensorDict, p: _Pending) -> torch.Tensor:
-        valid = nxt["cav", "mask"][p.world[:, None], p.rows]
+        world = _cav_world(p)
+        valid = nxt["cav", "mask"][world[:, None], p.rows]
         valid[:, 0] = True
-        return context_rows(nxt["cav", "observation"], nxt["cav", "position"], p.world, p.rows, valid)
+        return context_rows(nxt["cav", "observation"], nxt["cav", "position"], world, p.rows, valid)
 
     # ------------------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
+        """The open transitions, the CAV contexts and the collected RSU rows (a checkpoint inside an episode)."""
         return {"pending": {k: vars(v).copy() for k, v in self.pending.items()}, "cav_idx": self.cav_idx,
                 "cav_valid": self.cav_valid, "short_rows": {k: list(v) for k, v in self.short_rows.items()}}
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` saved."""
         self.pending = {k: _Pending(**v) for k, v in state["pending"].items()}
         self.cav_idx, self.cav_valid = state["cav_idx"], state["cav_valid"]
         self.short_rows = {k: list(v) for k, v in state.get("short_rows", {}).items()}

@@ -15,7 +15,7 @@ run unchanged on it. The actors read only channels 3…; the critics read everyt
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -45,6 +45,8 @@ class ContextActor(nn.Module):
         self.net = net
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """(B…, 1 + K, 3 + d) contexts → (B…, 1 + K, a) actions: the shared actor on each row's features
+        (the 3 context channels dropped); with gradients on, only the agent's own row (row 0) keeps its graph."""
         x = obs[..., CONTEXT_CHANNELS:]
         if not torch.is_grad_enabled() or x.shape[-2] == 1:
             return self.net(x)
@@ -69,6 +71,8 @@ class ContextCritic(nn.Module):
         self.mlp = MLP(in_features=self.in_features, out_features=1, num_cells=list(hidden), activation_class=nn.ReLU)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q (B, 1) of contexts ``obs`` (B, 1 + K, 3 + d) and their actions (B, 1 + K, a): invalid rows are
+        zeroed, the context agents' actions detached."""
         valid = obs[..., :1]
         own, others = action[..., :1, :], action[..., 1:, :].detach()
         action = torch.cat([own, others], dim=-2) * valid
@@ -85,6 +89,11 @@ class RunningNorm(nn.Module):
     """Running mean and variance of feature vectors (Chan et al.'s parallel update), for observation and reward
     normalisation. ``normalize`` maps x to (x − mean)/std (``center=False``: x/std); std is floored at ``eps``
     and is 1 until two samples have been seen. The statistics are buffers, so they travel in state dicts."""
+
+    count: torch.Tensor
+    mean: torch.Tensor
+    m2: torch.Tensor
+    """The buffers (registered in ``__init__``): sample count (), mean (dim,), sum of squared deviations (dim,)."""
 
     def __init__(self, dim: int, eps: float = 1e-3) -> None:
         super().__init__()
@@ -109,11 +118,13 @@ class RunningNorm(nn.Module):
         self.count.copy_(total)
 
     def std(self) -> torch.Tensor:
+        """(dim,) float64 sample standard deviation, floored at ``eps`` (ones before two samples)."""
         if self.count < 2:
             return torch.ones_like(self.mean)
         return torch.sqrt(self.m2 / (self.count - 1)).clamp_min(self.eps)
 
     def normalize(self, x: torch.Tensor, center: bool = True) -> torch.Tensor:
+        """``x`` (…, dim) as (x − mean)/std (``center=False``: x/std), in ``x``'s dtype (:meth:`loc_scale`)."""
         loc, scale = self.loc_scale()
         if center:
             return (x - loc.to(x.dtype)) / scale.to(x.dtype)

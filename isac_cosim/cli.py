@@ -5,6 +5,7 @@
     isac-cosim radio probe FILE.json
     isac-cosim evaluate --scenario X.sumocfg --policies a,b,c --seeds N [--duration S] --out DIR
     isac-cosim train --scenario X.sumocfg [--config Y.yaml] --steps N --out DIR [--resume] [--device cpu|cuda]
+    isac-cosim reproduce [--quick] [--out DIR] [--training DIR] [--evaluation DIR ...]   (the paper's figures and page)
     isac-cosim replay RUN.mcap
     isac-cosim log info|recover|foxglove ...
     isac-cosim config [--config X.yaml]        (print the resolved configuration / key reference)
@@ -19,10 +20,9 @@ argument errors answer in ~0.1 s instead of the ~0.9 s those imports take; the l
 from __future__ import annotations
 
 import argparse
-import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from isac_cosim.cliargs import Parser as _Parser
 from isac_cosim.cliargs import non_negative_int as _seed
@@ -30,7 +30,9 @@ from isac_cosim.cliargs import positive_number
 from isac_cosim.cliargs import split_csv as _split_csv
 from isac_cosim.errors import NumericalError, UserError
 from isac_cosim.experiments.cli import add_commands as add_experiment_commands
+from isac_cosim.experiments.reproduce import add_commands as add_reproduce_command
 from isac_cosim.recording.cli import add_commands as add_recording_commands
+from isac_cosim.threads import pin_threads
 
 EPILOG = """examples:
   isac-cosim run sumo_scenarios/urban_4lane/urban_4lane.sumocfg --config sumo_scenarios/urban_4lane/paper.yaml
@@ -44,6 +46,8 @@ _positive_float = positive_number("seconds")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``isac-cosim`` argument parser: ``run``, ``radio``, ``config`` and the subcommands the recording,
+    experiments (``evaluate``, ``sweep``, ``figures``, ``reproduce``) and training packages register."""
     p = _Parser(prog="isac-cosim", description="Co-simulation of SUMO traffic, cell-free ISAC radio and "
                 "multi-agent RL for safety-aware V2X.", epilog=EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -84,11 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_recording_commands(sub, _Parser)
     add_experiment_commands(sub, _Parser)
+    add_reproduce_command(sub, _Parser)
     _add_agent_commands(sub)
     return p
 
 
-def _add_agent_commands(sub) -> None:  # noqa: ANN001
+def _add_agent_commands(sub) -> None:
     """``train`` from the ``agents`` package (ARCHITECTURE: ``isac_cosim`` imports ``agents`` only inside functions;
     ``agents.training.cli`` imports nothing heavy until the command runs)."""
     from agents.training.cli import add_commands as add_training
@@ -97,8 +102,8 @@ def _add_agent_commands(sub) -> None:  # noqa: ANN001
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from isac_cosim.config import load_config
     from isac_cosim import runner
+    from isac_cosim.config import load_config
 
     overrides = list(args.set)
     if args.seed is not None:
@@ -134,8 +139,9 @@ def _cmd_radio(args: argparse.Namespace) -> int:
 
 
 def _cmd_config(args: argparse.Namespace) -> int:
-    from isac_cosim.config import describe, load_config, to_dict
     import yaml
+
+    from isac_cosim.config import describe, load_config, to_dict
 
     if args.keys:
         for key, default, help_text in describe():
@@ -149,10 +155,14 @@ COMMANDS = {"run": _cmd_run, "radio": _cmd_radio, "config": _cmd_config}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    """The ``isac-cosim`` entry point: parse ``argv`` (None: ``sys.argv``) and run the command. Returns the exit
+    code: 0 done, 1 some runs failed, 2 a user error (one line on stderr), 130 interrupted."""
+    pin_threads()
     parser = build_parser()
     args = parser.parse_args(argv)
     handler = COMMANDS.get(args.command) or getattr(args, "handler", None)
+    if handler is None:
+        raise RuntimeError(f"command {args.command!r} has no handler")
     try:
         return int(handler(args) or 0)
     except (UserError, NumericalError) as exc:

@@ -4,13 +4,15 @@
 from __future__ import annotations
 
 import argparse
-from typing import Callable
+from collections.abc import Callable
+from typing import NoReturn
 
 
 class Parser(argparse.ArgumentParser):
     """argparse with a one-line error (argparse's own exit code 2, no usage block)."""
 
-    def error(self, message: str) -> None:
+    def error(self, message: str) -> NoReturn:
+        """Exit with code 2 and one line ``PROG: error: MESSAGE`` on stderr (no usage block)."""
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 

@@ -16,9 +16,10 @@ import math
 import re
 import types
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import yaml
 
@@ -182,18 +183,22 @@ class RadioConfig:
 
     @property
     def wavelength_m(self) -> float:
+        """λ = c/f_c, the carrier wavelength [m] (MODEL 3: 10.71 mm at 28 GHz)."""
         return SPEED_OF_LIGHT_MPS / self.carrier_hz
 
     @property
     def tones_per_ru(self) -> int:
+        """Q = N/K, the contiguous tones of one resource unit (MODEL 3)."""
         return self.n_tones // self.n_resource_units
 
     @property
     def ru_bandwidth_hz(self) -> float:
+        """w = QΔf, the bandwidth of one resource unit [Hz] (MODEL 3)."""
         return self.tones_per_ru * self.tone_spacing_hz
 
     @property
     def bandwidth_hz(self) -> float:
+        """B = NΔf, the carrier bandwidth [Hz] (MODEL 3: 122.88 MHz by default)."""
         return self.n_tones * self.tone_spacing_hz
 
     @property
@@ -203,6 +208,7 @@ class RadioConfig:
 
     @property
     def rsu_power_w(self) -> float:
+        """P_r, the RSU's transmit power over the whole carrier [W] (``rsu_power_dbm``, MODEL 3)."""
         return 10.0 ** ((self.rsu_power_dbm - 30.0) / 10.0)
 
     @property
@@ -475,13 +481,14 @@ class Config:
 
 
 # --------------------------------------------------------------------------------------------- loading
-_SECTION_TYPES: dict[str, type] = {}
+_SECTION_TYPES: dict[type, dict[str, Any]] = {}
+"""The resolved type hints of each configuration section (cached: ``typing.get_type_hints`` is slow)."""
 
 
 def _hints(cls: type) -> dict[str, Any]:
     if cls not in _SECTION_TYPES:
-        _SECTION_TYPES[cls] = typing.get_type_hints(cls)  # type: ignore[assignment]
-    return _SECTION_TYPES[cls]  # type: ignore[return-value]
+        _SECTION_TYPES[cls] = typing.get_type_hints(cls)
+    return _SECTION_TYPES[cls]
 
 
 _FLOAT_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
@@ -513,7 +520,7 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
             except ConfigError:
                 pass
         raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping, got {value!r}")
         return _build(tp, value, where)
@@ -653,7 +660,7 @@ def describe(cls: type = Config, prefix: str = "") -> list[tuple[str, str, str]]
     for f in dataclasses.fields(cls):
         key = f"{prefix}{f.name}"
         tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             rows.extend(describe(tp, key + "."))
             continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]

@@ -9,6 +9,7 @@ beyond the end is used, so reads and writes stay array gathers and scatters.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,9 +39,13 @@ class GrowableColumns:
         self.capacity = 0
         self._alloc(max(int(capacity), 1))
 
+    if TYPE_CHECKING:
+        def __getattr__(self, name: str) -> np.ndarray:
+            """The columns are attributes set by :meth:`_alloc` (for the type checker: each one is an ndarray)."""
+
     def _alloc(self, n: int) -> None:
         for name, col in self._columns.items():
-            new = np.full((n, *col.shape), col.fill, dtype=col.dtype)
+            new: np.ndarray = np.full((n, *col.shape), col.fill, dtype=col.dtype)
             if self.capacity:
                 new[: self.capacity] = getattr(self, name)
             setattr(self, name, new)
@@ -65,10 +70,12 @@ class IndexedValues:
         self._table = GrowableColumns({"values": Column(fill=fill)}, capacity)
 
     def get(self, index: np.ndarray) -> np.ndarray:
+        """(n,) the values at the stable indices ``index`` (n,) (``fill`` where never set); grows as needed."""
         self._table.ensure(index)
         return self._table.values[index]
 
     def set(self, index: np.ndarray, values: np.ndarray) -> None:
+        """Store ``values`` (n,) at the stable indices ``index`` (n,); grows as needed."""
         self._table.ensure(index)
         self._table.values[index] = values
 
@@ -88,6 +95,7 @@ class PairIndex:
 
     @staticmethod
     def key(observer: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The int64 key ``observer << 32 | target`` of each pair (broadcast shapes of the two index arrays)."""
         return (np.asarray(observer, np.int64) << 32) | np.asarray(target, np.int64)
 
     def find(self, keys: np.ndarray) -> np.ndarray:

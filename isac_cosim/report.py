@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator
 
 from rich.console import Console
 from rich.markup import escape
@@ -35,7 +35,9 @@ SUMMARY_ROWS = [
 ]
 
 
-def format_value(key: str, value, fmt: str | None, metrics: dict) -> str:  # noqa: ANN001
+def format_value(key: str, value, fmt: str | None, metrics: dict) -> str:
+    """The text of one summary row: ``value`` through ``fmt``; '–' for None, NaN or ±inf; vehicles as
+    ``all (CAV / HDV / other)``, collisions with their classes, the selected VoI as its median / p90 / p99 / max."""
     if key == "vehicles_seen":
         return (f"{metrics.get('vehicles_seen', 0)} ({metrics.get('cavs_seen', 0)} / {metrics.get('hdvs_seen', 0)}"
                 f" / {metrics.get('others_seen', 0)})")
@@ -56,6 +58,7 @@ def format_value(key: str, value, fmt: str | None, metrics: dict) -> str:  # noq
 
 
 def summary_table(metrics: dict, title: str = "run summary") -> Table:
+    """The run summary as a rich table, a row per :data:`SUMMARY_ROWS` entry present in ``metrics``."""
     table = Table(title=title, show_header=True, header_style="bold")
     table.add_column("metric")
     table.add_column("value", justify="right")
@@ -72,7 +75,8 @@ class RunConsole:
         self.quiet = quiet
         self.console = Console(stderr=True, soft_wrap=True)
 
-    def header(self, run, out: Path) -> None:  # noqa: ANN001
+    def header(self, run, out: Path) -> None:
+        """Print the run's scenario, policy, seed, Δ, T, RSU count, run directory and the preparation's notes."""
         c = self.console
         c.print(f"[bold]isac-cosim run[/] {run.scenario.sumocfg}")
         c.print(f"  policy {run.policy_name}, seed {run.config.seed}, Δ = {run.long_slot_s:g} s, "
@@ -82,6 +86,8 @@ class RunConsole:
 
     @contextmanager
     def progress(self, total_s: float | None) -> Iterator[Callable[[float], None]]:
+        """A context yielding the callback that advances the progress bar to ``sim_s`` simulated seconds (of
+        ``total_s``; None: unknown); redraws at most every 0.5 s simulated. A no-op callback when quiet."""
         if self.quiet:
             yield lambda _t: None
             return
@@ -99,8 +105,10 @@ class RunConsole:
             yield advance
 
     def summary(self, metrics: dict, out: Path) -> None:
+        """Print the summary table of ``metrics`` and the run directory."""
         self.console.print(summary_table(metrics))
         self.console.print(f"run directory: {out}")
 
     def interrupted(self, out: Path) -> None:
+        """Print that the run was interrupted and where its partial metrics and log are."""
         self.console.print(f"[yellow]interrupted[/]: partial metrics and log in {out}")

@@ -147,9 +147,13 @@ class SafetyAccumulator:
 
     @property
     def closing_ttc_s(self) -> np.ndarray:
+        """(n,) float64 the finite TTCs [s] of every closing instance so far (stored at float32)."""
         return np.concatenate(self._ttc_chunks).astype(float) if self._ttc_chunks else np.empty(0)
 
     def summary(self, prefix: str = "") -> dict[str, float]:
+        """The MODEL 7.5 safety metrics, keys prefixed ``prefix`` (``view_`` for the CAVs' own view): CR ratio,
+        TTC mean (clipped at :data:`TTC_CLIP_S`), median and 5th percentile [s], TET [s per vehicle-hour], instance
+        counts, mean |spacing error| [m] and |velocity error| [m/s]."""
         ttc = self.closing_ttc_s
         risky_time_s = self.risky * self.slot_s
         vehicle_hours = self.exposure_s / 3600.0

@@ -4,7 +4,8 @@ Each module gets the rank of its layer (bottom up; the longest matching package 
 :data:`LAYERS` wins, and the root ``isac_cosim`` names only ``isac_cosim/__init__.py``, so a new top-level module
 has no rank until it is given one):
 
-    0  base       isac_cosim (version only), errors, config, signals, growable
+    0  base       isac_cosim (version only), errors, config, signals, growable, and the shared helpers jsonio
+                  (strict JSON), files (hashes, atomic writes), threads (thread pinning), workers (pipe workers)
     1  physics    radio/, voi/, safety (pure)        traffic/ (SUMO coupling)
     2  core       sim/ (the loop, perception, selection, policy-facing types, records)
     3  control    control/ (controller, planning)
@@ -20,7 +21,7 @@ upward import or a cycle. The module graph must be acyclic. ``isac_cosim`` impor
 
 Third-party packages are allowed per layer (:data:`THIRD_PARTY`): libsumo only in ``traffic/sumo.py``, the learning
 stack (torch, torchrl, tensordict) only in ``agents`` and the TorchRL adapter, PettingZoo and Gymnasium only in the
-PettingZoo adapter, mcap only in ``recording/``, matplotlib only in ``experiments/``; NumPy everywhere.
+PettingZoo adapter, mcap only in ``recording/``, matplotlib and pandas only in ``experiments/``; NumPy everywhere.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from scenario_paths import REPO
 
 LAYERS: dict[str, int] = {
     "isac_cosim": 0, "isac_cosim.errors": 0, "isac_cosim.config": 0, "isac_cosim.signals": 0,
-    "isac_cosim.growable": 0,
+    "isac_cosim.growable": 0, "isac_cosim.jsonio": 0, "isac_cosim.files": 0, "isac_cosim.threads": 0,
+    "isac_cosim.workers": 0,
     "isac_cosim.radio": 1, "isac_cosim.voi": 1, "isac_cosim.safety": 1, "isac_cosim.traffic": 1,
     "isac_cosim.sim": 2,
     "isac_cosim.control": 3,
@@ -56,6 +58,7 @@ EVERYWHERE = frozenset({"numpy"})
 
 THIRD_PARTY: dict[str, frozenset[str]] = {
     "isac_cosim.config": frozenset({"yaml"}),
+    "isac_cosim.threads": frozenset({"threadpoolctl"}),
     "isac_cosim.traffic": frozenset({"sumolib", "scipy"}),
     "isac_cosim.traffic.sumo": frozenset({"libsumo", "traci"}),
     "isac_cosim.sim": frozenset({"numba"}),
@@ -64,15 +67,13 @@ THIRD_PARTY: dict[str, frozenset[str]] = {
     "isac_cosim.recording": frozenset({"mcap", "mcap_protobuf", "google", "foxglove_schemas_protobuf"}),
     "isac_cosim.recording.cli": frozenset({"rich"}),
     "agents": frozenset({"torch", "torchrl", "tensordict", "rich"}),
-    "agents.training.curves": frozenset({"mcap"}),
     "isac_cosim.cli": frozenset({"yaml"}),
     "isac_cosim.report": frozenset({"rich"}),
-    "isac_cosim.experiments": frozenset({"matplotlib", "pyarrow", "ray", "rich", "scipy", "yaml"}),
+    "isac_cosim.experiments": frozenset({"matplotlib", "pandas", "pyarrow", "ray", "rich", "scipy", "yaml"}),
 }
 """Third-party packages (top-level import names; ``google`` is protobuf) a package or module may import besides
 :data:`EVERYWHERE`: a module may import what every matching name allows (``traffic/sumo.py`` what ``traffic/``
-allows and libsumo). One module imports a package outside its layer: ``agents/training/curves.py`` writes the
-training curves' MCAP log with mcap's own writer."""
+allows and libsumo)."""
 
 PACKAGES = ("isac_cosim", "agents")
 INDEPENDENT_SIBLINGS = {1, 4}

@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 
 from isac_cosim.config import SafetyConfig
-from isac_cosim.safety import (TTC_CLIP_S, SafetyAccumulator, evaluate, extrapolate_gap_m, risk_threshold_s,
-                               spacing_error_m, time_to_collision_s)
+from isac_cosim.safety import (
+    TTC_CLIP_S,
+    SafetyAccumulator,
+    evaluate,
+    extrapolate_gap_m,
+    risk_threshold_s,
+    spacing_error_m,
+    time_to_collision_s,
+)
 
 CFG = SafetyConfig()
 

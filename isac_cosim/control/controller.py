@@ -99,6 +99,8 @@ class Relevance:
 
     @property
     def relevant(self) -> np.ndarray:
+        """(P,) bool: the pair counts for the controller (an in-lane vehicle ahead of rank ≥ 1, or a cut-in;
+        MODEL 7.4)."""
         return (self.rank > 0) | self.cutin
 
 

@@ -30,8 +30,7 @@ import numpy as np
 from isac_cosim.config import Config
 from isac_cosim.control.controller import Relevance, anticipative_terms, may_enter, signal_inputs
 from isac_cosim.growable import PairIndex
-from isac_cosim.sim.perception import tracking
-from isac_cosim.sim.perception import relative_to
+from isac_cosim.sim.perception import relative_to, tracking
 from isac_cosim.sim.types import SOURCE_ISAC, KnownVehicles, LongTermView, Observers, Relative
 
 _RELATIVE_FIELDS = ("gap_m", "gap_var_m2", "lane_offset_m", "lane_offset_var_m2", "speed_mps", "speed_var_m2ps2",
@@ -55,14 +54,15 @@ def decision_voi_bits(view: LongTermView, config: Config, world0: World0 | None 
     empty or the network has no fresh track of the candidate. ``world0``: the controller's terms on k_v, if known."""
     cand = view.candidates
     bits = np.zeros(cand.rows.shape)
-    if cand.track_x is None:
+    track_x, track_p = cand.track_x, cand.track_p
+    if track_x is None or track_p is None:
         raise ValueError("the candidates carry no network tracks (Candidates.track_x): no decision VoI")
     pc, pk = np.nonzero(cand.tracked & (cand.rows >= 0))
     if pc.size == 0:
         return bits
     size = np.full((pc.size, 2), np.nan) if cand.track_size_m is None else cand.track_size_m[pc, pk]
-    change = command_change(view, pc, view.vehicle_index[cand.rows[pc, pk]], cand.track_x[pc, pk],
-                            cand.track_p[pc, pk], size, config, world0)
+    change = command_change(view, pc, view.vehicle_index[cand.rows[pc, pk]], track_x[pc, pk], track_p[pc, pk], size,
+                            config, world0)
     bits[pc, pk] = 0.5 * np.log2(1.0 + change / config.voi.decision_floor_mps2**2)
     return bits
 
@@ -123,12 +123,12 @@ def command_change(view: LongTermView, cav: np.ndarray, target_index: np.ndarray
     # the controller reads the pairs, sizes and relative states, not the network-frame tracks: those of the augmented
     # knowledge are NaN views, not gathered (Q × 42 floats per slot)
     n_aug = src.size + n_pairs
-    aug = KnownVehicles(*[np.concatenate([a, b]) for a, b in (
-        (owner, fused.cav), (known.target_index[src], fused.target_index))],
-        np.broadcast_to(np.nan, (n_aug, tracking.STATE_DIM)),
-        np.broadcast_to(np.nan, (n_aug, tracking.STATE_DIM, tracking.STATE_DIM)),
-        *[np.concatenate([a, b]) for a, b in ((known.length_m[src], length), (known.width_m[src], width),
-                                              (known.source[src], source), (known.age_s[src], fused.age_s))])
+    aug = KnownVehicles(np.concatenate([owner, fused.cav]),
+                        np.concatenate([known.target_index[src], fused.target_index]),
+                        np.broadcast_to(np.nan, (n_aug, tracking.STATE_DIM)),
+                        np.broadcast_to(np.nan, (n_aug, tracking.STATE_DIM, tracking.STATE_DIM)),
+                        np.concatenate([known.length_m[src], length]), np.concatenate([known.width_m[src], width]),
+                        np.concatenate([known.source[src], source]), np.concatenate([known.age_s[src], fused.age_s]))
     aug_rel = Relative(*[np.concatenate([getattr(view.relative, f)[src], getattr(fused_rel, f)])
                          for f in _RELATIVE_FIELDS])
     u1, e1, r1 = anticipative_terms(aug, aug_rel, virtual, free[cav], stop_gap[cav], stop[cav], config)

@@ -17,14 +17,14 @@ No per-vehicle Python loop; the loops run over groups (≤ R·(R−1)/2 + R).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import NamedTuple, Protocol, Sequence
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from isac_cosim.errors import UserError
-
 
 
 class OfdmaError(UserError):
@@ -109,6 +109,7 @@ class NomaPairs:
 
     @property
     def n_pairs(self) -> int:
+        """Q, the number of (near, far) pairs."""
         return int(self.near.size)
 
     def check(self, n_vehicles: int) -> None:

@@ -24,8 +24,9 @@ so the cost is O(A·R) for A active (vehicle, RU) entries; only ZF and raw beams
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -82,6 +83,20 @@ class Beams:
             if self.weights is None:
                 raise ValueError("raw beams need weights (R, K, M)")
             object.__setattr__(self, "weights", np.asarray(self.weights, dtype=np.complex128))
+
+    @property
+    def raw_weights(self) -> np.ndarray:
+        """(R, K, M) the weights of ``raw`` beams (the constructor checked they exist)."""
+        if self.weights is None:
+            raise ValueError(f"{self.kind} beams have no raw weights")
+        return self.weights
+
+    @property
+    def steering(self) -> np.ndarray:
+        """(R, V) the directions û of ``angle_mrt`` beams (the constructor checked they exist)."""
+        if self.steer_u is None:
+            raise ValueError(f"{self.kind} beams are not steered at predicted directions")
+        return self.steer_u
 
 
 def angle_mrt(steer_u: np.ndarray, power_scale: np.ndarray | None = None, coherent: bool = False) -> Beams:
@@ -179,11 +194,11 @@ def beam_responses(beams: Beams, table: StreamTable, pg: PairGeometry, config: R
     u_rv = pg.u.take(idx_rv)
 
     if beams.kind == "raw":
-        _check_raw_power(beams.weights, table, config)
-        f = beams.weights[np.arange(n_rsu), table.ru[:, None]]
+        _check_raw_power(beams.raw_weights, table, config)
+        f = beams.raw_weights[np.arange(n_rsu), table.ru[:, None]]
         shape = np.einsum("arm,arm->ar", np.conj(steering_vector(u_rv, m)), f) * has
     else:
-        t = u_rv - (beams.steer_u if beams.kind == "angle_mrt" else pg.u).take(idx_rs)
+        t = u_rv - (beams.steering if beams.kind == "angle_mrt" else pg.u).take(idx_rs)
         if beams.kind == "zf":
             x, resid2 = _zf_projection(table, pg, m, u_rv, t)
             p = np.where(resid2 >= ZF_MIN_RESIDUAL * m, p, 0.0)
@@ -267,14 +282,14 @@ def beam_gain_toward(beams: Beams, table: StreamTable, pg: PairGeometry, config:
     has = served >= 0
     s = np.maximum(served, 0)
     if beams.kind == "raw":
-        f = beams.weights[rsu, ru]
+        f = beams.raw_weights[rsu, ru]
         x = np.einsum("lm,lm->l", np.conj(steering_vector(u, m)), f)
         return (x.real**2 + x.imag**2) * has
     p = config.rsu_power_w / n_ru * has
     if beams.power_scale is not None:
         p = p * beams.power_scale[rsu, s]
     if beams.kind == "angle_mrt":
-        return p * dirichlet_gain(u - beams.steer_u[rsu, s], m)
+        return p * dirichlet_gain(u - beams.steering[rsu, s], m)
     if beams.kind == "csi_mrt":
         return p * dirichlet_gain(u - pg.u[rsu, s], m)
     resid, resid2 = _zf_residuals(table, pg, m)

@@ -27,7 +27,7 @@ def tone_offsets_hz(config: RadioConfig, ru: int) -> np.ndarray:
     return (n - 0.5 * (config.n_tones - 1)) * config.tone_spacing_hz
 
 
-def path_amplitude(d_m: np.ndarray, wavelength_m: float) -> np.ndarray:
+def path_amplitude(d_m: np.ndarray | float, wavelength_m: float) -> np.ndarray:
     """|α| = λ/(4π d), the free-space amplitude gain; shape of d_m, float64 (MODEL 4)."""
     return wavelength_m / (4.0 * np.pi * np.asarray(d_m, dtype=np.float64))
 
@@ -37,13 +37,13 @@ def path_gain_db(d_m: np.ndarray, wavelength_m: float) -> np.ndarray:
     return 20.0 * np.log10(path_amplitude(d_m, wavelength_m))
 
 
-def los_phase_rad(freq_hz: np.ndarray | float, d_m: np.ndarray) -> np.ndarray:
+def los_phase_rad(freq_hz: np.ndarray | float, d_m: np.ndarray | float) -> np.ndarray:
     """2π f d / c reduced to [0, 2π), float64; shapes broadcast (MODEL 4)."""
     cycles = np.asarray(freq_hz, dtype=np.float64) * np.asarray(d_m, dtype=np.float64) / SPEED_OF_LIGHT_MPS
     return 2.0 * np.pi * (cycles - np.floor(cycles))
 
 
-def los_gain(freq_hz: np.ndarray | float, d_m: np.ndarray, wavelength_m: float) -> np.ndarray:
+def los_gain(freq_hz: np.ndarray | float, d_m: np.ndarray | float, wavelength_m: float) -> np.ndarray:
     """α = λ/(4π d)·e^{+j2π f d/c}, complex128; shapes broadcast (MODEL 4)."""
     return path_amplitude(d_m, wavelength_m) * np.exp(1j * los_phase_rad(freq_hz, d_m))
 

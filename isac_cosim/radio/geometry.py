@@ -27,7 +27,7 @@ _NORMAL_SIGN = np.array([-1.0, 1.0])
 
 def _as_array(name: str, value: object, shape: tuple[int | None, ...], dtype: type = np.float64) -> np.ndarray:
     """``value`` as an array of ``dtype`` with the given shape (None: any length), else ValueError naming it."""
-    arr = np.asarray(value, dtype=dtype)
+    arr: np.ndarray = np.asarray(value, dtype=dtype)
     if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
         want = "×".join("n" if s is None else str(s) for s in shape)
         raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
@@ -91,10 +91,12 @@ class SlotGeometry:
 
     @property
     def n_rsus(self) -> int:
+        """R, the number of RSUs (rows of ``rsu_pos_m``)."""
         return self.rsu_pos_m.shape[0]
 
     @property
     def n_vehicles(self) -> int:
+        """V, the number of vehicles of the slot (rows of ``veh_pos_m``)."""
         return self.veh_pos_m.shape[0]
 
 

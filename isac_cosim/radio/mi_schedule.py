@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def sensing_mi_bits(snr_tot: np.ndarray, G: np.ndarray) -> np.ndarray:
+def sensing_mi_bits(snr_tot: np.ndarray, G: np.ndarray | float) -> np.ndarray:
     """I = G·log₂(1 + SNR_tot/G) [bit] (MODEL 12 step 2); 0 where G = 0. Arrays broadcast, float64."""
     g = np.asarray(G, dtype=np.float64)
     snr = np.asarray(snr_tot, dtype=np.float64)

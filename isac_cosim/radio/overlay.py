@@ -75,6 +75,7 @@ class SensingOverlay:
 
     @property
     def size(self) -> int:
+        """L, the number of sensing beams (RSU, RU, target) the overlay adds."""
         return int(self.rsu.size)
 
     def check(self, n_rsus: int, n_ru: int, n_vehicles: int) -> None:
@@ -162,12 +163,12 @@ def check_overlay_power(beams: Beams, table: StreamTable, overlay: SensingOverla
     if beams.kind != "raw":
         return
     n_ru, n_rsu = table.server.shape
-    if beams.weights.shape != (n_rsu, n_ru, config.n_antennas):
+    if beams.raw_weights.shape != (n_rsu, n_ru, config.n_antennas):
         raise ValueError(f"raw beams: expected weights of shape {(n_rsu, n_ru, config.n_antennas)}, "
-                         f"got {beams.weights.shape}")
+                         f"got {beams.raw_weights.shape}")
     scale = np.ones((n_ru, n_rsu))
     scale[overlay.ru, overlay.rsu] = 1.0 - overlay.share
-    used = np.sum(np.abs(beams.weights) ** 2, axis=2) * (table.server.T >= 0) * scale.T
+    used = np.sum(np.abs(beams.raw_weights) ** 2, axis=2) * (table.server.T >= 0) * scale.T
     total = used.sum(axis=1) + np.bincount(overlay.rsu, weights=overlay.share, minlength=n_rsu) * (
         config.rsu_power_w / n_ru)
     if np.any(total > config.rsu_power_w * (1.0 + 1e-9)):
@@ -176,7 +177,7 @@ def check_overlay_power(beams: Beams, table: StreamTable, overlay: SensingOverla
                          f"{config.rsu_power_w:.4g} W (Σ_k ‖f_rk‖² ≤ P_r, MODEL 4, 12)")
 
 
-def liu_power_split(p_total_w: np.ndarray, gamma_min: np.ndarray, interference_plus_noise_w: np.ndarray,
+def liu_power_split(p_total_w: np.ndarray | float, gamma_min: np.ndarray, interference_plus_noise_w: np.ndarray,
                     alpha_c2: np.ndarray, g_cc: np.ndarray, g_cs: np.ndarray, g_tc: np.ndarray | None = None,
                     g_ts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """MODEL 12 liu_lite: (p_c, p_s) of one RU's power P between the comm beam w_c and the sensing beam w_s.

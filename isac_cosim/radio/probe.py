@@ -23,13 +23,15 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from isac_cosim.config import RadioConfig
 from isac_cosim.errors import NumericalError, UserError
+from isac_cosim.jsonio import finite
 from isac_cosim.radio.allocation import Allocation, OfdmaError, validate_allocation
 from isac_cosim.radio.beams import angle_mrt, csi_mrt
 from isac_cosim.radio.channel import path_gain_db
@@ -141,11 +143,11 @@ class _Reader:
 
 
 def _json_number(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
+    return finite(float(x))
 
 
 def _table(arr: np.ndarray) -> list:
-    return [[_json_number(x) for x in row] for row in arr.tolist()]
+    return finite(arr.tolist())
 
 
 def _mode(out: RadioOutcome, rho: np.ndarray) -> dict:
@@ -160,7 +162,7 @@ def _mode(out: RadioOutcome, rho: np.ndarray) -> dict:
             "u": _json_number(out.u[r, v]), "snr_echo_tot_db": _json_number(snr_db[p]),
             "crb_u": _json_number(out.crb_u[p]), "crb_theta_rad2": _json_number(out.crb_theta_rad2[p]),
             "crb_d_m2": _json_number(out.crb_d_m2[p]), "crb_vr_m2ps2": _json_number(out.crb_vr_m2ps2[p])})
-    return {"sinr_db": _table(sinr_db), "rate_bps": [_json_number(x) for x in out.rate_bps.tolist()],
+    return {"sinr_db": _table(sinr_db), "rate_bps": finite(out.rate_bps.tolist()),
             "sensing": sensing}
 
 

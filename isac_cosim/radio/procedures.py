@@ -18,8 +18,9 @@ and returns a :class:`SlotResult`:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -28,8 +29,15 @@ from isac_cosim.radio.allocation import Allocation, Scheduler
 from isac_cosim.radio.array import dirichlet_gain
 from isac_cosim.radio.beams import Beams
 from isac_cosim.radio.geometry import SlotGeometry, pair_geometry
-from isac_cosim.radio.noma import (NomaPairs, noma_beams, noma_candidates, noma_far_share, pair_allocation,
-                                   pair_demand, rate_sinr_target)
+from isac_cosim.radio.noma import (
+    NomaPairs,
+    noma_beams,
+    noma_candidates,
+    noma_far_share,
+    pair_allocation,
+    pair_demand,
+    rate_sinr_target,
+)
 from isac_cosim.radio.overlay import SensingOverlay, liu_share
 from isac_cosim.radio.slot import RadioOutcome, evaluate_slot
 
@@ -111,8 +119,11 @@ class Ofdma:
         return kept, Allocation(alloc.clusters[kept], alloc.rho[kept])
 
     def run(self, request: SlotRequest, rng: np.random.Generator, probe_rng: np.random.Generator) -> SlotResult:
+        """Schedule and evaluate one short-term slot (:class:`RadioProcedure`): RUs by the scheduler, then the
+        radio layer on the vehicles that got some (MODEL 5). ``rng`` draws the slot's noise; ``probe_rng`` the first
+        passes that only measure (the subclasses' two-pass procedures)."""
         alloc = self._schedule(request)
-        rows, alloc = self._keep(alloc, alloc.rho.any(axis=1))
+        rows, alloc = self._keep(alloc, np.asarray(alloc.rho.any(axis=1)))
         outcome = evaluate_slot(request.geometry(rows), request.beams(rows), alloc, self.config, rng)
         return SlotResult(rows, alloc, outcome)
 
@@ -132,7 +143,7 @@ class LiuOverlay(Ofdma):
         if targets.size == 0:
             return super().run(request, rng, probe_rng)
         alloc = self._schedule(request)
-        keep = alloc.rho.any(axis=1)
+        keep = np.asarray(alloc.rho.any(axis=1))
         keep[targets] = True
         rows, alloc = self._keep(alloc, keep)
         targets = np.searchsorted(rows, targets)

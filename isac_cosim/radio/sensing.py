@@ -23,19 +23,19 @@ import numpy as np
 from isac_cosim.config import SPEED_OF_LIGHT_MPS, RadioConfig
 
 
-def echo_beta2(d_m: np.ndarray, wavelength_m: float, rcs_m2: float) -> np.ndarray:
+def echo_beta2(d_m: np.ndarray | float, wavelength_m: float, rcs_m2: float) -> np.ndarray:
     """|β|² = λ² σ_RCS / ((4π)³ d⁴), the two-way radar equation per element pair (MODEL 6); shape of d_m."""
     d2 = np.asarray(d_m, dtype=np.float64) ** 2
     return wavelength_m**2 * rcs_m2 / ((4.0 * np.pi) ** 3 * d2 * d2)
 
 
-def echo_snr_tot(beta2: np.ndarray, gain_sum: np.ndarray, config: RadioConfig) -> np.ndarray:
+def echo_snr_tot(beta2: np.ndarray | float, gain_sum: np.ndarray | float, config: RadioConfig) -> np.ndarray:
     """SNR_tot = M_r · N_s · |β|² · Σ_k |ā(u)ᴴ f_rk|² / σ²_tone (MODEL 6).
 
     gain_sum (P,) is the sum over the pair's RUs of the per-RU beam gain |ā(u)ᴴ f_rk|² [W]; each RU carries Q
     tones of gain |ā(u)ᴴ f_rk|²/Q, so for equal RUs this is M_r·G·|β|²·|ā(u)ᴴ f_tone|²/σ²_tone with G = |𝓣|·N_s.
     """
-    return config.n_antennas * config.n_symbols * beta2 * gain_sum / config.noise_tone_w
+    return np.asarray(config.n_antennas * config.n_symbols * beta2 * gain_sum / config.noise_tone_w)
 
 
 def ru_bandwidth_rms2_hz2(config: RadioConfig) -> float:

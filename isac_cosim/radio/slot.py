@@ -164,7 +164,7 @@ def _evaluate_extended(geometry: SlotGeometry, beams: Beams, pg: PairGeometry, t
     """
     n_veh, n_ru, n_rsu = geometry.n_vehicles, config.n_resource_units, geometry.n_rsus
     amplitude, power, stream_gain = resp
-    noise = config.noise_ru_w
+    noise: float | np.ndarray = config.noise_ru_w
     row_rsu, row_veh, row_ru = table.stream_rsu, table.veh.take(table.stream_entry), table.ru.take(table.stream_entry)
     if overlay is not None:
         check_overlay_power(beams, table, overlay, config)

@@ -15,7 +15,7 @@ from __future__ import annotations
 from isac_cosim.recording.recorder import Recorder, open_recorder
 
 
-def __getattr__(name: str):  # noqa: ANN202  (lazy: the reader is not needed while recording)
+def __getattr__(name: str):
     if name in ("RunLog", "LogError"):
         from isac_cosim.recording import reader
 

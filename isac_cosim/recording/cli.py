@@ -34,7 +34,7 @@ LOG_EPILOG = """examples:
 _rate = positive_number("frames per second")
 
 
-def add_commands(subparsers, parser_class) -> None:  # noqa: ANN001
+def add_commands(subparsers, parser_class) -> None:
     """Register ``replay`` and ``log`` on the top-level subparsers of ``isac-cosim``."""
     fmt = argparse.RawDescriptionHelpFormatter
     rp = subparsers.add_parser(
@@ -76,12 +76,12 @@ def add_commands(subparsers, parser_class) -> None:  # noqa: ANN001
     fox.set_defaults(handler=cmd_foxglove)
 
 
-def _warn(log) -> None:  # noqa: ANN001
+def _warn(log) -> None:
     for w in log.warnings:
         print(f"isac-cosim: warning: {w}", file=sys.stderr)
 
 
-def _guard(fn):  # noqa: ANN001, ANN202
+def _guard(fn):
     """Turn read errors of a corrupt file (mcap, protobuf, JSON) into one-line user errors."""
 
     def run(args: argparse.Namespace) -> int:
@@ -102,6 +102,8 @@ def _guard(fn):  # noqa: ANN001, ANN202
 
 @_guard
 def cmd_replay(args: argparse.Namespace) -> int:
+    """``isac-cosim replay RUN``: recompute the run summary from the log alone and print it (a table, or JSON
+    with ``--json``). Returns 0."""
     from isac_cosim.recording.reader import RunLog
     from isac_cosim.recording.replay import summarize
 
@@ -109,7 +111,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     _warn(log)
     metrics = summarize(log)
     if args.json:
-        from isac_cosim.recording.jsontext import json_text
+        from isac_cosim.jsonio import json_text
 
         print(json.dumps(json.loads(json_text(metrics)), indent=2))
         return 0
@@ -124,6 +126,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 @_guard
 def cmd_info(args: argparse.Namespace) -> int:
+    """``isac-cosim log info FILE``: print what a log holds (files, time range, channels; JSON with ``--json``);
+    warnings go to stderr. Returns 0."""
     from isac_cosim.recording.tools import format_info, info
 
     d = info(args.file)
@@ -135,6 +139,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 @_guard
 def cmd_recover(args: argparse.Namespace) -> int:
+    """``isac-cosim log recover FILE -o OUT``: rewrite every readable record of a torn log as a valid file and
+    say what was kept. Returns 0."""
     from isac_cosim.recording.tools import recover
 
     r = recover(args.file, args.output, force=args.force)
@@ -147,6 +153,8 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 @_guard
 def cmd_foxglove(args: argparse.Namespace) -> int:
+    """``isac-cosim log foxglove RUN -o OUT``: write a Foxglove view of the run (scene frames at ``--rate`` Hz)
+    and print the messages written per topic. Returns 0."""
     from isac_cosim.recording.foxglove import to_foxglove
     from isac_cosim.recording.reader import RunLog, log_files
     from isac_cosim.recording.tools import check_output

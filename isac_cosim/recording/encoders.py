@@ -23,14 +23,15 @@ from __future__ import annotations
 
 import math
 import operator
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
+from isac_cosim.jsonio import json_text
 from isac_cosim.recording import schemas
-from isac_cosim.recording.jsontext import json_text
 from isac_cosim.sim.records import LongSlotRecord, ShortSlotRecord
 
 
@@ -63,11 +64,14 @@ class LongSlot:
 
     @classmethod
     def of(cls, record: LongSlotRecord, number: int, t_ns: int, lane: np.ndarray) -> LongSlot:
+        """The context of long-term slot ``number`` from its record: the snapshot rows' vehicle indices (int64 and
+        the uint32 wire copy), the CAV rows' indices, ``lane`` (V,) the rows' lane indices and the log time ``t_ns``."""
         index = np.asarray(record.vehicle_index, np.int64)
         index_u4 = index.astype("<u4")
         return cls(number, record.time_s, t_ns, index, index_u4, lane, index_u4.take(record.cav_rows))
 
     def scalars(self) -> dict[str, Any]:
+        """The scalar fields every long-slot message starts with: ``long_slot`` (τ) and ``time_s`` [s]."""
         return {"long_slot": self.number, "time_s": self.time_s}
 
 
@@ -114,6 +118,8 @@ class ShortSlots:
 
     @cached_property
     def radio(self) -> RadioRows:
+        """The row bookkeeping of the recorded (radio-decimated) short-term slots, computed once and shared by
+        ``/radio/allocation`` and ``/radio/slot``."""
         recs = self.radio_records
         sub = np.array([r.slot_index for r in recs], self.sub_dtype)
         veh_rows = [r.veh_rows for r in recs]
@@ -137,9 +143,12 @@ class ProtobufEncoder:
         self._encode = schemas.PROTOBUF_CHANNELS[self.topic].encoder()
 
     def values(self, *args: Any) -> Mapping[str, Any] | None:
+        """The ``{field name: scalar or column}`` values of the channel's message for one slot (subclasses: a
+        long-term slot's ``(record, slot)`` or a :class:`ShortSlots` batch), or None when there is nothing to write."""
         raise NotImplementedError
 
     def encode(self, *args: Any) -> bytes | None:
+        """The protobuf bytes of the message of :meth:`values` (same arguments), or None when there is none."""
         values = self.values(*args)
         return None if values is None else self._encode(values)
 
@@ -230,6 +239,8 @@ class Events:
         self._registry = registry
 
     def encode(self, record: LongSlotRecord, slot: LongSlot) -> bytes | None:
+        """The JSON message of SUMO's events (departures, arrivals, teleports, collisions, with vehicle indices;
+        −1 for ids never registered) before the slot, or None when nothing happened."""
         ev = record.snapshot.events
         if not (ev.departed or ev.arrived or ev.teleport_start or ev.teleport_end or ev.collisions):
             return None
@@ -289,6 +300,8 @@ class VehicleRegistryTopic:
         return self._message(record.time_s, rows, full=False)
 
     def full(self, time_s: float) -> bytes | None:
+        """The message with every registry row so far (``full: true``, written at the start of each file), or
+        None before the first vehicle."""
         return self._message(time_s, list(self._rows.values()), full=True) if self._rows else None
 
     @staticmethod
@@ -327,6 +340,8 @@ class LaneRegistry:
             return np.fromiter((lanes[x] for x in ids), np.int64, len(ids)), message
 
     def full(self, time_s: float) -> bytes | None:
+        """The message with every lane registered so far (``full: true``, at the start of each file), or None
+        before the first lane."""
         if not self._lanes:
             return None
         return _json({"time_s": time_s, "full": True, "index": list(self._lanes.values()),
@@ -345,6 +360,7 @@ class RunConfig:
         self._recording = recording
 
     def encode(self, segment: int) -> bytes:
+        """The ``/config`` JSON message of file ``segment`` (the recording settings carry its number)."""
         return _json({"config": self._config, "manifest": self._manifest,
                       "recording": {**self._recording, "segment": segment}})
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
@@ -44,7 +45,8 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from isac_cosim.recording.jsontext import json_text, json_values
+from isac_cosim.jsonio import json_text
+from isac_cosim.recording.jsontext import json_values
 from isac_cosim.recording.mcapfile import McapFile
 from isac_cosim.recording.reader import LogError, RunLog
 
@@ -172,7 +174,7 @@ def _lanes(log: RunLog) -> dict[int, str]:
     return out
 
 
-def _vehicle_arrays(m) -> dict[str, np.ndarray]:  # noqa: ANN001
+def _vehicle_arrays(m) -> dict[str, np.ndarray]:
     return {"index": np.array(m.index, np.int64), "x": np.array(m.x_m), "y": np.array(m.y_m),
             "z": np.array(m.z_m, float), "heading": np.array(m.heading_rad, float),
             "speed": np.array(m.speed_mps, float), "cav": np.array(m.is_cav, bool), "lane": np.array(m.lane)}
@@ -183,9 +185,10 @@ class _RadioFrames:
 
     def __init__(self, log: RunLog) -> None:
         self._it = iter(log.messages("/radio/slot")) if "/radio/slot" in log.channels else iter(())
-        self._pending = None
+        self._pending: Any = None
+        """The next /radio/slot message not yet handed out (a decoded protobuf message)."""
 
-    def at(self, long_slot: int):  # noqa: ANN201
+    def at(self, long_slot: int):
         while True:
             if self._pending is None:
                 nxt = next(self._it, None)
@@ -289,7 +292,7 @@ def _vehicle_scene(v: dict, registry: dict, lanes: dict, t_ns: int) -> SceneUpda
                        entities=entities)
 
 
-def _beam_scene(m, v: dict, rsus: list[tuple[str, np.ndarray]], t_ns: int) -> SceneUpdate:  # noqa: ANN001
+def _beam_scene(m, v: dict, rsus: list[tuple[str, np.ndarray]], t_ns: int) -> SceneUpdate:
     """Beams of the first recorded short-term slot of the long-term slot ``m`` (a /radio/slot message)."""
     stamp = _stamp(t_ns)
     first = m.slot_sub_slot[0] if len(m.slot_sub_slot) else 0

@@ -1,7 +1,7 @@
 """Strict JSON text for the log's JSON channels and MCAP metadata (whose values are strings).
 
-* :func:`json_text`: strict JSON; non-finite floats become ``null`` (as in ``metrics.json``), unknown objects
-  their ``str``;
+* :func:`json_text` (:mod:`isac_cosim.jsonio`'s): strict JSON; non-finite floats become ``null`` (as in
+  ``metrics.json``), unknown objects their ``str``;
 * :func:`json_values`: one metadata entry per top-level key, the value as JSON (manifest, metrics);
 * :func:`flatten` / :func:`unflatten`: nested mappings ↔ dotted keys with JSON values (the config metadata).
 """
@@ -9,26 +9,9 @@
 from __future__ import annotations
 
 import json
-import math
-from typing import Mapping
+from collections.abc import Mapping
 
-
-def json_text(value: object) -> str:
-    """Strict JSON (non-finite floats become null, as in metrics.json); anything else unknown becomes a string."""
-    try:
-        return json.dumps(value, allow_nan=False, default=str)
-    except ValueError:
-        return json.dumps(_finite(value), allow_nan=False, default=str)
-
-
-def _finite(value: object) -> object:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, Mapping):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
+from isac_cosim.jsonio import json_text
 
 
 def json_values(data: Mapping[str, object]) -> dict[str, str]:

@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import Mapping
 
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -58,12 +58,15 @@ class McapFile:
     """One MCAP file being written; see the module docstring. Not thread-safe (one writer per process)."""
 
     def __init__(self, path: Path, *, library: str = LIBRARY, chunk_bytes: int = CHUNK_BYTES,
-                 compression: CompressionType = CompressionType.ZSTD, part_path: Path | None = None) -> None:
+                 compression: CompressionType = CompressionType.ZSTD, part_path: Path | None = None,
+                 chunked: bool = True) -> None:
+        """``chunked=False``: no chunks (and no compression), every message reaches the file as it is written (a
+        small log read while it grows, such as the training curves')."""
         self.path = Path(path)
         self.part_path = Path(part_path) if part_path is not None else self.path.with_name(self.path.name + PART_SUFFIX)
         self._stream = open(self.part_path, "wb")
         self.writer = Writer(self._stream, chunk_size=chunk_bytes, compression=compression,
-                             index_types=IndexType.ALL)
+                             index_types=IndexType.ALL, use_chunking=chunked)
         self.writer.start(profile="", library=library)
         self.channels: dict[str, int] = {}
         self._schemas: dict[tuple[str, str], int] = {}
@@ -72,6 +75,8 @@ class McapFile:
 
     # ------------------------------------------------------------------------------------------ registration
     def schema(self, name: str, encoding: str, data: bytes) -> int:
+        """The id of schema ``name`` in ``encoding`` (``protobuf``: a FileDescriptorSet; ``jsonschema``: JSON
+        Schema text), registered on first use."""
         key = (name, encoding)
         if key not in self._schemas:
             self._schemas[key] = self.writer.register_schema(name=name, encoding=encoding, data=data)
@@ -91,6 +96,8 @@ class McapFile:
 
     def channel(self, topic: str, message_encoding: str, schema_id: int,
                 metadata: Mapping[str, str] | None = None) -> int:
+        """Register ``topic`` with its message encoding, schema and metadata; returns the channel id (also kept in
+        :attr:`channels`)."""
         cid = self.writer.register_channel(topic=topic, message_encoding=message_encoding, schema_id=schema_id,
                                            metadata=dict(metadata or {}))
         self.channels[topic] = cid
@@ -99,14 +106,18 @@ class McapFile:
     # ------------------------------------------------------------------------------------------ data
     def write(self, channel_id: int, time_ns: int, data: bytes, sequence: int = 0,
               publish_time_ns: int | None = None) -> None:
+        """Add one message to channel ``channel_id`` at log time ``time_ns`` [ns] (its publish time too, unless
+        given)."""
         self.writer.add_message(channel_id=channel_id, log_time=time_ns, data=data,
                                 publish_time=time_ns if publish_time_ns is None else publish_time_ns,
                                 sequence=sequence)
 
     def metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Add a named metadata record of string pairs (the manifest, the run's summary)."""
         self.writer.add_metadata(name, dict(data))
 
     def attachment(self, create_time_ns: int, log_time_ns: int, name: str, media_type: str, data: bytes) -> None:
+        """Add an attachment (a file's bytes with its name and media type; times in ns)."""
         self.writer.add_attachment(create_time_ns, log_time_ns, name, media_type, data)
 
     def flush(self) -> None:
@@ -143,7 +154,7 @@ class McapFile:
                 self.writer.flush()
                 self._stream.flush()
                 os.fsync(self._stream.fileno())
-            except Exception:  # noqa: BLE001  (keep whatever reached the file; the original error is what matters)
+            except Exception:
                 pass
             finally:
                 self._stream.close()

@@ -17,10 +17,11 @@ decoder factories: ``mcap_protobuf``'s for protobuf channels, :class:`JsonDecode
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import numpy as np
 from google.protobuf.descriptor import FieldDescriptor
@@ -49,6 +50,8 @@ class JsonDecoderFactory(DecoderFactory):
     """Decodes messages of encoding ``json`` (the log's low-rate channels) to Python objects."""
 
     def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
+        """``json.loads`` for messages of encoding ``json`` (any schema); None for the others (another factory
+        decodes them)."""
         return json.loads if message_encoding == "json" else None
 
 
@@ -115,18 +118,22 @@ class ChannelInfo:
 
     @property
     def start_ns(self) -> int | None:
+        """The log time of the channel's first message [ns], None if it has none."""
         return None if self.span_ns is None else self.span_ns[0]
 
     @property
     def end_ns(self) -> int | None:
+        """The log time of the channel's last message [ns], None if it has none."""
         return None if self.span_ns is None else self.span_ns[1]
 
     @property
     def start_s(self) -> float | None:
+        """The log time of the channel's first message [s] (simulated time), None if it has none."""
         return None if self.start_ns is None else self.start_ns / NS
 
     @property
     def end_s(self) -> float | None:
+        """The log time of the channel's last message [s] (simulated time), None if it has none."""
         return None if self.end_ns is None else self.end_ns / NS
 
 
@@ -161,9 +168,11 @@ class LogFile:
 
     @property
     def library(self) -> str:
+        """The writer named in the MCAP header (``isac-cosim/<version>`` for the project's logs); '' without one."""
         return self.header.library if self.header is not None else ""
 
     def topics(self) -> set[str]:
+        """The topics of the file's channels."""
         return {c.topic for c in self.channels.values()}
 
     def _open_indexed(self) -> bool:
@@ -182,7 +191,7 @@ class LogFile:
                 self.counts = dict(stats.channel_message_counts)
                 self.chunk_count = stats.chunk_count
                 self.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        except Exception:  # noqa: BLE001  (any failure of the footer/summary path means: scan instead)
+        except Exception:
             self.header, self.schemas, self.channels, self.counts, self.metadata = None, {}, {}, {}, {}
             return False
         return True
@@ -219,7 +228,7 @@ class LogFile:
                 return
             except DECODE_ERRORS:
                 raise
-            except Exception as exc:  # noqa: BLE001  (a torn or corrupt tail ends the scan)
+            except Exception as exc:
                 self.scan_error = _describe(exc)
                 return
             if stream is not None:
@@ -256,7 +265,8 @@ class LogFile:
                      ) -> Iterator[tuple[Schema | None, Channel, Message, Any]]:
         """Decoded messages of ``topics`` with start_ns ≤ log time < end_ns: in log-time order through the index,
         else in file order by scanning up to the first broken record."""
-        window = {"topics": sorted(topics) if topics else None, "starting_at": start_ns, "ending_before": end_ns}
+        window: dict[str, Any] = {"topics": sorted(topics) if topics else None, "starting_at": start_ns,
+                                  "ending_before": end_ns}
         with open(self.path, "rb") as f:
             if self.indexed:
                 reader = SeekingReader(f, decoder_factories=decoder_factories())
@@ -309,6 +319,8 @@ class RunLog:
 
     @property
     def warnings(self) -> list[str]:
+        """One line per file that is not complete: read by scanning (what was kept and why it stopped), or indexed
+        but still named ``.part``."""
         out = []
         for f in self.files:
             if not f.indexed:
@@ -322,6 +334,7 @@ class RunLog:
 
     @property
     def time_range_s(self) -> tuple[float, float] | None:
+        """(first, last) log time over every channel [s] (simulated time), None when the log has no messages."""
         starts = [c.start_ns for c in self.channels.values() if c.start_ns is not None]
         ends = [c.end_ns for c in self.channels.values() if c.end_ns is not None]
         return (min(starts) / NS, max(ends) / NS) if starts else None

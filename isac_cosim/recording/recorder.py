@@ -40,9 +40,22 @@ import numpy as np
 
 from isac_cosim.config import Config, RecordingConfig, to_dict
 from isac_cosim.recording import schemas
-from isac_cosim.recording.encoders import (Actions, Events, LaneRegistry, LeaderViews, LongSlot, RadioAllocation,
-                                           RadioSlots, Requests, RunConfig, SafetySlots, ShortSlots,
-                                           VehicleRegistryTopic, VehicleStates, VoIScores)
+from isac_cosim.recording.encoders import (
+    Actions,
+    Events,
+    LaneRegistry,
+    LeaderViews,
+    LongSlot,
+    RadioAllocation,
+    RadioSlots,
+    Requests,
+    RunConfig,
+    SafetySlots,
+    ShortSlots,
+    VehicleRegistryTopic,
+    VehicleStates,
+    VoIScores,
+)
 from isac_cosim.recording.jsontext import flatten, json_values
 from isac_cosim.recording.segments import SegmentedWriter, seconds_to_ns
 from isac_cosim.signals import DeferredSignals, SigtermAsInterrupt
@@ -105,6 +118,8 @@ class Recorder:
 
     # ------------------------------------------------------------------------------------------ observer
     def on_long_slot(self, record: LongSlotRecord) -> None:
+        """Write the pending short-term slots of the previous long-term slot, then this slot's messages (a new
+        segment file starts here when due), with SIGINT/SIGTERM held so no record is torn; nothing once closed."""
         if self.closed:
             return
         with DeferredSignals(), np.errstate(all="ignore"):
@@ -158,6 +173,7 @@ class Recorder:
                 self._writer.write(encoder.topic, self._slot.t_ns, data)
 
     def flush(self) -> None:
+        """Close the open chunk and hand everything written so far to the OS (no fsync)."""
         self._writer.flush()
 
     # ------------------------------------------------------------------------------------------ ending
@@ -191,7 +207,7 @@ class Recorder:
     def _close_at_exit(self) -> None:
         try:
             self.close()
-        except Exception:  # noqa: BLE001  (last resort at interpreter exit; nothing left to report to)
+        except Exception:
             pass
 
     def __enter__(self) -> Recorder:

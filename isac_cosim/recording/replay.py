@@ -41,7 +41,7 @@ def summarize(log: RunLog) -> dict:
     truth = SafetyAccumulator(short_slot_s)
     own = SafetyAccumulator(short_slot_s)
     stats = RunStats()
-    known = {f.name: type(f.default) for f in dataclasses.fields(RunStats)}
+    known: dict[str, type] = {f.name: type(f.default) for f in dataclasses.fields(RunStats)}
     slots_per_long: dict[int, int] = {}
     for _, m in log.messages("/safety/metrics"):
         subs = np.array(m.slot_sub_slot, np.int64)
@@ -72,7 +72,7 @@ def summarize(log: RunLog) -> dict:
     return out
 
 
-def _rows(cls, m, view: str, subs: np.ndarray) -> list:  # noqa: ANN001
+def _rows(cls, m, view: str, subs: np.ndarray) -> list:
     """One SlotSafety per short-term slot of a /safety/metrics message (TTC float32 as logged, errors float64)."""
     tag = np.array(getattr(m, f"{view}_sub_slot"), np.int64)
     if tag.size and np.any(tag[1:] < tag[:-1]):

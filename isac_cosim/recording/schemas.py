@@ -17,8 +17,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import struct
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -66,6 +67,7 @@ class MessageSpec:
 
     @property
     def full_name(self) -> str:
+        """The message's protobuf full name, ``<package>.<name>`` (the MCAP schema name)."""
         return f"{PACKAGE}.{self.name}"
 
     def fields(self) -> list[tuple[int, Col, bool]]:
@@ -76,10 +78,12 @@ class MessageSpec:
         return out
 
     def group_columns(self) -> dict[str, list[str]]:
+        """{group name: its column names}: the columns of each group share one length (a row per element)."""
         return {g: [c.name for c in cols] for g, cols in self.groups}
 
     # ------------------------------------------------------------------------------------------ descriptors
     def descriptor(self) -> descriptor_pb2.DescriptorProto:
+        """The protobuf ``DescriptorProto`` of the message: scalars optional, group columns repeated (packed)."""
         msg = descriptor_pb2.DescriptorProto(name=self.name)
         for number, col, repeated in self.fields():
             msg.field.add(name=col.name, number=number, type=_PROTO_TYPES[col.kind],
@@ -87,6 +91,7 @@ class MessageSpec:
         return msg
 
     def file_descriptor(self) -> descriptor_pb2.FileDescriptorProto:
+        """A proto3 ``FileDescriptorProto`` holding just this message (``isac_cosim/log/<name>.proto``)."""
         return descriptor_pb2.FileDescriptorProto(
             name=f"isac_cosim/log/{self.name}.proto", package=PACKAGE, syntax="proto3",
             message_type=[self.descriptor()])
@@ -127,11 +132,13 @@ def _field_encoder(number: int, col: Col, repeated: bool) -> Callable[[Any, list
             return lambda v, parts: parts.extend(wire.scalar_string(t, s) or t + b"\x00" for s in v)
         return wire.packed_encoder(number, kind)
     t = wire.tag(number, _WIRE_TYPES[kind])
-    scalar = {"double": wire.scalar_double, "float": wire.scalar_float, "uint32": wire.scalar_varint,
-              "uint64": wire.scalar_varint, "bool": lambda tg, v: wire.scalar_varint(tg, bool(v)),
-              "sint32": wire.scalar_svarint, "sint64": wire.scalar_svarint, "string": wire.scalar_string,
-              "fixed32": lambda tg, v: tg + struct.pack("<I", v) if v else b"",
-              "sfixed64": lambda tg, v: tg + struct.pack("<q", v) if v else b""}[kind]
+    scalars: dict[str, Callable[[bytes, Any], bytes]] = {
+        "double": wire.scalar_double, "float": wire.scalar_float, "uint32": wire.scalar_varint,
+        "uint64": wire.scalar_varint, "bool": lambda tg, v: wire.scalar_varint(tg, bool(v)),
+        "sint32": wire.scalar_svarint, "sint64": wire.scalar_svarint, "string": wire.scalar_string,
+        "fixed32": lambda tg, v: tg + struct.pack("<I", v) if v else b"",
+        "sfixed64": lambda tg, v: tg + struct.pack("<q", v) if v else b""}
+    scalar = scalars[kind]
     return lambda v, parts: parts.append(scalar(t, v))
 
 

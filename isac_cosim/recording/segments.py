@@ -17,8 +17,8 @@ the writer starts, since they would mix with this run's segments.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 from isac_cosim.recording.mcapfile import PART_SUFFIX, RUN_STEM, McapFile, segment_name, segment_number
 
@@ -31,6 +31,7 @@ FileMetadata = Callable[[int], Mapping[str, Mapping[str, str]]]
 
 
 def seconds_to_ns(time_s: float) -> int:
+    """Simulated seconds as integer log time [ns], rounded to the nearest nanosecond."""
     return int(round(time_s * NS))
 
 
@@ -104,11 +105,14 @@ class SegmentedWriter:
         return fresh
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
+        """Write one message on ``topic`` at log time ``t_ns`` [ns] into the current file (per-topic sequence
+        numbers count on across files)."""
         seq = self._seq[topic]
         self._seq[topic] = seq + 1
         self._current().write(self._ids[topic], t_ns, data, seq)
 
     def flush(self) -> None:
+        """Close the current file's open chunk and hand it to the OS (nothing once closed)."""
         if not self.closed:
             self._current().flush()
 

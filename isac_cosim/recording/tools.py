@@ -43,6 +43,8 @@ def info(path: str | Path) -> dict:
 
 
 def format_info(d: dict) -> str:
+    """The text ``isac-cosim log info`` prints for the description ``d`` of :func:`info`: one line per file,
+    the time range, the recording settings and a table of the channels."""
     lines = []
     for f in d["files"]:
         if f["complete"]:
@@ -92,6 +94,9 @@ def check_output(output: Path, inputs: list[Path], force: bool) -> None:
 
 @dataclass
 class Recovery:
+    """What :func:`recover` wrote: ``messages`` on ``channels`` spanning ``start_s`` … ``end_s`` (simulated seconds;
+    None without messages), whether the source was complete, where its scan stopped and why, and its size [bytes]."""
+
     messages: int
     channels: int
     start_s: float | None

@@ -40,6 +40,7 @@ def varint(value: int) -> bytes:
 
 
 def tag(field_number: int, wire_type: int) -> bytes:
+    """The varint key of a protobuf field: ``field_number << 3 | wire_type``."""
     return varint((field_number << 3) | wire_type)
 
 
@@ -74,23 +75,28 @@ _F = struct.Struct("<f")
 
 
 def scalar_double(field_tag: bytes, value: float) -> bytes:
+    """A ``double`` field (tag + 8 bytes little-endian), or nothing for +0.0 (proto3's default; −0.0 is written)."""
     return field_tag + _D.pack(value) if value != 0.0 or np.signbit(value) else b""
 
 
 def scalar_float(field_tag: bytes, value: float) -> bytes:
+    """A ``float`` field (tag + 4 bytes little-endian, rounded to float32), or nothing for 0.0."""
     return field_tag + _F.pack(value) if value != 0.0 else b""
 
 
 def scalar_varint(field_tag: bytes, value: int) -> bytes:
+    """An unsigned varint field (``uint32``/``uint64``/``bool``), or nothing for 0."""
     return field_tag + varint(int(value)) if value else b""
 
 
 def scalar_svarint(field_tag: bytes, value: int) -> bytes:
+    """A ZigZag-encoded varint field (``sint32``/``sint64``), or nothing for 0."""
     v = int(value)
     return field_tag + varint((v << 1) ^ (v >> 63)) if v else b""
 
 
 def scalar_string(field_tag: bytes, value: str) -> bytes:
+    """A length-delimited UTF-8 ``string`` field, or nothing for ''."""
     if not value:
         return b""
     data = value.encode()
@@ -102,7 +108,7 @@ _FIXED = {"double": "<f8", "float": "<f4", "fixed32": "<u4", "sfixed32": "<i4", 
 """Fixed-width column types and their little-endian dtypes: the packed payload is the array's bytes."""
 
 
-def small_or_varints(values) -> bytes:  # noqa: ANN001
+def small_or_varints(values) -> bytes:
     """Varint payload of a non-negative integer column; one byte per value when all are < 128 (the fast path)."""
     arr = np.asarray(values)
     if arr.size == 0:
@@ -116,7 +122,7 @@ def small_or_varints(values) -> bytes:  # noqa: ANN001
     return varints(arr)
 
 
-def array_payload(kind: str, values) -> bytes:  # noqa: ANN001
+def array_payload(kind: str, values) -> bytes:
     """The packed payload of a column of protobuf scalar type ``kind``."""
     dtype = _FIXED.get(kind)
     if dtype is not None:
@@ -130,7 +136,7 @@ def array_payload(kind: str, values) -> bytes:  # noqa: ANN001
     raise ValueError(f"unsupported packed column type {kind!r}")
 
 
-def packed_encoder(field_number: int, kind: str):  # noqa: ANN201
+def packed_encoder(field_number: int, kind: str):
     """A function ``(column, parts)`` that appends the packed field's header and payload to ``parts``.
 
     ``column`` is an array or a list of arrays (concatenated here, straight into the wire dtype, which saves a
@@ -141,7 +147,7 @@ def packed_encoder(field_number: int, kind: str):  # noqa: ANN201
     t = tag(field_number, WIRE_LEN)
     dtype = _FIXED.get(kind) or ("|b1" if kind == "bool" else None)
     if dtype is not None:
-        def enc_fixed(values, parts: list) -> None:  # noqa: ANN001
+        def enc_fixed(values, parts: list) -> None:
             if type(values) is list:
                 a = np.concatenate(values, dtype=dtype, casting="unsafe") if values else _EMPTY
             else:
@@ -152,7 +158,7 @@ def packed_encoder(field_number: int, kind: str):  # noqa: ANN201
 
         return enc_fixed
 
-    def enc_varint(values, parts: list) -> None:  # noqa: ANN001
+    def enc_varint(values, parts: list) -> None:
         if type(values) is list:
             values = np.concatenate(values) if values else _EMPTY
         b = array_payload(kind, values)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -17,6 +17,8 @@ class VehicleRegistry:
         """(index, SUMO id) pairs registered since the last :meth:`take_new` (for the log's registry channel)."""
 
     def indices(self, vehicle_ids: Sequence[str] | Iterable[str]) -> np.ndarray:
+        """(n,) int64 stable index of each SUMO id; ids seen for the first time get the next indices (and are
+        queued for :meth:`take_new`)."""
         idx = self._index
         out = []
         for vid in vehicle_ids:
@@ -29,6 +31,7 @@ class VehicleRegistry:
         return np.asarray(out, dtype=np.int64)
 
     def take_new(self) -> list[tuple[int, str]]:
+        """The (index, SUMO id) pairs registered since the last call, and forget them."""
         new, self.new = self.new, []
         return new
 

@@ -24,8 +24,8 @@ targets are always defined and bounded.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -33,9 +33,9 @@ from isac_cosim import safety
 from isac_cosim.config import Config
 from isac_cosim.growable import IndexedValues, PairIndex
 from isac_cosim.radio.sensing import detection_range_m
-from isac_cosim.sim.neighbours import smallest, lookup, x_window
-from isac_cosim.sim.perception.network import NetworkTracks
+from isac_cosim.sim.neighbours import lookup, smallest, x_window
 from isac_cosim.sim.perception import relative_to
+from isac_cosim.sim.perception.network import NetworkTracks
 from isac_cosim.sim.types import Candidates, KnownVehicles, LeaderView, Observers, Relative
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 from isac_cosim.voi import VoITracker
@@ -226,8 +226,9 @@ class Selection:
             gap_b = np.einsum("nj,nj->n", rel_b, h[pc]) - 0.5 * (snap.length_m[b] + obs.length_m[pc])
             feat = np.stack([state.last_u.get(vidx[b]), gap_b, snap.speed_mps[b], snap.accel_mps2[b]], axis=1)
             known = np.isfinite(leader.gap_m)
+            lateral = np.zeros(leader.gap_m.shape) if leader.lateral_speed_mps is None else leader.lateral_speed_mps
             target = np.stack([np.where(known, np.nan_to_num(leader.accel_mps2), 0.0),
-                               np.where(known, np.nan_to_num(leader.lateral_speed_mps), 0.0)], axis=1)
+                               np.where(known, np.nan_to_num(lateral), 0.0)], axis=1)
             keys = PairIndex.key(vidx[cav_rows[pc]], vidx[b])
             self.voi_long.observe(keys, own[pc], feat, target[pc])
             voi[pc, pk] = self._scores(self.voi_long, keys, state.slot_number)

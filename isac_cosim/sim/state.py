@@ -22,18 +22,18 @@ class Broadcasts:
     delivers its subscriber's bundle.
 
     cav, rows: (Q,) int64; open: (Q,) bool; count: (n_cav,) int64 items queued per CAV; estimates: (Q, 6) the
-    broadcast states at τ (exact position and velocity, the sender's acceleration command; ``perception.v2x_states``),
-    None when Q = 0.
+    broadcast states at τ (exact position and velocity, the sender's acceleration command; ``perception.v2x_states``).
     """
 
     cav: np.ndarray
     rows: np.ndarray
     open: np.ndarray
     count: np.ndarray
-    estimates: np.ndarray | None = None
+    estimates: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
 
     @classmethod
-    def none(cls, n_cav: int) -> "Broadcasts":
+    def none(cls, n_cav: int) -> Broadcasts:
+        """No items queued, for ``n_cav`` CAVs (a long-term slot without V2X subscriptions)."""
         z = np.zeros(0, np.int64)
         return cls(z, z, np.zeros(0, bool), np.zeros(n_cav, np.int64))
 

@@ -26,9 +26,9 @@ import math
 import re
 import xml.etree.ElementTree as ET
 from collections import defaultdict
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping
 
 from isac_cosim.errors import ScenarioError
 from isac_cosim.traffic.roles import DEFAULT_VCLASS, ROLE_PARAM, RoleMarker, is_road_vehicle
@@ -101,10 +101,12 @@ class DemandEntry:
 
     @property
     def is_vehicle(self) -> bool:
+        """The entry departs vehicles (``vehicle``, ``trip``, ``flow``)."""
         return self.tag in VEHICLE_TAGS
 
     @property
     def is_person(self) -> bool:
+        """The entry departs persons (``person``, ``personFlow``)."""
         return self.tag in PERSON_TAGS
 
 
@@ -389,7 +391,7 @@ def expected_count(entry: DemandEntry, until_s: float, sim_begin_s: float = 0.0)
             count = float(max(0, min(before_end, by_until)))
     else:
         rate = f.poisson_rate_per_s if f.poisson_rate_per_s is not None else f.probability_per_s
-        count = float(rate) * max(t - b, 0.0)
+        count = float(rate or 0.0) * max(t - b, 0.0)
     return min(count, float(f.number)) if f.number is not None else count
 
 
@@ -424,7 +426,7 @@ def expected_departures(demand: Demand, marker: RoleMarker, until_s: float, sim_
     return DepartureCounts(cav, road - cav, vehicles - road, persons)
 
 
-def edge_volumes(demand: Demand, net, until_s: float, sim_begin_s: float = 0.0) -> dict[str, float]:  # noqa: ANN001
+def edge_volumes(demand: Demand, net, until_s: float, sim_begin_s: float = 0.0) -> dict[str, float]:
     """Expected passages of road vehicles per edge up to ``until_s`` (``net``: a sumolib network).
 
     Each vehicle entry weighs :func:`expected_count` × the share of road vehicles in its vType mix, spread over
@@ -451,7 +453,7 @@ def edge_volumes(demand: Demand, net, until_s: float, sim_begin_s: float = 0.0) 
     return dict(volumes)
 
 
-def _route_legs(entry: DemandEntry, leg: tuple[str, ...], net, paths: dict) -> tuple[str, ...]:  # noqa: ANN001
+def _route_legs(entry: DemandEntry, leg: tuple[str, ...], net, paths: dict) -> tuple[str, ...]:
     if leg in paths:
         return paths[leg]
     out: list[str] = []

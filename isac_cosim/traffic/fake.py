@@ -11,8 +11,8 @@ SUMO's default.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -65,20 +65,25 @@ class FakeBackend:
         self.time_s = 0.0
 
     def start(self) -> TrafficSnapshot:
+        """Depart the vehicles due at t = 0 and return the first snapshot (no warm-up)."""
         return self._advance(first=True)
 
     def close(self) -> None:
+        """Drop the vehicles in the network."""
         self._active.clear()
 
     def finished(self) -> bool:
+        """No vehicle is left or waiting to depart."""
         return not self._pending and not self._active
 
     def apply(self, vehicle_ids: Sequence[str], speed_mps: np.ndarray, lateral_shift_m: np.ndarray) -> None:
+        """Hold each active CAV's target speed (n,) [m/s] and lateral shift (n,) [m] for the next step."""
         for vid, v, dq in zip(vehicle_ids, np.asarray(speed_mps).tolist(), np.asarray(lateral_shift_m).tolist()):
             if vid in self._active:
                 self._commands[vid] = (v, dq)
 
     def step(self) -> TrafficSnapshot:
+        """Advance Δ: commanded CAVs as told, HDVs by their profile or the Krauss-like law; the new snapshot."""
         return self._advance(first=False)
 
     def _followers(self) -> dict[str, tuple[str, float]]:

@@ -18,9 +18,9 @@ import re
 import subprocess
 import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 from isac_cosim.errors import ScenarioError
 from isac_cosim.traffic.xmlio import parse_xml

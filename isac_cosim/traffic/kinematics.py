@@ -48,6 +48,7 @@ class Trajectory:
     accel_mps2: np.ndarray
 
     def final(self) -> KinematicState:
+        """The state at the end of the last short-term slot (arrays (n,))."""
         return KinematicState(self.x_m[-1], self.y_m[-1], self.psi_rad[-1], self.speed_mps[-1], self.accel_mps2[-1])
 
 
@@ -118,6 +119,7 @@ class CavDynamics:
         self._psi: dict[str, float] = {}
 
     def forget(self, vehicle_ids: list[str] | tuple[str, ...]) -> None:
+        """Drop the held acceleration and heading of these CAVs (they left the network)."""
         for vid in vehicle_ids:
             self._accel.pop(vid, None)
             self._psi.pop(vid, None)

@@ -35,22 +35,23 @@ class RoadMap:
         self._origin = np.zeros(2)
         self._cell_m = 0.5 * self.step_m
 
-    def _build_raster(self) -> None:
+    def _build_raster(self, tree: cKDTree) -> np.ndarray:
         lo = self.points_xy.min(axis=0) - RASTER_MARGIN_M
         hi = self.points_xy.max(axis=0) + RASTER_MARGIN_M
         shape = np.ceil((hi - lo) / self._cell_m).astype(np.int64) + 1
         if int(shape[0]) * int(shape[1]) > MAX_RASTER_CELLS:
             self._raster = np.zeros((0, 0), np.int32)
-            return
+            return self._raster
         gx = lo[0] + (np.arange(shape[0]) + 0.5) * self._cell_m
         gy = lo[1] + (np.arange(shape[1]) + 0.5) * self._cell_m
         centres = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-        _, idx = self._tree.query(centres)
+        _, idx = tree.query(centres)
         self._raster = idx.astype(np.int32).reshape(shape[0], shape[1])
         self._origin = lo
+        return self._raster
 
     @classmethod
-    def from_net(cls, net, step_m: float = SAMPLE_STEP_M) -> "RoadMap":  # noqa: ANN001 - sumolib.net.Net
+    def from_net(cls, net, step_m: float = SAMPLE_STEP_M) -> RoadMap:
         """Sample every lane shape of a sumolib network (read with internal lanes for the junctions)."""
         points, headings = [], []
         for edge in net.getEdges(withInternal=True):
@@ -69,19 +70,18 @@ class RoadMap:
         return cls(np.concatenate(points), np.concatenate(headings), step_m)
 
     @classmethod
-    def uniform(cls, heading_rad: float = 0.0) -> "RoadMap":
+    def uniform(cls, heading_rad: float = 0.0) -> RoadMap:
         """Every road runs along ``heading_rad`` (the fake backend's straight lanes)."""
         return cls(np.zeros((1, 2)), np.array([heading_rad]))
 
     def heading_at(self, xy_m: np.ndarray) -> np.ndarray:
         """(n,) direction of travel of the lane nearest to each point (n, 2); 0 where the map is empty."""
         xy = np.asarray(xy_m, float).reshape(-1, 2)
-        if self._tree is None or xy.shape[0] == 0:
+        tree = self._tree
+        if tree is None or xy.shape[0] == 0:
             return np.zeros(xy.shape[0])
         xy = np.nan_to_num(xy)
-        if self._raster is None:
-            self._build_raster()
-        raster = self._raster
+        raster = self._raster if self._raster is not None else self._build_raster(tree)
         if raster.size:
             cell = np.floor((xy - self._origin) / self._cell_m).astype(np.int64)
             inside = (cell >= 0).all(axis=1) & (cell[:, 0] < raster.shape[0]) & (cell[:, 1] < raster.shape[1])
@@ -89,7 +89,7 @@ class RoadMap:
                 return self.heading_rad[raster[cell[:, 0], cell[:, 1]]]
             idx = np.empty(xy.shape[0], np.int64)
             idx[inside] = raster[cell[inside, 0], cell[inside, 1]]
-            idx[~inside] = self._tree.query(xy[~inside])[1]
+            idx[~inside] = tree.query(xy[~inside])[1]
             return self.heading_rad[idx]
-        _, idx = self._tree.query(xy)
+        _, idx = tree.query(xy)
         return self.heading_rad[idx]

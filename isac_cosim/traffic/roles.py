@@ -86,6 +86,8 @@ class RoleMarker:
         return 1.0 if self.is_cav("", vtype_id, vclass) else 0.0
 
     def describe(self) -> str:
+        """One line saying how CAVs are marked (vType parameter, vType pattern or random share), for the run's
+        notes."""
         if self.mode == "param":
             n = sum(self.vtype_roles.values()) if self.vtype_roles else 0
             return f"roles from vType parameter '{ROLE_PARAM}' ({n} CAV vType(s))"

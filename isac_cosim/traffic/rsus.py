@@ -54,6 +54,8 @@ def _site(rsu_id: str, x: float, y: float, height: float, axis_deg: float, sourc
 
 
 def from_config(traffic: TrafficConfig) -> list[RsuSite]:
+    """The RSU sites listed in ``traffic.rsus`` (``rsu_0``, ``rsu_1``, …; positions and heights [m], array axis
+    from ``axis_deg``), source ``yaml``."""
     return [_site(f"rsu_{i}", r.x_m, r.y_m, r.height_m, r.axis_deg, "yaml") for i, r in enumerate(traffic.rsus)]
 
 
@@ -70,6 +72,7 @@ def _edge_angle_deg(shape: list[tuple[float, float]], offset_m: float) -> float:
 
 
 def from_pois(scenario: Scenario, traffic: TrafficConfig) -> list[RsuSite]:
+    """The RSU sites of the scenario's additional files: every top-level ``<poi type="rsu">``, in file order."""
     sites: list[RsuSite] = []
     for path in scenario.additional_files:
         for poi in iter_top_level(path, "additional file"):
@@ -81,7 +84,7 @@ def from_pois(scenario: Scenario, traffic: TrafficConfig) -> list[RsuSite]:
 
 def _poi_site(scenario: Scenario, traffic: TrafficConfig, path, poi: ET.Element, index: int) -> RsuSite:
     pid = poi.attrib.get("id", f"rsu_{index}")
-    params = {p.attrib.get("key"): p.attrib.get("value") for p in poi.findall("param")}
+    params = {p.attrib.get("key", ""): p.attrib.get("value", "") for p in poi.findall("param")}
     try:
         if "x" in poi.attrib and "y" in poi.attrib:
             x, y = float(poi.attrib["x"]), float(poi.attrib["y"])
@@ -89,8 +92,8 @@ def _poi_site(scenario: Scenario, traffic: TrafficConfig, path, poi: ET.Element,
             lane = scenario.net.getLane(poi.attrib["lane"])
             from sumolib import geomhelper
 
-            x, y = geomhelper.positionAtShapeOffset(lane.getShape(), float(poi.attrib.get("pos", 0.0)))
-            x, y = x, y + float(poi.attrib.get("posLat", 0.0))
+            x, y = geomhelper.positionAtShapeOffset(lane.getShape(), float(poi.attrib.get("pos", "0")))
+            x, y = x, y + float(poi.attrib.get("posLat", "0"))
         else:
             raise ScenarioError(f"{path}: POI {pid!r} of type 'rsu' needs x and y (or lane and pos)")
         height = float(params.get("isac.height_m", traffic.rsu_height_m))

@@ -13,16 +13,16 @@ and what to fix. RSU placement and role marking build on it (``traffic/rsus.py``
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Sequence
 
 from isac_cosim.config import TrafficConfig
 from isac_cosim.errors import ScenarioError
-from isac_cosim.traffic.roadmap import RoadMap
 from isac_cosim.traffic.demand import Demand, parse_time_s, read_demand
 from isac_cosim.traffic.headless import GUI_SECTION, gui_options
+from isac_cosim.traffic.roadmap import RoadMap
 from isac_cosim.traffic.xmlio import check_xml, parse_xml
 
 
@@ -80,7 +80,7 @@ class Scenario:
         return listed + tuple(p for p in self.demand.files if p not in listed)
 
     @cached_property
-    def net(self):  # noqa: ANN201 - sumolib.net.Net
+    def net(self):
         """The road network through sumolib (read lazily: only RSU placement and perception need it)."""
         import sumolib
 

@@ -10,9 +10,9 @@ above.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 from isac_cosim.config import Config
 from isac_cosim.traffic import sumo

@@ -101,6 +101,7 @@ class TrafficSnapshot:
 
     @property
     def n_vehicles(self) -> int:
+        """V, the number of vehicles (rows) in the snapshot."""
         return int(self.ids.shape[0])
 
     def role_labels(self) -> np.ndarray:

@@ -14,8 +14,8 @@ libsumo supports one simulation per process; :class:`SumoBackend` refuses to sta
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -31,7 +31,7 @@ do not conflict with TraCI (counted by ``sumo_override_ratio`` when they happen)
 keep-right or sublane-alignment changes of SUMO's own, and TraCI's sublane requests executed without SUMO's
 collision avoidance (bits 8-9 = 0): SUMO does not veto a CAV's lateral command from the ground truth."""
 
-_ACTIVE: list["SumoBackend"] = []
+_ACTIVE: list[SumoBackend] = []
 
 
 def simulation_active() -> bool:
@@ -98,6 +98,8 @@ class SumoBackend:
         return cmd + list(self.extra_args)
 
     def start(self) -> TrafficSnapshot:
+        """Start libsumo on the scenario (headless), subscribe to the step events and run the warm-up; the first
+        snapshot after it. ScenarioError when SUMO refuses the scenario; one simulation per process."""
         if _ACTIVE:
             raise RuntimeError("libsumo runs one simulation per process; close the running one first")
         ls = _libsumo()
@@ -123,12 +125,13 @@ class SumoBackend:
         return snapshot
 
     def close(self) -> None:
+        """Close libsumo if this backend runs it (idempotent); another backend may start after."""
         if self._running:
             _libsumo().close()
             self._running = False
             _ACTIVE.remove(self)
 
-    def __enter__(self) -> "SumoBackend":
+    def __enter__(self) -> SumoBackend:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -136,9 +139,11 @@ class SumoBackend:
 
     # ------------------------------------------------------------------------------------------ stepping
     def step(self) -> TrafficSnapshot:
+        """One SUMO step of Δ (a long-term slot); the new snapshot with the step's events (:class:`TrafficBackend`)."""
         return self._advance()
 
     def finished(self) -> bool:
+        """No vehicle is left or expected (SUMO's minimum expected number is 0)."""
         return _libsumo().simulation.getMinExpectedNumber() <= 0
 
     def _on_depart(self, departed: Sequence[str]) -> None:
@@ -254,6 +259,8 @@ class SumoBackend:
         return geometry
 
     def apply(self, vehicle_ids: Sequence[str], speed_mps: np.ndarray, lateral_shift_m: np.ndarray) -> None:
+        """Command the CAVs for the next step: ``setSpeed`` to ``speed_mps`` (n,) [m/s] and, with the sublane
+        model, ``changeSublane`` by ``lateral_shift_m`` (n,) [m] where it exceeds 1 µm (MODEL 7.2)."""
         veh = _libsumo().vehicle
         lateral = self.lateral_enabled
         for vid, v, dq in zip(vehicle_ids, np.asarray(speed_mps).tolist(), np.asarray(lateral_shift_m).tolist()):

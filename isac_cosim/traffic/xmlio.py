@@ -11,8 +11,9 @@ from __future__ import annotations
 import gzip
 import xml.etree.ElementTree as ET
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO, Iterator
+from typing import BinaryIO, cast
 
 from isac_cosim.errors import ScenarioError
 
@@ -27,7 +28,9 @@ def is_gzip(path: Path) -> bool:
 
 def open_xml(path: Path) -> BinaryIO:
     """The file opened for reading in binary mode, decompressed on the fly if it is gzipped."""
-    return gzip.open(path, "rb") if is_gzip(path) else open(path, "rb")
+    if is_gzip(path):
+        return cast(BinaryIO, gzip.open(path, "rb"))
+    return open(path, "rb")
 
 
 def _read_errors(path: Path, what: str, exc: Exception) -> ScenarioError:

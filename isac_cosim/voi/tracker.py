@@ -20,7 +20,7 @@ fallback rule.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -81,14 +81,14 @@ class VoITracker:
 
     @classmethod
     def from_config(cls, config: VoIConfig, own_dim: int, cand_dim: int, target_dim: int, floor: np.ndarray,
-                    horizon_slots: int, **overrides: object) -> VoITracker:
+                    horizon_slots: int, **overrides: Any) -> VoITracker:
         """A tracker with ``window``, ``estimator`` and ``min_samples`` of ``config``."""
-        kwargs: dict[str, object] = dict(window=config.window, method=config.estimator,
-                                         min_samples=config.min_samples, horizon_slots=horizon_slots,
-                                         evict_after=max(horizon_slots + 1, overrides.pop("evict_after", 30)))
+        kwargs: dict[str, Any] = dict(window=config.window, method=config.estimator,
+                                      min_samples=config.min_samples, horizon_slots=horizon_slots,
+                                      evict_after=max(horizon_slots + 1, overrides.pop("evict_after", 30)))
         kwargs.update(overrides)
         try:
-            return cls(own_dim, cand_dim, target_dim, floor=floor, **kwargs)  # type: ignore[arg-type]
+            return cls(own_dim, cand_dim, target_dim, floor=floor, **kwargs)
         except ValueError as exc:
             raise ConfigError(f"voi: {exc}") from None
 

@@ -29,7 +29,7 @@ class GapToyPool:
                              rsu_obs_dim=1, rsu_act_dim=1)
         self.steps_taken = 0
 
-    def reset(self, seeds) -> TensorDict:  # noqa: ANN001
+    def reset(self, seeds) -> TensorDict:
         self.gens = [torch.Generator().manual_seed(int(s)) for s in seeds]
         self.x = torch.stack([torch.rand(self.n_cav, generator=g) * 16 - 8 for g in self.gens])
         self.v = torch.stack([torch.rand(self.n_cav, generator=g) * 4 - 2 for g in self.gens])
@@ -87,7 +87,7 @@ class GapToyPool:
         pass
 
 
-def evaluate_gap(actor, seeds=range(50, 58), n_short: int = 2) -> float:  # noqa: ANN001
+def evaluate_gap(actor, seeds=range(50, 58), n_short: int = 2) -> float:
     """Mean |gap error| over the last quarter of deterministic episodes driven by ``actor`` (obs → a₀)."""
     pool = GapToyPool(n_workers=len(list(seeds)), n_short=n_short)
     obs = pool.reset(list(seeds))

@@ -11,10 +11,10 @@ import pytest
 from agents.baselines import BASELINES
 from agents.policy import make_policy, policy_names
 from isac_cosim.config import load_config
-from isac_cosim.sim.loop import CoSimulation
-from isac_cosim.errors import UserError
 from isac_cosim.control.controller import cth_acceleration
 from isac_cosim.control.planning import budgeted, stream_capacity
+from isac_cosim.errors import UserError
+from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
 from isac_cosim.traffic.rsus import RsuSite
 

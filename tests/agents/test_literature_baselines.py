@@ -6,9 +6,9 @@ import numpy as np
 
 from agents.baselines import BASELINES, one_ru_echo_snr
 from isac_cosim.config import load_config
-from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.radio.mi_schedule import rus_needed_for_mi
 from isac_cosim.radio.procedures import sinr_targets
+from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
 from isac_cosim.traffic.rsus import RsuSite
 

@@ -8,8 +8,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from agents.maddpg import (AgentLayout, Maddpg, TransitionBuilder, context_tensor, nearest_neighbours,
-                           transition_bytes)
+from agents.maddpg import AgentLayout, Maddpg, TransitionBuilder, context_tensor, nearest_neighbours, transition_bytes
 from agents.networks import CONTEXT_CHANNELS, RunningNorm
 from isac_cosim.config import load_config
 

@@ -71,7 +71,7 @@ def _state(out: Path) -> dict:
     return torch.load(out / "checkpoints" / latest / "state.pt", weights_only=False)
 
 
-def _assert_same(a, b, path: str = "") -> None:  # noqa: ANN001
+def _assert_same(a, b, path: str = "") -> None:
     if isinstance(a, TensorDictBase):
         a, b = a.to_dict(), b.to_dict()
     if isinstance(a, dict):

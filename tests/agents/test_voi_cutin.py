@@ -25,25 +25,25 @@ class Watch:
         self.requested_s: float | None = None
         self.snapshot = None
 
-    def on_long_slot(self, record) -> None:  # noqa: ANN001
+    def on_long_slot(self, record) -> None:
         self.snapshot = record.snapshot
         cav = int(np.flatnonzero(record.cav_rows == _row(record.snapshot, "cav"))[0])
         cutter = _row(record.snapshot, "cutter")
         if self.candidate_s is None and cutter >= 0 and (record.candidates.rows[cav] == cutter).any():
             self.candidate_s = record.time_s
 
-    def on_short_slot(self, record) -> None:  # noqa: ANN001
+    def on_short_slot(self, record) -> None:
         snap = self.snapshot
         cutter = _row(snap, "cutter")
         hit = (record.request_cav_rows == _row(snap, "cav")) & (record.request_target_rows == cutter)
         if self.requested_s is None and cutter >= 0 and hit.any():
             self.requested_s = record.time_s
 
-    def on_close(self, *args) -> None:  # noqa: ANN002
+    def on_close(self, *args) -> None:
         pass
 
 
-def _row(snap, vid: str) -> int:  # noqa: ANN001
+def _row(snap, vid: str) -> int:
     rows = np.flatnonzero(snap.ids == vid)
     return int(rows[0]) if rows.size else -1
 

@@ -9,8 +9,13 @@ import numpy as np
 import pytest
 
 from isac_cosim.config import load_config
-from isac_cosim.control.shield import (rss_accel_bound, rss_max_accel, rss_min_distance_m, shielded_command,
-                                       steer_residual_bound_rad)
+from isac_cosim.control.shield import (
+    rss_accel_bound,
+    rss_max_accel,
+    rss_min_distance_m,
+    shielded_command,
+    steer_residual_bound_rad,
+)
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.types import KnownVehicles, Observers
 

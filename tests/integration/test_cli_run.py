@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 
 from isac_cosim.cli import main
-
 from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo
@@ -179,12 +178,12 @@ def test_an_error_during_a_run_aborts_the_log_and_marks_the_metrics(tmp_path):
         def __init__(self) -> None:
             self.slots = 0
 
-        def on_long_slot(self, record) -> None:  # noqa: ANN001
+        def on_long_slot(self, record) -> None:
             self.slots += 1
             if self.slots == 25:
                 raise RuntimeError("boom at slot 25")
 
-        def on_short_slot(self, record) -> None:  # noqa: ANN001
+        def on_short_slot(self, record) -> None:
             pass
 
     cfg = load_config(None, ["recording.flush_every_s=0.5"])

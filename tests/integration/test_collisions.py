@@ -25,19 +25,19 @@ class Reckless:
     def reset(self, seed: int) -> None:
         pass
 
-    def long_term(self, view):  # noqa: ANN001, ANN201
+    def long_term(self, view):
         n = view.cav_rows.size
         return Controls(np.full(n, 3.0), np.zeros(n))
 
-    def requests(self, view):  # noqa: ANN001, ANN201
+    def requests(self, view):
         return np.zeros(view.candidates.rows.shape, bool)
 
-    def radio_plan(self, view, requests):  # noqa: ANN001, ANN201
+    def radio_plan(self, view, requests):
         n = view.snapshot.n_vehicles
         return RadioPlan(np.zeros(n, np.int64), np.zeros(n))
 
 
-def sumo_events(path) -> list[tuple[str, str, str]]:  # noqa: ANN001
+def sumo_events(path) -> list[tuple[str, str, str]]:
     """SUMO's collision-output as events: (class, involvement, pair), a pair reported in consecutive steps once."""
     rows = [(float(c.get("time")), frozenset((c.get("collider"), c.get("victim"))), c.get("type"),
              c.get("colliderType"), c.get("victimType")) for c in ET.parse(path).getroot().iter("collision")]

@@ -9,7 +9,6 @@ from agents.policy import make_policy
 from isac_cosim import runner
 from isac_cosim.config import load_config
 from isac_cosim.sim.loop import CoSimulation
-
 from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo

@@ -13,7 +13,6 @@ from isac_cosim.traffic.demand import expected_count, expected_departures
 from isac_cosim.traffic.roles import make_role_marker
 from isac_cosim.traffic.scenario import load_scenario
 from isac_cosim.traffic.xmlio import iter_top_level
-
 from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo

@@ -12,7 +12,6 @@ from isac_cosim.traffic.kinematics import CavDynamics
 from isac_cosim.traffic.roles import make_role_marker
 from isac_cosim.traffic.scenario import load_scenario
 from isac_cosim.traffic.sumo import SumoBackend
-
 from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo

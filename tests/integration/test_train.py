@@ -11,7 +11,6 @@ import pytest
 import torch
 
 from isac_cosim.cli import main
-
 from scenario_paths import TINY
 
 pytestmark = pytest.mark.sumo
@@ -76,7 +75,7 @@ def test_train_on_tiny_writes_its_files_and_resumes_bit_for_bit(tmp_path, capsys
     assert manifest["resumes"][-1]["at_step"] == 200
 
 
-def _tensors(d, prefix: str = "") -> dict:  # noqa: ANN001
+def _tensors(d, prefix: str = "") -> dict:
     out = {}
     if torch.is_tensor(d):
         return {prefix: d}
@@ -189,7 +188,6 @@ def test_the_committed_urban_training_state_warm_starts(tmp_path):
     from agents.checkpoint import load_checkpoint
     from agents.training.trainer import Trainer, TrainSetup
     from isac_cosim.config import load_config
-
     from scenario_paths import REPO
 
     folder = REPO / "checkpoints" / "urban_4lane"

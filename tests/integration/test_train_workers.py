@@ -9,7 +9,6 @@ import torch
 from agents.training.envpool import EnvPool, _LocalEnv
 from isac_cosim.cli import main
 from isac_cosim.config import load_config
-
 from scenario_paths import TINY
 
 pytestmark = [pytest.mark.sumo, pytest.mark.slow]

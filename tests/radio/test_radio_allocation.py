@@ -6,10 +6,16 @@ import numpy as np
 import pytest
 
 from isac_cosim.errors import UserError
-from isac_cosim.radio.allocation import (Allocation, OfdmaError, make_scheduler, serving_clusters, stream_table,
-                                         validate_allocation, water_fill)
+from isac_cosim.radio.allocation import (
+    Allocation,
+    OfdmaError,
+    make_scheduler,
+    serving_clusters,
+    stream_table,
+    validate_allocation,
+    water_fill,
+)
 from isac_cosim.radio.sensing import tone_bandwidth_rms2_hz2
-
 from radio_scenarios import road_scenario
 
 

@@ -10,7 +10,6 @@ import pytest
 from isac_cosim.radio.beams import Beams, angle_mrt, csi_mrt, make_beams, project_power, zero_forcing
 from isac_cosim.radio.geometry import pair_geometry
 from isac_cosim.radio.slot import evaluate_slot
-
 from radio_scenarios import road_scenario
 
 

@@ -9,8 +9,15 @@ import numpy as np
 import pytest
 
 from isac_cosim.config import SPEED_OF_LIGHT_MPS, RadioConfig
-from isac_cosim.radio.channel import (los_channel, los_gain, los_phase_rad, path_amplitude, path_gain_db,
-                                      ru_offsets_hz, tone_offsets_hz)
+from isac_cosim.radio.channel import (
+    los_channel,
+    los_gain,
+    los_phase_rad,
+    path_amplitude,
+    path_gain_db,
+    ru_offsets_hz,
+    tone_offsets_hz,
+)
 
 
 def test_free_space_path_gain_1km_28ghz() -> None:

@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 
 from isac_cosim.errors import NumericalError
-from isac_cosim.radio.geometry import (SlotGeometry, pair_geometry, perpendicular_offset, position_covariance,
-                                       position_gradients, position_jacobian, position_xy)
+from isac_cosim.radio.geometry import (
+    SlotGeometry,
+    pair_geometry,
+    perpendicular_offset,
+    position_covariance,
+    position_gradients,
+    position_jacobian,
+    position_xy,
+)
 
 
 def test_distance_direction_cosine_and_closing_speed() -> None:

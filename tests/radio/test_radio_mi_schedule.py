@@ -5,14 +5,13 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from test_radio_sensing import single_vehicle
 
 from isac_cosim.config import RadioConfig
 from isac_cosim.radio.allocation import Allocation
 from isac_cosim.radio.beams import csi_mrt
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi, sensing_mi_bits
 from isac_cosim.radio.slot import evaluate_slot
-
-from test_radio_sensing import single_vehicle
 
 
 def test_mi_formula_and_limits() -> None:

@@ -7,6 +7,8 @@ import itertools
 
 import numpy as np
 import pytest
+from test_radio_overlay import measured_sinr, qpsk
+from test_radio_slot import assert_outcomes_equal
 
 from isac_cosim.config import RadioConfig
 from isac_cosim.radio.allocation import Allocation, OfdmaError, make_scheduler, validate_allocation
@@ -14,14 +16,19 @@ from isac_cosim.radio.array import dirichlet_gain, steering_vector
 from isac_cosim.radio.beams import Beams, angle_mrt, csi_mrt, project_power, raw_beams, zero_forcing
 from isac_cosim.radio.channel import los_channel, ru_offsets_hz
 from isac_cosim.radio.geometry import SlotGeometry, pair_geometry
-from isac_cosim.radio.noma import (NomaPairs, noma_beams, noma_candidates, noma_far_share, pair_allocation,
-                                   pair_demand, rate_sinr_target, sic_sinrs)
-from isac_cosim.testing.radio_reference import reference_slot
+from isac_cosim.radio.noma import (
+    NomaPairs,
+    noma_beams,
+    noma_candidates,
+    noma_far_share,
+    pair_allocation,
+    pair_demand,
+    rate_sinr_target,
+    sic_sinrs,
+)
 from isac_cosim.radio.slot import evaluate_slot
-
+from isac_cosim.testing.radio_reference import reference_slot
 from radio_scenarios import noma_scenario, random_overlay
-from test_radio_overlay import measured_sinr, qpsk
-from test_radio_slot import assert_outcomes_equal
 
 
 def noma_cases():

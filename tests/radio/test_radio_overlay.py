@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_radio_slot import assert_outcomes_equal
 
 from isac_cosim.config import RadioConfig
 from isac_cosim.radio.allocation import Allocation
@@ -12,12 +13,10 @@ from isac_cosim.radio.beams import Beams, angle_mrt, csi_mrt, project_power, raw
 from isac_cosim.radio.channel import los_channel, ru_offsets_hz
 from isac_cosim.radio.geometry import SlotGeometry, pair_geometry
 from isac_cosim.radio.overlay import SensingOverlay, liu_power_split, liu_share
-from isac_cosim.testing.radio_reference import reference_slot
 from isac_cosim.radio.sensing import echo_beta2
 from isac_cosim.radio.slot import evaluate_slot
-
+from isac_cosim.testing.radio_reference import reference_slot
 from radio_scenarios import random_overlay, road_scenario
-from test_radio_slot import assert_outcomes_equal
 
 
 def overlay_cases():

@@ -31,7 +31,7 @@ def test_radio_imports_nothing_from_traffic_env_agents_or_recording() -> None:
         for name in imported_modules(path):
             assert not any(name == f or name.startswith(f + ".") for f in FORBIDDEN), (path.name, name)
             if name.startswith("isac_cosim."):
-                assert name.split(".")[1] in ("config", "errors", "radio"), (path.name, name)
+                assert name.split(".")[1] in ("config", "errors", "jsonio", "radio"), (path.name, name)
 
 
 def test_bench_script_quick_run(tmp_path: Path) -> None:

@@ -14,7 +14,6 @@ from isac_cosim.radio.beams import angle_mrt, csi_mrt
 from isac_cosim.radio.channel import ru_offsets_hz, tone_offsets_hz
 from isac_cosim.radio.geometry import SlotGeometry, position_covariance, position_gradients
 from isac_cosim.radio.slot import evaluate_slot
-
 from radio_scenarios import road_scenario
 
 C = SPEED_OF_LIGHT_MPS

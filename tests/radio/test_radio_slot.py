@@ -10,9 +10,8 @@ import pytest
 from isac_cosim.errors import NumericalError
 from isac_cosim.radio.allocation import Allocation, OfdmaError
 from isac_cosim.radio.beams import Beams, angle_mrt, csi_mrt, project_power, raw_beams, zero_forcing
-from isac_cosim.testing.radio_reference import reference_slot
 from isac_cosim.radio.slot import RadioOutcome, evaluate_slot
-
+from isac_cosim.testing.radio_reference import reference_slot
 from radio_scenarios import road_scenario
 
 POSITION_FIELDS = ("xy_hat_m", "est_xy_m")

@@ -42,7 +42,7 @@ N_CAND = 8
 N_BC = 4
 
 
-def _outcome_field(name: str, sinr: np.ndarray, rng: np.random.Generator):  # noqa: ANN202
+def _outcome_field(name: str, sinr: np.ndarray, rng: np.random.Generator):
     """A paper-scale RadioOutcome array by field name (pairs ordered by RSU; see ``radio/slot.py``)."""
     p = N_PAIRS
     if name == "sinr":
@@ -68,11 +68,11 @@ def _outcome_field(name: str, sinr: np.ndarray, rng: np.random.Generator):  # no
 
 def synthetic_slots(n_long: int, seed: int = 0):
     """Yield (LongSlotRecord, [T ShortSlotRecord]) at paper scale."""
-    from isac_cosim.sim.loop import LongSlotRecord, RunStats, ShortSlotRecord
-    from isac_cosim.sim.types import Candidates, Controls, LeaderView
     from isac_cosim.radio.allocation import Allocation
     from isac_cosim.radio.slot import RadioOutcome
     from isac_cosim.safety import SlotSafety
+    from isac_cosim.sim.loop import LongSlotRecord, RunStats, ShortSlotRecord
+    from isac_cosim.sim.types import Candidates, Controls, LeaderView
     from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot
 
     rng = np.random.default_rng(seed)
@@ -135,7 +135,7 @@ def synthetic_slots(n_long: int, seed: int = 0):
             outcome = RadioOutcome(**{f.name: _outcome_field(f.name, sinr, rng)
                                       for f in dataclasses.fields(RadioOutcome)})
 
-            def view(base, t=t):  # noqa: ANN001, ANN202
+            def view(base, t=t):
                 """MODEL 7 at sub-slot t from the long slot's gap and speeds (the structure real data have)."""
                 gap0, v, v_l = base
                 gap = gap0 - (v - v_l) * t * DT / T
@@ -186,19 +186,19 @@ def bench_synthetic(n_long: int, radios: list[str], repeats: int = 3) -> list[di
 class TimedRecorder:
     """Forwards to the recorder and sums the wall time spent in it."""
 
-    def __init__(self, inner) -> None:  # noqa: ANN001
+    def __init__(self, inner) -> None:
         self.inner = inner
         self.seconds = 0.0
         self.first = self.last = None
 
-    def on_long_slot(self, record) -> None:  # noqa: ANN001
+    def on_long_slot(self, record) -> None:
         now = time.perf_counter()
         self.first = self.first or now
         self.last = now
         self.inner.on_long_slot(record)
         self.seconds += time.perf_counter() - now
 
-    def on_short_slot(self, record) -> None:  # noqa: ANN001
+    def on_short_slot(self, record) -> None:
         now = time.perf_counter()
         self.inner.on_short_slot(record)
         self.seconds += time.perf_counter() - now
@@ -217,18 +217,18 @@ class LoopTimer:
         self.slots = 0
         self.stamps: list[float] = []
 
-    def on_long_slot(self, record) -> None:  # noqa: ANN001
+    def on_long_slot(self, record) -> None:
         now = (time.perf_counter(), time.process_time())
         self.first = self.first or now
         self.last = now
         self.slots += 1
         self.stamps.append(now[0])
 
-    def on_short_slot(self, record) -> None:  # noqa: ANN001
+    def on_short_slot(self, record) -> None:
         pass
 
 
-def _paper_run(duration_s: float, radio: str, decimation: int = 1):  # noqa: ANN202
+def _paper_run(duration_s: float, radio: str, decimation: int = 1):
     from isac_cosim import runner
     from isac_cosim.config import load_config
 
@@ -246,7 +246,7 @@ def bench_cosim(duration_s: float, radio: str, repeats: int, decimation: int = 1
     real = recording.open_recorder
     timed: list[TimedRecorder] = []
 
-    def timed_open(out_dir, prepared, manifest):  # noqa: ANN001, ANN202
+    def timed_open(out_dir, prepared, manifest):
         timed.append(TimedRecorder(real(out_dir, prepared, manifest)))
         return timed[-1]
 

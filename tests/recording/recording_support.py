@@ -43,8 +43,8 @@ def fake_run(out_dir: Path, policy: str = "nearest", duration_s: float = 4.0, ov
              n_vehicles: int = 16):
     """A CoSimulation on the fake backend, recorded into ``out_dir``; returns (summary, recorder paths)."""
     from agents.policy import make_policy
-    from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.recording import Recorder
+    from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.traffic.fake import FakeBackend
 
     config = fake_config(*overrides)
@@ -73,7 +73,7 @@ def same_metrics(replayed: dict, expected: dict, skip: tuple[str, ...] = ("wall_
     """Keys whose values differ (NaN/None both mean undefined, as in metrics.json)."""
     import math
 
-    def norm(v):  # noqa: ANN001, ANN202
+    def norm(v):
         return None if isinstance(v, float) and not math.isfinite(v) else v
 
     return [(k, replayed.get(k, "<missing>"), v) for k, v in expected.items()

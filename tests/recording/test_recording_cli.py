@@ -7,9 +7,9 @@ import json
 import shutil
 
 import pytest
-from recording_support import cli, same_metrics
 from mcap.reader import make_reader
 from mcap.writer import Writer
+from recording_support import cli, same_metrics
 
 from isac_cosim.cli import main
 
@@ -29,12 +29,12 @@ def _one_line_error(rc: int, out: str, err: str, *needles: str) -> None:
         assert n in lines[0], (n, lines[0])
 
 
-def _digest(path) -> str:  # noqa: ANN001
+def _digest(path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 @pytest.fixture()
-def bad_inputs(tmp_path):  # noqa: ANN201
+def bad_inputs(tmp_path):
     text = tmp_path / "notes.mcap"
     text.write_text("this is not an MCAP file\n")
     empty = tmp_path / "empty.mcap"

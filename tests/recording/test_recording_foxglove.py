@@ -23,7 +23,7 @@ SCHEMAS = Path(__file__).parent / "data" / "foxglove_jsonschema"
 
 
 @pytest.fixture(scope="module")
-def view(fake_log, tmp_path_factory):  # noqa: ANN201
+def view(fake_log, tmp_path_factory):
     _, log = fake_log
     out = tmp_path_factory.mktemp("view") / "view.mcap"
     counts = to_foxglove(log, out)
@@ -31,7 +31,7 @@ def view(fake_log, tmp_path_factory):  # noqa: ANN201
 
 
 class JsonDecoderFactory(McapDecoderFactory):
-    def decoder_for(self, message_encoding, schema):  # noqa: ANN001, ANN201
+    def decoder_for(self, message_encoding, schema):
         return json.loads if message_encoding == "json" else None
 
 
@@ -42,7 +42,7 @@ def _decoded(path: Path) -> list:
                 for schema, ch, msg, dec in reader.iter_decoded_messages(log_time_order=True)]
 
 
-def foxglove_json(msg) -> dict:  # noqa: ANN001
+def foxglove_json(msg) -> dict:
     """A protobuf message in Foxglove's JSON form: every field present, time as {sec, nsec}, enums as integers."""
     out = {}
     for fd in msg.DESCRIPTOR.fields:

@@ -11,10 +11,10 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from recording_support import fake_run
 from mcap.decoder import DecoderFactory as McapDecoderFactory
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
+from recording_support import fake_run
 
 from isac_cosim.recording.foxglove import to_foxglove
 from isac_cosim.recording.tools import recover
@@ -23,7 +23,7 @@ NODE_PACKAGES = ("@mcap/core@2.2.2", "@foxglove/wasm-zstd@1.0.1", "protobufjs@8.
 
 
 class JsonDecoderFactory(McapDecoderFactory):
-    def decoder_for(self, message_encoding, schema):  # noqa: ANN001, ANN201
+    def decoder_for(self, message_encoding, schema):
         return json.loads if message_encoding == "json" else None
 
 

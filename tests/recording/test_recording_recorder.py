@@ -9,8 +9,8 @@ import textwrap
 
 import numpy as np
 import pytest
-from recording_support import ENV, REPO, fake_config, fake_run, same_metrics
 from mcap.reader import make_reader
+from recording_support import ENV, REPO, fake_config, fake_run, same_metrics
 
 from isac_cosim.recording import Recorder, RunLog
 from isac_cosim.recording.replay import summarize
@@ -150,18 +150,18 @@ class _StopAt:
         self.time_s = time_s
         self.error = error
 
-    def on_long_slot(self, record) -> None:  # noqa: ANN001
+    def on_long_slot(self, record) -> None:
         if record.time_s >= self.time_s - 1e-9:
             raise self.error
 
-    def on_short_slot(self, record) -> None:  # noqa: ANN001
+    def on_short_slot(self, record) -> None:
         pass
 
 
-def _run_until(tmp_path, error: BaseException):  # noqa: ANN001, ANN202
-    from agents.policy import make_policy
+def _run_until(tmp_path, error: BaseException):
     from recording_support import fake_rsus, fake_vehicles
 
+    from agents.policy import make_policy
     from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.traffic.fake import FakeBackend
 
@@ -284,15 +284,15 @@ def test_indices_handed_out_for_unseen_vehicles_get_their_role_once_they_appear(
 def test_a_vehicle_that_arrived_before_the_first_slot_is_not_counted(tmp_path) -> None:
     import dataclasses
 
-    from agents.policy import make_policy
     from recording_support import fake_rsus, fake_vehicles
 
+    from agents.policy import make_policy
     from isac_cosim.sim.loop import CoSimulation
     from isac_cosim.traffic.fake import FakeBackend
     from isac_cosim.traffic.snapshot import TrafficEvents
 
     class Ghost(FakeBackend):
-        def start(self):  # noqa: ANN202
+        def start(self):
             snap = super().start()
             return dataclasses.replace(snap, events=TrafficEvents(departed=snap.events.departed, arrived=("ghost",)))
 
@@ -318,7 +318,7 @@ def test_a_close_that_fails_leaves_the_part_unfinished(tmp_path, monkeypatch) ->
         for s in shorts:
             rec.on_short_slot(s)
 
-    def broken(batch):  # noqa: ANN001, ANN202
+    def broken(batch):
         raise RuntimeError("encoder failed")
 
     monkeypatch.setattr(rec._short_encoders[0], "encode", broken)

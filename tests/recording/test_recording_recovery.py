@@ -14,7 +14,7 @@ from isac_cosim.recording import LogError, RunLog
 from isac_cosim.recording.tools import recover
 
 
-def _chunks(path) -> list[tuple[int, int]]:  # noqa: ANN001
+def _chunks(path) -> list[tuple[int, int]]:
     """(end offset, messages) of every chunk of an intact file, from its chunk index."""
     out = []
     with open(path, "rb") as f:
@@ -29,7 +29,7 @@ def _chunks(path) -> list[tuple[int, int]]:  # noqa: ANN001
     return out
 
 
-def _messages(path) -> list[bytes]:  # noqa: ANN001
+def _messages(path) -> list[bytes]:
     with open(path, "rb") as f:
         return [r.data for r in StreamReader(f).records if isinstance(r, Message)]
 

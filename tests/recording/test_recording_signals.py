@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from recording_support import CLI, ENV, REPO, URBAN, cli
 from mcap.reader import make_reader
+from recording_support import CLI, ENV, REPO, URBAN, cli
 
 from isac_cosim.recording import RunLog
 from isac_cosim.recording.replay import summarize

@@ -29,7 +29,7 @@ def _random_column(kind: str, n: int, rng: np.random.Generator) -> np.ndarray:
     raise AssertionError(kind)
 
 
-def _random_scalar(col: schemas.Col, rng: np.random.Generator):  # noqa: ANN202
+def _random_scalar(col: schemas.Col, rng: np.random.Generator):
     if col.kind in ("double", "float"):
         return float(np.float32(rng.normal(0, 5)))
     if col.kind == "bool":

@@ -7,10 +7,10 @@ import pytest
 
 from agents.baselines import Nearest
 from isac_cosim.config import load_config
+from isac_cosim.errors import ConfigError, NumericalError
 from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.sim.perception import leader_view, relative_to
 from isac_cosim.sim.types import SOURCE_ISAC, Controls, Observers, RadioPlan
-from isac_cosim.errors import ConfigError, NumericalError
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
 from isac_cosim.traffic.rsus import RsuSite
 

@@ -11,12 +11,19 @@ import pytest
 
 from isac_cosim.config import Config
 from isac_cosim.errors import ScenarioError
-from isac_cosim.traffic.demand import (DemandEntry, FlowRate, edge_volumes, expected_count, expected_departures,
-                                       other_traffic_notes, parse_time_s, read_demand)
+from isac_cosim.traffic.demand import (
+    DemandEntry,
+    FlowRate,
+    edge_volumes,
+    expected_count,
+    expected_departures,
+    other_traffic_notes,
+    parse_time_s,
+    read_demand,
+)
 from isac_cosim.traffic.roles import make_role_marker
 from isac_cosim.traffic.rsus import network_volumes, place_rsus, placement_volumes
 from isac_cosim.traffic.scenario import load_scenario
-
 from scenario_paths import URBAN
 
 NET = URBAN.parent / "urban_4lane.net.xml"

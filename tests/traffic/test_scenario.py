@@ -14,7 +14,6 @@ from isac_cosim.errors import ConfigError, ScenarioError
 from isac_cosim.traffic.roles import make_role_marker, uniform_from_id
 from isac_cosim.traffic.rsus import edge_volumes, place_rsus
 from isac_cosim.traffic.scenario import load_scenario, long_slot_s
-
 from scenario_paths import TINY, URBAN
 
 

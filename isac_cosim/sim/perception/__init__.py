@@ -10,7 +10,13 @@
   lane-frame views of a CAV's knowledge (:func:`relative_to`, :func:`leader_view`), re-exported here.
 """
 
-from isac_cosim.sim.perception.pipeline import (Perception, confidently_in_lane, in_lane_ahead, leader_view,
-                                                relative_to, v2x_states)
+from isac_cosim.sim.perception.pipeline import (
+                                                Perception,
+                                                confidently_in_lane,
+                                                in_lane_ahead,
+                                                leader_view,
+                                                relative_to,
+                                                v2x_states,
+)
 
 __all__ = ["Perception", "confidently_in_lane", "in_lane_ahead", "leader_view", "relative_to", "v2x_states"]

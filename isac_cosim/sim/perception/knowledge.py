@@ -12,7 +12,6 @@ operation is an array gather or scatter over pairs.
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from isac_cosim.growable import Column, GrowableColumns, PairIndex

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from isac_cosim.config import PerceptionConfig
-from isac_cosim.sim.perception.occlusion import visible_fractions
 from isac_cosim.sim.neighbours import x_window
+from isac_cosim.sim.perception.occlusion import visible_fractions
 from isac_cosim.traffic.snapshot import TrafficSnapshot
 
 

@@ -173,6 +173,32 @@ def _selected_rows(h: np.ndarray) -> np.ndarray | None:
     return rows if np.array_equal(h[0], np.eye(STATE_DIM)[rows]) else None
 
 
+@numba.njit(cache=True, inline="always")
+def _joseph(p: np.ndarray, ikh: np.ndarray, gain: np.ndarray, r: np.ndarray, tmp: np.ndarray, p_out: np.ndarray
+            ) -> None:
+    """P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ of one track (Joseph form, symmetric by construction): p (6, 6), ikh = I − KH
+    (6, 6), gain K (6, m), r (m, m); ``tmp`` (6, 6) scratch; writes ``p_out`` (6, 6)."""
+    m = gain.shape[1]
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for c in range(6):
+                acc += ikh[i, c] * p[c, j]
+            tmp[i, j] = acc
+    for i in range(6):
+        for j in range(i, 6):
+            acc = 0.0
+            for c in range(6):
+                acc += tmp[i, c] * ikh[j, c]
+            for a in range(m):
+                g = 0.0
+                for b in range(m):
+                    g += r[a, b] * gain[j, b]
+                acc += gain[i, a] * g
+            p_out[i, j] = acc
+            p_out[j, i] = acc
+
+
 @numba.njit(cache=True)
 def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.ndarray, x_out: np.ndarray,
                    p_out: np.ndarray) -> None:
@@ -232,24 +258,7 @@ def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r
                 for a in range(m):
                     acc -= gain[i, a] * hk[a, j]
                 ikh[i, j] = acc
-        for i in range(6):
-            for j in range(6):
-                acc = 0.0
-                for c in range(6):
-                    acc += ikh[i, c] * p[k, c, j]
-                tmp[i, j] = acc
-        for i in range(6):
-            for j in range(i, 6):
-                acc = 0.0
-                for c in range(6):
-                    acc += tmp[i, c] * ikh[j, c]
-                for a in range(m):
-                    g = 0.0
-                    for b in range(m):
-                        g += r[k, a, b] * gain[j, b]
-                    acc += gain[i, a] * g
-                p_out[k, i, j] = acc
-                p_out[k, j, i] = acc
+        _joseph(p[k], ikh, gain, r[k], tmp, p_out[k])
 
 
 @numba.njit(cache=True)
@@ -295,24 +304,7 @@ def _update_selection_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, rows: 
                 ikh[i, j] = 1.0 if i == j else 0.0
             for a in range(m):
                 ikh[i, rows[a]] -= gain[i, a]
-        for i in range(6):
-            for j in range(6):
-                acc = 0.0
-                for c in range(6):
-                    acc += ikh[i, c] * p[k, c, j]
-                tmp[i, j] = acc
-        for i in range(6):
-            for j in range(i, 6):
-                acc = 0.0
-                for c in range(6):
-                    acc += tmp[i, c] * ikh[j, c]
-                for a in range(m):
-                    g = 0.0
-                    for b in range(m):
-                        g += r[k, a, b] * gain[j, b]
-                    acc += gain[i, a] * g
-                p_out[k, i, j] = acc
-                p_out[k, j, i] = acc
+        _joseph(p[k], ikh, gain, r[k], tmp, p_out[k])
 
 
 def initial(z_pos: np.ndarray, r_pos: np.ndarray, vel: np.ndarray | None, r_vel: np.ndarray | None,
