@@ -381,9 +381,9 @@ class LiuLite(HeuristicPolicy):
 
         p_s* = (P − Γ(I + σ²)/(|α_c|² g_cc)) / (1 + Γ g_cs/g_cc),   p_c = P − p_s*   (comm only when p_s* < 0),
 
-    Γ being the SINR the user's items need on its RUs (``isac_cosim/radio_modes.py``). Targets in round robin (the
-    candidates whose information is oldest, one per CAV and slot, sensed by the overlays, not by RUs of their
-    own); sensing metric SNR; no CRB and no Doppler (track speeds by differencing positions); no VoI or TTC.
+    Γ being the SINR the user's items need on its RUs (``radio/overlay.py::liu_power_split``). Targets in round
+    robin (the candidates whose information is oldest, one per CAV and slot, sensed by the overlays, not by RUs of
+    their own); sensing metric SNR; no CRB and no Doppler (track speeds by differencing positions); no VoI or TTC.
     """
 
     name = "liu_lite"

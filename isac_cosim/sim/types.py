@@ -307,7 +307,7 @@ class RadioPlan:
     """(V,) items each CAV expects this slot (the rate each needs; used by the ``liu``/``dou`` modes)."""
     mode: str = "ofdma"
     """'ofdma' (MODEL 5), 'liu' (sensing overlays, MODEL 12 liu_lite) or 'dou' (NOMA pairs, MODEL 12 dou_lite);
-    see ``isac_cosim/radio_modes.py``."""
+    see ``isac_cosim/radio/procedures.py``."""
     overlay_targets: np.ndarray | None = None
     """(L,) rows of the vehicles the ``liu`` mode's sensing beams illuminate (in round robin per RSU)."""
     doppler: bool = True
