@@ -40,10 +40,12 @@ class RelativeChange:
 
     @property
     def cell_min(self) -> float:
+        """The smallest relative change over the cells (NaN without cells)."""
         return min(self.cells.values()) if self.cells else math.nan
 
     @property
     def cell_max(self) -> float:
+        """The largest relative change over the cells (NaN without cells)."""
         return max(self.cells.values()) if self.cells else math.nan
 
 

@@ -257,6 +257,8 @@ def paired_table_markdown(payload: dict) -> str:
 
 
 def plot_results(out: Path, summary: dict) -> Path:
+    """``OUT/results.png``: per policy the mean ± 95 % CI over the seeds of six metrics (CR, TTC, TET, delivery,
+    rate) as bars."""
     import matplotlib
 
     matplotlib.use("Agg")

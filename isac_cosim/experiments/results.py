@@ -39,10 +39,13 @@ of an axis or a metric column is inferred from its values (:func:`~isac_cosim.ex
 
 
 def write_json_atomic(path: Path, payload: Any) -> None:
+    """``payload`` as indented JSON at ``path``, written atomically (``files.write_atomic``: a reader or a kill never
+    sees half a file)."""
     write_atomic(path, lambda p: p.write_text(json.dumps(payload, indent=2, default=str)))
 
 
 def point_file(out: Path, point_id: str) -> Path:
+    """Where the result of point ``point_id`` of the sweep (or evaluation) in ``out`` is recorded."""
     return out / "points" / f"{point_id}.json"
 
 

@@ -63,6 +63,7 @@ class Estimate:
 
     @classmethod
     def of(cls, values: Sequence[float]) -> Estimate:
+        """Mean, 95 % Student-t half-width and count of the finite ``values`` (``stats.mean_ci95``)."""
         return cls(*mean_ci95(values))
 
 
