@@ -180,7 +180,8 @@ class ValueOfInformation(HeuristicPolicy):
     def __init__(self, config: Config) -> None:
         super().__init__(config)
         self._decision: tuple[float, np.ndarray] | None = None
-        """(slot start τ, (n_cav, C) decision VoI [bit]) of the current long-term slot (``voi.target: decision``)."""
+        """(slot start τ, (n_cav, C) decision VoI [bit], NaN for the candidates neither the network nor the CAV has
+        tracked) of the current long-term slot (``voi.target: decision``)."""
 
     def reset(self, seed: int) -> None:
         super().reset(seed)
@@ -201,21 +202,20 @@ class ValueOfInformation(HeuristicPolicy):
         if self.config.voi.target != "decision":
             return super().long_term(view)
         u, alpha, emergency, relevance = heuristic_terms(view, self.config)  # u⁰, e⁰ of MODEL 8.1 too
-        bits = decision_voi_bits(view, self.config, (u, emergency, relevance))
+        c = view.candidates  # the short-term views of the slot share them
+        scored = decision_voi_bits(view, self.config, (u, emergency, relevance))
+        bits = np.where(c.tracked | np.isfinite(c.age_s), scored, np.nan)
         self._decision = (view.snapshot.time_s, bits)
-        c = view.candidates
-        return Controls(u, alpha, self.subscribe(view), emergency,
-                        np.where(c.tracked | np.isfinite(c.age_s), bits, np.nan))
+        return Controls(u, alpha, self.subscribe(view), emergency, bits)
 
     def voi_bits(self, view: ShortTermView) -> np.ndarray:
         """(n_cav, C) the VoI of ``voi.target`` [bit] (NaN: none yet)."""
-        c = view.candidates
         if self.config.voi.target == "spacing":
-            return c.voi_bits
+            return view.candidates.voi_bits
         if self._decision is None or self._decision[0] != view.snapshot.time_s:
             raise RuntimeError(f"policy {self.name}: long_term() must run before requests() in each long-term slot "
                                "(the decision VoI is computed there)")
-        return np.where(c.tracked | np.isfinite(c.age_s), self._decision[1], np.nan)
+        return self._decision[1]
 
     def priority(self, view: ShortTermView) -> np.ndarray:
         c = view.candidates

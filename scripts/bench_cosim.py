@@ -50,16 +50,17 @@ DEMANDS = {100: ("demand_v100.rou.xml", 120.0), 300: ("demand_high.rou.xml", 120
 TINY = REPO / "sumo_scenarios" / "tiny" / "tiny.sumocfg"
 QUICK = (5.0, 2.0)
 """``--quick``: simulated seconds per run and warm-up on the tiny scenario (a smoke test of the script, no figures)."""
-QUICK_MODE = False
-"""Set by ``--quick``: every setup is the tiny scenario (its own demand, the default configuration)."""
 
 
-def _setup(route: str, warmup_s: float, duration_s: float, policy: str = "voi", overrides: tuple[str, ...] = ()):
+def _setup(route: str, warmup_s: float, duration_s: float, policy: str = "voi", overrides: tuple[str, ...] = (),
+           quick: bool = False):
+    """The prepared paper-scale run on ``route``; ``quick``: the tiny scenario instead (its own demand, the default
+    configuration)."""
     from isac_cosim import runner
     from isac_cosim.config import load_config
 
     timing = [f"time.warmup_s={warmup_s}", f"time.duration_s={duration_s}", *overrides]
-    if QUICK_MODE:
+    if quick:
         return runner.prepare(TINY, load_config(None, timing), None, policy, duration_s)
     return runner.prepare(CFG, load_config(SCEN / "paper.yaml", timing), [str(SCEN / route)], policy, duration_s)
 
@@ -141,16 +142,14 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    global QUICK_MODE
-    QUICK_MODE = args.quick
     duration = QUICK[0] if args.quick else args.duration
     repeats = 1 if args.quick else args.repeats
     warm = (lambda v: QUICK[1]) if args.quick else (lambda v: DEMANDS[v][1])
 
     if args.compare_policies:
         return compare_policies([p.strip() for p in args.compare_policies.split(",") if p.strip()], warm(300),
-                                duration, repeats, overrides, args.json)
-    run = _setup(DEMANDS[300][0], warm(300), duration, overrides=overrides)
+                                duration, repeats, overrides, args.json, quick=args.quick)
+    run = _setup(DEMANDS[300][0], warm(300), duration, overrides=overrides, quick=args.quick)
     bare_wall, _ = median_of(lambda: bare_loop(run, duration), repeats)
     # Recording on/off in interleaved pairs (alternating which goes first): the overhead is the median of the
     # per-pair ratios, which this VM's slow drifts in speed (±10 % between minutes) do not bias.
@@ -215,9 +214,10 @@ def _voi_and_policy(r: dict) -> float:
 
 
 def compare_policies(policies: list[str], warmup_s: float, duration: float, repeats: int,
-                     overrides: tuple[str, ...], json_out: str | None) -> int:
-    """The ``--compare-policies`` mode (module docstring)."""
-    setups = {p: _setup(DEMANDS[300][0], warmup_s, duration, policy=p, overrides=overrides) for p in policies}
+                     overrides: tuple[str, ...], json_out: str | None, quick: bool = False) -> int:
+    """The ``--compare-policies`` mode (module docstring); ``quick``: on the tiny scenario."""
+    setups = {p: _setup(DEMANDS[300][0], warmup_s, duration, policy=p, overrides=overrides, quick=quick)
+              for p in policies}
     rounds = []
     for i in range(repeats):
         order = policies[i % len(policies):] + policies[:i % len(policies)]
@@ -225,7 +225,7 @@ def compare_policies(policies: list[str], warmup_s: float, duration: float, repe
         print(f"round {i + 1}/{repeats}: " + ", ".join(
             f"{p} {rounds[-1][p]['wall_s'] / duration * 1e3:.0f} ms/sim-s (voi "
             f"{rounds[-1][p]['components_ms'].get('voi', 0.0):.1f})" for p in policies), flush=True)
-    scenario = "tiny (--quick)" if QUICK_MODE else "urban_4lane, demand_high"
+    scenario = "tiny (--quick)" if quick else "urban_4lane, demand_high"
     out: dict = {"scenario": scenario, "duration_s": duration, "repeats": repeats,
                  "reference": policies[0], "policies": {}}
     for p in policies:

@@ -25,7 +25,12 @@ def main(argv: list[str] | None = None) -> int:
         if not (folder / "results.json").is_file():
             print(f"{folder}: no results.json (expected a finished evaluation folder)", file=sys.stderr)
             return 2
-        rewrite_tables(folder, figures=not args.no_figures)
+        try:
+            rewrite_tables(folder, figures=not args.no_figures)
+        except (ValueError, KeyError, TypeError) as exc:  # json.JSONDecodeError is a ValueError
+            print(f"{folder}/results.json: not the results of an evaluation ({type(exc).__name__}: {exc})",
+                  file=sys.stderr)
+            return 2
         print(f"rewrote {folder}/results.*")
     return 0
 

@@ -22,28 +22,28 @@ reference (plain-loop reference), probe (MODEL 11). Imports nothing from traffic
 """
 
 from isac_cosim.radio.allocation import (
-                                         Allocation,
-                                         OfdmaError,
-                                         RequestWeightedScheduler,
-                                         RoundRobinScheduler,
-                                         Scheduler,
-                                         make_scheduler,
-                                         serving_clusters,
-                                         validate_allocation,
+    Allocation,
+    OfdmaError,
+    RequestWeightedScheduler,
+    RoundRobinScheduler,
+    Scheduler,
+    make_scheduler,
+    serving_clusters,
+    validate_allocation,
 )
 from isac_cosim.radio.beams import Beams, angle_mrt, csi_mrt, make_beams, project_power, raw_beams, zero_forcing
 from isac_cosim.radio.comms import deliverable_items, delivers
 from isac_cosim.radio.geometry import SlotGeometry, pair_geometry
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi, sensing_mi_bits
 from isac_cosim.radio.noma import (
-                                         NomaPairs,
-                                         noma_beams,
-                                         noma_candidates,
-                                         noma_far_share,
-                                         pair_allocation,
-                                         pair_demand,
-                                         rate_sinr_target,
-                                         sic_sinrs,
+    NomaPairs,
+    noma_beams,
+    noma_candidates,
+    noma_far_share,
+    pair_allocation,
+    pair_demand,
+    rate_sinr_target,
+    sic_sinrs,
 )
 from isac_cosim.radio.overlay import SensingOverlay, liu_power_split, liu_share
 from isac_cosim.radio.slot import RadioOutcome, evaluate_slot

@@ -11,12 +11,12 @@
 """
 
 from isac_cosim.sim.perception.pipeline import (
-                                                Perception,
-                                                confidently_in_lane,
-                                                in_lane_ahead,
-                                                leader_view,
-                                                relative_to,
-                                                v2x_states,
+    Perception,
+    confidently_in_lane,
+    in_lane_ahead,
+    leader_view,
+    relative_to,
+    v2x_states,
 )
 
 __all__ = ["Perception", "confidently_in_lane", "in_lane_ahead", "leader_view", "relative_to", "v2x_states"]

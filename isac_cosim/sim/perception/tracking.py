@@ -174,6 +174,34 @@ def _selected_rows(h: np.ndarray) -> np.ndarray | None:
 
 
 @numba.njit(cache=True, inline="always")
+def _gain(s: np.ndarray, ph: np.ndarray, chol: np.ndarray, gain: np.ndarray) -> None:
+    """The Kalman gain K = P Hᵀ S⁻¹ of one track: Cholesky S = L Lᵀ of the lower triangle of ``s`` (m, m) into
+    ``chol``, then each row of K solves S kᵢ = (P Hᵀ)ᵢ (``ph`` (6, m); S symmetric) by forward and backward
+    substitution into ``gain`` (6, m)."""
+    m = s.shape[0]
+    for a in range(m):
+        for b in range(a + 1):
+            acc = s[a, b]
+            for c in range(b):
+                acc -= chol[a, c] * chol[b, c]
+            if a == b:
+                chol[a, a] = np.sqrt(acc)
+            else:
+                chol[a, b] = acc / chol[b, b]
+    for i in range(6):
+        for a in range(m):
+            acc = ph[i, a]
+            for c in range(a):
+                acc -= chol[a, c] * gain[i, c]
+            gain[i, a] = acc / chol[a, a]
+        for a in range(m - 1, -1, -1):
+            acc = gain[i, a]
+            for c in range(a + 1, m):
+                acc -= chol[c, a] * gain[i, c]
+            gain[i, a] = acc / chol[a, a]
+
+
+@numba.njit(cache=True, inline="always")
 def _joseph(p: np.ndarray, ikh: np.ndarray, gain: np.ndarray, r: np.ndarray, tmp: np.ndarray, p_out: np.ndarray
             ) -> None:
     """P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ of one track (Joseph form, symmetric by construction): p (6, 6), ikh = I − KH
@@ -224,26 +252,7 @@ def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r
                 for j in range(6):
                     acc += hk[a, j] * ph[j, b]
                 s[a, b] = acc
-        for a in range(m):  # Cholesky S = L Lᵀ
-            for b in range(a + 1):
-                acc = s[a, b]
-                for c in range(b):
-                    acc -= chol[a, c] * chol[b, c]
-                if a == b:
-                    chol[a, a] = np.sqrt(acc)
-                else:
-                    chol[a, b] = acc / chol[b, b]
-        for i in range(6):  # gain row i solves S g = ph[i] (S symmetric): forward then backward substitution
-            for a in range(m):
-                acc = ph[i, a]
-                for c in range(a):
-                    acc -= chol[a, c] * gain[i, c]
-                gain[i, a] = acc / chol[a, a]
-            for a in range(m - 1, -1, -1):
-                acc = gain[i, a]
-                for c in range(a + 1, m):
-                    acc -= chol[c, a] * gain[i, c]
-                gain[i, a] = acc / chol[a, a]
+        _gain(s, ph, chol, gain)
         for i in range(6):
             x_out[k, i] = x[k, i]
         for a in range(m):
@@ -268,31 +277,20 @@ def _update_selection_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, rows: 
     point, so the result is the same to the bit (but for the sign of an exact zero); the general kernel is the
     reference in the tests."""
     m = z.shape[1]
+    ph = np.empty((6, m))
+    s = np.empty((m, m))
     chol = np.empty((m, m))
     gain = np.empty((6, m))
     ikh = np.empty((6, 6))
     tmp = np.empty((6, 6))
     for k in range(x.shape[0]):
-        for a in range(m):  # Cholesky of S = H P Hᵀ + R = P[rows, rows] + R
+        for a in range(m):  # S = H P Hᵀ + R = P[rows, rows] + R (lower triangle), P Hᵀ = P[:, rows]
             for b in range(a + 1):
-                acc = r[k, a, b] + p[k, rows[a], rows[b]]
-                for c in range(b):
-                    acc -= chol[a, c] * chol[b, c]
-                if a == b:
-                    chol[a, a] = np.sqrt(acc)
-                else:
-                    chol[a, b] = acc / chol[b, b]
-        for i in range(6):  # gain row i solves S g = (P Hᵀ)[i] = P[i, rows]
+                s[a, b] = r[k, a, b] + p[k, rows[a], rows[b]]
+        for i in range(6):
             for a in range(m):
-                acc = 0.0 + p[k, i, rows[a]]
-                for c in range(a):
-                    acc -= chol[a, c] * gain[i, c]
-                gain[i, a] = acc / chol[a, a]
-            for a in range(m - 1, -1, -1):
-                acc = gain[i, a]
-                for c in range(a + 1, m):
-                    acc -= chol[c, a] * gain[i, c]
-                gain[i, a] = acc / chol[a, a]
+                ph[i, a] = 0.0 + p[k, i, rows[a]]
+        _gain(s, ph, chol, gain)
         for i in range(6):
             x_out[k, i] = x[k, i]
         for a in range(m):
