@@ -47,7 +47,8 @@ def rsu_layout(n: int) -> str:
     return "traffic.rsus=[" + ", ".join(items) + "]"
 
 
-def settings(quick: bool) -> list[dict]:
+def settings(quick: bool, groups: tuple[str, ...] = ("vehicles", "rsus", "resource_units")) -> list[dict]:
+    """The settings of the page's tables, in ``groups`` (a subset of :data:`GROUPS`' keys)."""
     vehicles = (100, 300) if quick else (100, 300, 1000)
     rsus = (1, 4) if quick else (1, 2, 4, 8)
     rus = (16, 64) if quick else (16, 32, 64, 128, 256)
@@ -56,11 +57,12 @@ def settings(quick: bool) -> list[dict]:
             for r in rsus]
     out += [{"group": "resource_units", "value": k, "V": 300, "overrides": (f"radio.n_resource_units={k}",)}
             for k in rus]
-    return out
+    return [c for c in out if c["group"] in groups]
 
 
-def measure(quick: bool, repeats: int, duration_s: float) -> dict:
-    cases = settings(quick)
+def measure(quick: bool, repeats: int, duration_s: float,
+            groups: tuple[str, ...] = ("vehicles", "rsus", "resource_units")) -> dict:
+    cases = settings(quick, groups)
     warm = (lambda v: 20.0) if quick else (lambda v: WARMUP_S[v])
     runs = {i: bench_cosim._setup(bench_cosim.DEMANDS[c["V"]][0], warm(c["V"]), duration_s, overrides=c["overrides"])
             for i, c in enumerate(cases)}
@@ -193,12 +195,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(REPO / "docs" / "performance.md"),
                     help="the page (default docs/performance.md)")
     ap.add_argument("--figures", help="figure folder (default: figures/performance beside the page)")
+    ap.add_argument("--groups", default=",".join(GROUPS), metavar="G,...",
+                    help=f"tables to measure, a subset of {','.join(GROUPS)} (default: all)")
     args = ap.parse_args(argv)
+    groups = tuple(g.strip() for g in args.groups.split(",") if g.strip())
+    unknown = [g for g in groups if g not in GROUPS]
+    if unknown or not groups:
+        ap.error(f"--groups: unknown table {unknown[0] if unknown else '(none given)'!r}; expected a subset of "
+                 f"{','.join(GROUPS)}")
     import torch
 
     torch.set_num_threads(1)
     repeats, duration = (1, 2.0) if args.quick else (args.repeats, args.duration)
-    result = measure(args.quick, repeats, duration)
+    result = measure(args.quick, repeats, duration, groups)
     page = Path(args.out)
     fig_dir = Path(args.figures) if args.figures else page.parent / "figures" / "performance"
     files = figures(result, fig_dir)
