@@ -56,11 +56,13 @@ class Allocation:
     @classmethod
     def from_entries(cls, clusters: np.ndarray, veh: np.ndarray, ru: np.ndarray, n_ru: int) -> Allocation:
         """Build from the active (vehicle, RU) entries (each (A,) int64, no repeats) without scanning ρ."""
-        rho = np.zeros((clusters.shape[0], n_ru), dtype=bool)
+        n_veh = clusters.shape[0]
+        rho = np.zeros((n_veh, n_ru), dtype=bool)
         rho[veh, ru] = True
         alloc = cls(clusters, rho)
-        order = np.lexsort((veh, ru))
-        alloc.__dict__["entries"] = (np.asarray(ru, dtype=np.int64)[order], np.asarray(veh, dtype=np.int64)[order])
+        key = np.asarray(ru, dtype=np.int64) * n_veh + np.asarray(veh, dtype=np.int64)
+        key.sort()
+        alloc.__dict__["entries"] = (key // n_veh, key % n_veh)
         return alloc
 
     @cached_property
@@ -276,14 +278,37 @@ class Scheduler(Protocol):
         ...
 
 
-def _pick(candidates: np.ndarray, n: int, pattern: str) -> np.ndarray:
-    """n of the free RUs ``candidates`` (sorted): the lowest (contiguous) or evenly spread (comb)."""
-    n = min(n, candidates.size)
+def _pick(free: int, n: int, pattern: str) -> int:
+    """n of the free RUs (bit mask ``free``, bit k = RU k) as a bit mask: the lowest (contiguous) or evenly spread
+    over the free ones in ascending order (comb: the ⌊(i + ½)·n_free/n⌋-th free RU, i < n)."""
+    size = free.bit_count()
+    if n >= size:
+        return free
     if n <= 0:
-        return candidates[:0]
+        return 0
     if pattern == "comb":
-        return candidates[((np.arange(n) + 0.5) * candidates.size / n).astype(np.int64)]
-    return candidates[:n]
+        spare = [k for k in range(free.bit_length()) if free >> k & 1]
+        taken = 0
+        for i in range(n):
+            taken |= 1 << spare[int((i + 0.5) * size / n)]
+        return taken
+    lo, hi = n, free.bit_length()
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if (free & ((1 << mid) - 1)).bit_count() >= n:
+            hi = mid
+        else:
+            lo = mid + 1
+    return free & ((1 << lo) - 1)
+
+
+def _mask_rus(masks: list[int], n_ru: int) -> tuple[np.ndarray, np.ndarray]:
+    """The RUs of bit masks (G,) over K RUs: (sizes (G,) int64, RUs (Σ sizes,) int64, ascending per mask)."""
+    n_bytes = (n_ru + 7) // 8
+    raw = np.frombuffer(b"".join(m.to_bytes(n_bytes, "little") for m in masks), dtype=np.uint8)
+    bits = np.unpackbits(raw, bitorder="little").reshape(len(masks), 8 * n_bytes)
+    row, ru = bits.nonzero()
+    return np.bincount(row, minlength=len(masks)), ru.astype(np.int64)
 
 
 def water_fill(demand: Sequence[float], share: Sequence[float], groups: Sequence[Sequence[int]], n_rsus: int,
@@ -318,6 +343,38 @@ def water_fill(demand: Sequence[float], share: Sequence[float], groups: Sequence
 
 
 _RANK_BITS = 20
+
+_LOOKUP_RSUS = 12
+"""Up to this many RSUs, cluster groups are found through a table of the 2^R RSU sets (else ``np.unique``)."""
+
+
+def _any_column(mask: np.ndarray) -> np.ndarray:
+    """``mask.any(axis=1)`` for a (V, C) bool array with few columns, by C − 1 element-wise ORs (cheaper)."""
+    if mask.shape[1] == 0:
+        return np.zeros(mask.shape[0], dtype=bool)
+    out = mask[:, 0]
+    for c in range(1, mask.shape[1]):
+        out = out | mask[:, c]
+    return out
+
+
+def _cluster_groups(clusters: np.ndarray, n_rsus: int) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct RSU sets of (V, C) clusters (−1 padded) as ascending bit masks (G,) int64 and the group of
+    every vehicle (V,) int64, i.e. ``np.unique(bits, return_inverse=True)`` of the masks Σ_c 2^cluster[v, c]."""
+    bit = np.zeros(n_rsus + 1, dtype=np.int64)
+    bit[1:] = np.left_shift(np.int64(1), np.arange(n_rsus, dtype=np.int64))
+    cells = bit.take(clusters + 1)
+    bits = cells[:, 0] if clusters.shape[1] else np.zeros(clusters.shape[0], dtype=np.int64)
+    for c in range(1, clusters.shape[1]):
+        bits = bits + cells[:, c]
+    if n_rsus > _LOOKUP_RSUS:
+        masks, group = np.unique(bits, return_inverse=True)
+        return masks, group.reshape(-1)
+    present = np.bincount(bits, minlength=1 << n_rsus)
+    masks = present.nonzero()[0]
+    lookup = np.zeros(present.size, dtype=np.int64)
+    lookup[masks] = np.arange(masks.size)
+    return masks, lookup.take(bits)
 
 
 class _GroupScheduler:
@@ -366,7 +423,7 @@ class _GroupScheduler:
         w = np.ones(n_veh) if weight is None else np.asarray(weight, dtype=np.float64)
         valid = clusters >= 0
         demand = np.minimum(np.asarray(demand_ru, dtype=np.int64), n_ru)
-        demand = np.where(valid.any(axis=1), np.maximum(demand, 0), 0)
+        demand = np.where(_any_column(valid), np.maximum(demand, 0), 0)
         last = self._last_served(keys)
         act = (demand > 0).nonzero()[0]
         veh = ru = act[:0]
@@ -385,17 +442,14 @@ class _GroupScheduler:
     def _fill(self, act: np.ndarray, demand: np.ndarray, w: np.ndarray, rank: np.ndarray, clusters: np.ndarray,
               valid: np.ndarray, n_rsus: int, n_ru: int) -> tuple[np.ndarray, np.ndarray]:
         """The (vehicle, RU) entries granted to the vehicles ``act`` with positive demand."""
-        bits = np.where(valid[act], np.left_shift(np.int64(1), np.maximum(clusters[act], 0)), 0).sum(axis=1)
-        masks, group = np.unique(bits, return_inverse=True)
+        masks, group = _cluster_groups(clusters[act], n_rsus)
         n_groups = masks.size
         groups = [[r for r in range(n_rsus) if (mask >> r) & 1] for mask in masks.tolist()]
         dem = demand[act]
         g_demand = np.bincount(group, weights=dem, minlength=n_groups).tolist()
         g_share = self._share(g_demand, np.bincount(group, weights=dem * w[act], minlength=n_groups).tolist())
         quota = water_fill(g_demand, g_share, groups, n_rsus, n_ru)
-        lists = self._group_rus(quota, g_demand, groups, n_rsus, n_ru)
-        sizes = np.array([x.size for x in lists], dtype=np.int64)
-        pool = np.concatenate(lists)
+        sizes, pool = _mask_rus(self._group_rus(quota, g_demand, groups, n_rsus, n_ru), n_ru)
         pool_start = sizes.cumsum() - sizes
 
         order = (group * rank.size + rank[act]).argsort(kind="stable")
@@ -419,34 +473,33 @@ class _GroupScheduler:
         return veh[tok], pool[pool_start[tg] + pos]
 
     def _group_rus(self, quota: list[int], g_demand: list[float], groups: list[list[int]], n_rsus: int,
-                   n_ru: int) -> list[np.ndarray]:
-        """First-fit RU sets of the groups: quotas first (largest first), then leftovers to unmet demand."""
-        free = np.ones((n_rsus, n_ru), dtype=bool)
-        order = sorted(range(len(quota)), key=lambda g: -quota[g])
-        lists = [np.zeros(0, dtype=np.int64) for _ in quota]
+                   n_ru: int) -> list[int]:
+        """First-fit RU sets of the groups: quotas first (largest first), then leftovers to unmet demand.
 
-        def common(rsus: list[int]) -> np.ndarray:
-            both = free[rsus[0]]
-            for r in rsus[1:]:
-                both = both & free[r]
-            return both.nonzero()[0]
+        Returns each group's RUs as a bit mask (bit k: RU k). The free RUs of each RSU are bit masks too: there
+        are G ≤ R·(R−1)/2 + R groups and two passes, so integer operations beat small-array NumPy calls here.
+        """
+        free = [(1 << n_ru) - 1] * n_rsus
+        order = sorted(range(len(quota)), key=lambda g: -quota[g])
+        owned = [0] * len(quota)
 
         def grant(g: int, want: int) -> None:
-            spare = common(groups[g])
-            if spare.size == 0:
-                return
-            take = _pick(spare, want, self.ru_pattern)
+            both = free[groups[g][0]]
+            for r in groups[g][1:]:
+                both &= free[r]
+            taken = _pick(both, want, self.ru_pattern)
             for r in groups[g]:
-                free[r, take] = False
-            lists[g] = np.sort(np.concatenate([lists[g], take])) if lists[g].size else take
+                free[r] &= ~taken
+            owned[g] |= taken
 
         for g in order:
             if quota[g] > 0:
                 grant(g, quota[g])
         for g in order:
-            if int(g_demand[g]) > lists[g].size:
-                grant(g, int(g_demand[g]) - lists[g].size)
-        return lists
+            have = owned[g].bit_count()
+            if int(g_demand[g]) > have:
+                grant(g, int(g_demand[g]) - have)
+        return owned
 
 
 class RoundRobinScheduler(_GroupScheduler):

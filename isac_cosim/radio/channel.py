@@ -8,6 +8,8 @@ cast to complex64 loses nothing that matters.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from isac_cosim.config import SPEED_OF_LIGHT_MPS, RadioConfig
@@ -15,9 +17,18 @@ from isac_cosim.radio.array import steering_vector
 
 
 def ru_offsets_hz(config: RadioConfig) -> np.ndarray:
-    """RU centre offsets f_k − f_c = (k − (K−1)/2)·w, shape (K,), float64 (MODEL 3)."""
-    k = np.arange(config.n_resource_units, dtype=np.float64)
-    return (k - 0.5 * (config.n_resource_units - 1)) * config.ru_bandwidth_hz
+    """RU centre offsets f_k − f_c = (k − (K−1)/2)·w, shape (K,), float64, read-only (MODEL 3).
+
+    Computed once per numerology (every slot asks for it)."""
+    return _ru_offsets_hz(config.n_resource_units, config.ru_bandwidth_hz)
+
+
+@functools.lru_cache(maxsize=16)
+def _ru_offsets_hz(n_resource_units: int, ru_bandwidth_hz: float) -> np.ndarray:
+    k = np.arange(n_resource_units, dtype=np.float64)
+    offsets = (k - 0.5 * (n_resource_units - 1)) * ru_bandwidth_hz
+    offsets.flags.writeable = False
+    return offsets
 
 
 def tone_offsets_hz(config: RadioConfig, ru: int) -> np.ndarray:

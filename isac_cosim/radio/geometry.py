@@ -89,6 +89,21 @@ class SlotGeometry:
         object.__setattr__(self, "veh_vel_mps", vel)
         object.__setattr__(self, "is_cav", cav)
 
+    @classmethod
+    def checked(cls, rsu_pos_m: np.ndarray, rsu_axis: np.ndarray, veh_pos_m: np.ndarray, veh_vel_mps: np.ndarray,
+                is_cav: np.ndarray) -> SlotGeometry:
+        """A SlotGeometry of arrays that already passed these checks, without checking again: float64 (R, 3),
+        (R, 3), (V, 3), (V, 3) and bool (V,), e.g. rows of a checked geometry or a linear extrapolation of one
+        (MODEL 1). The co-simulation checks its geometry once per long-term slot and builds every short-term
+        slot's geometry this way."""
+        geom = object.__new__(cls)
+        object.__setattr__(geom, "rsu_pos_m", rsu_pos_m)
+        object.__setattr__(geom, "rsu_axis", rsu_axis)
+        object.__setattr__(geom, "veh_pos_m", veh_pos_m)
+        object.__setattr__(geom, "veh_vel_mps", veh_vel_mps)
+        object.__setattr__(geom, "is_cav", is_cav)
+        return geom
+
     @property
     def n_rsus(self) -> int:
         """R, the number of RSUs (rows of ``rsu_pos_m``)."""

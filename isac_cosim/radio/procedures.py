@@ -54,6 +54,8 @@ class SlotRequest:
     demand_ru: (V,) int64 RUs wanted; weight: (V,) scheduler priority; items: (V,) items each CAV expects
     overlay_targets: (L,) int64 indices into the V vehicles that sensing overlays illuminate (``liu``), or empty
     beams:     rows (n,) → the plan's :class:`Beams` toward those vehicles (``beams.planned_beams``)
+    checked:   the geometry arrays already passed :class:`SlotGeometry`'s checks (float64 / bool, finite RSU and
+               vehicle geometry, unit horizontal axes), so :meth:`geometry` does not check them again
     """
 
     rsu_pos_m: np.ndarray
@@ -68,11 +70,12 @@ class SlotRequest:
     items: np.ndarray
     overlay_targets: np.ndarray
     beams: Callable[[np.ndarray], Beams]
+    checked: bool = False
 
     def geometry(self, rows: np.ndarray) -> SlotGeometry:
         """The slot geometry of vehicles ``rows``."""
-        return SlotGeometry(self.rsu_pos_m, self.rsu_axis, self.veh_pos_m[rows], self.veh_vel_mps[rows],
-                            self.is_cav[rows])
+        make = SlotGeometry.checked if self.checked else SlotGeometry
+        return make(self.rsu_pos_m, self.rsu_axis, self.veh_pos_m[rows], self.veh_vel_mps[rows], self.is_cav[rows])
 
 
 @dataclass(frozen=True)

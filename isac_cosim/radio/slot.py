@@ -222,7 +222,8 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, row_rsu: np.ndarray, row_ve
     wsum = np.bincount(inv, weights=w, minlength=n_pairs)
     dev = f - (np.bincount(inv, weights=w * f, minlength=n_pairs) / wsum).take(inv)
     n_ru = np.bincount(inv, minlength=n_pairs)
-    between = np.where(n_ru > 1, np.bincount(inv, weights=w * dev * dev, minlength=n_pairs) / wsum, 0.0)
+    between = np.bincount(inv, weights=w * dev * dev, minlength=n_pairs) / wsum
+    between[n_ru <= 1] = 0.0
     brms2 = between + sensing.ru_bandwidth_rms2_hz2(config)
 
     truth = np.array([pg.d_m.take(pairs), pg.u.take(pairs), pg.v_r_mps.take(pairs)])
@@ -245,7 +246,7 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, row_rsu: np.ndarray, row_ve
     diff = geometry.veh_pos_m.take(pv, axis=0) - geometry.rsu_pos_m.take(pr, axis=0)
     axis_xy = geometry.rsu_axis[:, :2].take(pr, axis=0)
     rsu_xy = geometry.rsu_pos_m[:, :2].take(pr, axis=0)
-    side = np.where(diff[:, 1] * axis_xy[:, 0] >= diff[:, 0] * axis_xy[:, 1], 1.0, -1.0)
+    side = (diff[:, 1] * axis_xy[:, 0] >= diff[:, 0] * axis_xy[:, 1]) * 2.0 - 1.0
     xy_hat = position_xy(d_hat, u_hat, diff[:, 2], side, rsu_xy, axis_xy)
     grad_d, grad_u = position_gradients(diff[:, :2], d, u, axis_xy)
     est_xy, est_cov, est_valid = sensing.fuse_positions(pv, xy_hat, grad_d, grad_u, ranged / var_d, ranged / var_u,

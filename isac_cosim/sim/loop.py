@@ -34,7 +34,7 @@ from isac_cosim.growable import IndexedValues
 from isac_cosim.radio.allocation import make_scheduler, serving_clusters
 from isac_cosim.radio.beams import planned_beams, serving_subset
 from isac_cosim.radio.comms import delivers
-from isac_cosim.radio.geometry import distance_and_cosine
+from isac_cosim.radio.geometry import SlotGeometry, distance_and_cosine
 from isac_cosim.radio.procedures import Ofdma, SlotRequest, make_procedure
 from isac_cosim.radio.sensing import fused_bound
 from isac_cosim.sim.perception import Perception, leader_view, relative_to, v2x_states
@@ -468,13 +468,19 @@ class CoSimulation:
             candidates = np.union1d(candidates, np.asarray(plan.overlay_targets, np.int64))
             overlay = np.searchsorted(candidates, np.asarray(plan.overlay_targets, np.int64))
         n_veh = snap.n_vehicles
+        if getattr(self, "_geometry_checked", None) is not state:
+            # The geometry checks once per long-term slot: every short-term slot extrapolates these positions.
+            SlotGeometry(self.rsu_pos_m, self.rsu_axis, state.antenna_pos_m, state.velocity_mps, snap.is_cav)
+            self._geometry_checked = state
+        checked = (short.veh_pos_m.dtype == np.float64 and short.veh_vel_mps.dtype == np.float64
+                   and snap.is_cav.dtype == np.bool_)
         request = SlotRequest(
             self.rsu_pos_m, self.rsu_axis, short.veh_pos_m[candidates], short.veh_vel_mps[candidates],
             snap.is_cav[candidates], serving_subset(plan.beam, state.clusters[candidates]),
             state.vehicle_index[candidates], demand[candidates], np.asarray(plan.weight, float)[candidates],
             np.zeros(candidates.size) if plan.items is None else np.asarray(plan.items, float)[candidates], overlay,
             lambda rows: planned_beams(plan.beam, candidates[rows], short.predict_u, plan.steer_offset_u,
-                                       plan.power_scale))
+                                       plan.power_scale), checked)
         result = self._procedure(plan.mode).run(request, self.rng_radio, self.rng_probe)
         active, outcome = candidates[result.rows], result.outcome
         bad = ~np.isfinite(outcome.rate_bps)
