@@ -16,6 +16,7 @@ No per-vehicle Python loop; the loops run over groups (≤ R·(R−1)/2 + R).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -322,23 +323,21 @@ def water_fill(demand: Sequence[float], share: Sequence[float], groups: Sequence
     n = len(demand)
     alloc = [0.0] * n
     used = [0.0] * n_rsus
-    frozen = [demand[g] <= 0 or share[g] <= 0 for g in range(n)]
-    while not all(frozen):
-        act = [g for g in range(n) if not frozen[g]]
+    act = [g for g in range(n) if not (demand[g] <= 0 or share[g] <= 0)]
+    full = capacity - 1e-9
+    while act:
         rate = [0.0] * n_rsus
         for g in act:
             for r in groups[g]:
                 rate[r] += share[g]
-        t = min((demand[g] - alloc[g]) / share[g] for g in act)
+        t = min([(demand[g] - alloc[g]) / share[g] for g in act])
         t = min([t] + [(capacity - used[r]) / rate[r] for r in range(n_rsus) if rate[r] > 0])
         t = max(t, 0.0)
         for g in act:
             alloc[g] += share[g] * t
         for r in range(n_rsus):
             used[r] += rate[r] * t
-        for g in act:
-            if alloc[g] >= demand[g] - 1e-9 or any(used[r] >= capacity - 1e-9 for r in groups[g]):
-                frozen[g] = True
+        act = [g for g in act if not (alloc[g] >= demand[g] - 1e-9 or any([used[r] >= full for r in groups[g]]))]
     return [int(math.floor(x + 1e-9)) for x in alloc]
 
 
@@ -358,12 +357,19 @@ def _any_column(mask: np.ndarray) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _rsu_bits(n_rsus: int) -> np.ndarray:
+    """(R + 1,) int64 read-only: 0 for "no RSU" (index 0, cluster −1), then 2^r for RSU r (index r + 1)."""
+    bit = np.zeros(n_rsus + 1, dtype=np.int64)
+    bit[1:] = np.left_shift(np.int64(1), np.arange(n_rsus, dtype=np.int64))
+    bit.flags.writeable = False
+    return bit
+
+
 def _cluster_groups(clusters: np.ndarray, n_rsus: int) -> tuple[np.ndarray, np.ndarray]:
     """The distinct RSU sets of (V, C) clusters (−1 padded) as ascending bit masks (G,) int64 and the group of
     every vehicle (V,) int64, i.e. ``np.unique(bits, return_inverse=True)`` of the masks Σ_c 2^cluster[v, c]."""
-    bit = np.zeros(n_rsus + 1, dtype=np.int64)
-    bit[1:] = np.left_shift(np.int64(1), np.arange(n_rsus, dtype=np.int64))
-    cells = bit.take(clusters + 1)
+    cells = _rsu_bits(n_rsus).take(clusters + 1, mode="clip")  # out-of-range RSUs: stream_table rejects them later
     bits = cells[:, 0] if clusters.shape[1] else np.zeros(clusters.shape[0], dtype=np.int64)
     for c in range(1, clusters.shape[1]):
         bits = bits + cells[:, c]
@@ -423,7 +429,7 @@ class _GroupScheduler:
         w = np.ones(n_veh) if weight is None else np.asarray(weight, dtype=np.float64)
         valid = clusters >= 0
         demand = np.minimum(np.asarray(demand_ru, dtype=np.int64), n_ru)
-        demand = np.where(_any_column(valid), np.maximum(demand, 0), 0)
+        demand = np.maximum(demand, 0) * _any_column(valid)
         last = self._last_served(keys)
         act = (demand > 0).nonzero()[0]
         veh = ru = act[:0]

@@ -123,8 +123,7 @@ def fuse_positions(veh: np.ndarray, xy_m: np.ndarray, grad_d: np.ndarray, grad_u
     """
     origin = np.zeros((n_vehicles, 2))
     origin[veh[::-1]] = origin_xy_m[::-1]
-    local = xy_m - origin.take(veh, axis=0)
-    local[~(info_d > 0)] = 0.0
+    local = np.where((info_d > 0)[:, None], xy_m - origin.take(veh, axis=0), 0.0)
     lx, ly = local[:, 0], local[:, 1]
     dx, dy, ux, uy = grad_d[:, 0], grad_d[:, 1], grad_u[:, 0], grad_u[:, 1]
     wdx, wux = info_d * dx, info_u * ux
@@ -139,11 +138,11 @@ def fuse_positions(veh: np.ndarray, xy_m: np.ndarray, grad_d: np.ndarray, grad_u
     det = la * lc - lb * lb
     valid = det > 0.0
     inv_det = 1.0 / np.where(valid, det, np.nan)
+    sa, sb, sc = lc * inv_det, -lb * inv_det, la * inv_det
     cov = np.empty((n_vehicles, 2, 2))
-    sa = np.multiply(lc, inv_det, out=cov[:, 0, 0])
-    sb = np.multiply(-lb, inv_det, out=cov[:, 0, 1])
-    sc = np.multiply(la, inv_det, out=cov[:, 1, 1])
-    cov[:, 1, 0] = sb
+    cov[:, 0, 0] = sa
+    cov[:, 1, 1] = sc
+    cov[:, 0, 1] = cov[:, 1, 0] = sb
     est = np.empty((n_vehicles, 2))
     est[:, 0] = origin[:, 0] + sa * ex + sb * ey
     est[:, 1] = origin[:, 1] + sb * ex + sc * ey

@@ -238,7 +238,7 @@ def _sense(geometry: SlotGeometry, pg: PairGeometry, row_rsu: np.ndarray, row_ve
 
     est = truth + np.sqrt(np.array([var_d, var_u, var_v])) * rng.standard_normal((3, n_pairs))
     np.minimum(np.maximum(est[1], -1.0, out=est[1]), 1.0, out=est[1])
-    est[:, ~detected] = np.nan
+    est = np.where(detected, est, np.nan)
     ranged = detected & (var_d < np.inf)
     est[0, ~ranged] = np.nan
     d_hat, u_hat, vr_hat = est
