@@ -39,7 +39,7 @@ from isac_cosim.radio.noma import (
     rate_sinr_target,
 )
 from isac_cosim.radio.overlay import SensingOverlay, liu_share
-from isac_cosim.radio.slot import RadioOutcome, evaluate_slot
+from isac_cosim.radio.slot import RadioOutcome, evaluate_slot, slot_sinr
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ class LiuOverlay(Ofdma):
         """``targets`` (L_t,) rows of ``geom`` to sense (no RUs of their own); ``items`` (V,)."""
         config = self.config
         n_rsu, n_ru, m = geom.n_rsus, config.n_resource_units, config.n_antennas
-        first = evaluate_slot(geom, beams, alloc, config, probe_rng)
+        first_sinr = slot_sinr(geom, beams, alloc, config, probe_rng)
         pg = pair_geometry(geom)
         served = np.full((n_rsu, n_ru), -1, np.int64)
         veh, ru = np.nonzero(alloc.rho)
@@ -189,7 +189,7 @@ class LiuOverlay(Ofdma):
         cb = c_[busy]
         g_cc = dirichlet_gain(pg.u[r_[busy], cb] - steer[r_[busy], cb], m)
         g_cs = dirichlet_gain(pg.u[r_[busy], cb] - steer[r_[busy], t_[busy]], m)
-        share[busy] = liu_share(gamma[cb], np.nan_to_num(first.sinr[cb, k_[busy]]), g_cc, g_cs)
+        share[busy] = liu_share(gamma[cb], np.nan_to_num(first_sinr[cb, k_[busy]]), g_cc, g_cs)
         overlay = SensingOverlay(r_, k_, t_, share, steer[r_, t_])
         return evaluate_slot(geom, beams, alloc, config, rng, overlay=overlay)
 
@@ -227,9 +227,9 @@ class DouNoma(Ofdma):
         paired_beams = noma_beams(beams, trial)
         if trial.near.size == 0:
             return evaluate_slot(geom, beams, alloc, config, rng), alloc
-        first = evaluate_slot(geom, paired_beams, pair_allocation(alloc, trial), config, probe_rng, noma=trial)
+        first_sinr = slot_sinr(geom, paired_beams, pair_allocation(alloc, trial), config, probe_rng, noma=trial)
         rho_far = alloc.rho[trial.far]
-        sinr_far = np.where(rho_far, np.nan_to_num(first.sinr[trial.far], nan=np.inf), np.inf).min(axis=1)
+        sinr_far = np.where(rho_far, np.nan_to_num(first_sinr[trial.far], nan=np.inf), np.inf).min(axis=1)
         gamma = sinr_targets(request.items[trial.far], rho_far.sum(axis=1), self.slot_s, config)
         share, feasible = noma_far_share(gamma, sinr_far)
         pairs = NomaPairs(trial.near[feasible], trial.far[feasible], share[feasible])

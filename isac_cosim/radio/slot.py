@@ -22,6 +22,7 @@ bit-identical to the plain slot):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -138,24 +139,60 @@ def evaluate_slot(geometry: SlotGeometry, beams: Beams, allocation: Allocation, 
     inconsistent, ValueError for a malformed overlay or pair beams, NumericalError naming the vehicle index for
     non-finite inputs or a vehicle at an RSU's position.
     """
+    terms = _slot_terms(geometry, beams, allocation, config, overlay, noma)
+    return _sense(geometry, terms, bool(beams.coherent), config, rng)
+
+
+def slot_sinr(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig,
+              rng: np.random.Generator, overlay: SensingOverlay | None = None,
+              noma: NomaPairs | None = None) -> np.ndarray:
+    """The (V, K) SINR Γ of :func:`evaluate_slot` with the same arguments (NaN where ρ = 0), without the sensing
+    (MODEL 5, 6): for the first passes of the two-pass procedures (``radio/procedures.py``), which only measure.
+
+    Same checks and errors as :func:`evaluate_slot`, and it draws from ``rng`` exactly what :func:`evaluate_slot`
+    draws (one ``standard_normal((3, P))``), so the stream is left where the full evaluation leaves it.
+    """
+    terms = _slot_terms(geometry, beams, allocation, config, overlay, noma)
+    is_pair = np.zeros(geometry.n_rsus * geometry.n_vehicles, dtype=bool)
+    is_pair[terms.row_rsu * geometry.n_vehicles + terms.row_veh] = True
+    rng.standard_normal((3, int(np.count_nonzero(is_pair))))
+    return terms.sinr
+
+
+class _SlotTerms(NamedTuple):
+    """What the sensing of a slot needs from its communication part: the pair geometry, the SINR (V, K) and rate
+    (V,), and one row per (RSU, vehicle, RU) illumination (S,): RSU, vehicle, RU and per-RU beam gain [W]."""
+
+    pg: PairGeometry
+    sinr: np.ndarray
+    rate: np.ndarray
+    row_rsu: np.ndarray
+    row_veh: np.ndarray
+    row_ru: np.ndarray
+    gain: np.ndarray
+
+
+def _slot_terms(geometry: SlotGeometry, beams: Beams, allocation: Allocation, config: RadioConfig,
+                overlay: SensingOverlay | None, noma: NomaPairs | None) -> _SlotTerms:
+    """Checks, geometry, streams, beam responses, SINR and rate of a slot (MODEL 2–5, 12)."""
     check_slot_inputs(geometry, beams, allocation, config, overlay, noma)
     n_veh, n_ru = geometry.n_vehicles, config.n_resource_units
     pg = pair_geometry(geometry)
     table = stream_table(allocation, geometry.n_rsus, noma)
     resp = _responses(beams, table, pg, config)
     if overlay is not None or noma is not None:
-        return _evaluate_extended(geometry, beams, pg, table, resp, config, rng, overlay, noma)
+        return _extended_terms(geometry, beams, pg, table, resp, config, overlay, noma)
     gamma = entry_sinr(table, resp.amplitude, resp.power, config.noise_ru_w)
     sinr = np.full((n_veh, n_ru), np.nan)
     sinr[table.veh, table.ru] = gamma
     rate = np.where(geometry.is_cav, rate_bps(table.veh, gamma, config.ru_bandwidth_hz, n_veh), 0.0)
-    return _sense(geometry, pg, table.stream_rsu, table.veh[table.stream_entry], table.ru.take(table.stream_entry),
-                  resp.stream_gain, sinr, rate, bool(beams.coherent), config, rng)
+    return _SlotTerms(pg, sinr, rate, table.stream_rsu, table.veh[table.stream_entry],
+                      table.ru.take(table.stream_entry), resp.stream_gain)
 
 
-def _evaluate_extended(geometry: SlotGeometry, beams: Beams, pg: PairGeometry, table: StreamTable,
-                       resp: BeamResponse, config: RadioConfig, rng: np.random.Generator,
-                       overlay: SensingOverlay | None, noma: NomaPairs | None) -> RadioOutcome:
+def _extended_terms(geometry: SlotGeometry, beams: Beams, pg: PairGeometry, table: StreamTable,
+                    resp: BeamResponse, config: RadioConfig, overlay: SensingOverlay | None,
+                    noma: NomaPairs | None) -> _SlotTerms:
     """The slot with sensing overlays and/or NOMA pairs (MODEL 12); same contract as the plain path.
 
     Overlays scale the stream beams of their cells by 1 − share (amplitudes by its square root), add the
@@ -189,8 +226,7 @@ def _evaluate_extended(geometry: SlotGeometry, beams: Beams, pg: PairGeometry, t
     sinr = np.full((n_veh, n_ru), np.nan)
     sinr[table.veh, table.ru] = gamma
     rate = np.where(geometry.is_cav, rate_bps(table.veh, gamma, config.ru_bandwidth_hz, n_veh), 0.0)
-    return _sense(geometry, pg, row_rsu, row_veh, row_ru, stream_gain, sinr, rate, bool(beams.coherent), config,
-                  rng)
+    return _SlotTerms(pg, sinr, rate, row_rsu, row_veh, row_ru, stream_gain)
 
 
 def _responses(beams: Beams, table: StreamTable, pg: PairGeometry, config: RadioConfig) -> BeamResponse:
@@ -200,14 +236,15 @@ def _responses(beams: Beams, table: StreamTable, pg: PairGeometry, config: Radio
     return beam_responses(beams, table, pg, config, bool(beams.coherent))
 
 
-def _sense(geometry: SlotGeometry, pg: PairGeometry, row_rsu: np.ndarray, row_veh: np.ndarray, row_ru: np.ndarray,
-           gain: np.ndarray, sinr: np.ndarray, rate: np.ndarray, coherent: bool, config: RadioConfig,
+def _sense(geometry: SlotGeometry, terms: _SlotTerms, coherent: bool, config: RadioConfig,
            rng: np.random.Generator) -> RadioOutcome:
     """Sensing of every pair an RSU beams toward (MODEL 6).
 
-    One row per (RSU, vehicle, RU) illumination, each (S,): row_rsu, row_veh, row_ru int64 and the per-RU beam
-    gain ``gain`` [W] (|ā(u_rv)ᴴ f_rk|², summed over the beams r transmits on the RU); no (RSU, vehicle, RU) twice.
+    One row per (RSU, vehicle, RU) illumination in ``terms``, each (S,): row_rsu, row_veh, row_ru int64 and the
+    per-RU beam gain ``gain`` [W] (|ā(u_rv)ᴴ f_rk|², summed over the beams r transmits on the RU); no (RSU,
+    vehicle, RU) twice.
     """
+    pg, sinr, rate, row_rsu, row_veh, row_ru, gain = terms
     n_veh = geometry.n_vehicles
     key = row_rsu * n_veh + row_veh
     is_pair = np.zeros(geometry.n_rsus * n_veh, dtype=bool)
