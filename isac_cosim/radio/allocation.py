@@ -63,7 +63,7 @@ class Allocation:
         alloc = cls(clusters, rho)
         key = np.asarray(ru, dtype=np.int64) * n_veh + np.asarray(veh, dtype=np.int64)
         key.sort()
-        alloc.__dict__["entries"] = (key // n_veh, key % n_veh)
+        alloc.__dict__["entries"] = tuple(np.divmod(key, n_veh))
         return alloc
 
     @cached_property

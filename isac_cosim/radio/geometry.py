@@ -140,12 +140,22 @@ def distance_and_cosine(offset_m: np.ndarray, axis: np.ndarray) -> tuple[np.ndar
     RSU observations use it.
     """
     d = np.sqrt(np.einsum("...i,...i->...", offset_m, offset_m))
-    u = np.clip(np.einsum("...i,...i->...", offset_m, axis) / np.maximum(d, 1e-9), -1.0, 1.0)
-    return d, u
+    u = np.einsum("...i,...i->...", offset_m, axis) / np.maximum(d, 1e-9)
+    return d, np.minimum(np.maximum(u, -1.0), 1.0)  # np.clip, without the cost of its wrapper
 
 
 def pair_geometry(geom: SlotGeometry) -> PairGeometry:
-    """d, u and v_r for all (R, V) pairs (MODEL 2). Raises NumericalError at zero distance."""
+    """d, u and v_r for all (R, V) pairs (MODEL 2). Raises NumericalError at zero distance.
+
+    Computed once per geometry (kept with it: the two-pass procedures evaluate one geometry two or three times);
+    like the geometry, treat the arrays as read-only."""
+    cached = geom.__dict__.get("_pair_geometry")
+    if cached is None:
+        cached = geom.__dict__["_pair_geometry"] = _pair_geometry(geom)
+    return cached
+
+
+def _pair_geometry(geom: SlotGeometry) -> PairGeometry:
     rsu, axis, pos, vel = geom.rsu_pos_m, geom.rsu_axis, geom.veh_pos_m, geom.veh_vel_mps
     offset = pos[None, :, :] - rsu[:, None, :]
     d, u = distance_and_cosine(offset, axis[:, None, :])
