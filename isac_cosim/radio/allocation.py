@@ -59,6 +59,10 @@ class Allocation:
         """Build from the active (vehicle, RU) entries (each (A,) int64, no repeats) without scanning ρ."""
         n_veh = clusters.shape[0]
         rho = np.zeros((n_veh, n_ru), dtype=bool)
+        if len(veh) == 0:
+            alloc = cls(clusters, rho)
+            alloc.__dict__["entries"] = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+            return alloc
         rho[veh, ru] = True
         alloc = cls(clusters, rho)
         key = np.asarray(ru, dtype=np.int64) * n_veh + np.asarray(veh, dtype=np.int64)
