@@ -89,6 +89,21 @@ class SlotGeometry:
         object.__setattr__(self, "veh_vel_mps", vel)
         object.__setattr__(self, "is_cav", cav)
 
+    @classmethod
+    def checked(cls, rsu_pos_m: np.ndarray, rsu_axis: np.ndarray, veh_pos_m: np.ndarray, veh_vel_mps: np.ndarray,
+                is_cav: np.ndarray) -> SlotGeometry:
+        """A SlotGeometry of arrays that already passed these checks, without checking again: float64 (R, 3),
+        (R, 3), (V, 3), (V, 3) and bool (V,), e.g. rows of a checked geometry or a linear extrapolation of one
+        (MODEL 1). The co-simulation checks its geometry once per long-term slot and builds every short-term
+        slot's geometry this way."""
+        geom = object.__new__(cls)
+        object.__setattr__(geom, "rsu_pos_m", rsu_pos_m)
+        object.__setattr__(geom, "rsu_axis", rsu_axis)
+        object.__setattr__(geom, "veh_pos_m", veh_pos_m)
+        object.__setattr__(geom, "veh_vel_mps", veh_vel_mps)
+        object.__setattr__(geom, "is_cav", is_cav)
+        return geom
+
     @property
     def n_rsus(self) -> int:
         """R, the number of RSUs (rows of ``rsu_pos_m``)."""
@@ -125,12 +140,22 @@ def distance_and_cosine(offset_m: np.ndarray, axis: np.ndarray) -> tuple[np.ndar
     RSU observations use it.
     """
     d = np.sqrt(np.einsum("...i,...i->...", offset_m, offset_m))
-    u = np.clip(np.einsum("...i,...i->...", offset_m, axis) / np.maximum(d, 1e-9), -1.0, 1.0)
-    return d, u
+    u = np.einsum("...i,...i->...", offset_m, axis) / np.maximum(d, 1e-9)
+    return d, np.minimum(np.maximum(u, -1.0), 1.0)  # np.clip, without the cost of its wrapper
 
 
 def pair_geometry(geom: SlotGeometry) -> PairGeometry:
-    """d, u and v_r for all (R, V) pairs (MODEL 2). Raises NumericalError at zero distance."""
+    """d, u and v_r for all (R, V) pairs (MODEL 2). Raises NumericalError at zero distance.
+
+    Computed once per geometry (kept with it: the two-pass procedures evaluate one geometry two or three times);
+    like the geometry, treat the arrays as read-only."""
+    cached = geom.__dict__.get("_pair_geometry")
+    if cached is None:
+        cached = geom.__dict__["_pair_geometry"] = _pair_geometry(geom)
+    return cached
+
+
+def _pair_geometry(geom: SlotGeometry) -> PairGeometry:
     rsu, axis, pos, vel = geom.rsu_pos_m, geom.rsu_axis, geom.veh_pos_m, geom.veh_vel_mps
     offset = pos[None, :, :] - rsu[:, None, :]
     d, u = distance_and_cosine(offset, axis[:, None, :])
