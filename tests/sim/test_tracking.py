@@ -257,3 +257,20 @@ def test_the_selection_kernel_equals_the_general_kernel_to_the_bit(h):
     np.testing.assert_array_equal(fast[1], general[1])
     ref = reference_update(x, p, z, h, r)
     np.testing.assert_allclose(fast[1], ref[1], rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("h", [tracking.H_POSITION, tracking.H_POSITION_VELOCITY, np.eye(6)],
+                         ids=["position", "position-velocity", "identity"])
+def test_fused_prediction_and_update_equal_the_two_calls_to_the_bit(h):
+    rng = np.random.default_rng(22)
+    n, m = 40, h.shape[0]
+    x, p = _random_tracks(rng, n)
+    dt = rng.uniform(0, 1, n)
+    z = rng.normal(size=(n, m))
+    b = rng.normal(size=(n, m, m))
+    r = b @ b.transpose(0, 2, 1) + 0.5 * np.eye(m)
+    for psd in (0.7, tracking.road_psd(rng.uniform(-np.pi, np.pi, n), 2.0, 0.05)):
+        fused = tracking.predict_update(x, p, dt, psd, z, h, r)
+        two = tracking.update(*tracking.predict(x, p, dt, psd), z, h, r)
+        np.testing.assert_array_equal(fused[0], two[0])
+        np.testing.assert_array_equal(fused[1], two[1])

@@ -79,3 +79,27 @@ def test_an_empty_map_and_a_uniform_one():
     assert RoadMap(np.zeros((0, 2)), np.zeros(0)).heading_at(np.ones((3, 2))).tolist() == [0, 0, 0]
     np.testing.assert_array_equal(RoadMap.uniform(0.5).heading_at(np.random.default_rng(0).normal(size=(5, 2))),
                                   0.5)
+
+
+def _plain_heading_at(road, xy):
+    """The plain NumPy lookup the compiled raster read must equal: NaN as 0, the cell's sample inside the raster,
+    the tree outside."""
+    xy = np.nan_to_num(np.asarray(xy, float))
+    cell = np.floor((xy - road._origin) / road._cell_m).astype(np.int64)
+    raster = road._raster
+    inside = (cell >= 0).all(axis=1) & (cell[:, 0] < raster.shape[0]) & (cell[:, 1] < raster.shape[1])
+    idx = np.empty(xy.shape[0], np.int64)
+    idx[inside] = raster[cell[inside, 0], cell[inside, 1]]
+    idx[~inside] = road._tree.query(xy[~inside])[1]
+    return road.heading_rad[idx]
+
+
+def test_the_compiled_raster_read_equals_the_plain_lookup_inside_outside_and_for_nan(urban):
+    net, road = urban
+    rng = np.random.default_rng(5)
+    xy, _ = _lane_points(net, rng, 500, internal=True)
+    xy += rng.normal(0, 3.0, xy.shape)
+    np.testing.assert_array_equal(road.heading_at(xy), _plain_heading_at(road, xy))
+    lo, hi = road.points_xy.min(axis=0), road.points_xy.max(axis=0)
+    mixed = np.concatenate([xy[:50], rng.uniform(lo - 500.0, hi + 500.0, (50, 2)), [[np.nan, 0.0], [0.0, np.nan]]])
+    np.testing.assert_array_equal(road.heading_at(mixed), _plain_heading_at(road, mixed))

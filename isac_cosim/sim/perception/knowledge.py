@@ -48,7 +48,10 @@ class Knowledge(GrowableColumns):
         return tracking.road_psd(self.road[rows], self.jerk_psd, self.lateral_psd)
 
     def _last_update(self, rows: np.ndarray) -> np.ndarray:
-        return np.max([getattr(self, f"t_source{b}")[rows] for b in SOURCE_BITS], axis=0)
+        last = getattr(self, f"t_source{SOURCE_BITS[0]}")[rows]  # the maximum over the sources, in place
+        for b in SOURCE_BITS[1:]:
+            np.maximum(last, getattr(self, f"t_source{b}")[rows], out=last)
+        return last
 
     def fuse(self, cav_index: np.ndarray, target_index: np.ndarray, time_s: float, z: np.ndarray, h: np.ndarray,
              r: np.ndarray, source: int, length_m: np.ndarray, width_m: np.ndarray) -> None:
@@ -62,12 +65,16 @@ class Knowledge(GrowableColumns):
         known = self._last_update(rows) >= time_s - self.timeout_s
         x = np.empty((rows.size, 6))
         p = np.empty((rows.size, 6, 6))
-        if known.any():
+        n_known = int(np.count_nonzero(known))
+        if n_known == rows.size:
+            x, p = tracking.predict_update(self.x[rows], self.p[rows], time_s - self.t_state[rows], self.psd(rows), z,
+                                           h, r)
+        elif n_known:
             k = rows[known]
-            xp, pp = tracking.predict(self.x[k], self.p[k], time_s - self.t_state[k], self.psd(k))
-            x[known], p[known] = tracking.update(xp, pp, z[known], h, r[known])
+            x[known], p[known] = tracking.predict_update(self.x[k], self.p[k], time_s - self.t_state[k], self.psd(k),
+                                                         z[known], h, r[known])
         new = ~known
-        if new.any():
+        if n_known < rows.size:
             if h.shape[0] == 6:
                 x[new], p[new] = z[new], r[new]
             else:

@@ -70,14 +70,19 @@ class NetworkTracks(GrowableColumns):
         z, r = outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid]
         if self.road_map is not None:
             self.road[idx] = self.road_map.heading_at(z)
-        fresh = time_s - self.t[idx] <= self.reset_s
-        x = np.empty((idx.size, 6))
-        p = np.empty((idx.size, 6, 6))
-        if fresh.any():
+        age = time_s - self.t[idx]
+        fresh = age <= self.reset_s
+        n_fresh = int(np.count_nonzero(fresh))
+        if n_fresh == idx.size:
+            x, p = tracking.predict_update(self.x[idx], self.p[idx], age, self.psd(idx), z, tracking.H_POSITION, r)
+        else:
+            x = np.empty((idx.size, 6))
+            p = np.empty((idx.size, 6, 6))
+        if 0 < n_fresh < idx.size:
             old = idx[fresh]
-            xp, pp = tracking.predict(self.x[old], self.p[old], time_s - self.t[old], self.psd(old))
-            x[fresh], p[fresh] = tracking.update(xp, pp, z[fresh], tracking.H_POSITION, r[fresh])
-        if not fresh.all():
+            x[fresh], p[fresh] = tracking.predict_update(self.x[old], self.p[old], age[fresh], self.psd(old),
+                                                         z[fresh], tracking.H_POSITION, r[fresh])
+        if n_fresh < idx.size:
             new = idx[~fresh]
             prior = (INIT_SPEED_VAR_M2PS2 if self.road_map is None else
                      tracking.road_psd(self.road[new], INIT_SPEED_VAR_M2PS2, self.lateral_speed_var))

@@ -87,53 +87,62 @@ def predict(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float | np
     x = np.ascontiguousarray(x, np.float64)
     p = np.ascontiguousarray(p, np.float64)
     dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt_s, np.float64), (x.shape[0],)))
-    if np.ndim(jerk_psd) == 0:
-        spatial = np.eye(2)[None] * float(jerk_psd)
-    else:
-        spatial = np.ascontiguousarray(jerk_psd, np.float64).reshape(-1, 2, 2)
     x_out = np.empty_like(x)
     p_out = np.empty_like(p)
-    _predict_kernel(x, p, dt, spatial, x_out, p_out)
+    _predict_kernel(x, p, dt, _spatial(jerk_psd), x_out, p_out)
     return x_out, p_out
+
+
+def _spatial(jerk_psd: float | np.ndarray) -> np.ndarray:
+    """(1, 2, 2) or (n, 2, 2) spatial jerk densities of a scalar or (n, 2, 2) ``jerk_psd``."""
+    if np.ndim(jerk_psd) == 0:
+        return np.eye(2)[None] * float(jerk_psd)
+    return np.ascontiguousarray(jerk_psd, np.float64).reshape(-1, 2, 2)
+
+
+@numba.njit(cache=True, inline="always")
+def _predict_one(x: np.ndarray, p: np.ndarray, a: float, s: np.ndarray, fp: np.ndarray, x_out: np.ndarray,
+                 p_out: np.ndarray) -> None:
+    """One track: x (6,), p (6, 6) predicted over dt = ``a`` with spatial density s (2, 2) into x_out, p_out;
+    F = I + dt·S₂ + ½dt²·S₄ (S_k: shift by k), applied to rows then columns; Q added block-wise; fp (6, 6) scratch."""
+    b = 0.5 * a * a
+    for j in range(2):
+        x_out[j] = x[j] + a * x[j + 2] + b * x[j + 4]
+        x_out[j + 2] = x[j + 2] + a * x[j + 4]
+        x_out[j + 4] = x[j + 4]
+    for c in range(6):
+        for j in range(2):
+            fp[j, c] = p[j, c] + a * p[j + 2, c] + b * p[j + 4, c]
+            fp[j + 2, c] = p[j + 2, c] + a * p[j + 4, c]
+            fp[j + 4, c] = p[j + 4, c]
+    for r in range(6):
+        for j in range(2):
+            p_out[r, j] = fp[r, j] + a * fp[r, j + 2] + b * fp[r, j + 4]
+            p_out[r, j + 2] = fp[r, j + 2] + a * fp[r, j + 4]
+            p_out[r, j + 4] = fp[r, j + 4]
+    d2 = a * a
+    d3 = d2 * a
+    d4 = d3 * a
+    d5 = d4 * a
+    coef = ((0, 0, d5 / 20.0), (0, 2, d4 / 8.0), (0, 4, d3 / 6.0), (2, 2, d3 / 3.0), (2, 4, d2 / 2.0),
+            (4, 4, a))
+    for r, c, v in coef:
+        for i in range(2):
+            for j in range(2):
+                q = v * s[i, j]
+                p_out[r + i, c + j] += q
+                if r != c:
+                    p_out[c + i, r + j] += q
 
 
 @numba.njit(cache=True)
 def _predict_kernel(x: np.ndarray, p: np.ndarray, dt: np.ndarray, spatial: np.ndarray, x_out: np.ndarray,
                     p_out: np.ndarray) -> None:
-    """F = I + dt·S₂ + ½dt²·S₄ (S_k: shift by k), applied to rows then columns; Q added block-wise."""
+    """:func:`_predict_one` of every track (x (n, 6), p (n, 6, 6), dt (n,), spatial (1 or n, 2, 2))."""
     fp = np.empty((6, 6))
     shared = spatial.shape[0] == 1
     for k in range(x.shape[0]):
-        a = dt[k]
-        b = 0.5 * a * a
-        for j in range(2):
-            x_out[k, j] = x[k, j] + a * x[k, j + 2] + b * x[k, j + 4]
-            x_out[k, j + 2] = x[k, j + 2] + a * x[k, j + 4]
-            x_out[k, j + 4] = x[k, j + 4]
-        for c in range(6):
-            for j in range(2):
-                fp[j, c] = p[k, j, c] + a * p[k, j + 2, c] + b * p[k, j + 4, c]
-                fp[j + 2, c] = p[k, j + 2, c] + a * p[k, j + 4, c]
-                fp[j + 4, c] = p[k, j + 4, c]
-        for r in range(6):
-            for j in range(2):
-                p_out[k, r, j] = fp[r, j] + a * fp[r, j + 2] + b * fp[r, j + 4]
-                p_out[k, r, j + 2] = fp[r, j + 2] + a * fp[r, j + 4]
-                p_out[k, r, j + 4] = fp[r, j + 4]
-        s = spatial[0] if shared else spatial[k]
-        d2 = a * a
-        d3 = d2 * a
-        d4 = d3 * a
-        d5 = d4 * a
-        coef = ((0, 0, d5 / 20.0), (0, 2, d4 / 8.0), (0, 4, d3 / 6.0), (2, 2, d3 / 3.0), (2, 4, d2 / 2.0),
-                (4, 4, a))
-        for r, c, v in coef:
-            for i in range(2):
-                for j in range(2):
-                    q = v * s[i, j]
-                    p_out[k, r + i, c + j] += q
-                    if r != c:
-                        p_out[k, c + i, r + j] += q
+        _predict_one(x[k], p[k], dt[k], spatial[0] if shared else spatial[k], fp, x_out[k], p_out[k])
 
 
 def update_scalar(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.ndarray
@@ -169,8 +178,18 @@ def _selected_rows(h: np.ndarray) -> np.ndarray | None:
     ``H_POSITION_VELOCITY``, I: every measurement of the project but the scalar ones), else None."""
     if h.shape[0] != 1:
         return None
+    key = h.tobytes()
+    if key in _SELECTIONS:
+        return _SELECTIONS[key]
     rows = np.argmax(h[0], axis=1)
-    return rows if np.array_equal(h[0], np.eye(STATE_DIM)[rows]) else None
+    found = rows if np.array_equal(h[0], np.eye(STATE_DIM)[rows]) else None
+    if len(_SELECTIONS) < 64:  # the few shared H of the project (arbitrary scalar rows are not kept)
+        _SELECTIONS[key] = found
+    return found
+
+
+_SELECTIONS: dict[bytes, np.ndarray | None] = {}
+""":func:`_selected_rows` of the shared H already seen, by their bytes (m follows from the length)."""
 
 
 @numba.njit(cache=True, inline="always")
@@ -202,10 +221,11 @@ def _gain(s: np.ndarray, ph: np.ndarray, chol: np.ndarray, gain: np.ndarray) -> 
 
 
 @numba.njit(cache=True, inline="always")
-def _joseph(p: np.ndarray, ikh: np.ndarray, gain: np.ndarray, r: np.ndarray, tmp: np.ndarray, p_out: np.ndarray
-            ) -> None:
+def _joseph(p: np.ndarray, ikh: np.ndarray, gain: np.ndarray, r: np.ndarray, tmp: np.ndarray, rk: np.ndarray,
+            p_out: np.ndarray) -> None:
     """P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ of one track (Joseph form, symmetric by construction): p (6, 6), ikh = I − KH
-    (6, 6), gain K (6, m), r (m, m); ``tmp`` (6, 6) scratch; writes ``p_out`` (6, 6)."""
+    (6, 6), gain K (6, m), r (m, m); ``tmp`` (6, 6) and ``rk`` (6, m) scratch (rk[j, a] = (R Kᵀ)[a, j], computed once
+    per column of K, not per entry of P⁺); writes ``p_out`` (6, 6)."""
     m = gain.shape[1]
     for i in range(6):
         for j in range(6):
@@ -213,16 +233,19 @@ def _joseph(p: np.ndarray, ikh: np.ndarray, gain: np.ndarray, r: np.ndarray, tmp
             for c in range(6):
                 acc += ikh[i, c] * p[c, j]
             tmp[i, j] = acc
+    for j in range(6):
+        for a in range(m):
+            g = 0.0
+            for b in range(m):
+                g += r[a, b] * gain[j, b]
+            rk[j, a] = g
     for i in range(6):
         for j in range(i, 6):
             acc = 0.0
             for c in range(6):
                 acc += tmp[i, c] * ikh[j, c]
             for a in range(m):
-                g = 0.0
-                for b in range(m):
-                    g += r[a, b] * gain[j, b]
-                acc += gain[i, a] * g
+                acc += gain[i, a] * rk[j, a]
             p_out[i, j] = acc
             p_out[j, i] = acc
 
@@ -237,6 +260,7 @@ def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r
     gain = np.empty((6, m))
     ikh = np.empty((6, 6))
     tmp = np.empty((6, 6))
+    rk = np.empty((6, m))
     shared = h.shape[0] == 1
     for k in range(x.shape[0]):
         hk = h[0] if shared else h[k]
@@ -267,7 +291,35 @@ def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r
                 for a in range(m):
                     acc -= gain[i, a] * hk[a, j]
                 ikh[i, j] = acc
-        _joseph(p[k], ikh, gain, r[k], tmp, p_out[k])
+        _joseph(p[k], ikh, gain, r[k], tmp, rk, p_out[k])
+
+
+@numba.njit(cache=True, inline="always")
+def _update_selection_one(x: np.ndarray, p: np.ndarray, z: np.ndarray, rows: np.ndarray, r: np.ndarray,
+                          ph: np.ndarray, s: np.ndarray, chol: np.ndarray, gain: np.ndarray, ikh: np.ndarray,
+                          tmp: np.ndarray, rk: np.ndarray, x_out: np.ndarray, p_out: np.ndarray) -> None:
+    """One track of :func:`_update_selection_kernel`: x (6,), p (6, 6), z (m,), r (m, m) into x_out, p_out; ph (6, m),
+    s, chol (m, m), gain, rk (6, m), ikh, tmp (6, 6) scratch."""
+    m = z.shape[0]
+    for a in range(m):  # S = H P Hᵀ + R = P[rows, rows] + R (lower triangle), P Hᵀ = P[:, rows]
+        for b in range(a + 1):
+            s[a, b] = r[a, b] + p[rows[a], rows[b]]
+    for i in range(6):
+        for a in range(m):
+            ph[i, a] = 0.0 + p[i, rows[a]]
+    _gain(s, ph, chol, gain)
+    for i in range(6):
+        x_out[i] = x[i]
+    for a in range(m):
+        innov = z[a] - x[rows[a]]
+        for i in range(6):
+            x_out[i] += gain[i, a] * innov
+    for i in range(6):
+        for j in range(6):
+            ikh[i, j] = 1.0 if i == j else 0.0
+        for a in range(m):
+            ikh[i, rows[a]] -= gain[i, a]
+    _joseph(p, ikh, gain, r, tmp, rk, p_out)
 
 
 @numba.njit(cache=True)
@@ -283,26 +335,53 @@ def _update_selection_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, rows: 
     gain = np.empty((6, m))
     ikh = np.empty((6, 6))
     tmp = np.empty((6, 6))
+    rk = np.empty((6, m))
     for k in range(x.shape[0]):
-        for a in range(m):  # S = H P Hᵀ + R = P[rows, rows] + R (lower triangle), P Hᵀ = P[:, rows]
-            for b in range(a + 1):
-                s[a, b] = r[k, a, b] + p[k, rows[a], rows[b]]
-        for i in range(6):
-            for a in range(m):
-                ph[i, a] = 0.0 + p[k, i, rows[a]]
-        _gain(s, ph, chol, gain)
-        for i in range(6):
-            x_out[k, i] = x[k, i]
-        for a in range(m):
-            innov = z[k, a] - x[k, rows[a]]
-            for i in range(6):
-                x_out[k, i] += gain[i, a] * innov
-        for i in range(6):
-            for j in range(6):
-                ikh[i, j] = 1.0 if i == j else 0.0
-            for a in range(m):
-                ikh[i, rows[a]] -= gain[i, a]
-        _joseph(p[k], ikh, gain, r[k], tmp, p_out[k])
+        _update_selection_one(x[k], p[k], z[k], rows, r[k], ph, s, chol, gain, ikh, tmp, rk, x_out[k], p_out[k])
+
+
+@numba.njit(cache=True)
+def _predict_update_kernel(x: np.ndarray, p: np.ndarray, dt: np.ndarray, spatial: np.ndarray, z: np.ndarray,
+                           rows: np.ndarray, r: np.ndarray, x_out: np.ndarray, p_out: np.ndarray) -> None:
+    """:func:`_predict_kernel` then :func:`_update_selection_kernel`, track by track (the same operations, so the
+    same result to the bit, without the intermediate arrays)."""
+    m = z.shape[1]
+    fp = np.empty((6, 6))
+    xp = np.empty(6)
+    pp = np.empty((6, 6))
+    ph = np.empty((6, m))
+    s = np.empty((m, m))
+    chol = np.empty((m, m))
+    gain = np.empty((6, m))
+    ikh = np.empty((6, 6))
+    tmp = np.empty((6, 6))
+    rk = np.empty((6, m))
+    shared = spatial.shape[0] == 1
+    for k in range(x.shape[0]):
+        _predict_one(x[k], p[k], dt[k], spatial[0] if shared else spatial[k], fp, xp, pp)
+        _update_selection_one(xp, pp, z[k], rows, r[k], ph, s, chol, gain, ikh, tmp, rk, x_out[k], p_out[k])
+
+
+def predict_update(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float | np.ndarray, z: np.ndarray,
+                   h: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`update` of the tracks :func:`predict` gives (x (n, 6), p (n, 6, 6) ``dt_s`` (n,) later under
+    ``jerk_psd``) with z (n, m), H (m, 6), R (n, m, m): one compiled pass when H is rows of the identity (the
+    result is that of the two calls to the bit), else the two calls."""
+    x = np.ascontiguousarray(x, np.float64)
+    z = np.ascontiguousarray(z, np.float64).reshape(x.shape[0], -1)
+    m = z.shape[1]
+    hh = np.asarray(h, np.float64).reshape(-1, m, STATE_DIM)
+    rows = _selected_rows(hh)
+    if rows is None:
+        xp, pp = predict(x, p, dt_s, jerk_psd)
+        return update(xp, pp, z, h, r)
+    p = np.ascontiguousarray(p, np.float64)
+    dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt_s, np.float64), (x.shape[0],)))
+    r = np.ascontiguousarray(np.broadcast_to(np.asarray(r, np.float64), (x.shape[0], m, m)))
+    x_out = np.empty_like(x)
+    p_out = np.empty_like(p)
+    _predict_update_kernel(x, p, dt, _spatial(jerk_psd), z, rows, r, x_out, p_out)
+    return x_out, p_out
 
 
 def initial(z_pos: np.ndarray, r_pos: np.ndarray, vel: np.ndarray | None, r_vel: np.ndarray | None,
