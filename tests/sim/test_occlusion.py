@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from isac_cosim.config import load_config
+from isac_cosim.sim.perception import occlusion
 from isac_cosim.sim.perception.occlusion import visible_fractions
 from isac_cosim.sim.perception.onboard import OnboardSensors
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
@@ -134,6 +135,25 @@ def test_the_sweep_equals_the_plain_reference_on_random_traffic(seed, fov):
     np.testing.assert_allclose(range_m, np.hypot(np.maximum(np.abs(lx) - length / 2, 0),
                                                  np.maximum(np.abs(ly) - width / 2, 0)), atol=1e-9)
 
+
+
+def test_a_disk_beside_the_wedge_holds_a_rectangle_whose_bearings_miss_it():
+    """The sweep's cheap skip (``_disk_misses_wedge``) is exact: wherever it holds, the four-corner interval of
+    ``_rect_view`` either crosses ±π or lies wholly on one side of the wedge; and it does hold for most rectangles
+    beside a narrow sector."""
+    rng = np.random.default_rng(3)
+    held = 0
+    for half in (math.radians(10.0), math.radians(50.0)):
+        for _ in range(20000):
+            tx, ty = rng.uniform(-40, 160), rng.uniform(-60, 60)
+            th = rng.uniform(-np.pi, np.pi)
+            hl, hw = rng.uniform(1.5, 9.0), rng.uniform(0.8, 1.3)
+            if not occlusion._disk_misses_wedge(tx, ty, math.hypot(hl, hw), math.cos(half), math.sin(half)):
+                continue
+            held += 1
+            lo, hi, _, ok = occlusion._rect_view(0.0, 0.0, 1.0, 0.0, tx, ty, math.cos(th), math.sin(th), hl, hw)
+            assert not ok or lo >= half or hi <= -half
+    assert held > 10000
 
 def fake_scene(vehicles, cfg_overrides=()):
     cfg = load_config(None, list(cfg_overrides)).perception

@@ -12,7 +12,8 @@ threshold (``perception.visible_fraction``).
 :func:`visible_fractions` sorts each CAV's neighbours by range and sweeps them nearest first, keeping the union of
 the bearings covered so far as sorted disjoint intervals (numba; O(k log k + k·u) per CAV for k neighbours and u
 covering intervals, no Python loop per pair). Rectangles behind the viewpoint (bearing interval crossing ±π) are
-never in the field of view and do not occlude what is. ``tests/sim/test_occlusion.py`` holds the plain reference
+never in the field of view and do not occlude what is. A rectangle whose bounding disk lies wholly beside the field of view at its
+range (``_disk_misses_wedge``) is skipped before its four arctangents: it is neither seen nor hides anything seen. ``tests/sim/test_occlusion.py`` holds the plain reference
 (dense bearing sampling) it is checked against.
 """
 
@@ -114,6 +115,28 @@ def _fov_at(rng: float, fov_long: float, range_long: float, fov_short: float, ra
     return -1.0
 
 
+@numba.njit(cache=True, inline="always")
+def _disk_misses_wedge(fx: float, fy: float, radius: float, cos_half: float, sin_half: float) -> bool:
+    """Whether the disk of ``radius`` about (fx, fy) (viewer frame: x along the heading) misses, by more than a
+    rounding margin, both the wedge |θ| ≤ φ (φ < π/2, given by cos φ, sin φ) and the ray straight behind the
+    viewpoint (the ±π cut of the bearings). A rectangle inside such a disk has all its corner bearings on one side of
+    the wedge, so it is neither seen nor hides anything seen (the cheap test before the four arctangents of
+    :func:`_rect_view`)."""
+    reach = radius + 1e-6 * (1.0 + abs(fx) + abs(fy) + radius)
+    q = abs(fy)
+    if fx >= 0.0:
+        if fx * fx + q * q <= reach * reach:
+            return False
+    elif q <= reach:
+        return False
+    across = q * cos_half - fx * sin_half  # > 0: outside the wedge, beyond its boundary ray on the side of fy
+    if across <= 0.0:
+        return False
+    if fx * cos_half + q * sin_half >= 0.0:
+        return across > reach
+    return fx * fx + q * q > reach * reach
+
+
 @numba.njit(cache=True)
 def _sweep(offsets: np.ndarray, neighbours: np.ndarray, view_xy: np.ndarray, view_heading: np.ndarray,
            xy: np.ndarray, heading: np.ndarray, half_len: np.ndarray, half_wid: np.ndarray, fov_long: float,
@@ -132,6 +155,14 @@ def _sweep(offsets: np.ndarray, neighbours: np.ndarray, view_xy: np.ndarray, vie
     ends = np.empty(most + 1)
     out_s = np.empty(most + 1)
     out_e = np.empty(most + 1)
+    cos_h = np.empty(heading.size)  # each vehicle's heading once, not once per viewer
+    sin_h = np.empty(heading.size)
+    radius = np.empty(heading.size)  # of the disk about each rectangle
+    for j in range(heading.size):
+        cos_h[j] = math.cos(heading[j])
+        sin_h[j] = math.sin(heading[j])
+        radius[j] = math.hypot(half_len[j], half_wid[j])
+    trig_of, cos_fov, sin_fov = math.nan, 1.0, 0.0  # cos, sin of the last half-angle met
     for i in range(offsets.size - 1):
         a, b = offsets[i], offsets[i + 1]
         k = b - a
@@ -141,19 +172,26 @@ def _sweep(offsets: np.ndarray, neighbours: np.ndarray, view_xy: np.ndarray, vie
         n_rel = 0
         for m in range(k):
             j = neighbours[a + m]
-            if behind_unseen:  # a rectangle wholly behind the viewpoint's lateral line: no bearings within ±90°
-                fx = ch * (xy[j, 0] - view_xy[i, 0]) + sh * (xy[j, 1] - view_xy[i, 1])
-                if fx < -(half_len[j] + half_wid[j]):
-                    out_range[a + m] = _rect_range(view_xy[i, 0], view_xy[i, 1], xy[j, 0], xy[j, 1],
-                                                   math.cos(heading[j]), math.sin(heading[j]), half_len[j],
-                                                   half_wid[j])
-                    out_fraction[a + m] = 0.0
+            out_fraction[a + m] = 0.0
+            if behind_unseen:
+                dx = xy[j, 0] - view_xy[i, 0]
+                dy = xy[j, 1] - view_xy[i, 1]
+                fx = ch * dx + sh * dy
+                if fx < -(half_len[j] + half_wid[j]):  # wholly behind the viewpoint's lateral line: no bearings
+                    out_range[a + m] = _rect_range(view_xy[i, 0], view_xy[i, 1], xy[j, 0], xy[j, 1], cos_h[j],
+                                                   sin_h[j], half_len[j], half_wid[j])  # within ±90°
+                    continue
+                r_m = _rect_range(view_xy[i, 0], view_xy[i, 1], xy[j, 0], xy[j, 1], cos_h[j], sin_h[j], half_len[j],
+                                  half_wid[j])
+                fov = _fov_at(r_m, fov_long, range_long, fov_short, range_short)
+                if fov != trig_of:
+                    trig_of, cos_fov, sin_fov = fov, math.cos(fov), math.sin(fov)
+                if fov <= 0.0 or _disk_misses_wedge(fx, ch * dy - sh * dx, radius[j], cos_fov, sin_fov):
+                    out_range[a + m] = r_m  # beyond the sectors, or wholly beside the field of view at its range
                     continue
             lo[m], hi[m], rng[m], ok[m] = _rect_view(view_xy[i, 0], view_xy[i, 1], ch, sh, xy[j, 0], xy[j, 1],
-                                                     math.cos(heading[j]), math.sin(heading[j]), half_len[j],
-                                                     half_wid[j])
+                                                     cos_h[j], sin_h[j], half_len[j], half_wid[j])
             out_range[a + m] = rng[m]
-            out_fraction[a + m] = 0.0
             # only a rectangle whose bearings meet the field of view at its range can be seen or hide anything
             # seen (the field of view narrows with range; whatever it hides is farther)
             fov = _fov_at(rng[m], fov_long, range_long, fov_short, range_short)
