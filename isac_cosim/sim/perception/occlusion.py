@@ -12,9 +12,10 @@ threshold (``perception.visible_fraction``).
 :func:`visible_fractions` sorts each CAV's neighbours by range and sweeps them nearest first, keeping the union of
 the bearings covered so far as sorted disjoint intervals (numba; O(k log k + k·u) per CAV for k neighbours and u
 covering intervals, no Python loop per pair). Rectangles behind the viewpoint (bearing interval crossing ±π) are
-never in the field of view and do not occlude what is. A rectangle whose bounding disk lies wholly beside the field of view at its
-range (``_disk_misses_wedge``) is skipped before its four arctangents: it is neither seen nor hides anything seen. ``tests/sim/test_occlusion.py`` holds the plain reference
-(dense bearing sampling) it is checked against.
+never in the field of view and do not occlude what is. A rectangle whose bounding disk lies wholly beside the field
+of view at its range (``_disk_misses_wedge``) is skipped before its four arctangents: it is neither seen nor hides
+anything seen. ``tests/sim/test_occlusion.py`` holds the plain reference (dense bearing sampling) it is checked
+against.
 """
 
 from __future__ import annotations
