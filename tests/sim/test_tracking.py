@@ -274,3 +274,24 @@ def test_fused_prediction_and_update_equal_the_two_calls_to_the_bit(h):
         two = tracking.update(*tracking.predict(x, p, dt, psd), z, h, r)
         np.testing.assert_array_equal(fused[0], two[0])
         np.testing.assert_array_equal(fused[1], two[1])
+
+
+def test_the_in_place_update_of_store_rows_equals_the_fused_call_to_the_bit():
+    rng = np.random.default_rng(23)
+    x, p = _random_tracks(rng, 30)
+    rows = np.array([7, 3, -1, 12, 0, -1, 29])
+    item = rows >= 0
+    dt = rng.uniform(0, 1, rows.size)
+    z = rng.normal(size=(rows.size, 4))
+    b = rng.normal(size=(rows.size, 4, 4))
+    r = b @ b.transpose(0, 2, 1) + 0.5 * np.eye(4)
+    psd = tracking.road_psd(rng.uniform(-np.pi, np.pi, rows.size), 2.0, 0.05)
+    want = tracking.predict_update(x[rows[item]], p[rows[item]], dt[item], psd[item], z[item],
+                                   tracking.H_POSITION_VELOCITY, r[item])
+    xs, ps = x.copy(), p.copy()
+    tracking.predict_update_rows(rows, dt, xs, ps, psd, z, tracking.H_POSITION_VELOCITY, r)
+    np.testing.assert_array_equal(xs[rows[item]], want[0])
+    np.testing.assert_array_equal(ps[rows[item]], want[1])
+    untouched = np.setdiff1d(np.arange(30), rows)
+    np.testing.assert_array_equal(xs[untouched], x[untouched])
+    assert tracking.is_selection(np.eye(6)[[0, 1]]) and not tracking.is_selection(np.ones((2, 6)))

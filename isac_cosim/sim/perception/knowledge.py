@@ -63,29 +63,30 @@ class Knowledge(GrowableColumns):
         rows, used = self.pairs.ensure(PairIndex.key(cav_index, target_index))
         self.ensure(used - 1)
         known = self._last_update(rows) >= time_s - self.timeout_s
-        x = np.empty((rows.size, 6))
-        p = np.empty((rows.size, 6, 6))
         n_known = int(np.count_nonzero(known))
-        if n_known == rows.size:
-            x, p = tracking.predict_update(self.x[rows], self.p[rows], time_s - self.t_state[rows], self.psd(rows), z,
-                                           h, r)
-        elif n_known:
-            k = rows[known]
-            x[known], p[known] = tracking.predict_update(self.x[k], self.p[k], time_s - self.t_state[k], self.psd(k),
-                                                         z[known], h, r[known])
-        new = ~known
-        if n_known < rows.size:
-            if h.shape[0] == 6:
-                x[new], p[new] = z[new], r[new]
+        if n_known:  # predicted and updated in place in the store
+            upd = rows if n_known == rows.size else np.where(known, rows, -1)
+            dt = time_s - self.t_state[rows]
+            if tracking.is_selection(h):
+                tracking.predict_update_rows(upd, dt, self.x, self.p, self.psd(rows), z, h, r)
             else:
-                x[new], p[new] = tracking.initial(z[new, :2], r[new, :2, :2], z[new, 2:4], r[new, 2:4, 2:4],
-                                                  0.0, INIT_ACCEL_VAR_M2PS4)
+                k = rows[known]
+                self.x[k], self.p[k] = tracking.predict_update(self.x[k], self.p[k], dt[known], self.psd(k),
+                                                               z[known], h, r[known])
+        if n_known < rows.size:
+            new = ~known
+            fresh_rows = rows[new]
+            if h.shape[0] == 6:
+                self.x[fresh_rows], self.p[fresh_rows] = z[new], r[new]
+            else:
+                self.x[fresh_rows], self.p[fresh_rows] = tracking.initial(z[new, :2], r[new, :2, :2], z[new, 2:4],
+                                                                          r[new, 2:4, 2:4], 0.0, INIT_ACCEL_VAR_M2PS4)
             for b in SOURCE_BITS:
-                getattr(self, f"t_source{b}")[rows[new]] = -np.inf
-        self.x[rows], self.p[rows], self.t_state[rows] = x, p, time_s
+                getattr(self, f"t_source{b}")[fresh_rows] = -np.inf
+        self.t_state[rows] = time_s
         self.length[rows], self.width[rows] = length_m, width_m
         if self.road_map is not None:
-            self.road[rows] = self.road_map.heading_at(x[:, :2])
+            self.road[rows] = self.road_map.heading_at(self.x[rows, :2])
         getattr(self, f"t_source{source}")[rows] = time_s
 
     def drop_stale(self, time_s: float) -> int:

@@ -173,6 +173,12 @@ def update(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r: np.nda
     return x_out, p_out
 
 
+def is_selection(h: np.ndarray) -> bool:
+    """Whether a shared H (m, 6) is rows of the identity (what :func:`predict_update_rows` takes)."""
+    h = np.asarray(h, np.float64)
+    return _selected_rows(h.reshape(1, -1, STATE_DIM)) is not None
+
+
 def _selected_rows(h: np.ndarray) -> np.ndarray | None:
     """The state components (m,) that a shared H (1, m, 6) selects when it is rows of the identity (``H_POSITION``,
     ``H_POSITION_VELOCITY``, I: every measurement of the project but the scalar ones), else None."""
@@ -360,6 +366,48 @@ def _predict_update_kernel(x: np.ndarray, p: np.ndarray, dt: np.ndarray, spatial
     for k in range(x.shape[0]):
         _predict_one(x[k], p[k], dt[k], spatial[0] if shared else spatial[k], fp, xp, pp)
         _update_selection_one(xp, pp, z[k], rows, r[k], ph, s, chol, gain, ikh, tmp, rk, x_out[k], p_out[k])
+
+
+@numba.njit(cache=True)
+def _predict_update_rows_kernel(rows: np.ndarray, dt: np.ndarray, x: np.ndarray, p: np.ndarray,
+                                spatial: np.ndarray, z: np.ndarray, sel: np.ndarray, r: np.ndarray) -> None:
+    """:func:`_predict_update_kernel` in place on the store rows ``rows`` (n,) of x (N, 6), p (N, 6, 6), item i
+    (dt[i], spatial[i] or spatial[0], z[i], r[i]) updating row rows[i]; items with rows[i] < 0 are skipped."""
+    m = z.shape[1]
+    fp = np.empty((6, 6))
+    xp = np.empty(6)
+    pp = np.empty((6, 6))
+    ph = np.empty((6, m))
+    s = np.empty((m, m))
+    chol = np.empty((m, m))
+    gain = np.empty((6, m))
+    ikh = np.empty((6, 6))
+    tmp = np.empty((6, 6))
+    rk = np.empty((6, m))
+    shared = spatial.shape[0] == 1
+    for i in range(rows.size):
+        k = rows[i]
+        if k < 0:
+            continue
+        _predict_one(x[k], p[k], dt[i], spatial[0] if shared else spatial[i], fp, xp, pp)
+        _update_selection_one(xp, pp, z[i], sel, r[i], ph, s, chol, gain, ikh, tmp, rk, x[k], p[k])
+
+
+def predict_update_rows(rows: np.ndarray, dt_s: np.ndarray, x: np.ndarray, p: np.ndarray,
+                        jerk_psd: float | np.ndarray, z: np.ndarray, h: np.ndarray, r: np.ndarray) -> None:
+    """:func:`predict_update` in place on a track store: for each item i with rows[i] ≥ 0, the track x[rows[i]]
+    (x (N, 6), p (N, 6, 6), C-contiguous float64) is predicted ``dt_s[i]`` ahead under ``jerk_psd`` (scalar or (n, 2,
+    2), per item) and updated with z[i] (n, m), R r[i] (n, m, m), H (m, 6) rows of the identity. Rows must be unique
+    (each track is read before it is written). The same operations as :func:`predict_update`, so the same result
+    to the bit, without gathering and scattering the tracks."""
+    z = np.ascontiguousarray(z, np.float64).reshape(len(rows), -1)
+    m = z.shape[1]
+    sel = _selected_rows(np.asarray(h, np.float64).reshape(-1, m, STATE_DIM))
+    if sel is None:
+        raise ValueError("predict_update_rows needs H = rows of the identity")
+    r = np.ascontiguousarray(np.broadcast_to(np.asarray(r, np.float64), (len(rows), m, m)))
+    dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt_s, np.float64), (len(rows),)))
+    _predict_update_rows_kernel(np.ascontiguousarray(rows, np.int64), dt, x, p, _spatial(jerk_psd), z, sel, r)
 
 
 def predict_update(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float | np.ndarray, z: np.ndarray,
