@@ -53,7 +53,7 @@ class GrowableColumns:
 
     def ensure(self, index: np.ndarray | int) -> None:
         """Grow (doubling) so that every row in ``index`` exists."""
-        top = int(np.max(index, initial=-1))
+        top = int(index) if isinstance(index, (int, np.integer)) else int(np.max(index, initial=-1))
         if top >= self.capacity:
             self._alloc(max(2 * self.capacity, top + 1))
 
@@ -108,18 +108,17 @@ class PairIndex:
     def ensure(self, keys: np.ndarray) -> tuple[np.ndarray, int]:
         """Rows of the keys, creating missing ones; returns (rows, number of rows in use)."""
         rows = self.find(keys)
-        missing = np.unique(keys[rows < 0])
-        if missing.size:
+        absent = rows < 0
+        if absent.any():
+            missing = np.unique(keys[absent])
             n_reuse = min(len(self.free), missing.size)
             new = np.array(self.free[len(self.free) - n_reuse:][::-1] + list(range(self.size, self.size + missing.size
                                                                                      - n_reuse)), np.int64)
             del self.free[len(self.free) - n_reuse:]
             self.size += missing.size - n_reuse
-            keys_all = np.concatenate([self.keys, missing])
-            rows_all = np.concatenate([self.rows, new])
-            order = np.argsort(keys_all, kind="stable")
-            self.keys, self.rows = keys_all[order], rows_all[order]
-            rows = self.find(keys)
+            at = np.searchsorted(self.keys, missing)  # both sorted, unique: the merged order
+            self.keys, self.rows = np.insert(self.keys, at, missing), np.insert(self.rows, at, new)
+            rows[absent] = new[np.searchsorted(missing, keys[absent])]
         return rows, self.size
 
     def drop(self, gone: np.ndarray) -> np.ndarray:

@@ -113,16 +113,26 @@ class NetworkTracks(GrowableColumns):
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(fresh (n,) bool: updated within ``max_age_s``; states (n, 6) and covariances (n, 6, 6) predicted to
         ``time_s``, NaN where not fresh)."""
+        fresh, xf, pf = self.predict_fresh(index, time_s, max_age_s)
+        if xf.shape[0] == fresh.size:
+            return fresh, xf, pf
+        x = np.full((fresh.size, 6), np.nan)
+        p = np.full((fresh.size, 6, 6), np.nan)
+        x[fresh], p[fresh] = xf, pf
+        return fresh, x, p
+
+    def predict_fresh(self, index: np.ndarray, time_s: float, max_age_s: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`predict` of the fresh tracks only: (fresh (n,) bool, states (f, 6), covariances (f, 6, 6) of the f
+        fresh ones, in order)."""
         index = np.asarray(index, np.int64)
         self.ensure(index)
         age = time_s - self.t[index]
         fresh = age <= max_age_s
-        x = np.full((index.size, 6), np.nan)
-        p = np.full((index.size, 6, 6), np.nan)
-        if fresh.any():
-            f = index[fresh]
-            x[fresh], p[fresh] = tracking.predict(self.x[f], self.p[f], age[fresh], self.psd(f))
-        return fresh, x, p
+        if fresh.all():
+            return fresh, *tracking.predict(self.x[index], self.p[index], age, self.psd(index))
+        f = index[fresh]
+        return fresh, *tracking.predict(self.x[f], self.p[f], age[fresh], self.psd(f))
 
     def predict_position(self, index: np.ndarray, time_s: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(fresh (n,), xy (n, 2) predicted to ``time_s``, NaN where not fresh) without covariances (beam steering)."""

@@ -33,6 +33,10 @@ V2X_POSITION_STD_M = 0.01
 V2X_SPEED_STD_MPS = 0.01
 V2X_ACCEL_STD_MPS2 = 0.05
 """The broadcast acceleration is the sender's command u; its lagged realisation differs a little [m/s²]."""
+V2X_COVARIANCE = np.diag([V2X_POSITION_STD_M**2] * 2 + [V2X_SPEED_STD_MPS**2] * 2 + [V2X_ACCEL_STD_MPS2**2] * 2)
+"""(6, 6) covariance of a broadcast state at its sending time."""
+IDENTITY = np.eye(6)
+"""H of a full-state item (ISAC report, V2X broadcast)."""
 
 
 class Perception:
@@ -67,11 +71,12 @@ class Perception:
         """Deliver ISAC reports: CAV ``cav_index[i]`` receives the network's track of ``target_index[i]``, predicted to
         ``time_s`` with its covariance. Returns (n,) bool: the network had a fresh track (else the report is
         empty)."""
-        fresh, x, p = self.tracks.predict(target_index, time_s, max_age_s)
-        if fresh.any():
-            t = np.asarray(target_index)[fresh]
-            self.knowledge.fuse(np.asarray(cav_index)[fresh], t, time_s, x[fresh], np.eye(6), p[fresh], SOURCE_ISAC,
-                                self.tracks.length[t], self.tracks.width[t])
+        fresh, x, p = self.tracks.predict_fresh(target_index, time_s, max_age_s)
+        if x.shape[0]:
+            every = x.shape[0] == fresh.size
+            t = np.asarray(target_index) if every else np.asarray(target_index)[fresh]
+            self.knowledge.fuse(np.asarray(cav_index) if every else np.asarray(cav_index)[fresh], t, time_s, x,
+                                IDENTITY, p, SOURCE_ISAC, self.tracks.length[t], self.tracks.width[t])
         return fresh
 
     def receive_broadcasts(self, cav_index: np.ndarray, sender_index: np.ndarray, state: np.ndarray, sent_s: float,
@@ -80,12 +85,9 @@ class Perception:
         acceleration command), aged to ``time_s`` at constant acceleration."""
         if len(cav_index) == 0:
             return
-        r = np.zeros((len(cav_index), 6, 6))
-        r[:, 0, 0] = r[:, 1, 1] = V2X_POSITION_STD_M**2
-        r[:, 2, 2] = r[:, 3, 3] = V2X_SPEED_STD_MPS**2
-        r[:, 4, 4] = r[:, 5, 5] = V2X_ACCEL_STD_MPS2**2
+        r = np.broadcast_to(V2X_COVARIANCE, (len(cav_index), 6, 6))
         x, p = tracking.predict(state, r, np.full(len(cav_index), time_s - sent_s), self.cfg.track_jerk_psd)
-        self.knowledge.fuse(cav_index, sender_index, time_s, x, np.eye(6), p, SOURCE_V2X, length_m, width_m)
+        self.knowledge.fuse(cav_index, sender_index, time_s, x, IDENTITY, p, SOURCE_V2X, length_m, width_m)
 
     def knowledge_age_s(self, time_s: float, cav_index: np.ndarray, target_index: np.ndarray) -> np.ndarray:
         """Age of each CAV's information about each target (inf if none), shape (n,)."""

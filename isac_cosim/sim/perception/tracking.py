@@ -202,7 +202,8 @@ _SELECTIONS: dict[bytes, np.ndarray | None] = {}
 def _gain(s: np.ndarray, ph: np.ndarray, chol: np.ndarray, gain: np.ndarray) -> None:
     """The Kalman gain K = P Hᵀ S⁻¹ of one track: Cholesky S = L Lᵀ of the lower triangle of ``s`` (m, m) into
     ``chol``, then each row of K solves S kᵢ = (P Hᵀ)ᵢ (``ph`` (6, m); S symmetric) by forward and backward
-    substitution into ``gain`` (6, m)."""
+    substitution into ``gain`` (6, m; fastest with contiguous columns, as the kernels allocate it: the six
+    substitutions run interleaved, each entry's operations in the order of the plain row-by-row solve)."""
     m = s.shape[0]
     for a in range(m):
         for b in range(a + 1):
@@ -213,17 +214,21 @@ def _gain(s: np.ndarray, ph: np.ndarray, chol: np.ndarray, gain: np.ndarray) -> 
                 chol[a, a] = np.sqrt(acc)
             else:
                 chol[a, b] = acc / chol[b, b]
-    for i in range(6):
-        for a in range(m):
-            acc = ph[i, a]
-            for c in range(a):
-                acc -= chol[a, c] * gain[i, c]
-            gain[i, a] = acc / chol[a, a]
-        for a in range(m - 1, -1, -1):
-            acc = gain[i, a]
-            for c in range(a + 1, m):
-                acc -= chol[c, a] * gain[i, c]
-            gain[i, a] = acc / chol[a, a]
+    kt = gain.T  # the six rows side by side: each entry's operations in the same order, the rows interleaved
+    for a in range(m):
+        for i in range(6):
+            kt[a, i] = ph[i, a]
+        for c in range(a):
+            for i in range(6):
+                kt[a, i] -= chol[a, c] * kt[c, i]
+        for i in range(6):
+            kt[a, i] /= chol[a, a]
+    for a in range(m - 1, -1, -1):
+        for c in range(a + 1, m):
+            for i in range(6):
+                kt[a, i] -= chol[c, a] * kt[c, i]
+        for i in range(6):
+            kt[a, i] /= chol[a, a]
 
 
 @numba.njit(cache=True, inline="always")
@@ -263,7 +268,7 @@ def _update_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, h: np.ndarray, r
     ph = np.empty((6, m))
     s = np.empty((m, m))
     chol = np.empty((m, m))
-    gain = np.empty((6, m))
+    gain = np.empty((m, 6)).T  # (6, m), each column contiguous (_gain)
     ikh = np.empty((6, 6))
     tmp = np.empty((6, 6))
     rk = np.empty((6, m))
@@ -338,7 +343,7 @@ def _update_selection_kernel(x: np.ndarray, p: np.ndarray, z: np.ndarray, rows: 
     ph = np.empty((6, m))
     s = np.empty((m, m))
     chol = np.empty((m, m))
-    gain = np.empty((6, m))
+    gain = np.empty((m, 6)).T  # (6, m), each column contiguous (_gain)
     ikh = np.empty((6, 6))
     tmp = np.empty((6, 6))
     rk = np.empty((6, m))
@@ -358,7 +363,7 @@ def _predict_update_kernel(x: np.ndarray, p: np.ndarray, dt: np.ndarray, spatial
     ph = np.empty((6, m))
     s = np.empty((m, m))
     chol = np.empty((m, m))
-    gain = np.empty((6, m))
+    gain = np.empty((m, 6)).T  # (6, m), each column contiguous (_gain)
     ikh = np.empty((6, 6))
     tmp = np.empty((6, 6))
     rk = np.empty((6, m))
@@ -380,7 +385,7 @@ def _predict_update_rows_kernel(rows: np.ndarray, dt: np.ndarray, x: np.ndarray,
     ph = np.empty((6, m))
     s = np.empty((m, m))
     chol = np.empty((m, m))
-    gain = np.empty((6, m))
+    gain = np.empty((m, 6)).T  # (6, m), each column contiguous (_gain)
     ikh = np.empty((6, 6))
     tmp = np.empty((6, 6))
     rk = np.empty((6, m))
