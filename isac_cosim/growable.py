@@ -116,8 +116,15 @@ class PairIndex:
                                                                                      - n_reuse)), np.int64)
             del self.free[len(self.free) - n_reuse:]
             self.size += missing.size - n_reuse
-            at = np.searchsorted(self.keys, missing)  # both sorted, unique: the merged order
-            self.keys, self.rows = np.insert(self.keys, at, missing), np.insert(self.rows, at, new)
+            # both sorted and unique: new key i goes to position at[i] + i of the merged arrays
+            place = np.searchsorted(self.keys, missing) + np.arange(missing.size)
+            old = np.ones(self.keys.size + missing.size, bool)
+            old[place] = False
+            keys_all = np.empty(old.size, np.int64)
+            rows_all = np.empty(old.size, np.int64)
+            keys_all[place], rows_all[place] = missing, new
+            keys_all[old], rows_all[old] = self.keys, self.rows
+            self.keys, self.rows = keys_all, rows_all
             rows[absent] = new[np.searchsorted(missing, keys[absent])]
         return rows, self.size
 

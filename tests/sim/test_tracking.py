@@ -295,3 +295,15 @@ def test_the_in_place_update_of_store_rows_equals_the_fused_call_to_the_bit():
     untouched = np.setdiff1d(np.arange(30), rows)
     np.testing.assert_array_equal(xs[untouched], x[untouched])
     assert tracking.is_selection(np.eye(6)[[0, 1]]) and not tracking.is_selection(np.ones((2, 6)))
+
+
+def test_the_road_density_equals_the_plain_numpy_expression_to_the_bit():
+    heading = np.random.default_rng(24).uniform(-np.pi, np.pi, 200)
+    c, s = np.cos(heading), np.sin(heading)
+    along, lateral = 2.0, 0.05
+    m = tracking.road_psd(heading, along, lateral)
+    np.testing.assert_array_equal(m[:, 0, 0], along * c * c + lateral * s * s)
+    np.testing.assert_array_equal(m[:, 1, 1], along * s * s + lateral * c * c)
+    np.testing.assert_array_equal(m[:, 0, 1], (along - lateral) * c * s)
+    np.testing.assert_array_equal(m[:, 1, 0], m[:, 0, 1])
+    assert tracking.road_psd(0.3, along, lateral).shape == (2, 2)

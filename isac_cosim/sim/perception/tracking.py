@@ -70,10 +70,20 @@ def road_psd(heading_rad: np.ndarray, along_psd: float, lateral_psd: float) -> n
     ``lateral_psd`` across it: q_a·h hᵀ + q_l·n nᵀ with h = (cos ψ, sin ψ), n = (−sin ψ, cos ψ)."""
     c, s = np.cos(heading_rad), np.sin(heading_rad)
     m = np.empty(np.shape(heading_rad) + (2, 2))
-    m[..., 0, 0] = along_psd * c * c + lateral_psd * s * s
-    m[..., 1, 1] = along_psd * s * s + lateral_psd * c * c
-    m[..., 0, 1] = m[..., 1, 0] = (along_psd - lateral_psd) * c * s
+    _road_psd_kernel(np.ravel(c), np.ravel(s), float(along_psd), float(lateral_psd), m.reshape(-1, 2, 2))
     return m
+
+
+@numba.njit(cache=True)
+def _road_psd_kernel(c: np.ndarray, s: np.ndarray, along: float, lateral: float, out: np.ndarray) -> None:
+    """The entries of :func:`road_psd` from cos ψ, sin ψ (n,) (NumPy's) into out (n, 2, 2), each with the plain
+    NumPy expression's operations in its order (the reference in ``tests/sim/test_tracking.py``)."""
+    for k in range(c.size):
+        out[k, 0, 0] = along * c[k] * c[k] + lateral * s[k] * s[k]
+        out[k, 1, 1] = along * s[k] * s[k] + lateral * c[k] * c[k]
+        v = (along - lateral) * c[k] * s[k]
+        out[k, 0, 1] = v
+        out[k, 1, 0] = v
 
 
 def predict(x: np.ndarray, p: np.ndarray, dt_s: np.ndarray, jerk_psd: float | np.ndarray
