@@ -73,41 +73,32 @@ class NetworkTracks(GrowableColumns):
         age = time_s - self.t[idx]
         fresh = age <= self.reset_s
         n_fresh = int(np.count_nonzero(fresh))
-        if n_fresh == idx.size:
-            x, p = tracking.predict_update(self.x[idx], self.p[idx], age, self.psd(idx), z, tracking.H_POSITION, r)
-        else:
-            x = np.empty((idx.size, 6))
-            p = np.empty((idx.size, 6, 6))
-        if 0 < n_fresh < idx.size:
-            old = idx[fresh]
-            x[fresh], p[fresh] = tracking.predict_update(self.x[old], self.p[old], age[fresh], self.psd(old),
-                                                         z[fresh], tracking.H_POSITION, r[fresh])
+        if n_fresh:  # predicted and updated in place in the store (the vehicles are unique)
+            tracking.predict_update_rows(idx if n_fresh == idx.size else np.where(fresh, idx, -1), age, self.x,
+                                         self.p, self.psd(idx), z, tracking.H_POSITION, r)
         if n_fresh < idx.size:
             new = idx[~fresh]
             prior = (INIT_SPEED_VAR_M2PS2 if self.road_map is None else
                      tracking.road_psd(self.road[new], INIT_SPEED_VAR_M2PS2, self.lateral_speed_var))
-            x[~fresh], p[~fresh] = tracking.initial(z[~fresh], r[~fresh], None, None, prior, INIT_ACCEL_VAR_M2PS4)
+            self.x[new], self.p[new] = tracking.initial(z[~fresh], r[~fresh], None, None, prior, INIT_ACCEL_VAR_M2PS4)
         if doppler:
-            x, p = self._radial_speeds(outcome, valid, x, p, rsu_pos_m)
-        self.x[idx], self.p[idx], self.t[idx] = x, p, time_s
+            det, veh = self._detections(outcome, valid)
+            if det.size:
+                _radial_speed_updates(self.x, self.p, idx[veh], rsu_pos_m[outcome.pair_rsu[det]],
+                                      self.antenna_height_m, outcome.vr_hat_mps[det], outcome.var_vr_m2ps2[det])
+        self.t[idx] = time_s
         self.length[idx], self.width[idx] = length_m[valid], width_m[valid]
         return valid
 
-    def _radial_speeds(self, outcome: RadioOutcome, valid: np.ndarray, x: np.ndarray, p: np.ndarray,
-                       rsu_pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Sequential scalar updates with each detecting RSU's radial speed, a vehicle's detections in RSU order
-        (:func:`_radial_speed_updates`)."""
+    @staticmethod
+    def _detections(outcome: RadioOutcome, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(det, veh): the detections with a radial speed of the vehicles with a valid fix, in the outcome's order,
+        and each one's position in ``valid``."""
         det = np.flatnonzero(outcome.detected & np.isfinite(outcome.vr_hat_mps))
         slot_of = np.full(outcome.est_valid.size, -1, np.int64)
         slot_of[valid] = np.arange(valid.size)
         det = det[slot_of[outcome.pair_veh[det]] >= 0]
-        if det.size == 0:
-            return x, p
-        veh = slot_of[outcome.pair_veh[det]]
-        x, p = x.copy(), p.copy()
-        _radial_speed_updates(x, p, veh, rsu_pos_m[outcome.pair_rsu[det]], self.antenna_height_m,
-                              outcome.vr_hat_mps[det], outcome.var_vr_m2ps2[det])
-        return x, p
+        return det, slot_of[outcome.pair_veh[det]]
 
     def predict(self, index: np.ndarray, time_s: float, max_age_s: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
