@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -83,37 +82,16 @@ class RoadMap:
             return np.zeros(xy.shape[0])
         raster = self._raster if self._raster is not None else self._build_raster(tree)
         if raster.size:
-            idx = np.empty(xy.shape[0], np.int64)
-            if not _raster_lookup(np.ascontiguousarray(xy), float(self._origin[0]), float(self._origin[1]),
-                                  self._cell_m, raster, idx):
-                return self.heading_rad[idx]
-            # some point outside the raster or not finite: NaN reads as 0, ±inf as the largest floats, outside
-            # points ask the tree
-            xy = np.nan_to_num(xy)
+            cell_f = np.floor((xy - self._origin) / self._cell_m)  # NaN stays NaN and fails every test below
+            if ((cell_f >= 0.0) & (cell_f < raster.shape)).all():  # the usual case: every point inside, finite
+                cell = cell_f.astype(np.int64)
+                return self.heading_rad[raster[cell[:, 0], cell[:, 1]]]
+            xy = np.nan_to_num(xy)  # NaN reads as 0, ±inf as the largest floats
             cell = np.floor((xy - self._origin) / self._cell_m).astype(np.int64)
             inside = (cell >= 0).all(axis=1) & (cell[:, 0] < raster.shape[0]) & (cell[:, 1] < raster.shape[1])
+            idx = np.empty(xy.shape[0], np.int64)
             idx[inside] = raster[cell[inside, 0], cell[inside, 1]]
             idx[~inside] = tree.query(xy[~inside])[1]
             return self.heading_rad[idx]
         _, idx = tree.query(np.nan_to_num(xy))
         return self.heading_rad[idx]
-
-
-@numba.njit(cache=True)
-def _raster_lookup(xy: np.ndarray, origin_x: float, origin_y: float, cell_m: float, raster: np.ndarray,
-                   out: np.ndarray) -> bool:
-    """out[i] = the raster's sample index of the cell of point xy[i] (n, 2) (cell ⌊(xy − origin) / cell_m⌋, the
-    same arithmetic as NumPy's), −1 outside the raster or where a coordinate is not finite; returns whether any point
-    was left at −1 (:meth:`RoadMap.heading_at` then takes the general path). Compiled: the few hundred points of a
-    slot cost less than the NumPy call overhead."""
-    missing = False
-    nx, ny = raster.shape
-    for i in range(xy.shape[0]):
-        fx = math.floor((xy[i, 0] - origin_x) / cell_m)
-        fy = math.floor((xy[i, 1] - origin_y) / cell_m)
-        if fx >= 0.0 and fy >= 0.0 and fx < nx and fy < ny:  # False for NaN
-            out[i] = raster[int(fx), int(fy)]
-        else:
-            out[i] = -1
-            missing = True
-    return missing

@@ -82,8 +82,8 @@ def test_an_empty_map_and_a_uniform_one():
 
 
 def _plain_heading_at(road, xy):
-    """The plain NumPy lookup the compiled raster read must equal: NaN as 0, the cell's sample inside the raster,
-    the tree outside."""
+    """The plain lookup the fast path (every point inside the raster) must equal: NaN as 0, the cell's sample inside
+    the raster, the tree outside."""
     xy = np.nan_to_num(np.asarray(xy, float))
     cell = np.floor((xy - road._origin) / road._cell_m).astype(np.int64)
     raster = road._raster
@@ -94,7 +94,7 @@ def _plain_heading_at(road, xy):
     return road.heading_rad[idx]
 
 
-def test_the_compiled_raster_read_equals_the_plain_lookup_inside_outside_and_for_nan(urban):
+def test_the_raster_read_equals_the_plain_lookup_inside_outside_and_for_nan(urban):
     net, road = urban
     rng = np.random.default_rng(5)
     xy, _ = _lane_points(net, rng, 500, internal=True)
