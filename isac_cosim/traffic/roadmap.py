@@ -80,16 +80,18 @@ class RoadMap:
         tree = self._tree
         if tree is None or xy.shape[0] == 0:
             return np.zeros(xy.shape[0])
-        xy = np.nan_to_num(xy)
         raster = self._raster if self._raster is not None else self._build_raster(tree)
         if raster.size:
+            cell_f = np.floor((xy - self._origin) / self._cell_m)  # NaN stays NaN and fails every test below
+            if ((cell_f >= 0.0) & (cell_f < raster.shape)).all():  # the usual case: every point inside, finite
+                cell = cell_f.astype(np.int64)
+                return self.heading_rad[raster[cell[:, 0], cell[:, 1]]]
+            xy = np.nan_to_num(xy)  # NaN reads as 0, ±inf as the largest floats
             cell = np.floor((xy - self._origin) / self._cell_m).astype(np.int64)
             inside = (cell >= 0).all(axis=1) & (cell[:, 0] < raster.shape[0]) & (cell[:, 1] < raster.shape[1])
-            if inside.all():
-                return self.heading_rad[raster[cell[:, 0], cell[:, 1]]]
             idx = np.empty(xy.shape[0], np.int64)
             idx[inside] = raster[cell[inside, 0], cell[inside, 1]]
             idx[~inside] = tree.query(xy[~inside])[1]
             return self.heading_rad[idx]
-        _, idx = tree.query(xy)
+        _, idx = tree.query(np.nan_to_num(xy))
         return self.heading_rad[idx]

@@ -257,3 +257,53 @@ def test_the_selection_kernel_equals_the_general_kernel_to_the_bit(h):
     np.testing.assert_array_equal(fast[1], general[1])
     ref = reference_update(x, p, z, h, r)
     np.testing.assert_allclose(fast[1], ref[1], rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("h", [tracking.H_POSITION, tracking.H_POSITION_VELOCITY, np.eye(6)],
+                         ids=["position", "position-velocity", "identity"])
+def test_fused_prediction_and_update_equal_the_two_calls_to_the_bit(h):
+    rng = np.random.default_rng(22)
+    n, m = 40, h.shape[0]
+    x, p = _random_tracks(rng, n)
+    dt = rng.uniform(0, 1, n)
+    z = rng.normal(size=(n, m))
+    b = rng.normal(size=(n, m, m))
+    r = b @ b.transpose(0, 2, 1) + 0.5 * np.eye(m)
+    for psd in (0.7, tracking.road_psd(rng.uniform(-np.pi, np.pi, n), 2.0, 0.05)):
+        fused = tracking.predict_update(x, p, dt, psd, z, h, r)
+        two = tracking.update(*tracking.predict(x, p, dt, psd), z, h, r)
+        np.testing.assert_array_equal(fused[0], two[0])
+        np.testing.assert_array_equal(fused[1], two[1])
+
+
+def test_the_in_place_update_of_store_rows_equals_the_fused_call_to_the_bit():
+    rng = np.random.default_rng(23)
+    x, p = _random_tracks(rng, 30)
+    rows = np.array([7, 3, -1, 12, 0, -1, 29])
+    item = rows >= 0
+    dt = rng.uniform(0, 1, rows.size)
+    z = rng.normal(size=(rows.size, 4))
+    b = rng.normal(size=(rows.size, 4, 4))
+    r = b @ b.transpose(0, 2, 1) + 0.5 * np.eye(4)
+    psd = tracking.road_psd(rng.uniform(-np.pi, np.pi, rows.size), 2.0, 0.05)
+    want = tracking.predict_update(x[rows[item]], p[rows[item]], dt[item], psd[item], z[item],
+                                   tracking.H_POSITION_VELOCITY, r[item])
+    xs, ps = x.copy(), p.copy()
+    tracking.predict_update_rows(rows, dt, xs, ps, psd, z, tracking.H_POSITION_VELOCITY, r)
+    np.testing.assert_array_equal(xs[rows[item]], want[0])
+    np.testing.assert_array_equal(ps[rows[item]], want[1])
+    untouched = np.setdiff1d(np.arange(30), rows)
+    np.testing.assert_array_equal(xs[untouched], x[untouched])
+    assert tracking.is_selection(np.eye(6)[[0, 1]]) and not tracking.is_selection(np.ones((2, 6)))
+
+
+def test_the_road_density_equals_the_plain_numpy_expression_to_the_bit():
+    heading = np.random.default_rng(24).uniform(-np.pi, np.pi, 200)
+    c, s = np.cos(heading), np.sin(heading)
+    along, lateral = 2.0, 0.05
+    m = tracking.road_psd(heading, along, lateral)
+    np.testing.assert_array_equal(m[:, 0, 0], along * c * c + lateral * s * s)
+    np.testing.assert_array_equal(m[:, 1, 1], along * s * s + lateral * c * c)
+    np.testing.assert_array_equal(m[:, 0, 1], (along - lateral) * c * s)
+    np.testing.assert_array_equal(m[:, 1, 0], m[:, 0, 1])
+    assert tracking.road_psd(0.3, along, lateral).shape == (2, 2)

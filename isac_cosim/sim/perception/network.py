@@ -70,54 +70,60 @@ class NetworkTracks(GrowableColumns):
         z, r = outcome.est_xy_m[valid], outcome.est_cov_xy_m2[valid]
         if self.road_map is not None:
             self.road[idx] = self.road_map.heading_at(z)
-        fresh = time_s - self.t[idx] <= self.reset_s
-        x = np.empty((idx.size, 6))
-        p = np.empty((idx.size, 6, 6))
-        if fresh.any():
-            old = idx[fresh]
-            xp, pp = tracking.predict(self.x[old], self.p[old], time_s - self.t[old], self.psd(old))
-            x[fresh], p[fresh] = tracking.update(xp, pp, z[fresh], tracking.H_POSITION, r[fresh])
-        if not fresh.all():
+        age = time_s - self.t[idx]
+        fresh = age <= self.reset_s
+        n_fresh = int(np.count_nonzero(fresh))
+        if n_fresh:  # predicted and updated in place in the store (the vehicles are unique)
+            tracking.predict_update_rows(idx if n_fresh == idx.size else np.where(fresh, idx, -1), age, self.x,
+                                         self.p, self.psd(idx), z, tracking.H_POSITION, r)
+        if n_fresh < idx.size:
             new = idx[~fresh]
             prior = (INIT_SPEED_VAR_M2PS2 if self.road_map is None else
                      tracking.road_psd(self.road[new], INIT_SPEED_VAR_M2PS2, self.lateral_speed_var))
-            x[~fresh], p[~fresh] = tracking.initial(z[~fresh], r[~fresh], None, None, prior, INIT_ACCEL_VAR_M2PS4)
+            self.x[new], self.p[new] = tracking.initial(z[~fresh], r[~fresh], None, None, prior, INIT_ACCEL_VAR_M2PS4)
         if doppler:
-            x, p = self._radial_speeds(outcome, valid, x, p, rsu_pos_m)
-        self.x[idx], self.p[idx], self.t[idx] = x, p, time_s
+            det, veh = self._detections(outcome, valid)
+            if det.size:
+                _radial_speed_updates(self.x, self.p, idx[veh], rsu_pos_m[outcome.pair_rsu[det]],
+                                      self.antenna_height_m, outcome.vr_hat_mps[det], outcome.var_vr_m2ps2[det])
+        self.t[idx] = time_s
         self.length[idx], self.width[idx] = length_m[valid], width_m[valid]
         return valid
 
-    def _radial_speeds(self, outcome: RadioOutcome, valid: np.ndarray, x: np.ndarray, p: np.ndarray,
-                       rsu_pos_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Sequential scalar updates with each detecting RSU's radial speed, a vehicle's detections in RSU order
-        (:func:`_radial_speed_updates`)."""
+    @staticmethod
+    def _detections(outcome: RadioOutcome, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(det, veh): the detections with a radial speed of the vehicles with a valid fix, in the outcome's order,
+        and each one's position in ``valid``."""
         det = np.flatnonzero(outcome.detected & np.isfinite(outcome.vr_hat_mps))
         slot_of = np.full(outcome.est_valid.size, -1, np.int64)
         slot_of[valid] = np.arange(valid.size)
         det = det[slot_of[outcome.pair_veh[det]] >= 0]
-        if det.size == 0:
-            return x, p
-        veh = slot_of[outcome.pair_veh[det]]
-        x, p = x.copy(), p.copy()
-        _radial_speed_updates(x, p, veh, rsu_pos_m[outcome.pair_rsu[det]], self.antenna_height_m,
-                              outcome.vr_hat_mps[det], outcome.var_vr_m2ps2[det])
-        return x, p
+        return det, slot_of[outcome.pair_veh[det]]
 
     def predict(self, index: np.ndarray, time_s: float, max_age_s: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(fresh (n,) bool: updated within ``max_age_s``; states (n, 6) and covariances (n, 6, 6) predicted to
         ``time_s``, NaN where not fresh)."""
+        fresh, xf, pf = self.predict_fresh(index, time_s, max_age_s)
+        if xf.shape[0] == fresh.size:
+            return fresh, xf, pf
+        x = np.full((fresh.size, 6), np.nan)
+        p = np.full((fresh.size, 6, 6), np.nan)
+        x[fresh], p[fresh] = xf, pf
+        return fresh, x, p
+
+    def predict_fresh(self, index: np.ndarray, time_s: float, max_age_s: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`predict` of the fresh tracks only: (fresh (n,) bool, states (f, 6), covariances (f, 6, 6) of the f
+        fresh ones, in order)."""
         index = np.asarray(index, np.int64)
         self.ensure(index)
         age = time_s - self.t[index]
         fresh = age <= max_age_s
-        x = np.full((index.size, 6), np.nan)
-        p = np.full((index.size, 6, 6), np.nan)
-        if fresh.any():
-            f = index[fresh]
-            x[fresh], p[fresh] = tracking.predict(self.x[f], self.p[f], age[fresh], self.psd(f))
-        return fresh, x, p
+        if fresh.all():
+            return fresh, *tracking.predict(self.x[index], self.p[index], age, self.psd(index))
+        f = index[fresh]
+        return fresh, *tracking.predict(self.x[f], self.p[f], age[fresh], self.psd(f))
 
     def predict_position(self, index: np.ndarray, time_s: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(fresh (n,), xy (n, 2) predicted to ``time_s``, NaN where not fresh) without covariances (beam steering)."""
