@@ -125,73 +125,75 @@ class Selection:
         cand_rows = lookup(hdv, rows)
         valid = cand_rows >= 0
         pc, pk = np.nonzero(valid)
-        target_index = vidx[cand_rows[pc, pk]]
+        cand_pair = cand_rows[pc, pk]
+        target_index = vidx[cand_pair]
         fresh, x, p = state.tracks.predict(target_index, snap.time_s, cfg.perception.max_age_s)
         net = KnownVehicles(pc, target_index, np.nan_to_num(x), np.nan_to_num(p), state.tracks.length[target_index],
                             state.tracks.width[target_index], np.zeros(pc.size, np.int8), np.zeros(pc.size))
         rel = relative_to(net, obs)
-        shape = (n_cav, c_slots)
-        tracked = np.zeros(shape, bool)
-        tracked[pc, pk] = fresh
-        track_x = np.full(shape + (6,), np.nan)
-        track_p = np.full(shape + (6, 6), np.nan)
-        track_x[pc, pk], track_p[pc, pk] = x, p
-        track_size = np.full(shape + (2,), np.nan)
-        track_size[pc, pk] = np.stack([net.length_m, net.width_m], axis=1)
-        field = {name: np.full(shape, np.nan) for name in ("gap", "lat", "speed", "lat_speed")}
-        for name, arr in (("gap", rel.gap_m), ("lat", rel.lane_offset_m), ("speed", rel.speed_mps),
-                          ("lat_speed", rel.lateral_speed_mps)):
-            field[name][pc, pk] = np.where(fresh, arr, np.nan)
-        own_gap, own_cand_speed = self._own_estimates(state, pc, pk, target_index, shape)
+        # Everything below is per (CAV, candidate) pair (P,), in the order of (pc, pk); the (n_cav, C) outputs are
+        # filled once, at each pair's place in the CAV's distance order (the cells without a pair keep their fill).
+        gap_net, lat_net = np.where(fresh, rel.gap_m, np.nan), np.where(fresh, rel.lane_offset_m, np.nan)
+        speed_net = np.where(fresh, rel.speed_mps, np.nan)
+        lat_speed_net = np.where(fresh, rel.lateral_speed_mps, np.nan)
+        own_gap, own_cand_speed = self._own_estimates(state, pc, target_index)
         mine = np.isfinite(own_gap)
-        gap_est = np.where(mine, own_gap, field["gap"])
-        speed_est = np.where(mine, own_cand_speed, field["speed"])
-        estimated = mine | tracked
-        distance = np.where(estimated, gap_est, np.where(valid, acq_gap, np.inf))
+        gap_est = np.where(mine, own_gap, gap_net)
+        speed_est = np.where(mine, own_cand_speed, speed_net)
+        estimated = mine | fresh
+        shape = (n_cav, c_slots)
+        distance = np.full(shape, np.inf)
+        distance[pc, pk] = np.where(estimated, gap_est, acq_gap[pc, pk])
+        order = np.argsort(distance, axis=1, kind="stable")
+        place = np.empty(shape, np.int64)
+        np.put_along_axis(place, order, np.arange(c_slots)[None, :], axis=1)
+        sk = place[pc, pk]
         own_speed = obs.speed_mps
-        ttc = np.where(estimated, safety.time_to_collision_s(np.nan_to_num(gap_est), own_speed[:, None],
+        ttc = np.where(estimated, safety.time_to_collision_s(np.nan_to_num(gap_est), own_speed[pc],
                                                              np.nan_to_num(speed_est)), np.inf)
         own_err = view_targets(leader, own_speed, cfg.perception.range_long_m, cfg)
-        bits = np.full(shape, np.nan)
+        bits = np.full(pc.size, np.nan)
         if state.spacing_voi:
             own = np.concatenate([own_speed[:, None], own_err], axis=1)
             rate = state.rate_rows[cav_rows]
             keys = PairIndex.key(vidx[cav_rows[pc]], target_index)
-            features = np.stack([field["gap"][pc, pk], field["lat"][pc, pk], field["speed"][pc, pk],
-                                 field["lat_speed"][pc, pk], np.log1p(rate[pc] / 1e6)], axis=1)
+            features = np.stack([gap_net, lat_net, speed_net, lat_speed_net, np.log1p(rate[pc] / 1e6)], axis=1)
             self.voi_short.observe(keys, own[pc], features, own_err[pc])
             if pc.size:
-                bits[pc, pk] = self._scores(self.voi_short, keys, state.slot_number)
-        selected = valid & (np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits)
-        age = np.full(shape, np.inf)
-        if pc.size:
-            age[pc, pk] = state.knowledge_age_s(snap.time_s, vidx[cav_rows[pc]], target_index)
-        order = np.argsort(distance, axis=1, kind="stable")
+                bits = self._scores(self.voi_short, keys, state.slot_number)
+        age = (state.knowledge_age_s(snap.time_s, vidx[cav_rows[pc]], target_index) if pc.size
+               else np.zeros(0))
 
-        def sort(a: np.ndarray) -> np.ndarray:
-            return np.take_along_axis(a, order.reshape(order.shape + (1,) * (a.ndim - 2)), axis=1)
+        def placed(values: np.ndarray, fill: float | bool | int, dtype: type = np.float64) -> np.ndarray:
+            out = np.full(shape + values.shape[1:], fill, dtype)
+            out[pc, sk] = values
+            return out
 
-        candidates = Candidates(sort(cand_rows), sort(distance), sort(valid & (distance >= 0)), sort(tracked),
-                                sort(field["lat"]), sort(field["speed"]), sort(field["lat_speed"]), sort(bits),
-                                sort(selected), sort(age), sort(ttc), sort(track_x), sort(track_p),
-                                sort(track_size))
+        candidates = Candidates(placed(cand_pair, -1, np.int64), np.take_along_axis(distance, order, axis=1),
+                                placed(distance[pc, pk] >= 0, False, bool), placed(fresh, False, bool),
+                                placed(lat_net, np.nan), placed(speed_net, np.nan), placed(lat_speed_net, np.nan),
+                                placed(bits, np.nan),
+                                placed(np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits, False, bool),
+                                placed(age, np.inf), placed(ttc, np.inf), placed(x, np.nan), placed(p, np.nan),
+                                placed(np.stack([net.length_m, net.width_m], axis=1), np.nan))
         bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, leader, own_err, state)
         return candidates, bc_rows, bc_voi
 
     @staticmethod
-    def _own_estimates(state: SelectionInputs, pc: np.ndarray, pk: np.ndarray, target_index: np.ndarray,
-                       shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        """(gap, speed) (n_cav, C) of each candidate from the CAV's own live track of it (NaN where it has none)."""
-        gap = np.full(shape, np.nan)
-        speed = np.full(shape, np.nan)
+    def _own_estimates(state: SelectionInputs, pc: np.ndarray, target_index: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """(gap, speed) (P,) of each (CAV ``pc``, candidate ``target_index``) pair from the CAV's own live track of
+        it (NaN where it has none)."""
+        gap = np.full(pc.size, np.nan)
+        speed = np.full(pc.size, np.nan)
         known, rel = state.known, state.relative
         if known.size and pc.size:
             keys = PairIndex.key(known.cav, known.target_index)
             want = PairIndex.key(pc, target_index)
             pos = np.minimum(np.searchsorted(keys, want), keys.size - 1)
             hit = keys[pos] == want
-            gap[pc[hit], pk[hit]] = rel.gap_m[pos[hit]]
-            speed[pc[hit], pk[hit]] = rel.speed_mps[pos[hit]]
+            gap[hit] = rel.gap_m[pos[hit]]
+            speed[hit] = rel.speed_mps[pos[hit]]
         return gap, speed
 
     def _broadcast_candidates(self, snap: TrafficSnapshot, cav_rows: np.ndarray, leader: LeaderView,

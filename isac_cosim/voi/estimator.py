@@ -21,13 +21,15 @@ likelihood-ratio statistic 2F·Î ~ χ²_q; the second the delta-method variance
 same fits, with the numerator conditioned on x_c alone; it can be negative, and is clipped to [−B, B].
 
 Windows with too few samples (F ≤ p of the largest fit) give (0.0 bit, ∞ stderr). No function here returns NaN.
-Pure and batched over pairs: the scatter matrices of P windows are one einsum, the fits one batched solve.
+Pure and batched over pairs: the scatter matrices of P windows are one compiled pass and one batched product, the
+fits one batched solve.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 METHODS = ("mi", "ratio")
@@ -43,24 +45,58 @@ _LN2 = math.log(2.0)
 def window_scatter(samples: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Sample counts (P,) and centred scatter matrices (P, D, D) of P windows of samples (P, F, D).
 
-    ``valid`` (P, F) marks the samples that exist (default: the finite rows). Each window is shifted by one of
-    its samples before the sums, which keeps them well conditioned whatever the data's offset."""
-    samples = np.asarray(samples, dtype=np.float64)
-    ok = np.isfinite(samples).all(axis=2)
-    if valid is not None:
-        ok &= np.asarray(valid, bool)
-    if ok.all():
-        x = samples - samples[:, :1, :]
-    else:
-        first = np.argmax(ok, axis=1)
-        rows = np.arange(samples.shape[0])
-        ref = np.where(ok[rows, first][:, None], samples[rows, first], 0.0)
-        x = np.where(ok[..., None], samples - ref[:, None, :], 0.0)
-    n = ok.sum(axis=1).astype(np.float64)
-    total = x.sum(axis=1)
+    ``valid`` (P, F) marks the samples that exist (default: the finite rows). Each window is shifted by its first
+    existing sample before the sums, which keeps them well conditioned whatever the data's offset. The shift, the
+    counts and the column sums are one compiled pass (:func:`_shifted_windows`, numba; its plain NumPy reference
+    is ``tests/voi/test_voi_estimator.py``), the scatter Σ_f x xᵀ one batched BLAS product."""
+    samples = np.ascontiguousarray(samples, dtype=np.float64)
+    p, f, d = samples.shape
+    ok = (np.ones((p, f), np.bool_) if valid is None
+          else np.ascontiguousarray(np.broadcast_to(np.asarray(valid, bool), (p, f))))
+    x = np.empty_like(samples)
+    n = np.empty(p)
+    total = np.empty((p, d))
+    _shifted_windows(samples, ok, x, n, total)
     scatter = np.matmul(np.swapaxes(x, 1, 2), x)  # Σ_f x xᵀ (batched BLAS; ~8× faster than the einsum)
     scatter -= total[:, :, None] * total[:, None, :] / np.maximum(n, 1.0)[:, None, None]
     return n, scatter
+
+
+@numba.njit(cache=True)
+def _shifted_windows(samples: np.ndarray, valid: np.ndarray, x_out: np.ndarray, n_out: np.ndarray,
+                     total_out: np.ndarray) -> None:
+    """Per window p of samples (P, F, D): a sample exists where ``valid`` (P, F) and all its entries are finite;
+    x_out (P, F, D) = sample − the first existing one (0 for missing samples), n_out (P,) the existing ones,
+    total_out (P, D) = Σ_f x_out summed in sample order (NumPy's order for D ≥ 2)."""
+    n_p, n_f, n_d = samples.shape
+    ok = np.empty(n_f, np.bool_)
+    for p in range(n_p):
+        first = -1
+        count = 0
+        for f in range(n_f):
+            good = valid[p, f]
+            if good:
+                for d in range(n_d):
+                    if not np.isfinite(samples[p, f, d]):
+                        good = False
+                        break
+            ok[f] = good
+            if good:
+                count += 1
+                if first < 0:
+                    first = f
+        n_out[p] = count
+        for f in range(n_f):
+            for d in range(n_d):
+                if ok[f]:
+                    x_out[p, f, d] = samples[p, f, d] - samples[p, first, d]
+                else:
+                    x_out[p, f, d] = 0.0
+        for d in range(n_d):
+            total_out[p, d] = x_out[p, 0, d]
+        for f in range(1, n_f):
+            for d in range(n_d):
+                total_out[p, d] += x_out[p, f, d]
 
 
 def plugin_voi(n: np.ndarray, scatter: np.ndarray, own_dim: int, cand_dim: int, floor: np.ndarray,

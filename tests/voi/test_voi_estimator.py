@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isac_cosim.voi import estimate_voi, estimate_voi_batch, voi_bound
+from isac_cosim.voi import estimate_voi, estimate_voi_batch, voi_bound, window_scatter
 
 TINY_FLOOR = np.array([1e-6, 1e-6])
 """A floor far below the targets' spread: the estimator then targets the plain closed form."""
@@ -108,3 +108,42 @@ def test_bad_arguments_are_rejected():
         estimate_voi(np.zeros((10, 2)), None, np.zeros((10, 1)), floor=np.ones(2), method="magic")
     with pytest.raises(ValueError):
         estimate_voi_batch(np.zeros((2, 10, 2)), None, np.zeros((3, 10, 1)), floor=np.ones(2))
+
+
+def _plain_window_scatter(samples: np.ndarray, valid: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The plain NumPy reference of ``window_scatter`` (its compiled pass: shift, counts, column sums)."""
+    ok = np.isfinite(samples).all(axis=2)
+    if valid is not None:
+        ok &= valid
+    first = np.argmax(ok, axis=1)
+    rows = np.arange(samples.shape[0])
+    ref = np.where(ok[rows, first][:, None], samples[rows, first], 0.0)
+    x = np.where(ok[..., None], samples - ref[:, None, :], 0.0)
+    n = ok.sum(axis=1).astype(np.float64)
+    total = x.sum(axis=1)
+    scatter = np.matmul(np.swapaxes(x, 1, 2), x)
+    scatter -= total[:, :, None] * total[:, None, :] / np.maximum(n, 1.0)[:, None, None]
+    return n, scatter
+
+
+@pytest.mark.parametrize("dim", [2, 3, 10])
+@pytest.mark.parametrize("kind", ["prefix", "holes", "valid"])
+def test_window_scatter_equals_its_plain_reference_to_the_bit(dim, kind):
+    """The compiled pass sums in sample order, NumPy's order for D ≥ 2 (for D = 1 NumPy sums pairwise), so the
+    counts and scatters are the plain reference's to the bit: windows filled to a prefix (the tracker's), with
+    non-finite holes, or with an explicit ``valid`` mask (an empty window included)."""
+    rng = np.random.default_rng(dim)
+    samples = rng.normal(size=(9, 200, dim)) * 10.0 + 100.0
+    count = rng.integers(0, 201, 9)
+    count[0] = 0
+    for p, c in enumerate(count):
+        samples[p, c:] = np.nan
+    valid = None
+    if kind == "holes":
+        samples[rng.random(samples.shape) < 0.05] = np.inf
+    elif kind == "valid":
+        valid = rng.random((9, 200)) < 0.7
+    n, scatter = window_scatter(samples, valid)
+    n_ref, scatter_ref = _plain_window_scatter(samples, valid)
+    np.testing.assert_array_equal(n, n_ref)
+    np.testing.assert_array_equal(scatter, scatter_ref)
