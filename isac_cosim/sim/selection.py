@@ -27,13 +27,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from isac_cosim import safety
 from isac_cosim.config import Config
 from isac_cosim.growable import IndexedValues, PairIndex
 from isac_cosim.radio.sensing import detection_range_m
-from isac_cosim.sim.neighbours import lookup, smallest, x_window
+from isac_cosim.sim.neighbours import lookup, smallest
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.perception.network import NetworkTracks
 from isac_cosim.sim.types import Candidates, KnownVehicles, LeaderView, Observers, Relative
@@ -250,18 +251,90 @@ def candidate_hdvs(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndar
     ``max_lateral_m`` of its axis, the ≤ k smallest gaps first. Returns (idx (n, k) −1-padded, gap (n, k)
     inf-padded; negative gaps are alongside).
 
-    Only vehicles within |Δx| ≤ hypot(max_gap + longest half-lengths, max_lateral) can qualify (:func:`x_window`).
+    Only vehicles within |Δx| ≤ hypot(max_gap + longest half-lengths, max_lateral) can qualify (the x-sorted window
+    of :func:`~isac_cosim.sim.neighbours.x_window`). The gaps and the k smallest are one compiled pass
+    (:func:`_candidate_kernel`, numba; its plain NumPy reference, :func:`_candidates_plain`, is what
+    ``tests/sim/test_selection.py`` compares it with). Where two qualifying gaps of a CAV are equal, the order
+    among them is the plain search's (``np.argpartition``'s), so those CAVs go through :func:`_candidates_plain`.
     """
     n, m = cav_xy.shape[0], hdv_xy.shape[0]
-    if n == 0 or m == 0:
+    if n == 0 or m == 0 or k == 0:
         return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
     reach = float(np.hypot(max_gap_m + 0.5 * (cav_len.max() + hdv_len.max()), max_lateral_m)) + 1e-6
-    cols, inside = x_window(cav_xy[:, 0], hdv_xy[:, 0], reach)
-    dx = hdv_xy[cols, 0] - cav_xy[:, 0, None]
-    dy = hdv_xy[cols, 1] - cav_xy[:, 1, None]
-    along = dx * cav_heading[:, 0, None] + dy * cav_heading[:, 1, None]
-    lateral = dy * cav_heading[:, 0, None] - dx * cav_heading[:, 1, None]
-    gap = along - 0.5 * (cav_len[:, None] + hdv_len[cols])
-    ok = inside & (gap >= -(cav_len[:, None] + hdv_len[cols])) & (gap <= max_gap_m)
+    cav_xy, cav_heading, hdv_xy = (np.ascontiguousarray(a, np.float64) for a in (cav_xy, cav_heading, hdv_xy))
+    cav_len, hdv_len = np.ascontiguousarray(cav_len, np.float64), np.ascontiguousarray(hdv_len, np.float64)
+    order = np.argsort(hdv_xy[:, 0], kind="stable")
+    xs = hdv_xy[order, 0]
+    lo = np.searchsorted(xs, cav_xy[:, 0] - reach, side="left")
+    hi = np.searchsorted(xs, cav_xy[:, 0] + reach, side="right")
+    idx = np.full((n, k), -1, np.int64)
+    gap = np.full((n, k), np.inf)
+    tie = np.zeros(n, np.bool_)
+    _candidate_kernel(cav_xy, cav_heading, cav_len, hdv_xy, hdv_len, order, lo, hi, float(max_gap_m),
+                      float(max_lateral_m), idx, gap, tie)
+    if tie.any():
+        rows = np.flatnonzero(tie)
+        idx[rows], gap[rows] = _candidates_plain(cav_xy, cav_heading, cav_len, hdv_xy, hdv_len, k, max_gap_m,
+                                                 max_lateral_m, order, lo, hi, rows)
+    return idx, gap
+
+
+def _candidates_plain(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray,
+                      hdv_len: np.ndarray, k: int, max_gap_m: float, max_lateral_m: float, order: np.ndarray,
+                      lo: np.ndarray, hi: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`candidate_hdvs` in plain NumPy for the CAVs ``rows`` (r,): the window of each (the x-sorted HDVs
+    ``order`` (m,) from ``lo`` (n,) to ``hi`` (n,), padded to the widest window of all n CAVs), its gaps, and
+    :func:`~isac_cosim.sim.neighbours.smallest`. Returns (idx (r, k), gap (r, k))."""
+    w = int((hi - lo).max())
+    pos = lo[rows, None] + np.arange(w)
+    inside = pos < hi[rows, None]
+    cols = order[np.minimum(pos, order.size - 1)]
+    cx, cy, h, cl = cav_xy[rows, 0, None], cav_xy[rows, 1, None], cav_heading[rows], cav_len[rows, None]
+    dx = hdv_xy[cols, 0] - cx
+    dy = hdv_xy[cols, 1] - cy
+    along = dx * h[:, 0, None] + dy * h[:, 1, None]
+    lateral = dy * h[:, 0, None] - dx * h[:, 1, None]
+    gap = along - 0.5 * (cl + hdv_len[cols])
+    ok = inside & (gap >= -(cl + hdv_len[cols])) & (gap <= max_gap_m)
     ok &= np.abs(lateral) <= max_lateral_m
     return smallest(np.where(ok, gap, np.inf), cols, k)
+
+
+@numba.njit(cache=True)
+def _candidate_kernel(cav_xy: np.ndarray, heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray,
+                      hdv_len: np.ndarray, order: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_gap_m: float,
+                      max_lateral_m: float, idx_out: np.ndarray, gap_out: np.ndarray, tie_out: np.ndarray) -> None:
+    """Per CAV i: the gaps of the HDVs ``order[lo[i]:hi[i]]`` (the plain search's arithmetic), the k smallest
+    qualifying ones by insertion into idx_out[i]/gap_out[i] (k,) (pre-filled −1 / inf); tie_out[i] where two
+    qualifying gaps that decide the result are equal."""
+    k = idx_out.shape[1]
+    for i in range(cav_xy.shape[0]):
+        cx, cy = cav_xy[i, 0], cav_xy[i, 1]
+        h0, h1 = heading[i, 0], heading[i, 1]
+        cl = cav_len[i]
+        filled = 0
+        for j in range(lo[i], hi[i]):
+            c = order[j]
+            dx = hdv_xy[c, 0] - cx
+            dy = hdv_xy[c, 1] - cy
+            along = dx * h0 + dy * h1
+            lateral = dy * h0 - dx * h1
+            g = along - 0.5 * (cl + hdv_len[c])
+            if not (g >= -(cl + hdv_len[c]) and g <= max_gap_m and abs(lateral) <= max_lateral_m):
+                continue
+            if filled == k:
+                if g == gap_out[i, k - 1]:
+                    tie_out[i] = True
+                if g >= gap_out[i, k - 1]:
+                    continue
+                filled -= 1
+            s = filled
+            while s > 0 and gap_out[i, s - 1] > g:
+                gap_out[i, s] = gap_out[i, s - 1]
+                idx_out[i, s] = idx_out[i, s - 1]
+                s -= 1
+            if s > 0 and gap_out[i, s - 1] == g:
+                tie_out[i] = True
+            gap_out[i, s] = g
+            idx_out[i, s] = c
+            filled += 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from isac_cosim.sim import selection
 from isac_cosim.sim.neighbours import nearest, x_window
 from isac_cosim.sim.selection import candidate_hdvs
 
@@ -68,3 +69,37 @@ def test_x_window_holds_exactly_the_points_within_the_radius():
     cols, ok = x_window(a, b, 7.5)
     for i in range(a.size):
         assert sorted(cols[i][ok[i]].tolist()) == sorted(np.flatnonzero(np.abs(b - a[i]) <= 7.5).tolist())
+
+
+@pytest.mark.parametrize("seed, ties", [(0, False), (1, False), (2, True), (3, True)])
+def test_the_candidate_kernel_equals_the_plain_search_to_the_bit(seed, ties):
+    """The compiled candidate search (``selection._candidate_kernel``) against its plain NumPy reference
+    (``_candidates_plain``: the x-window, the gaps and ``neighbours.smallest``) on every CAV: indices and gaps equal
+    to the bit. With ties (HDVs side by side at one x on an axis-aligned road, equal lengths, as SUMO inserts them)
+    those CAVs take the plain search, so the order among equal gaps is argpartition's."""
+    rng = np.random.default_rng(seed)
+    n, m, k = 60, 150, 8
+    cav_xy = np.stack([rng.uniform(0, 600, n), rng.integers(0, 4, n) * 3.2], axis=1)
+    hdv_xy = np.stack([rng.uniform(0, 600, m), rng.integers(0, 4, m) * 3.2], axis=1)
+    hdv_len = rng.uniform(4, 14, m)
+    if ties:
+        hdv_xy[m // 2:, 0] = hdv_xy[:m - m // 2, 0]
+        hdv_len[m // 2:] = hdv_len[:m - m // 2]
+        ang = np.where(rng.random(n) < 0.5, 0.0, np.pi)
+    else:
+        ang = np.where(rng.random(n) < 0.5, 0.0, np.pi) + rng.normal(0, 0.02, n)
+    h = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    cav_len = rng.uniform(4, 14, n)
+    idx, gap = selection.candidate_hdvs(cav_xy, h, cav_len, hdv_xy, hdv_len, k, 100.0, 6.0)
+    reach = float(np.hypot(100.0 + 0.5 * (cav_len.max() + hdv_len.max()), 6.0)) + 1e-6
+    order = np.argsort(hdv_xy[:, 0], kind="stable")
+    lo = np.searchsorted(hdv_xy[order, 0], cav_xy[:, 0] - reach, side="left")
+    hi = np.searchsorted(hdv_xy[order, 0], cav_xy[:, 0] + reach, side="right")
+    ref_idx, ref_gap = selection._candidates_plain(cav_xy, h, cav_len, hdv_xy, hdv_len, k, 100.0, 6.0, order, lo,
+                                                   hi, np.arange(n))
+    np.testing.assert_array_equal(idx, ref_idx)
+    np.testing.assert_array_equal(gap, ref_gap)
+    tie = np.zeros(n, bool)
+    selection._candidate_kernel(cav_xy, h, cav_len, hdv_xy, hdv_len, order, lo, hi, 100.0, 6.0,
+                                np.full((n, k), -1, np.int64), np.full((n, k), np.inf), tie)
+    assert tie.any() == ties
