@@ -42,42 +42,48 @@ _CONSTANT_REL_VAR = 1e-12
 _LN2 = math.log(2.0)
 
 
-def window_scatter(samples: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Sample counts (P,) and centred scatter matrices (P, D, D) of P windows of samples (P, F, D).
+def window_scatter(samples: np.ndarray, valid: np.ndarray | None = None, rows: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Sample counts (P,) and centred scatter matrices (P, D, D) of P windows of samples (P, F, D), or of the
+    windows ``samples[rows]`` of a larger table when ``rows`` (P,) is given (read in place, without the copy).
 
     ``valid`` (P, F) marks the samples that exist (default: the finite rows). Each window is shifted by its first
     existing sample before the sums, which keeps them well conditioned whatever the data's offset. The shift, the
     counts and the column sums are one compiled pass (:func:`_shifted_windows`, numba; its plain NumPy reference
     is ``tests/voi/test_voi_estimator.py``), the scatter Σ_f x xᵀ one batched BLAS product."""
-    samples = np.ascontiguousarray(samples, dtype=np.float64)
-    p, f, d = samples.shape
+    samples = np.asarray(samples, dtype=np.float64)
+    if not samples.flags.c_contiguous:
+        samples = np.ascontiguousarray(samples)
+    index = np.arange(samples.shape[0]) if rows is None else np.asarray(rows, np.int64)
+    p, (f, d) = index.size, samples.shape[1:]
     ok = (np.ones((p, f), np.bool_) if valid is None
           else np.ascontiguousarray(np.broadcast_to(np.asarray(valid, bool), (p, f))))
-    x = np.empty_like(samples)
+    x = np.empty((p, f, d))
     n = np.empty(p)
     total = np.empty((p, d))
-    _shifted_windows(samples, ok, x, n, total)
+    _shifted_windows(samples, index, ok, x, n, total)
     scatter = np.matmul(np.swapaxes(x, 1, 2), x)  # Σ_f x xᵀ (batched BLAS; ~8× faster than the einsum)
     scatter -= total[:, :, None] * total[:, None, :] / np.maximum(n, 1.0)[:, None, None]
     return n, scatter
 
 
 @numba.njit(cache=True)
-def _shifted_windows(samples: np.ndarray, valid: np.ndarray, x_out: np.ndarray, n_out: np.ndarray,
+def _shifted_windows(table: np.ndarray, rows: np.ndarray, valid: np.ndarray, x_out: np.ndarray, n_out: np.ndarray,
                      total_out: np.ndarray) -> None:
-    """Per window p of samples (P, F, D): a sample exists where ``valid`` (P, F) and all its entries are finite;
-    x_out (P, F, D) = sample − the first existing one (0 for missing samples), n_out (P,) the existing ones,
-    total_out (P, D) = Σ_f x_out summed in sample order (NumPy's order for D ≥ 2)."""
-    n_p, n_f, n_d = samples.shape
+    """Per window p, samples = table[rows[p]] (F, D): a sample exists where ``valid`` (P, F) and all its entries
+    are finite; x_out (P, F, D) = sample − the first existing one (0 for missing samples), n_out (P,) the existing
+    ones, total_out (P, D) = Σ_f x_out summed in sample order (NumPy's order for D ≥ 2)."""
+    n_p, n_f, n_d = x_out.shape
     ok = np.empty(n_f, np.bool_)
     for p in range(n_p):
+        samples = table[rows[p]]
         first = -1
         count = 0
         for f in range(n_f):
             good = valid[p, f]
             if good:
                 for d in range(n_d):
-                    if not np.isfinite(samples[p, f, d]):
+                    if not np.isfinite(samples[f, d]):
                         good = False
                         break
             ok[f] = good
@@ -89,7 +95,7 @@ def _shifted_windows(samples: np.ndarray, valid: np.ndarray, x_out: np.ndarray, 
         for f in range(n_f):
             for d in range(n_d):
                 if ok[f]:
-                    x_out[p, f, d] = samples[p, f, d] - samples[p, first, d]
+                    x_out[p, f, d] = samples[f, d] - samples[first, d]
                 else:
                     x_out[p, f, d] = 0.0
         for d in range(n_d):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 
 from isac_cosim.errors import ConfigError
@@ -112,18 +113,8 @@ class VoITracker:
             t.ensure(used - 1)
             if np.bincount(rows).max() > 1:
                 raise ValueError("observe: the same (CAV, candidate) pair appears twice in one call")
-            slot = call % self.horizon
-            closes = t.pending_call[rows, slot] == call - self.horizon
-            if closes.any():
-                r = rows[closes]
-                sample = np.concatenate([t.pending[r, slot], target_now[closes]], axis=1)
-                ok = np.isfinite(sample).all(axis=1)
-                r, sample = r[ok], sample[ok]
-                t.data[r, t.count[r] % self.window] = sample
-                t.count[r] += 1
-            t.pending[rows, slot] = np.concatenate([own, cand], axis=1)
-            t.pending_call[rows, slot] = call
-            t.last_call[rows] = call
+            _observe_kernel(rows, own, cand, target_now, call, call % self.horizon, self.horizon, self.window,
+                            t.pending, t.pending_call, t.data, t.count, t.last_call)
         self.calls = call + 1
         if self.pairs.rows.size:
             stale = t.last_call[self.pairs.rows] < self.calls - self.evict_after
@@ -151,7 +142,7 @@ class VoITracker:
         if refresh:
             todo = np.unique(rows[ready & (t.count[safe] != t.cached_count[safe])])
             if todo.size:
-                n, scatter = window_scatter(t.data[todo])
+                n, scatter = window_scatter(t.data, rows=todo)
                 bits, stderr, _ = plugin_voi(n, scatter, self.own_dim, self.cand_dim, self.floor, self.method)
                 t.bits[todo], t.stderr[todo], t.cached_count[todo] = bits, stderr, t.count[todo]
         else:
@@ -171,3 +162,35 @@ class VoITracker:
 
     def __len__(self) -> int:
         return int(self.pairs.keys.size)
+
+
+@numba.njit(cache=True)
+def _observe_kernel(rows: np.ndarray, own: np.ndarray, cand: np.ndarray, target_now: np.ndarray, call: int,
+                    slot: int, horizon: int, window: int, pending: np.ndarray, pending_call: np.ndarray,
+                    data: np.ndarray, count: np.ndarray, last_call: np.ndarray) -> None:
+    """One :meth:`VoITracker.observe` on the pair rows ``rows`` (P,) (distinct): the features pending in ``slot``
+    since call − H and ``target_now`` (P, d_y) complete a sample (stored in the row's ring ``data`` (R, F, D) where
+    all its entries are finite), then the features [own | cand] (P, d_x + d_c) of this call wait in ``slot``."""
+    d_x, d_c = own.shape[1], cand.shape[1]
+    d_f = d_x + d_c
+    for i in range(rows.size):
+        r = rows[i]
+        if pending_call[r, slot] == call - horizon:
+            finite = True
+            for j in range(d_f):
+                finite &= np.isfinite(pending[r, slot, j])
+            for j in range(target_now.shape[1]):
+                finite &= np.isfinite(target_now[i, j])
+            if finite:
+                at = count[r] % window
+                for j in range(d_f):
+                    data[r, at, j] = pending[r, slot, j]
+                for j in range(target_now.shape[1]):
+                    data[r, at, d_f + j] = target_now[i, j]
+                count[r] += 1
+        for j in range(d_x):
+            pending[r, slot, j] = own[i, j]
+        for j in range(d_c):
+            pending[r, slot, d_x + j] = cand[i, j]
+        pending_call[r, slot] = call
+        last_call[r] = call

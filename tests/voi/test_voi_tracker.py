@@ -99,3 +99,48 @@ def test_unknown_pairs_and_bad_shapes():
 def test_config_errors_name_the_section():
     with pytest.raises(ConfigError, match="voi"):
         VoITracker.from_config(VoIConfig(), 1, 1, 2, floor=np.array([0.1]), horizon_slots=10)
+
+
+def _plain_observe(rows, own, cand, target_now, call, slot, horizon, window, pending, pending_call, data, count,
+                   last_call):
+    """The plain NumPy reference of ``tracker._observe_kernel`` (same arguments, same effect on the tables)."""
+    closes = pending_call[rows, slot] == call - horizon
+    if closes.any():
+        r = rows[closes]
+        sample = np.concatenate([pending[r, slot], target_now[closes]], axis=1)
+        ok = np.isfinite(sample).all(axis=1)
+        r, sample = r[ok], sample[ok]
+        data[r, count[r] % window] = sample
+        count[r] += 1
+    pending[rows, slot] = np.concatenate([own, cand], axis=1)
+    pending_call[rows, slot] = call
+    last_call[rows] = call
+
+
+def test_the_observe_kernel_equals_its_plain_reference(monkeypatch):
+    """Two trackers fed the same random calls (pairs coming and going, non-finite entries, rows recycled), one
+    through the compiled kernel and one through the plain NumPy reference, hold the same tables and scores."""
+    from isac_cosim.voi import tracker as tracker_module
+
+    rng = np.random.default_rng(3)
+    kernel = VoITracker(2, 3, 2, floor=FLOOR, window=20, horizon_slots=3, min_samples=8, evict_after=5, capacity=4)
+    plain = VoITracker(2, 3, 2, floor=FLOOR, window=20, horizon_slots=3, min_samples=8, evict_after=5, capacity=4)
+    for step in range(60):
+        pairs = np.unique(np.concatenate([PairIndex.key(np.arange(10, 14), np.arange(20, 24)),
+                                          PairIndex.key(rng.integers(0, 4, 12), rng.integers(0, 6, 12))]))
+        own, cand, target = rng.normal(size=(pairs.size, 2)), rng.normal(size=(pairs.size, 3)), rng.normal(
+            size=(pairs.size, 2))
+        cand[rng.random(cand.shape) < 0.05] = np.nan
+        kernel.observe(pairs, own, cand, target)
+        with monkeypatch.context() as m:
+            m.setattr(tracker_module, "_observe_kernel", _plain_observe)
+            plain.observe(pairs, own, cand, target)
+        if step % 7 == 6:
+            for tr in (kernel, plain):
+                tr.forget_vehicles(np.array([step % 4]))
+    for name in ("data", "count", "pending", "pending_call", "last_call"):
+        np.testing.assert_array_equal(getattr(kernel.rows, name), getattr(plain.rows, name))
+    keys = kernel.pairs.keys
+    np.testing.assert_array_equal(keys, plain.pairs.keys)
+    assert np.isfinite(kernel.scores(keys)[0]).any()
+    np.testing.assert_array_equal(kernel.scores(keys)[0], plain.scores(keys)[0])
