@@ -94,15 +94,12 @@ def _shifted_windows(table: np.ndarray, rows: np.ndarray, valid: np.ndarray, x_o
         n_out[p] = count
         for f in range(n_f):
             for d in range(n_d):
-                if ok[f]:
-                    x_out[p, f, d] = samples[f, d] - samples[first, d]
+                v = samples[f, d] - samples[first, d] if ok[f] else 0.0
+                x_out[p, f, d] = v
+                if f == 0:
+                    total_out[p, d] = v
                 else:
-                    x_out[p, f, d] = 0.0
-        for d in range(n_d):
-            total_out[p, d] = x_out[p, 0, d]
-        for f in range(1, n_f):
-            for d in range(n_d):
-                total_out[p, d] += x_out[p, f, d]
+                    total_out[p, d] += v
 
 
 def plugin_voi(n: np.ndarray, scatter: np.ndarray, own_dim: int, cand_dim: int, floor: np.ndarray,
