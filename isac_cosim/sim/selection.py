@@ -129,14 +129,18 @@ class Selection:
         cand_pair = cand_rows[pc, pk]
         target_index = vidx[cand_pair]
         fresh, x, p = state.tracks.predict(target_index, snap.time_s, cfg.perception.max_age_s)
-        net = KnownVehicles(pc, target_index, np.nan_to_num(x), np.nan_to_num(p), state.tracks.length[target_index],
-                            state.tracks.width[target_index], np.zeros(pc.size, np.int8), np.zeros(pc.size))
-        rel = relative_to(net, obs)
+        size = np.stack([state.tracks.length[target_index], state.tracks.width[target_index]], axis=1)
         # Everything below is per (CAV, candidate) pair (P,), in the order of (pc, pk); the (n_cav, C) outputs are
         # filled once, at each pair's place in the CAV's distance order (the cells without a pair keep their fill).
-        gap_net, lat_net = np.where(fresh, rel.gap_m, np.nan), np.where(fresh, rel.lane_offset_m, np.nan)
-        speed_net = np.where(fresh, rel.speed_mps, np.nan)
-        lat_speed_net = np.where(fresh, rel.lateral_speed_mps, np.nan)
+        # The network's lane-frame view of the pairs it tracks (NaN elsewhere):
+        gap_net, lat_net, speed_net, lat_speed_net = np.full((4, pc.size), np.nan)
+        if fresh.any():
+            f = np.flatnonzero(fresh)
+            rel = relative_to(KnownVehicles(pc[f], target_index[f], np.nan_to_num(x[f]), np.nan_to_num(p[f]),
+                                            size[f, 0], size[f, 1], np.zeros(f.size, np.int8), np.zeros(f.size)),
+                              obs)
+            gap_net[f], lat_net[f], speed_net[f] = rel.gap_m, rel.lane_offset_m, rel.speed_mps
+            lat_speed_net[f] = rel.lateral_speed_mps
         own_gap, own_cand_speed = self._own_estimates(state, pc, target_index)
         mine = np.isfinite(own_gap)
         gap_est = np.where(mine, own_gap, gap_net)
@@ -174,9 +178,9 @@ class Selection:
                                 placed(distance[pc, pk] >= 0, False, bool), placed(fresh, False, bool),
                                 placed(lat_net, np.nan), placed(speed_net, np.nan), placed(lat_speed_net, np.nan),
                                 placed(bits, np.nan),
-                                placed(np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits, False, bool),
+                                placed(bits >= cfg.voi.threshold_bits, False, bool),  # NaN: not selected
                                 placed(age, np.inf), placed(ttc, np.inf), placed(x, np.nan), placed(p, np.nan),
-                                placed(np.stack([net.length_m, net.width_m], axis=1), np.nan))
+                                placed(size, np.nan))
         bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, leader, own_err, state)
         return candidates, bc_rows, bc_voi
 
