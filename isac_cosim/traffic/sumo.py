@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from itertools import repeat
+from operator import itemgetter
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +25,7 @@ from isac_cosim.errors import ScenarioError
 from isac_cosim.traffic.headless import headless_config
 from isac_cosim.traffic.roles import RoleMarker
 from isac_cosim.traffic.scenario import Scenario
-from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot, leader_rows
+from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot
 
 CAV_LANE_CHANGE_MODE = 0b0000_0000_0001
 """SUMO lane-change-mode bits for CAVs (MODEL 7.2): strategic lane changes only where the route needs them and they
@@ -188,62 +190,66 @@ class SumoBackend:
         return self._snapshot(ls.vehicle.getAllSubscriptionResults(), events)
 
     def _snapshot(self, results: dict, events: TrafficEvents) -> TrafficSnapshot:
+        """The snapshot of the step's subscription results: the scalar variables of all vehicles are read as one
+        (V, 7) table (one ``itemgetter`` per vehicle), each column a contiguous array; leaders, followers and
+        traffic lights for the CAVs only."""
         c = self._c
         ids_list = list(results)
         rows = list(results.values())
         n = len(rows)
         ids = np.array(ids_list, dtype=object)
-        is_cav = np.fromiter((self._cav.get(v, False) for v in ids_list), bool, n)
-        front = np.array([r[c.VAR_POSITION3D] for r in rows], float).reshape(n, 3)
-        angle_deg = np.fromiter((r[c.VAR_ANGLE] for r in rows), float, n)
-        length = np.fromiter((r[c.VAR_LENGTH] for r in rows), float, n)
+        is_cav = np.fromiter(map(self._cav.get, ids_list, repeat(False)), bool, n)
+        front = np.array(list(map(itemgetter(c.VAR_POSITION3D), rows)), float).reshape(n, 3)
+        scalars = itemgetter(c.VAR_ANGLE, c.VAR_LENGTH, c.VAR_SPEED, c.VAR_ACCELERATION, c.VAR_LANEPOSITION_LAT,
+                             c.VAR_WIDTH, c.VAR_LANE_INDEX)
+        angle_deg, length, speed, accel, lateral, width, lane_index = (
+            np.array(list(map(scalars, rows)), float).reshape(n, 7).T.copy())
         heading = np.radians(90.0 - angle_deg)
         centre = front.copy()
         centre[:, 0] -= 0.5 * length * np.cos(heading)
         centre[:, 1] -= 0.5 * length * np.sin(heading)
         leader_id = np.full(n, "", dtype=object)
+        leader_index = np.full(n, -1, np.int64)
         gap = np.full(n, math.inf)
         allowed = np.full(n, math.nan)
         follower_id = np.full(n, "", dtype=object)
+        follower_index = np.full(n, -1, np.int64)
         follower_gap = np.full(n, math.inf)
         tls_dist = np.full(n, math.inf)
         tls_state = np.full(n, "", dtype=object)
         veh = _libsumo().vehicle
-        for i in np.flatnonzero(is_cav):
+        row_of = {vid: i for i, vid in enumerate(ids_list)}
+        for i in np.flatnonzero(is_cav).tolist():
             r = rows[i]
             vid = ids_list[i]
             lead = r.get(c.VAR_LEADER)
             if lead and lead[0]:
                 leader_id[i] = lead[0]
+                leader_index[i] = row_of.get(lead[0], -1)
                 gap[i] = lead[1] + self._min_gap.get(vid, 0.0)
             allowed[i] = r[c.VAR_ALLOWED_SPEED]
             follower, f_gap = veh.getFollower(vid, self.follower_lookback_m)
             if follower:
                 follower_id[i] = follower
+                follower_index[i] = row_of.get(follower, -1)
                 follower_gap[i] = f_gap + self._min_gap.get(follower, 0.0)
             tls = veh.getNextTLS(vid)
             if tls:
                 tls_dist[i] = tls[0][2]
                 tls_state[i] = tls[0][3]
-        lane_ids = [r[c.VAR_LANE_ID] for r in rows]
+        lane_ids = list(map(itemgetter(c.VAR_LANE_ID), rows))
+        known = self._lane_centre
+        lane_center, lane_width = np.array([known.get(k) or self._lane_geometry(k) for k in lane_ids],
+                                           float).reshape(n, 2).T.copy()
         return TrafficSnapshot(
             time_s=self.time_s, ids=ids, is_cav=is_cav,
-            vtype=np.array([self._vtype.get(v, "") for v in ids_list], dtype=object),
-            vclass=np.array([self._vclass.get(v, "") for v in ids_list], dtype=object),
-            pos_m=centre,
-            speed_mps=np.fromiter((r[c.VAR_SPEED] for r in rows), float, n),
-            accel_mps2=np.fromiter((r[c.VAR_ACCELERATION] for r in rows), float, n),
-            heading_rad=heading,
-            lane_id=np.array(lane_ids, dtype=object),
-            lane_index=np.fromiter((r[c.VAR_LANE_INDEX] for r in rows), np.int64, n),
-            lateral_offset_m=np.fromiter((r[c.VAR_LANEPOSITION_LAT] for r in rows), float, n),
-            length_m=length,
-            leader_index=leader_rows(ids, leader_id),
-            leader_id=leader_id, gap_m=gap, allowed_speed_mps=allowed,
-            width_m=np.fromiter((r[c.VAR_WIDTH] for r in rows), float, n),
-            lane_center_m=np.fromiter((self._lane_geometry(k)[0] for k in lane_ids), float, n),
-            lane_width_m=np.fromiter((self._lane_geometry(k)[1] for k in lane_ids), float, n),
-            tls_distance_m=tls_dist, tls_state=tls_state, follower_index=leader_rows(ids, follower_id),
+            vtype=np.array(list(map(self._vtype.get, ids_list, repeat(""))), dtype=object).reshape(n),
+            vclass=np.array(list(map(self._vclass.get, ids_list, repeat(""))), dtype=object).reshape(n),
+            pos_m=centre, speed_mps=speed, accel_mps2=accel, heading_rad=heading,
+            lane_id=np.array(lane_ids, dtype=object).reshape(n), lane_index=lane_index.astype(np.int64),
+            lateral_offset_m=lateral, length_m=length, leader_index=leader_index, leader_id=leader_id, gap_m=gap,
+            allowed_speed_mps=allowed, width_m=width, lane_center_m=lane_center, lane_width_m=lane_width,
+            tls_distance_m=tls_dist, tls_state=tls_state, follower_index=follower_index,
             follower_gap_m=follower_gap, events=events)
 
     def _lane_geometry(self, lane_id: str) -> tuple[float, float]:
