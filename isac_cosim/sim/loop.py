@@ -551,30 +551,56 @@ class CoSimulation:
 
     def _safety(self, snap: TrafficSnapshot, cav_rows: np.ndarray, leader: LeaderView, elapsed: float
                 ) -> tuple[safety.SlotSafety, np.ndarray, safety.SlotSafety, np.ndarray]:
+        """MODEL 7.5 safety of the short-term slot ``elapsed`` after τ (truth, rear, the CAVs' own view), added to the
+        accumulators. The snapshot and the leader views are the long-term slot's, so the first call evaluates all T
+        slots at once ((T, n) arrays, the same element-wise arithmetic) and each call reads its row."""
+        cached = getattr(self, "_safety_slots", None)
+        if (cached is None or cached[0] is not snap or cached[1] is not leader or cached[2] is not cav_rows
+                or elapsed not in cached[3]):
+            grid = np.arange(self.n_short) * self.short_slot_s
+            slot_of = {e: t for t, e in enumerate(grid.tolist())}
+            if elapsed not in slot_of:
+                grid, slot_of = np.array([elapsed]), {elapsed: 0}
+            cached = self._safety_slots = (snap, leader, cav_rows, slot_of,
+                                           self._safety_of_slots(snap, cav_rows, leader, grid[:, None]))
+        t = cached[3][elapsed]
+        truth_all, rows, rear, own_all, own_rows = cached[4]
+        truth = safety.SlotSafety(truth_all.ttc_s[t], truth_all.threshold_s, truth_all.risky[t],
+                                  truth_all.spacing_error_m[t], truth_all.velocity_error_mps)
+        self.truth.add(truth, cav_rows.size)
+        if rear is not None:
+            self.stats.rear_instances += int(rear.risky.shape[1])
+            self.stats.rear_risky += int(np.count_nonzero(rear.risky[t]))
+        own = safety.SlotSafety(own_all.ttc_s[t], own_all.threshold_s, own_all.risky[t], own_all.spacing_error_m[t],
+                                own_all.velocity_error_mps)
+        self.own_view.add(own, cav_rows.size)
+        return truth, rows, own, own_rows
+
+    def _safety_of_slots(self, snap: TrafficSnapshot, cav_rows: np.ndarray, leader: LeaderView, elapsed: np.ndarray
+                         ) -> tuple[safety.SlotSafety, np.ndarray, safety.SlotSafety | None, safety.SlotSafety,
+                                    np.ndarray]:
+        """(truth, its CAV rows, rear or None, own view, its CAV rows) at the times ``elapsed`` (T, 1) after τ: the
+        gap-dependent arrays (T, n), the others (n,)."""
         cfg = self.config.safety
         lead = snap.leader_index[cav_rows]
         has = lead >= 0
         rows = cav_rows[has]
         v = snap.speed_mps[rows]
         v_l = snap.speed_mps[lead[has]]
-        gap = safety.extrapolate_gap_m(snap.gap_m[rows], v, v_l, elapsed)
-        truth = safety.evaluate(gap, v, v_l, cfg)
-        self.truth.add(truth, cav_rows.size)
+        truth = safety.evaluate(safety.extrapolate_gap_m(snap.gap_m[rows], v, v_l, elapsed), v, v_l, cfg)
         follower = snap.follower_index[cav_rows]
         behind = follower >= 0
+        rear = None
         if behind.any():
             v_f = snap.speed_mps[follower[behind]]
             v_c = snap.speed_mps[cav_rows[behind]]
             rear = safety.evaluate(safety.extrapolate_gap_m(snap.follower_gap_m[cav_rows[behind]], v_f, v_c, elapsed),
                                    v_f, v_c, cfg)
-            self.stats.rear_instances += int(rear.risky.size)
-            self.stats.rear_risky += int(np.count_nonzero(rear.risky))
         own_speed = snap.speed_mps[cav_rows]
         known = np.isfinite(leader.gap_m) & np.isfinite(leader.speed_mps)
         gap_own = safety.extrapolate_gap_m(leader.gap_m[known], own_speed[known], leader.speed_mps[known], elapsed)
         own = safety.evaluate(gap_own, own_speed[known], leader.speed_mps[known], cfg)
-        self.own_view.add(own, cav_rows.size)
-        return truth, rows, own, cav_rows[known]
+        return truth, rows, rear, own, cav_rows[known]
 
     # ------------------------------------------------------------------------------------------ checks
     def _check_snapshot(self, snap: TrafficSnapshot) -> None:
