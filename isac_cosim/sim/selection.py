@@ -27,13 +27,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from isac_cosim import safety
 from isac_cosim.config import Config
 from isac_cosim.growable import IndexedValues, PairIndex
 from isac_cosim.radio.sensing import detection_range_m
-from isac_cosim.sim.neighbours import lookup, smallest, x_window
+from isac_cosim.sim.neighbours import lookup, smallest
 from isac_cosim.sim.perception import relative_to
 from isac_cosim.sim.perception.network import NetworkTracks
 from isac_cosim.sim.types import Candidates, KnownVehicles, LeaderView, Observers, Relative
@@ -125,73 +126,79 @@ class Selection:
         cand_rows = lookup(hdv, rows)
         valid = cand_rows >= 0
         pc, pk = np.nonzero(valid)
-        target_index = vidx[cand_rows[pc, pk]]
+        cand_pair = cand_rows[pc, pk]
+        target_index = vidx[cand_pair]
         fresh, x, p = state.tracks.predict(target_index, snap.time_s, cfg.perception.max_age_s)
-        net = KnownVehicles(pc, target_index, np.nan_to_num(x), np.nan_to_num(p), state.tracks.length[target_index],
-                            state.tracks.width[target_index], np.zeros(pc.size, np.int8), np.zeros(pc.size))
-        rel = relative_to(net, obs)
-        shape = (n_cav, c_slots)
-        tracked = np.zeros(shape, bool)
-        tracked[pc, pk] = fresh
-        track_x = np.full(shape + (6,), np.nan)
-        track_p = np.full(shape + (6, 6), np.nan)
-        track_x[pc, pk], track_p[pc, pk] = x, p
-        track_size = np.full(shape + (2,), np.nan)
-        track_size[pc, pk] = np.stack([net.length_m, net.width_m], axis=1)
-        field = {name: np.full(shape, np.nan) for name in ("gap", "lat", "speed", "lat_speed")}
-        for name, arr in (("gap", rel.gap_m), ("lat", rel.lane_offset_m), ("speed", rel.speed_mps),
-                          ("lat_speed", rel.lateral_speed_mps)):
-            field[name][pc, pk] = np.where(fresh, arr, np.nan)
-        own_gap, own_cand_speed = self._own_estimates(state, pc, pk, target_index, shape)
+        size = np.stack([state.tracks.length[target_index], state.tracks.width[target_index]], axis=1)
+        # Everything below is per (CAV, candidate) pair (P,), in the order of (pc, pk); the (n_cav, C) outputs are
+        # filled once, at each pair's place in the CAV's distance order (the cells without a pair keep their fill).
+        # The network's lane-frame view of the pairs it tracks (NaN elsewhere):
+        gap_net, lat_net, speed_net, lat_speed_net = np.full((4, pc.size), np.nan)
+        if fresh.any():
+            f = np.flatnonzero(fresh)
+            rel = relative_to(KnownVehicles(pc[f], target_index[f], np.nan_to_num(x[f]), np.nan_to_num(p[f]),
+                                            size[f, 0], size[f, 1], np.zeros(f.size, np.int8), np.zeros(f.size)),
+                              obs)
+            gap_net[f], lat_net[f], speed_net[f] = rel.gap_m, rel.lane_offset_m, rel.speed_mps
+            lat_speed_net[f] = rel.lateral_speed_mps
+        own_gap, own_cand_speed = self._own_estimates(state, pc, target_index)
         mine = np.isfinite(own_gap)
-        gap_est = np.where(mine, own_gap, field["gap"])
-        speed_est = np.where(mine, own_cand_speed, field["speed"])
-        estimated = mine | tracked
-        distance = np.where(estimated, gap_est, np.where(valid, acq_gap, np.inf))
+        gap_est = np.where(mine, own_gap, gap_net)
+        speed_est = np.where(mine, own_cand_speed, speed_net)
+        estimated = mine | fresh
+        shape = (n_cav, c_slots)
+        distance = np.full(shape, np.inf)
+        distance[pc, pk] = np.where(estimated, gap_est, acq_gap[pc, pk])
+        order = np.argsort(distance, axis=1, kind="stable")
+        place = np.empty(shape, np.int64)
+        np.put_along_axis(place, order, np.arange(c_slots)[None, :], axis=1)
+        sk = place[pc, pk]
         own_speed = obs.speed_mps
-        ttc = np.where(estimated, safety.time_to_collision_s(np.nan_to_num(gap_est), own_speed[:, None],
+        ttc = np.where(estimated, safety.time_to_collision_s(np.nan_to_num(gap_est), own_speed[pc],
                                                              np.nan_to_num(speed_est)), np.inf)
         own_err = view_targets(leader, own_speed, cfg.perception.range_long_m, cfg)
-        bits = np.full(shape, np.nan)
+        bits = np.full(pc.size, np.nan)
         if state.spacing_voi:
             own = np.concatenate([own_speed[:, None], own_err], axis=1)
             rate = state.rate_rows[cav_rows]
             keys = PairIndex.key(vidx[cav_rows[pc]], target_index)
-            features = np.stack([field["gap"][pc, pk], field["lat"][pc, pk], field["speed"][pc, pk],
-                                 field["lat_speed"][pc, pk], np.log1p(rate[pc] / 1e6)], axis=1)
+            features = np.stack([gap_net, lat_net, speed_net, lat_speed_net, np.log1p(rate[pc] / 1e6)], axis=1)
             self.voi_short.observe(keys, own[pc], features, own_err[pc])
             if pc.size:
-                bits[pc, pk] = self._scores(self.voi_short, keys, state.slot_number)
-        selected = valid & (np.nan_to_num(bits, nan=-np.inf) >= cfg.voi.threshold_bits)
-        age = np.full(shape, np.inf)
-        if pc.size:
-            age[pc, pk] = state.knowledge_age_s(snap.time_s, vidx[cav_rows[pc]], target_index)
-        order = np.argsort(distance, axis=1, kind="stable")
+                bits = self._scores(self.voi_short, keys, state.slot_number)
+        age = (state.knowledge_age_s(snap.time_s, vidx[cav_rows[pc]], target_index) if pc.size
+               else np.zeros(0))
 
-        def sort(a: np.ndarray) -> np.ndarray:
-            return np.take_along_axis(a, order.reshape(order.shape + (1,) * (a.ndim - 2)), axis=1)
+        def placed(values: np.ndarray, fill: float | bool | int, dtype: type = np.float64) -> np.ndarray:
+            out = np.full(shape + values.shape[1:], fill, dtype)
+            out[pc, sk] = values
+            return out
 
-        candidates = Candidates(sort(cand_rows), sort(distance), sort(valid & (distance >= 0)), sort(tracked),
-                                sort(field["lat"]), sort(field["speed"]), sort(field["lat_speed"]), sort(bits),
-                                sort(selected), sort(age), sort(ttc), sort(track_x), sort(track_p),
-                                sort(track_size))
+        candidates = Candidates(placed(cand_pair, -1, np.int64), np.take_along_axis(distance, order, axis=1),
+                                placed(distance[pc, pk] >= 0, False, bool), placed(fresh, False, bool),
+                                placed(lat_net, np.nan), placed(speed_net, np.nan), placed(lat_speed_net, np.nan),
+                                placed(bits, np.nan),
+                                placed(bits >= cfg.voi.threshold_bits, False, bool),  # NaN: not selected
+                                placed(age, np.inf), placed(ttc, np.inf), placed(x, np.nan), placed(p, np.nan),
+                                placed(size, np.nan))
         bc_rows, bc_voi = self._broadcast_candidates(snap, cav_rows, leader, own_err, state)
         return candidates, bc_rows, bc_voi
 
     @staticmethod
-    def _own_estimates(state: SelectionInputs, pc: np.ndarray, pk: np.ndarray, target_index: np.ndarray,
-                       shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        """(gap, speed) (n_cav, C) of each candidate from the CAV's own live track of it (NaN where it has none)."""
-        gap = np.full(shape, np.nan)
-        speed = np.full(shape, np.nan)
+    def _own_estimates(state: SelectionInputs, pc: np.ndarray, target_index: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """(gap, speed) (P,) of each (CAV ``pc``, candidate ``target_index``) pair from the CAV's own live track of
+        it (NaN where it has none)."""
+        gap = np.full(pc.size, np.nan)
+        speed = np.full(pc.size, np.nan)
         known, rel = state.known, state.relative
         if known.size and pc.size:
             keys = PairIndex.key(known.cav, known.target_index)
             want = PairIndex.key(pc, target_index)
             pos = np.minimum(np.searchsorted(keys, want), keys.size - 1)
             hit = keys[pos] == want
-            gap[pc[hit], pk[hit]] = rel.gap_m[pos[hit]]
-            speed[pc[hit], pk[hit]] = rel.speed_mps[pos[hit]]
+            gap[hit] = rel.gap_m[pos[hit]]
+            speed[hit] = rel.speed_mps[pos[hit]]
         return gap, speed
 
     def _broadcast_candidates(self, snap: TrafficSnapshot, cav_rows: np.ndarray, leader: LeaderView,
@@ -248,18 +255,90 @@ def candidate_hdvs(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndar
     ``max_lateral_m`` of its axis, the ≤ k smallest gaps first. Returns (idx (n, k) −1-padded, gap (n, k)
     inf-padded; negative gaps are alongside).
 
-    Only vehicles within |Δx| ≤ hypot(max_gap + longest half-lengths, max_lateral) can qualify (:func:`x_window`).
+    Only vehicles within |Δx| ≤ hypot(max_gap + longest half-lengths, max_lateral) can qualify (the x-sorted window
+    of :func:`~isac_cosim.sim.neighbours.x_window`). The gaps and the k smallest are one compiled pass
+    (:func:`_candidate_kernel`, numba; its plain NumPy reference, :func:`_candidates_plain`, is what
+    ``tests/sim/test_selection.py`` compares it with). Where two qualifying gaps of a CAV are equal, the order
+    among them is the plain search's (``np.argpartition``'s), so those CAVs go through :func:`_candidates_plain`.
     """
     n, m = cav_xy.shape[0], hdv_xy.shape[0]
-    if n == 0 or m == 0:
+    if n == 0 or m == 0 or k == 0:
         return np.full((n, k), -1, np.int64), np.full((n, k), np.inf)
     reach = float(np.hypot(max_gap_m + 0.5 * (cav_len.max() + hdv_len.max()), max_lateral_m)) + 1e-6
-    cols, inside = x_window(cav_xy[:, 0], hdv_xy[:, 0], reach)
-    dx = hdv_xy[cols, 0] - cav_xy[:, 0, None]
-    dy = hdv_xy[cols, 1] - cav_xy[:, 1, None]
-    along = dx * cav_heading[:, 0, None] + dy * cav_heading[:, 1, None]
-    lateral = dy * cav_heading[:, 0, None] - dx * cav_heading[:, 1, None]
-    gap = along - 0.5 * (cav_len[:, None] + hdv_len[cols])
-    ok = inside & (gap >= -(cav_len[:, None] + hdv_len[cols])) & (gap <= max_gap_m)
+    cav_xy, cav_heading, hdv_xy = (np.ascontiguousarray(a, np.float64) for a in (cav_xy, cav_heading, hdv_xy))
+    cav_len, hdv_len = np.ascontiguousarray(cav_len, np.float64), np.ascontiguousarray(hdv_len, np.float64)
+    order = np.argsort(hdv_xy[:, 0], kind="stable")
+    xs = hdv_xy[order, 0]
+    lo = np.searchsorted(xs, cav_xy[:, 0] - reach, side="left")
+    hi = np.searchsorted(xs, cav_xy[:, 0] + reach, side="right")
+    idx = np.full((n, k), -1, np.int64)
+    gap = np.full((n, k), np.inf)
+    tie = np.zeros(n, np.bool_)
+    _candidate_kernel(cav_xy, cav_heading, cav_len, hdv_xy, hdv_len, order, lo, hi, float(max_gap_m),
+                      float(max_lateral_m), idx, gap, tie)
+    if tie.any():
+        rows = np.flatnonzero(tie)
+        idx[rows], gap[rows] = _candidates_plain(cav_xy, cav_heading, cav_len, hdv_xy, hdv_len, k, max_gap_m,
+                                                 max_lateral_m, order, lo, hi, rows)
+    return idx, gap
+
+
+def _candidates_plain(cav_xy: np.ndarray, cav_heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray,
+                      hdv_len: np.ndarray, k: int, max_gap_m: float, max_lateral_m: float, order: np.ndarray,
+                      lo: np.ndarray, hi: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`candidate_hdvs` in plain NumPy for the CAVs ``rows`` (r,): the window of each (the x-sorted HDVs
+    ``order`` (m,) from ``lo`` (n,) to ``hi`` (n,), padded to the widest window of all n CAVs), its gaps, and
+    :func:`~isac_cosim.sim.neighbours.smallest`. Returns (idx (r, k), gap (r, k))."""
+    w = int((hi - lo).max())
+    pos = lo[rows, None] + np.arange(w)
+    inside = pos < hi[rows, None]
+    cols = order[np.minimum(pos, order.size - 1)]
+    cx, cy, h, cl = cav_xy[rows, 0, None], cav_xy[rows, 1, None], cav_heading[rows], cav_len[rows, None]
+    dx = hdv_xy[cols, 0] - cx
+    dy = hdv_xy[cols, 1] - cy
+    along = dx * h[:, 0, None] + dy * h[:, 1, None]
+    lateral = dy * h[:, 0, None] - dx * h[:, 1, None]
+    gap = along - 0.5 * (cl + hdv_len[cols])
+    ok = inside & (gap >= -(cl + hdv_len[cols])) & (gap <= max_gap_m)
     ok &= np.abs(lateral) <= max_lateral_m
     return smallest(np.where(ok, gap, np.inf), cols, k)
+
+
+@numba.njit(cache=True)
+def _candidate_kernel(cav_xy: np.ndarray, heading: np.ndarray, cav_len: np.ndarray, hdv_xy: np.ndarray,
+                      hdv_len: np.ndarray, order: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_gap_m: float,
+                      max_lateral_m: float, idx_out: np.ndarray, gap_out: np.ndarray, tie_out: np.ndarray) -> None:
+    """Per CAV i: the gaps of the HDVs ``order[lo[i]:hi[i]]`` (the plain search's arithmetic), the k smallest
+    qualifying ones by insertion into idx_out[i]/gap_out[i] (k,) (pre-filled −1 / inf); tie_out[i] where two
+    qualifying gaps that decide the result are equal."""
+    k = idx_out.shape[1]
+    for i in range(cav_xy.shape[0]):
+        cx, cy = cav_xy[i, 0], cav_xy[i, 1]
+        h0, h1 = heading[i, 0], heading[i, 1]
+        cl = cav_len[i]
+        filled = 0
+        for j in range(lo[i], hi[i]):
+            c = order[j]
+            dx = hdv_xy[c, 0] - cx
+            dy = hdv_xy[c, 1] - cy
+            along = dx * h0 + dy * h1
+            lateral = dy * h0 - dx * h1
+            g = along - 0.5 * (cl + hdv_len[c])
+            if not (g >= -(cl + hdv_len[c]) and g <= max_gap_m and abs(lateral) <= max_lateral_m):
+                continue
+            if filled == k:
+                if g == gap_out[i, k - 1]:
+                    tie_out[i] = True
+                if g >= gap_out[i, k - 1]:
+                    continue
+                filled -= 1
+            s = filled
+            while s > 0 and gap_out[i, s - 1] > g:
+                gap_out[i, s] = gap_out[i, s - 1]
+                idx_out[i, s] = idx_out[i, s - 1]
+                s -= 1
+            if s > 0 and gap_out[i, s - 1] == g:
+                tie_out[i] = True
+            gap_out[i, s] = g
+            idx_out[i, s] = c
+            filled += 1
