@@ -170,7 +170,7 @@ class Selection:
                else np.zeros(0))
 
         def placed(values: np.ndarray, fill: float | bool | int, dtype: type = np.float64) -> np.ndarray:
-            out = np.full(shape + values.shape[1:], fill, dtype)
+            out: np.ndarray = np.full(shape + values.shape[1:], fill, dtype)
             out[pc, sk] = values
             return out
 
