@@ -62,6 +62,7 @@ THIRD_PARTY: dict[str, frozenset[str]] = {
     "isac_cosim.traffic": frozenset({"sumolib", "scipy"}),
     "isac_cosim.traffic.sumo": frozenset({"libsumo", "traci"}),
     "isac_cosim.sim": frozenset({"numba"}),
+    "isac_cosim.voi": frozenset({"numba"}),
     "isac_cosim.env.pettingzoo": frozenset({"pettingzoo", "gymnasium"}),
     "isac_cosim.env.torchrl": frozenset({"torch", "torchrl", "tensordict"}),
     "isac_cosim.recording": frozenset({"mcap", "mcap_protobuf", "google", "foxglove_schemas_protobuf"}),
