@@ -52,11 +52,11 @@ from isac_cosim.control.planning import (
     request_cap,
     top_per_cav,
 )
+from isac_cosim.env.requests import concat_known, truth_knowledge
 from isac_cosim.radio.mi_schedule import dou_schedule, rus_needed_for_mi
 from isac_cosim.radio.sensing import echo_beta2, echo_snr_tot
-from isac_cosim.sim.neighbours import nearest
 from isac_cosim.sim.perception import relative_to
-from isac_cosim.sim.types import Controls, KnownVehicles, LongTermView, RadioPlan, ShortTermView
+from isac_cosim.sim.types import Controls, LongTermView, RadioPlan, ShortTermView
 
 
 class HeuristicPolicy:
@@ -340,36 +340,6 @@ class GenieLeader(HeuristicPolicy):
         others = own.take(np.flatnonzero(own.target_index != lead_index[own.cav]))
         known = concat_known(others, truth)
         return replace(view, known=known, relative=relative_to(known, view.observers))
-
-
-def truth_knowledge(view: LongTermView, radius_m: float,
-                    pairs: tuple[np.ndarray, np.ndarray] | None = None) -> KnownVehicles:
-    """Exact tracks (zero covariance) from SUMO's truth: every vehicle within ``radius_m`` of each CAV, or the given
-    (CAV position, snapshot row) ``pairs``. For the upper-bound baselines only (MODEL 12)."""
-    snap, rows = view.snapshot, view.cav_rows
-    if pairs is None:
-        idx, _ = nearest(snap.pos_m[rows, :2], snap.pos_m[:, :2], snap.n_vehicles, radius_m)
-        idx = np.where(idx == rows[:, None], -1, idx)
-        cav, col = np.nonzero(idx >= 0)
-        target = idx[cav, col]
-    else:
-        cav, target = pairs
-    order = np.lexsort((target, cav))
-    cav, target = cav[order], target[order]
-    h = np.stack([np.cos(snap.heading_rad[target]), np.sin(snap.heading_rad[target])], axis=1)
-    x = np.concatenate([snap.pos_m[target, :2], snap.velocity_mps[target, :2], snap.accel_mps2[target, None] * h],
-                       axis=1)
-    n = cav.size
-    return KnownVehicles(cav, view.vehicle_index[target], x, np.zeros((n, 6, 6)), snap.length_m[target],
-                         snap.width_m[target], np.zeros(n, np.int8), np.zeros(n))
-
-
-def concat_known(a: KnownVehicles, b: KnownVehicles) -> KnownVehicles:
-    """Two sets of tracks as one, sorted by (CAV, target)."""
-    fields = [np.concatenate([getattr(a, f), getattr(b, f)]) for f in
-              ("cav", "target_index", "x", "p", "length_m", "width_m", "source", "age_s")]
-    order = np.lexsort((fields[1], fields[0]))
-    return KnownVehicles(*[f[order] for f in fields])
 
 
 class LiuLite(HeuristicPolicy):

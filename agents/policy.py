@@ -23,7 +23,7 @@ from isac_cosim.sim.types import Candidates, Controls, LeaderView, LongTermView,
 from isac_cosim.traffic.setup import PreparedRun
 
 __all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "RadioPlan", "ShortTermView",
-           "make_base_policy", "make_policy", "policy_names"]
+           "make_base_policy", "make_policy", "make_request_base", "policy_names"]
 
 
 def policy_names() -> list[str]:
@@ -61,3 +61,13 @@ def make_base_policy(config: Config) -> Policy:
         known = ", ".join(sorted(BASELINES))
         raise UserError(f"agents.base_policy: expected one of {known}, got {name!r}")
     return BASELINES[name](config)
+
+
+def make_request_base(config: Config) -> Policy | None:
+    """The baseline whose priority the request learner's residual acts on (``agents.request_base``, MODEL 14.4), built
+    from ``config``; None where there is no request learner or where it is the base policy itself (``EnvCore`` then
+    uses that one)."""
+    agents = config.agents
+    if agents.request_learner == "none" or agents.request_base == agents.base_policy:
+        return None
+    return BASELINES[agents.request_base](config)

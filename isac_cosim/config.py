@@ -362,6 +362,15 @@ class AgentsConfig:
     n_cav_slots: int | None = _knob(None, "CAV agent slots; null = from the demand", _positive,
                                     "a positive integer or null")
     n_candidates: int = _pos(8, "candidate HDVs per CAV (the candidate features of the observation)")
+    request_learner: str = _one_of(
+        "none", "the request learner of MODEL 14.4: 'none' (the requests are the base policy's), 'ddpg' (the "
+        "short-term DDPG, γ = 0, on the decision improvement) or 'bandit' (a per-item regression of the same reward "
+        "on the candidate features); a learned per-candidate residual on the priority of request_base",
+        "none", "ddpg", "bandit")
+    request_base: str = _one_of(
+        "voi_decision", "the base priority the request learner's residual acts on (MODEL 14.4): 'voi_decision' (the "
+        "decision VoI of MODEL 8.1) or 'ttc'; its refresh rule and the request budget of MODEL 8 apply",
+        "voi_decision", "ttc")
     cav_action: str = _one_of(
         "residual", "meaning of a learned CAV's a₀: 'residual' (MODEL 14.2: u = clip(u_ctrl + Δ), Δ = a₀·Δ⁺ for "
         "a₀ ≥ 0, a₀·Δ⁻ below, the positive part bounded by the shield, the emergency rule overriding) or 'direct' (the "

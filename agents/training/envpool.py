@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from agents.policy import make_base_policy
+from agents.policy import make_base_policy, make_request_base
 from isac_cosim import workers
 from isac_cosim.config import Config
 from isac_cosim.env.core import EnvCore
@@ -56,7 +56,7 @@ class _LocalEnv:
     def __init__(self, spec: EnvSpec) -> None:
         base = make_base_policy(spec.config)
         self.core = EnvCore(spec.scenario, spec.config, route_files=spec.route_files, n_cav_slots=spec.n_cav_slots,
-                            base_policy=base)
+                            base_policy=base, request_base=make_request_base(spec.config))
         self.layout = self.core.layout
 
     def _obs(self) -> dict:

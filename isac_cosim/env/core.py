@@ -69,6 +69,7 @@ from isac_cosim.env.features import (
     voi_feature,
 )
 from isac_cosim.env.pool import SERVED_SLOTS
+from isac_cosim.env.requests import RequestLearning
 from isac_cosim.env.rewards import TERMS, rsu_rewards, transition_rewards
 from isac_cosim.errors import UserError
 from isac_cosim.sim.loop import CoSimulation
@@ -123,6 +124,9 @@ class StepResult:
     phase_long:      this step was the first short-term slot of a long-term slot
     clipped:         action entries outside [−1, 1]
     closes_long:     this step closed a long-term slot (the CAV rewards are set)
+    request_reward:  (N,) the request learner's reward of the long-term slot that this step closed (MODEL 14.4,
+                     ``env/requests.py``), with ``agents.request_learner`` ≠ none; else None
+    request_items:   (N,) the ISAC reports delivered to each CAV slot in that long-term slot; else None
     """
 
     cav_reward: np.ndarray
@@ -134,6 +138,8 @@ class StepResult:
     phase_long: bool
     clipped: int
     closes_long: bool = False
+    request_reward: np.ndarray | None = None
+    request_items: np.ndarray | None = None
 
 
 def estimate_cav_slots(run: PreparedRun) -> int:
@@ -172,10 +178,13 @@ class EnvCore:
 
     def __init__(self, scenario: str | Path, config: Config | None = None, *, route_files: Sequence[str] | None = None,
                  duration_s: float | None = None, n_cav_slots: int | None = None, isolate: bool | None = None,
-                 observers: Sequence = (), base_policy: Policy | None = None):
+                 observers: Sequence = (), base_policy: Policy | None = None, request_base: Policy | None = None):
         """``base_policy``: the baseline the actions are residuals on (``agents.policy.make_policy(
         config.agents.base_policy, config)``); None: :class:`OnboardController`, which requires
-        ``agents.base_policy: none`` (the environment layer cannot build the other baselines)."""
+        ``agents.base_policy: none`` (the environment layer cannot build the other baselines).
+        ``request_base``: with ``agents.request_learner`` ≠ none, the baseline ``agents.request_base`` whose
+        priority the request action is a residual on (``agents.policy.make_request_base``); None: the base policy,
+        which must then be that baseline (``env/requests.py``)."""
         self.config = config or Config()
         self.observers = list(observers)
         if base_policy is None:
@@ -184,6 +193,8 @@ class EnvCore:
                                 "(base_policy=agents.policy.make_policy(name, config)); only 'none' is built in")
             base_policy = OnboardController(self.config)
         self.base = base_policy
+        self.requests = RequestLearning.of(self.config, base_policy, request_base)
+        """The request learner's action and reward (MODEL 14.4), None with ``agents.request_learner: none``."""
         self.run = prepare(scenario, self.config, route_files, duration_s=duration_s)
         if self.run.duration_s is None:
             raise UserError(f"{self.run.scenario.sumocfg}: the environment needs an episode length: set "
@@ -249,6 +260,8 @@ class EnvCore:
         self.sim.stop_when_empty = False  # an episode has a fixed length; empty slots count as steps
         self.sim.start()
         self._new_agents()
+        if self.requests is not None:
+            self.requests.reset(self.sim.policy is not self.requests.base, self._seed)
         self.t = 0
         self._n_steps_total = int(round(self._duration_s / self.sim.long_slot_s)) * self.n_short
         self._steps = 0
@@ -275,10 +288,15 @@ class EnvCore:
         """Start long-term slot τ: ask the base policy for its controls (as ``CoSimulation.step`` does, before any
         request); the agents bind CAVs, take the shield's bounds and write the observation's long-term part."""
         self.agents.open_long(view, self.base.long_term(view))
+        if self.requests is not None:
+            self.requests.open_long(view)
 
     # ------------------------------------------------------------------------------------------ step
-    def step(self, cav_action: np.ndarray, rsu_action: np.ndarray) -> StepResult:
-        """Advance one short-term slot. Actions: (N, 2) and (R, 2·S), float, nominally in [−1, 1]."""
+    def step(self, cav_action: np.ndarray, rsu_action: np.ndarray, request_action: np.ndarray | None = None
+             ) -> StepResult:
+        """Advance one short-term slot. Actions: (N, 2) and (R, 2·S), float, nominally in [−1, 1]; with
+        ``agents.request_learner`` ≠ none also the request residuals (N, C) (None: zeros), used on the ``long``
+        phase for the whole long-term slot (``env/requests.py``)."""
         lay = self.layout
         cav_action = as_actions("cav", cav_action, (lay.n_cav, lay.cav_act_dim))
         rsu_action = as_actions("rsu", rsu_action, (lay.n_rsu, lay.rsu_act_dim))
@@ -300,17 +318,25 @@ class EnvCore:
             raise RuntimeError("no long-term slot is open although the episode runs: call reset() first")
         agents = self.agents
         phase_long = self.t == 0
+        learner = self.requests
         if phase_long:
             sim.commit_long(agents.cav_command(view, cav_action))
+            if learner is not None:
+                n_clip = learner.set_action(request_action, agents.slot_of_view, lay.n_cav)
+                clipped += n_clip
+                self.clipped_total += n_clip
         short = sim.prepare_short(self.t)
         base = self.base
-        requests = base.requests(short)
+        requests = base.requests(short) if learner is None else learner.requests(short, sim)
         plan = base.radio_plan(short, np.asarray(requests, bool) & (short.candidates.rows >= 0))
         record = sim.commit_short(requests, agents.radio_plan(plan, short, rsu_action))
+        if learner is not None:
+            learner.after_short(short, record, sim)
         rsu_reward = self._rsu_rewards(sim, record).astype(np.float32)
         self._steps += 1
         self.t += 1
         closes = self.t == self.n_short
+        request_reward = request_items = None
         if closes:
             self.t = 0
             sim.finish_long()
@@ -327,6 +353,9 @@ class EnvCore:
             left[slots[~here]] = True
             agents.release(snap.events.arrived)
             self.view = next_view = sim.prepare_long() if self._steps < self._n_steps_total else None
+            if learner is not None:
+                request_reward, request_items = learner.close_long(
+                    sim, next_view, np.asarray(view.cav_ids, dtype=object)[acted].tolist(), slots, lay.n_cav)
             if next_view is None:
                 self.finished = True
             else:
@@ -335,7 +364,8 @@ class EnvCore:
         if truncated:
             self.finished = True
         self._short_features()
-        return StepResult(cav_reward, terms, rsu_reward, terminated, left, truncated, phase_long, clipped, closes)
+        return StepResult(cav_reward, terms, rsu_reward, terminated, left, truncated, phase_long, clipped, closes,
+                          request_reward, request_items)
 
     def heuristic_cav_action(self) -> np.ndarray:
         """The CAV actions (N, 2) that reproduce the base policy: zeros with ``agents.cav_action: residual``; with
