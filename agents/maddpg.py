@@ -16,7 +16,11 @@ policy outputs a = 0 and the environment then reproduces the base exactly. Learn
 * ``rsu``: the 2·S beam offsets and power shares (a residual on the base's radio plan, MODEL 14.5); one
   transition per short-term slot; γ = ``agents.gamma_short``; buffer ``agents.buffer_short``.
 
-(The request learner of MODEL 14.4 is not part of this module yet: the requests are the base's.)
+* ``cav_req`` (``agents.request_learner: ddpg``, MODEL 14.4): the C request residuals on the base priority of
+  ``agents.request_base`` (``env/requests.py``), one transition per CAV per long-term slot, opened on the ``long``
+  phase with the CAV's own observation (no context CAVs), its reward the decision improvement at the next decision
+  (``("cav", "request_reward")``, set on the step that closes the slot); γ = 0 (a contextual bandit with a learned
+  critic, :class:`ImmediateReward`), buffer ``agents.buffer_short``, Gaussian exploration noise.
 
 Critics. The paper's critics are fully centralised (every agent's observation and action). That input grows as
 N·(d + a) and its cost as O(N²) per update. Here a CAV's critic sees its own observation and action and those of
@@ -300,13 +304,16 @@ class AgentLayout:
     rsu_act_dim: int
     n_neighbours: int
     n_short: int
+    n_candidates: int = 0
+    """C, the request learner's action size (0: no request learner)."""
 
     @classmethod
     def of(cls, layout, cfg: AgentsConfig, n_short: int) -> AgentLayout:
         """The agent's sizes from the environment's ``layout`` (``env.core.Layout``), K =
         ``agents.critic_neighbours`` context CAVs and T = ``n_short`` short-term slots per long-term slot."""
         return cls(layout.n_cav, layout.n_rsu, layout.cav_obs_dim, layout.cav_act_dim, layout.rsu_obs_dim,
-                   layout.rsu_act_dim, cfg.critic_neighbours, n_short)
+                   layout.rsu_act_dim, cfg.critic_neighbours, n_short,
+                   layout.n_candidates if cfg.request_learner != "none" else 0)
 
 
 class Maddpg:
@@ -331,15 +338,22 @@ class Maddpg:
             self.actors["rsu"] = zero_last_layer(actor_mlp(lay.rsu_obs_dim, lay.rsu_act_dim, hidden)).to(self.device)
             specs.append(LearnerSpec("rsu", "rsu", lay.rsu_obs_dim, lay.rsu_act_dim, lay.n_rsu, cfg.gamma_short,
                                      cfg.buffer_short, 1))
+        if lay.n_candidates:
+            self.actors["cav_req"] = zero_last_layer(actor_mlp(lay.cav_obs_dim, lay.n_candidates, hidden)).to(
+                self.device)
+            specs.append(LearnerSpec("cav_req", "req", lay.cav_obs_dim, lay.n_candidates, 1, 0.0, cfg.buffer_short,
+                                     lay.n_short))
         self.learners = {s.name: Learner(s, self.actors[s.name], cfg, self.device, scratch_dir) for s in specs}
         self.obs_norm = {"cav": RunningNorm(lay.cav_obs_dim).to(self.device),
                          "rsu": RunningNorm(lay.rsu_obs_dim).to(self.device)}
         decay = {"sigma_init": float(cfg.noise_std_start), "sigma_end": float(cfg.noise_std_end),
                  "annealing_num_steps": int(cfg.noise_decay_steps)}
         widths = {"cav": lay.cav_act_dim, "rsu": lay.rsu_act_dim}
+        if lay.n_candidates:
+            widths["req"] = lay.n_candidates
         self.noise = {group: AdditiveGaussianModule(spec=Bounded(-1.0, 1.0, (widths[group],), device=self.device),
                                                     action_key="action", device=self.device, **decay)
-                      for group in (("cav", "rsu") if lay.n_rsu else ("cav",))}
+                      for group in (("cav", "rsu") if lay.n_rsu else ("cav",)) + (("req",) if lay.n_candidates else ())}
         self.ou: torch.Tensor | None = None
         """(W, N, 2) the CAV agents' Ornstein–Uhlenbeck states (``agents.noise_kind: ou``), 0 for free slots."""
 
@@ -380,6 +394,22 @@ class Maddpg:
         else:
             rsu = torch.zeros(w, 0, self.lay.rsu_act_dim, device=dev)
         return cav.cpu(), rsu.cpu()
+
+    @torch.no_grad()
+    def act_requests(self, cav_obs: torch.Tensor, cav_mask: torch.Tensor, phase_long: bool, explore: bool
+                     ) -> torch.Tensor:
+        """The request residuals (W, N, C) in [−1, 1] (MODEL 14.4): the ``cav_req`` actor on the live slots on the
+        ``long`` phase (0 elsewhere and for free slots; the environment reads them on that phase only), with white
+        Gaussian exploration noise when ``explore``."""
+        dev = self.device
+        w, n = cav_mask.shape
+        out = torch.zeros(w, n, self.lay.n_candidates, device=dev)
+        if phase_long and self.lay.n_candidates:
+            live = cav_mask.to(dev)
+            out[live] = self.actors["cav_req"](self._norm("cav", cav_obs.to(dev))[live])
+            if explore:
+                out = torch.where(live.unsqueeze(-1), self._explore("req", out), out)
+        return out.cpu()
 
     def _explore(self, group: str, action: torch.Tensor) -> torch.Tensor:
         td = TensorDict({"action": action}, batch_size=action.shape[:-1])
@@ -577,12 +607,24 @@ class TransitionBuilder:
         return self.cav_idx, self.cav_valid
 
     def begin(self, obs: TensorDict, cav_action: torch.Tensor, rsu_action: torch.Tensor, phase_long: bool,
-              active: torch.Tensor) -> None:
-        """Open the transitions of this step. ``active`` (W,) bool: workers whose episode is still running."""
+              active: torch.Tensor, req_action: torch.Tensor | None = None) -> None:
+        """Open the transitions of this step. ``active`` (W,) bool: workers whose episode is still running;
+        ``req_action`` (W, N, C): the request residuals sent (with a ``cav_req`` learner)."""
         if self.cav_idx is None:
             self.set_context(obs["cav", "position"], obs["cav", "mask"])
         for name, spec in self.specs.items():
-            if spec.group == "cav":
+            if spec.group == "req":
+                if not phase_long:
+                    continue
+                if req_action is None:
+                    raise RuntimeError(f"{name}: the request actions of the long phase are missing")
+                req_world, req_slot = torch.nonzero(obs["cav", "mask"] & active[:, None], as_tuple=True)
+                rows = req_slot[:, None]
+                ones = torch.ones(rows.shape, dtype=torch.bool)
+                ctx = context_rows(obs["cav", "observation"], obs["cav", "position"], req_world, rows, ones)
+                self.pending[name] = _Pending(ctx, req_action[req_world, req_slot].unsqueeze(1), req_world, rows,
+                                              torch.zeros(req_world.shape[0]))
+            elif spec.group == "cav":
                 if not phase_long:
                     continue
                 cav_world, cav_slot = torch.nonzero(obs["cav", "mask"] & active[:, None], as_tuple=True)
@@ -624,6 +666,18 @@ class TransitionBuilder:
                 self._collect_rsu(spec, nxt, truncated, p)
                 continue
             own, world = p.rows[:, 0], _cav_world(p)
+            if spec.group == "req":
+                p.steps += 1
+                if p.steps < spec.horizon:
+                    continue
+                del self.pending[name]
+                keep = ~truncated[world] & ~nxt["cav", "left"][world, own, 0]
+                reward = nxt["cav", "request_reward"][world, own, 0][keep].unsqueeze(-1)
+                term = torch.zeros(reward.shape, dtype=torch.bool)
+                out[name] = TensorDict({"observation": p.obs[keep], "action": p.action[keep],
+                                        ("next", "reward"): reward, ("next", "terminated"): term,
+                                        ("next", "done"): term.clone()}, batch_size=[reward.shape[0]])
+                continue
             if p.steps == 0:
                 executed = nxt["cav", "executed"][world[:, None], p.rows]
                 p.action = executed * p.obs[..., :1].to(executed.dtype)  # channel 0: the row holds a live agent

@@ -363,10 +363,9 @@ class AgentsConfig:
                                     "a positive integer or null")
     n_candidates: int = _pos(8, "candidate HDVs per CAV (the candidate features of the observation)")
     request_learner: str = _one_of(
-        "none", "the request learner of MODEL 14.4: 'none' (the requests are the base policy's), 'ddpg' (the "
-        "short-term DDPG, γ = 0, on the decision improvement) or 'bandit' (a per-item regression of the same reward "
-        "on the candidate features); a learned per-candidate residual on the priority of request_base",
-        "none", "ddpg", "bandit")
+        "none", "the request learner of MODEL 14.4: 'none' (the requests are the base policy's) or 'ddpg' (the "
+        "short-term DDPG, γ = 0, on the decision improvement at the next decision): a learned per-candidate residual "
+        "on the priority of request_base", "none", "ddpg")
     request_base: str = _one_of(
         "voi_decision", "the base priority the request learner's residual acts on (MODEL 14.4): 'voi_decision' (the "
         "decision VoI of MODEL 8.1) or 'ttc'; its refresh rule and the request budget of MODEL 8 apply",

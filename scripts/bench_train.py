@@ -17,7 +17,8 @@
    MADDPG recipe (``sota-implementations/multiagent/maddpg_iddpg.py``: ``MultiAgentMLP`` actor with shared
    parameters and ``TanhDelta``, centralised ``MultiAgentMLP`` critic, ``DDPGLoss`` + TD(0), ``SoftUpdate``, one
    Adam, gradient clipping), rebuilt here from TorchRL components with the same layer sizes, updating one group of
-   N agents on minibatches of 64 joint transitions. Goal: ours ≥ 1.0× the recipe at N = 100.
+   N agents on minibatches of 64 joint transitions. Goal: ours ≥ 1.0× the recipe at N = 100. The round with the
+   request learner (``cav_req``, MODEL 14.4) is timed beside it (issue 20's goal: its cost ≤ 2× the round without).
    Our minibatch holds 64 *agent* transitions, the recipe's 64 joint ones (64·N agent rows), so the script also
    reports ours at a minibatch of 64·N agent transitions (equal agent samples per update; full runs only).
 3. Replay memory per stored transition and at the default buffer sizes (``agents.buffer_long``, ``buffer_rare``,
@@ -106,8 +107,9 @@ def dims(quick_cfg) -> dict:
     return layout_dims(quick_cfg)
 
 
-def synthetic_agent(n_cav: int, d: dict, n_rsu: int, batch: int, capacity: int = 4096):
-    """Our agent at N CAVs with its buffers filled with random (valid) transitions."""
+def synthetic_agent(n_cav: int, d: dict, n_rsu: int, batch: int, capacity: int = 4096, requests: bool = False):
+    """Our agent at N CAVs with its buffers filled with random (valid) transitions; ``requests``: with the request
+    learner (``cav_req``, MODEL 14.4, C = ``agents.n_candidates`` residuals)."""
     from tensordict import TensorDict
 
     from agents.maddpg import AgentLayout, Maddpg
@@ -116,7 +118,7 @@ def synthetic_agent(n_cav: int, d: dict, n_rsu: int, batch: int, capacity: int =
     cfg = load_config(None, [f"agents.batch_size={batch}", f"agents.buffer_long={capacity}",
                              f"agents.buffer_short={capacity}"]).agents
     lay = AgentLayout(n_cav, n_rsu, d["cav_obs_dim"], d["cav_act_dim"], d["rsu_obs_dim"], d["rsu_act_dim"],
-                      cfg.critic_neighbours, 10)
+                      cfg.critic_neighbours, 10, d["n_candidates"] if requests else 0)
     agent = Maddpg(lay, cfg)
     g = torch.Generator().manual_seed(0)
     for learner in agent.learners.values():
@@ -208,13 +210,17 @@ def bench_updates(ns: list[int], seconds: float, rounds: int, equal_samples: boo
     out: dict = {"obs_dim": d["cav_obs_dim"], "act_dim": d["cav_act_dim"], "hidden": [512, 256], "minibatch": 64}
     for n in ns:
         ours = synthetic_agent(n, d, 4, 64)
+        with_req = synthetic_agent(n, d, 4, 64, requests=True)
         rec = recipe(n, d["cav_obs_dim"], d["cav_act_dim"], 64)
-        cav, full, theirs = [], [], []
+        cav, full, req, theirs = [], [], [], []
         for _ in range(rounds):
             cav.append(rate(lambda a=ours: a.update(["cav_long"]), seconds))
             full.append(rate(lambda a=ours: a.update(["cav_long", "rsu"]), seconds))
+            req.append(rate(lambda a=with_req: a.update(["cav_long", "rsu", "cav_req"]), seconds))
             theirs.append(rate(rec, seconds))
         row = {"ours_cav_updates_per_s": statistics.median(cav), "ours_round_updates_per_s": statistics.median(full),
+               "ours_round_with_requests_updates_per_s": statistics.median(req),
+               "round_cost_with_requests": bench.median_ratio(full, req),
                "recipe_updates_per_s": statistics.median(theirs),
                "ratio_cav": bench.median_ratio(cav, theirs), "ratio_round": bench.median_ratio(full, theirs),
                "critic_inputs_ours": ours.learners["cav_long"].critic_in_features,
@@ -226,7 +232,8 @@ def bench_updates(ns: list[int], seconds: float, rounds: int, equal_samples: boo
         out[str(n)] = row
         print(f"N = {n:3d}: ours CAV {row['ours_cav_updates_per_s']:7.1f}/s, full round "
               f"{row['ours_round_updates_per_s']:6.1f}/s, recipe {row['recipe_updates_per_s']:6.2f}/s -> "
-              f"× {row['ratio_cav']:.1f} (round × {row['ratio_round']:.1f})"
+              f"× {row['ratio_cav']:.1f} (round × {row['ratio_round']:.1f}); round with the request learner "
+              f"{row['ours_round_with_requests_updates_per_s']:6.1f}/s (cost × {row['round_cost_with_requests']:.2f})"
               + (f"; ours at minibatch 64·N: {row['ours_cav_updates_per_s_batch_64N']:.2f}/s "
                  f"(× {row['ratio_cav_batch_64N']:.2f})" if equal_samples else ""), flush=True)
     return out

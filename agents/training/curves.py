@@ -38,10 +38,13 @@ EPISODE_METRICS = ("ttc_mean_s", "ttc_p05_s", "cr_ratio", "collisions", "crb_the
 
 def progress_columns(learners: Sequence[str]) -> list[str]:
     """The columns of ``curves.csv`` (``progress`` rows): step counters, wall time, noise, mean rewards and
-    their terms, the shield's clip rate, per learner its updates, buffer size, losses and mean Q, then the last
+    their terms, the shield's clip rate (with the request learner its mean reward and delivered reports per long-term
+    transition, ``req_reward``, ``req_items``), per learner its updates, buffer size, losses and mean Q, then the last
     episode's TTC, CR ratio and collisions."""
     cols = ["step", "iteration", "episode", "wall_s", "steps_per_s", "noise_std", "cav_reward", "rsu_reward",
             *[f"cav_r_{t}" for t in REWARD_TERMS], "shield_clip_rate"]
+    if "cav_req" in learners:
+        cols += ["req_reward", "req_items"]
     for name in learners:
         cols += [f"{name}_updates", f"{name}_buffer", f"{name}_loss_value", f"{name}_loss_actor", f"{name}_q"]
     return cols + ["last_ttc_mean_s", "last_cr_ratio", "last_collisions"]

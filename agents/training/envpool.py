@@ -69,8 +69,8 @@ class _LocalEnv:
         self.core.reset(int(seed))
         return self._obs()
 
-    def step(self, cav_action: np.ndarray, rsu_action: np.ndarray) -> dict:
-        res = self.core.step(cav_action, rsu_action)
+    def step(self, cav_action: np.ndarray, rsu_action: np.ndarray, req_action: np.ndarray | None = None) -> dict:
+        res = self.core.step(cav_action, rsu_action, req_action)
         out = self._obs()
         out[("cav", "reward")] = res.cav_reward[:, None]
         out[("cav", "reward_terms")] = res.reward_terms
@@ -82,6 +82,12 @@ class _LocalEnv:
         out[("rsu", "reward")] = res.rsu_reward[:, None]
         out[("truncated",)] = np.array([res.truncated])
         out[("closes_long",)] = np.array([res.closes_long])
+        if self.core.requests is not None:
+            n = self.layout.n_cav
+            r = res.request_reward if res.request_reward is not None else np.zeros(n, np.float32)
+            i = res.request_items if res.request_items is not None else np.zeros(n, np.int64)
+            out[("cav", "request_reward")] = r[:, None]
+            out[("cav", "request_items")] = i[:, None]
         return out
 
     def summary(self) -> dict:
@@ -182,11 +188,17 @@ class EnvPool:
         """Start an episode on every worker with its seed."""
         return self._stack(self._call("reset", [(int(s),) for s in seeds]))
 
-    def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor) -> TensorDict:
-        """One short-term slot on every worker: actions (W, N, 2), (W, R, 2·S)."""
+    def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor, req_action: torch.Tensor | None = None
+             ) -> TensorDict:
+        """One short-term slot on every worker: actions (W, N, 2), (W, R, 2·S) and, with a request learner, the
+        request residuals (W, N, C) (then the batch also has ``("cav", "request_reward"|"request_items")``
+        (W, N, 1))."""
         cav = cav_action.detach().cpu().numpy().astype(np.float32, copy=False)
         rsu = rsu_action.detach().cpu().numpy().astype(np.float32, copy=False)
-        return self._stack(self._call("step", [(cav[w], rsu[w]) for w in range(self.n)]))
+        if req_action is None:
+            return self._stack(self._call("step", [(cav[w], rsu[w]) for w in range(self.n)]))
+        req = req_action.detach().cpu().numpy().astype(np.float32, copy=False)
+        return self._stack(self._call("step", [(cav[w], rsu[w], req[w]) for w in range(self.n)]))
 
     def summaries(self) -> list[dict]:
         """Each worker's run summary of its current episode (``CoSimulation.summary``)."""

@@ -44,7 +44,7 @@ from tensordict import TensorDict
 
 from agents.checkpoint import action_settings, save_policy
 from agents.maddpg import AgentLayout, Maddpg, TransitionBuilder
-from agents.policy import make_base_policy
+from agents.policy import make_base_policy, make_request_base
 from agents.training.curves import EPISODE_METRICS, REWARD_TERMS, CurveLog
 from agents.training.envpool import EnvPool
 from isac_cosim import __version__
@@ -57,7 +57,7 @@ from isac_cosim.threads import pin_threads
 
 STATE_FORMAT = "isac-cosim/train-v1"
 LATEST = "LATEST"
-SHORT_LEARNERS = ("rsu",)
+SHORT_LEARNERS = ("rsu", "cav_req")
 LONG_LEARNERS = ("cav_long",)
 
 
@@ -146,8 +146,10 @@ class TrainingPool(Protocol):
     def reset(self, seeds: Sequence[int]) -> TensorDict:
         """Start an episode in each environment (``seeds`` (W,)); the first batch [W] (:class:`EnvPool`)."""
 
-    def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor) -> TensorDict:
-        """One short-term slot with the actions (W, N, 2) and (W, R, 2·S); the next batch [W] (:class:`EnvPool`)."""
+    def step(self, cav_action: torch.Tensor, rsu_action: torch.Tensor, req_action: torch.Tensor | None = None
+             ) -> TensorDict:
+        """One short-term slot with the actions (W, N, 2), (W, R, 2·S) and, with a request learner, (W, N, C); the
+        next batch [W] (:class:`EnvPool`)."""
 
     def summaries(self) -> list[dict]:
         """The run summary of each environment's episode, W dicts (``metrics.json`` keys)."""
@@ -167,7 +169,7 @@ class Trainer:
         cfg = self.config = setup.config
         if pool is None:
             probe = EnvCore(setup.scenario, cfg, route_files=setup.route_files,  # checks the inputs; no SUMO yet
-                            base_policy=make_base_policy(cfg))
+                            base_policy=make_base_policy(cfg), request_base=make_request_base(cfg))
             self.env_layout = probe.layout
             self.input_files = list(probe.run.scenario.input_files)
             self.short_slot_s = probe.run.long_slot_s / cfg.time.short_slots
@@ -193,7 +195,8 @@ class Trainer:
         self.in_episode = False
         self.active = torch.zeros(self.n_workers, dtype=torch.bool)
         self.obs: TensorDict | None = None
-        self.action_log: list[tuple[torch.Tensor, torch.Tensor]] = []
+        self.action_log: list[tuple[torch.Tensor, ...]] = []
+        """The actions sent in the current episode, per iteration (CAV, RSU(, request)): replayed on resume."""
         self._reset_window()
         self._reset_episode_stats()
         self.last_episode: dict = {}
@@ -325,9 +328,14 @@ class Trainer:
         cav_a, rsu_a = self.agent.act(obs["cav", "observation"], live, obs["rsu", "observation"], phase_long,
                                       explore=True)
         self._last_phase_long = phase_long
-        self.action_log.append((cav_a.clone(), rsu_a.clone()))
-        self.builder.begin(obs, cav_a, rsu_a, phase_long, active)
-        nxt = self._pool.step(cav_a, rsu_a)
+        acts: tuple[torch.Tensor, ...] = (cav_a, rsu_a)
+        req_a = None
+        if "cav_req" in self.agent.learners:
+            req_a = self.agent.act_requests(obs["cav", "observation"], live, phase_long, explore=True)
+            acts = (cav_a, rsu_a, req_a)
+        self.action_log.append(tuple(a.clone() for a in acts))
+        self.builder.begin(obs, cav_a, rsu_a, phase_long, active, req_a)
+        nxt = self._pool.step(*acts)
         truncated = nxt["truncated"] & active
         for name, transitions in self.builder.end(nxt, truncated).items():
             self.agent.learners[name].add(transitions)
@@ -356,6 +364,11 @@ class Trainer:
         if self._last_phase_long:
             self.window["clip"] += int((nxt["cav", "clipped"] & live).sum())
             self.window["decisions"] += int(live.sum())
+        if "request_reward" in nxt["cav"].keys():
+            self.window["req_sum"] = self.window.get("req_sum", 0.0) + float(
+                (nxt["cav", "request_reward"].squeeze(-1) * closing).sum())
+            self.window["req_items"] = self.window.get("req_items", 0.0) + float(
+                (nxt["cav", "request_items"].squeeze(-1) * closing).sum())
         for stats in (self.window, self.ep_stats):
             stats["cav_sum"] += float(cav_r.sum())
             stats["cav_n"] += int(closing.sum())
@@ -408,6 +421,9 @@ class Trainer:
         for name in REWARD_TERMS:
             row[f"cav_r_{name}"] = win.get(f"r_{name}", 0.0) / win["cav_n"] if win["cav_n"] else None
         row["shield_clip_rate"] = win["clip"] / win["decisions"] if win.get("decisions") else None
+        if "cav_req" in self.agent.learners:
+            row["req_reward"] = win.get("req_sum", 0.0) / win["cav_n"] if win["cav_n"] else None
+            row["req_items"] = win.get("req_items", 0.0) / win["cav_n"] if win["cav_n"] else None
         for name, learner in self.agent.learners.items():
             row.update({f"{name}_updates": learner.updates, f"{name}_buffer": len(learner),
                         f"{name}_loss_value": learner.last.get("loss_value"),
@@ -447,8 +463,7 @@ class Trainer:
         tmp = root / (final.name + ".tmp")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
-        log = [torch.stack([a for a, _ in self.action_log]), torch.stack([b for _, b in self.action_log])] \
-            if self.action_log else None
+        log = [torch.stack(list(part)) for part in zip(*self.action_log)] if self.action_log else None
         state = {"format": STATE_FORMAT, "frames": self.frames, "iteration": self.iteration, "episode": self.episode,
                  "in_episode": self.in_episode, "active": self.active.clone(), "obs": self.obs,
                  "action_log": log, "builder": self.builder.state_dict(), "agent": self.agent.state_dict(),
@@ -510,7 +525,7 @@ class Trainer:
         self.frames, self.iteration, self.episode = state["frames"], state["iteration"], state["episode"]
         self.in_episode, self.active, self.obs = state["in_episode"], state["active"], state["obs"]
         log = state["action_log"]
-        self.action_log = list(zip(log[0].unbind(0), log[1].unbind(0))) if log is not None else []
+        self.action_log = list(zip(*[part.unbind(0) for part in log])) if log is not None else []
         self.builder.load_state_dict(state["builder"])
         self.window, self.ep_stats, self.ep_worker = state["window"], state["ep_stats"], state["ep_worker"]
         self.last_episode = state["last_episode"]
@@ -575,8 +590,8 @@ class Trainer:
         """Bring the environments back to the checkpoint's step of the current episode (module docstring)."""
         pool, saved = self._pool, self._obs
         obs = pool.reset(self._episode_seeds(self.episode))
-        for cav_a, rsu_a in self.action_log:
-            obs = pool.step(cav_a, rsu_a)
+        for acts in self.action_log:
+            obs = pool.step(*acts)
         obs = obs.select("cav", "rsu", "phase_long")
         same = all(torch.equal(obs.get(k), saved.get(k)) for k in saved.keys(True, True))
         if not same:
