@@ -10,6 +10,9 @@ A checkpoint is a ``torch.save`` dict. Format ``"isac-cosim/policy-v3"`` (writte
 * ``cav_actor`` / ``rsu_actor``: ``{"hidden": [...], "heads": [state_dict, ...]}``: one MLP per head (ReLU hidden
   layers, tanh output in [−1, 1]); the group's action is the concatenation of its heads' outputs. Each is shared
   by all agents of its group;
+* ``req_actor`` (optional, trained with ``agents.request_learner`` ≠ none, MODEL 14.4): the request learner's actor
+  on the CAV observation, C residuals on the priority of ``agents.request_base``; its :data:`REQUEST_KEYS` are in
+  ``action`` (absent: ``none``, the base's requests);
 * ``obs_norm``: None, or ``{"cav": {"loc", "scale"}, "rsu": {...}}``: observations are standardised
   (x − loc)/scale before the actors (``agents.normalize_observations``);
 * ``meta``: free-form (trainer, seed, steps).
@@ -44,6 +47,8 @@ ACTION_KEYS = ("base_policy", "cav_action", "residual_up_mps2", "residual_down_m
                "steer_offset_max_m", "shield", "shield_react_s", "shield_sigmas")
 """The ``agents.*`` keys a checkpoint carries: what its actions mean (MODEL 14.2)."""
 ACTION_MODES = ("residual", "direct")
+REQUEST_KEYS = {"request_learner": "none", "request_base": "voi_decision"}
+"""The request learner's ``agents.*`` keys a checkpoint may carry, with the value an older checkpoint means."""
 
 
 def mlp(in_dim: int, out_dim: int, hidden: list[int]):
@@ -90,7 +95,9 @@ class Checkpoint:
     rsu_actor: Any
     meta: dict
     action: dict[str, Any]
-    """The :data:`ACTION_KEYS` it was trained with."""
+    """The :data:`ACTION_KEYS` (and :data:`REQUEST_KEYS`) it was trained with."""
+    req_actor: Any = None
+    """The request learner's actor (observations (…, d_cav) → (…, C)), None without one."""
 
     @property
     def base_policy(self) -> str:
@@ -121,6 +128,15 @@ class Checkpoint:
         with torch.no_grad():
             return self.cav_actor(torch.from_numpy(np.ascontiguousarray(cav_obs, np.float32))).numpy()
 
+    def act_requests(self, cav_obs: np.ndarray) -> np.ndarray:
+        """Deterministic request residuals (N, C) in [−1, 1] of CAV observations (N, d_cav) (MODEL 14.4)."""
+        import torch
+
+        if self.req_actor is None:
+            return np.zeros((cav_obs.shape[0], self.layout["n_candidates"]), np.float32)
+        with torch.no_grad():
+            return self.req_actor(torch.from_numpy(np.ascontiguousarray(cav_obs, np.float32))).numpy()
+
     def act_rsu(self, rsu_obs: np.ndarray) -> np.ndarray:
         """Deterministic RSU actions (R, a_rsu) in [−1, 1] of observations (R, d_rsu)."""
         import torch
@@ -132,8 +148,10 @@ class Checkpoint:
 
 
 def save_policy(path: str | Path, layout: Any, hidden: Sequence[int], cav_heads: list[dict], rsu_heads: list[dict],
-                action: dict[str, Any], obs_norm: dict | None = None, meta: dict | None = None) -> Path:
-    """Write a v3 checkpoint atomically (a ``.tmp`` file renamed into place). ``action``: :func:`action_settings`."""
+                action: dict[str, Any], obs_norm: dict | None = None, meta: dict | None = None,
+                req_heads: list[dict] | None = None) -> Path:
+    """Write a v3 checkpoint atomically (a ``.tmp`` file renamed into place). ``action``: :func:`action_settings`
+    (with the :data:`REQUEST_KEYS` when ``req_heads``, the request learner's actor, is given)."""
     import torch
 
     missing = [k for k in ACTION_KEYS if k not in action]
@@ -141,10 +159,14 @@ def save_policy(path: str | Path, layout: Any, hidden: Sequence[int], cav_heads:
         raise ValueError(f"action settings: missing {missing}")
     if action["cav_action"] not in ACTION_MODES:
         raise ValueError(f"cav_action: expected one of {ACTION_MODES}, got {action['cav_action']!r}")
-    data = {"format": FORMAT, "layout": {k: int(getattr(layout, k)) for k in LAYOUT_KEYS},
-            "action": {k: action[k] for k in ACTION_KEYS},
+    saved = {k: action[k] for k in ACTION_KEYS}
+    if req_heads:
+        saved.update({k: action.get(k, v) for k, v in REQUEST_KEYS.items()})
+    data = {"format": FORMAT, "layout": {k: int(getattr(layout, k)) for k in LAYOUT_KEYS}, "action": saved,
             "cav_actor": {"hidden": list(hidden), "heads": list(cav_heads)},
             "rsu_actor": {"hidden": list(hidden), "heads": list(rsu_heads)}, "obs_norm": obs_norm, "meta": meta or {}}
+    if req_heads:
+        data["req_actor"] = {"hidden": list(hidden), "heads": list(req_heads)}
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(data, tmp)
@@ -162,15 +184,22 @@ def random_checkpoint(path: str | Path, layout: Any, hidden: Sequence[int] = (64
     from isac_cosim.config import AgentsConfig
 
     torch.manual_seed(seed)
+    agents = agents or AgentsConfig()
     cav = mlp(layout.cav_obs_dim, layout.cav_act_dim, list(hidden))
     rsu = mlp(layout.rsu_obs_dim, layout.rsu_act_dim, list(hidden))
+    nets = [cav, rsu]
+    req = None
+    if agents.request_learner != "none":
+        req = mlp(layout.cav_obs_dim, layout.n_candidates, list(hidden))
+        nets.append(req)
     if zero:
-        for net in (cav, rsu):
+        for net in nets:
             with torch.no_grad():
                 net[-2].weight.zero_()
                 net[-2].bias.zero_()
-    return save_policy(path, layout, list(hidden), [cav.state_dict()], [rsu.state_dict()],
-                       action_settings(agents or AgentsConfig()), None, {"kind": "random", "seed": seed, "zero": zero})
+    action = {**action_settings(agents), **{k: getattr(agents, k) for k in REQUEST_KEYS}}
+    return save_policy(path, layout, list(hidden), [cav.state_dict()], [rsu.state_dict()], action, None,
+                       {"kind": "random", "seed": seed, "zero": zero}, [req.state_dict()] if req is not None else None)
 
 
 def _heads(data: dict, group: str, in_dim: int, out_dim: int) -> list:
@@ -226,9 +255,14 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         action = {k: data["action"][k] for k in ACTION_KEYS}
         if action["cav_action"] not in ACTION_MODES:
             raise KeyError(f"cav_action {action['cav_action']!r} is not one of {ACTION_MODES}")
+        req_actor = None
+        if "req_actor" in data:
+            action.update({k: data["action"].get(k, v) for k, v in REQUEST_KEYS.items()})
+            req_actor = _Actor(_heads(data, "req_actor", layout["cav_obs_dim"], layout["n_candidates"]),
+                               actors[0].loc, actors[0].scale)
     except (KeyError, TypeError, RuntimeError, ValueError, AttributeError) as exc:
         raise UserError(f"{p}: damaged checkpoint ({str(exc).splitlines()[0][:120]})") from None
-    return Checkpoint(p, layout, actors[0], actors[1], dict(data.get("meta", {})), action)
+    return Checkpoint(p, layout, actors[0], actors[1], dict(data.get("meta", {})), action, req_actor)
 
 
 class CheckpointPolicy(ActorPolicy):
@@ -237,7 +271,11 @@ class CheckpointPolicy(ActorPolicy):
     settings it was trained with (``config``: :meth:`Checkpoint.apply_action_mode`). Built by
     ``agents.policy.make_policy("ckpt:PATH", config, run=run)``."""
 
-    def __init__(self, checkpoint: Checkpoint, base: Policy, config: Config, n_cav_slots: int | None) -> None:
+    def __init__(self, checkpoint: Checkpoint, base: Policy, config: Config, n_cav_slots: int | None,
+                 request_base: Policy | None = None) -> None:
+        """``request_base``: with a request actor, the baseline ``agents.request_base`` when it is not ``base``
+        (``agents.policy.make_request_base``)."""
         super().__init__(f"ckpt:{checkpoint.path}", base, config, checkpoint.act_cav, checkpoint.act_rsu,
-                         n_cav_slots)
+                         n_cav_slots, checkpoint.act_requests if checkpoint.req_actor is not None else None,
+                         request_base)
         self.checkpoint = checkpoint

@@ -470,8 +470,8 @@ class Maddpg:
         self.ou = state.get("ou")
 
     def policy_heads(self) -> dict:
-        """What an evaluation checkpoint needs: the actors' hidden sizes and weights, and the observation
-        normalisation (None when off)."""
+        """What an evaluation checkpoint needs: the actors' hidden sizes and weights (``req``: the request learner's,
+        empty without one), and the observation normalisation (None when off)."""
         hidden = list(self.cfg.hidden)
         cpu = {k: {n: t.detach().cpu().clone() for n, t in v.state_dict().items()} for k, v in self.actors.items()}
         norm = None
@@ -481,7 +481,7 @@ class Maddpg:
                 loc, scale = self.obs_norm[group].loc_scale()
                 norm[group] = {"loc": loc.cpu().clone(), "scale": scale.cpu().clone()}
         return {"hidden": hidden, "cav": [cpu["cav_long"]], "rsu": [cpu["rsu"]] if "rsu" in cpu else [],
-                "obs_norm": norm}
+                "req": [cpu["cav_req"]] if "cav_req" in cpu else [], "obs_norm": norm}
 
 
 # ---------------------------------------------------------------------------------------------- transitions

@@ -45,7 +45,7 @@ def make_policy(name: str, config: Config, *, run: PreparedRun | None = None) ->
         checkpoint.check_layout(SimpleNamespace(**layout_dims(config)))
         meaning = checkpoint.apply_action_mode(config)
         n_slots = config.agents.n_cav_slots or (estimate_cav_slots(run) if run is not None else None)
-        return CheckpointPolicy(checkpoint, make_base_policy(meaning), meaning, n_slots)
+        return CheckpointPolicy(checkpoint, make_base_policy(meaning), meaning, n_slots, make_request_base(meaning))
     try:
         cls = BASELINES[name]
     except KeyError:

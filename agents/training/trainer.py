@@ -443,10 +443,12 @@ class Trainer:
     # ------------------------------------------------------------------------------------------ checkpoints
     def _policy_file(self, path: Path) -> None:
         heads = self.agent.policy_heads()
+        agents = self.config.agents
         save_policy(path, self.env_layout, heads["hidden"], heads["cav"], heads["rsu"],
-                    action_settings(self.config.agents), heads["obs_norm"],
+                    {**action_settings(agents), "request_learner": agents.request_learner,
+                     "request_base": agents.request_base}, heads["obs_norm"],
                     {"kind": "maddpg", "trainer": "isac-cosim train", "steps": self.frames, "episodes": self.episode,
-                     "seed": self.config.seed, "scenario": str(self.setup.scenario)})
+                     "seed": self.config.seed, "scenario": str(self.setup.scenario)}, heads["req"] or None)
 
     def save_checkpoint(self) -> Path:
         """Write ``checkpoints/step-N`` (atomically), point ``LATEST`` at it, refresh ``policy.pt``, prune."""

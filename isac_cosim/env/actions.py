@@ -106,7 +106,7 @@ def cav_controls(view: LongTermView, base: Controls, bound_u: np.ndarray, slot_o
         alpha[bound] = a[:, 1] * dyn.steer_max_rad
         emergency = emergency & ~bound
         executed = a
-    controls = base if not bound.any() else Controls(u, alpha, base.subscribe, emergency)
+    controls = base if not bound.any() else Controls(u, alpha, base.subscribe, emergency, base.voi_bits)
     return CavCommand(controls, executed, risky, clipped, cmd)
 
 

@@ -7,8 +7,10 @@ actors driving it, through the same :class:`~isac_cosim.env.agent_state.AgentSta
 * ``long_term(view)``: releases the slots of the CAVs that arrived, binds the new ones, asks the base for its
   controls, encodes the CAV observations of short-term slot 0 (``env/features.py``) and applies the CAV actor's
   actions as the shielded residual on the base's controls;
-* ``requests(view)``: the base's requests (and the CAV observations' per-slot entries, which only a CAV actor
-  acting on every slot would read: the CAV actions are applied once per long-term slot);
+* ``requests(view)``: the base's requests, or, with a request actor (MODEL 14.4), the requests of its residuals on
+  the priority of ``agents.request_base`` (computed once per long-term slot from the observation of short-term slot
+  0, as the environment's request learner acts; ``env/requests.py``); and the CAV observations' per-slot entries,
+  which only a CAV actor acting on every slot would read (the CAV actions are applied once per long-term slot);
 * ``radio_plan(view, requests)``: the base's plan with the RSU actor's residuals, on the RSU observations of the
   slot;
 * as an :class:`~isac_cosim.sim.records.Observer` (``CoSimulation`` tells a policy that is one every record), it
@@ -28,6 +30,7 @@ import numpy as np
 from isac_cosim.config import Config
 from isac_cosim.env.actions import CAV_ACTION_DIM, RSU_ACTION_DIM, ResidualActivity, as_actions
 from isac_cosim.env.agent_state import AgentState
+from isac_cosim.env.requests import RequestLearning
 from isac_cosim.errors import UserError
 from isac_cosim.sim.records import LongSlotRecord, ShortSlotRecord
 from isac_cosim.sim.types import Controls, LongTermView, Policy, RadioPlan, ShortTermView
@@ -44,7 +47,7 @@ class ActorPolicy:
     """The observations carry the spacing VoI of the candidates (``sim.types.needs_spacing_voi``)."""
 
     def __init__(self, name: str, base: Policy, config: Config, cav_actor: Actor, rsu_actor: Actor,
-                 n_cav_slots: int | None) -> None:
+                 n_cav_slots: int | None, req_actor: Actor | None = None, request_base: Policy | None = None) -> None:
         self.name = name
         self.base = base
         self.config = config
@@ -56,12 +59,18 @@ class ActorPolicy:
         """Action entries the actors returned outside [−1, 1] (clipped)."""
         self.agents: AgentState | None = None
         self._vehicle_index = np.zeros(0, np.int64)
+        self.req_actor = req_actor
+        """The request learner's actor ((N, d_cav) → (N, C)), None: the base's requests."""
+        self.requests_of = (RequestLearning.of(config, base, request_base)
+                            if req_actor is not None and config.agents.request_learner != "none" else None)
 
     def reset(self, seed: int) -> None:
         if self.n_cav_slots is None:
             raise UserError(f"policy {self.name}: the number of CAV slots is unknown: set agents.n_cav_slots or "
                             "build the policy for its run (agents.policy.make_policy(name, config, run=run))")
         self.base.reset(seed)
+        if self.requests_of is not None:
+            self.requests_of.reset(True, seed)
         self.agents = AgentState(self.n_cav_slots, None, self.config)
         self.clipped_total = 0
 
@@ -78,6 +87,11 @@ class ActorPolicy:
         agents.slot_cav(0, view.last_rate_bps[view.cav_rows], np.zeros(view.cav_rows.size))
         action = as_actions("cav", self.cav_actor(agents.cav_obs), (agents.slots.n, CAV_ACTION_DIM))
         self.clipped_total += int(np.count_nonzero(np.abs(action[agents.slots.alive]) > 1.0))
+        learner = self.requests_of
+        if learner is not None and self.req_actor is not None:
+            learner.open_long(view)
+            residual = np.where(agents.slots.alive[:, None], self.req_actor(agents.cav_obs), 0.0)
+            self.clipped_total += learner.set_action(residual, agents.slot_of_view, agents.slots.n)
         return agents.cav_command(view, np.clip(action, -1.0, 1.0))
 
     def requests(self, view: ShortTermView) -> np.ndarray:
@@ -85,6 +99,8 @@ class ActorPolicy:
         agents.ensure_rsus(view.rsu_pos_m.shape[0])
         if view.slot_index > 0:
             agents.slot_cav(view.slot_index, view.last_rate_bps[view.cav_rows], view.pending_items)
+        if self.requests_of is not None:
+            return self.requests_of.decide(view)
         return self.base.requests(view)
 
     def radio_plan(self, view: ShortTermView, requests: np.ndarray) -> RadioPlan:

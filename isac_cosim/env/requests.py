@@ -40,20 +40,20 @@ of the delivered pairs.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from isac_cosim import safety
 from isac_cosim.config import Config
-from isac_cosim.control.controller import heuristic_controls
+from isac_cosim.control.controller import heuristic_controls, may_enter
 from isac_cosim.control.decision_voi import decision_voi_bound_bits
 from isac_cosim.control.planning import not_refreshed
 from isac_cosim.growable import PairIndex
 from isac_cosim.sim.neighbours import nearest
 from isac_cosim.sim.perception import relative_to, tracking
 from isac_cosim.sim.perception.knowledge import KNOWLEDGE_COLUMNS, Knowledge
-from isac_cosim.sim.types import SOURCE_ONBOARD, KnownVehicles, LongTermView, ShortTermView
+from isac_cosim.sim.types import SOURCE_ONBOARD, KnownVehicles, LongTermView, Relative, ShortTermView
 
 REQUEST_BASES = ("voi_decision", "ttc")
 """The base priorities of ``agents.request_base``."""
@@ -210,6 +210,21 @@ def items_per_cav(keys: np.ndarray, cav_index: np.ndarray) -> np.ndarray:
     return np.bincount(order[pos[hit]], minlength=n).astype(np.int64)
 
 
+def controls_on(view: LongTermView, known: KnownVehicles, rel: Relative | None, config: Config
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(u (n_cav,), e (n_cav,)): the controller of MODEL 7.4 (``controller.heuristic_controls``) on ``view`` with the
+    knowledge ``known`` (``rel`` its lane-frame view, None: computed), restricted to the pairs that can enter the law
+    (``controller.may_enter``: the others never change u or e, so the result is the same, at a fraction of the cost
+    for the truth's 200 m neighbourhoods)."""
+    rel = relative_to(known, view.observers) if rel is None else rel
+    keep = may_enter(known, rel, view.observers, config.control)
+    if not keep.all():
+        known = known.take(keep)
+        rel = Relative(*[getattr(rel, f.name)[keep] for f in fields(Relative)])
+    u, _, e = heuristic_controls(replace(view, known=known, relative=rel), config)
+    return u, e
+
+
 @dataclass(frozen=True)
 class RequestReward:
     """The request reward of the CAVs of the view at τ + 1 (n_cav,) and its parts."""
@@ -233,12 +248,9 @@ def decision_improvement(view: LongTermView, known_minus: KnownVehicles, config:
     n = view.cav_rows.size
     items = np.ones(n, np.int64) if items is None else np.asarray(items, np.int64)
     dyn = config.traffic.dynamics
-    u_plus, _, e_plus = heuristic_controls(view, config)
-    minus = replace(view, known=known_minus, relative=relative_to(known_minus, view.observers))
-    u_minus, _, e_minus = heuristic_controls(minus, config)
-    truth = truth_knowledge(view, config.perception.share_range_m)
-    u_star, _, e_star = heuristic_controls(replace(view, known=truth, relative=relative_to(truth, view.observers)),
-                                           config)
+    u_plus, e_plus = controls_on(view, view.known, view.relative, config)
+    u_minus, e_minus = controls_on(view, known_minus, None, config)
+    u_star, e_star = controls_on(view, truth_knowledge(view, config.perception.share_range_m), None, config)
     snap, rows = view.snapshot, view.cav_rows
     v = snap.speed_mps[rows]
     lead = snap.leader_index[rows]
@@ -322,11 +334,16 @@ class RequestLearning:
         self.residual[bound] = np.clip(rows, -1.0, 1.0)
         return int(np.count_nonzero(np.abs(rows) > 1.0))
 
-    def requests(self, short: ShortTermView, sim) -> np.ndarray:
-        """β (n_cav, C) of short-term slot ``short`` (:func:`learned_requests`); the CAVs' tracks of the requested
-        pairs are kept for the counterfactual first (:meth:`DeliveryLog.before`)."""
+    def decide(self, short: ShortTermView) -> np.ndarray:
+        """β (n_cav, C) of short-term slot ``short`` (:func:`learned_requests` on this slot's residuals), valid
+        candidates only: what a deployed request actor does (``env/policy.py``), no log."""
         beta = np.asarray(learned_requests(self.base, short, self.residual, self.scale), bool)
-        beta &= short.candidates.rows >= 0
+        return beta & (short.candidates.rows >= 0)
+
+    def requests(self, short: ShortTermView, sim) -> np.ndarray:
+        """:meth:`decide`, with the CAVs' tracks of the requested pairs kept for the counterfactual first
+        (:meth:`DeliveryLog.before`; ``sim``: the environment's ``CoSimulation``)."""
+        beta = self.decide(short)
         rc, rk = np.nonzero(beta)
         vidx = sim.long_state.vehicle_index
         self._keys = PairIndex.key(vidx[short.cav_rows[rc]], vidx[short.candidates.rows[rc, rk]])
@@ -372,5 +389,5 @@ class RequestLearning:
 
 
 __all__ = ["DeliveryLog", "REQUEST_BASES", "RISK_WEIGHT", "RequestLearning", "RequestReward", "WITHHOLD",
-           "concat_known", "decision_improvement", "items_per_cav", "learned_requests", "residual_scale",
+           "concat_known", "controls_on", "decision_improvement", "items_per_cav", "learned_requests", "residual_scale",
            "truth_knowledge", "without_delivered"]

@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -115,6 +117,99 @@ def test_no_ground_truth_reaches_the_learned_requests(monkeypatch, request_base)
     (a, va, n_a), (b, vb, _) = runs
     assert abs(va - vb) > 3.0, "the two worlds do differ"
     assert n_a > 0, "requests were made"
+    assert len(a) == len(b)
+    for xa, xb in zip(a, b):
+        np.testing.assert_array_equal(xa, xb)
+
+
+def test_the_controller_on_the_pairs_that_may_enter_is_the_controller():
+    """``controls_on`` (the reward's three controller calls) drops the pairs that cannot enter the law: the same u
+    and emergency flag as the controller on the whole knowledge, on tiny's views and on the truth."""
+    from isac_cosim.control.controller import heuristic_controls
+    from isac_cosim.env.requests import controls_on, truth_knowledge
+    from isac_cosim.sim.perception import relative_to
+
+    cfg = load_config(None, ["time.warmup_s=6", "time.duration_s=3"])
+    env = EnvCore(TINY, cfg)
+    try:
+        env.reset(0)
+        lay = env.layout
+        checked = 0
+        while not env.finished:
+            if env.t == 0 and env.view is not None:
+                view = env.view
+                truth = truth_knowledge(view, cfg.perception.share_range_m)
+                for known, rel in ((view.known, view.relative), (truth, None)):
+                    full = replace(view, known=known, relative=relative_to(known, view.observers))
+                    u, _, e = heuristic_controls(full, cfg)
+                    u2, e2 = controls_on(view, known, rel, cfg)
+                    np.testing.assert_array_equal(u, u2)
+                    np.testing.assert_array_equal(e, e2)
+                checked += 1
+            env.step(np.zeros((lay.n_cav, 2)), np.zeros((lay.n_rsu, lay.rsu_act_dim)))
+        assert checked > 10
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_untrained_request_checkpoint_is_its_base_exactly(tmp_path, seed):
+    """The checkpoint path (``isac-cosim run --policy ckpt:...``): a zero request head (with zero CAV and RSU heads)
+    on ``voi_decision`` gives that baseline's ``metrics.json`` exactly."""
+    from test_residual_policy import IGNORED, _run
+
+    from agents.checkpoint import load_checkpoint, random_checkpoint
+
+    cfg = load_config(None, ["time.duration_s=3", "agents.base_policy=voi_decision", "agents.request_learner=ddpg"])
+    layout = EnvCore(TINY, cfg, base_policy=_base(cfg)[0]).layout
+    ckpt = random_checkpoint(tmp_path / "zero.pt", layout, agents=cfg.agents, zero=True)
+    assert load_checkpoint(ckpt).req_actor is not None
+    want = _run(tmp_path, f"base{seed}", "voi_decision", seed)
+    got = _run(tmp_path, f"ckpt{seed}", f"ckpt:{ckpt}", seed)
+    diff = {k: (want.get(k), got.get(k)) for k in set(want) | set(got)
+            if k not in IGNORED and not _same(want.get(k), got.get(k))}
+    assert not diff, diff
+    assert want["hdv_estimates_delivered"] > 0
+
+
+def test_no_ground_truth_reaches_a_request_checkpoint_as_a_plain_policy(tmp_path, monkeypatch):
+    """The two worlds with a random checkpoint whose request head acts (``ttc`` base): the same observations,
+    requests and commands slot after slot when ``CoSimulation`` drives it as a plain policy."""
+    from test_residual_policy import _FakeEnv
+
+    from agents.checkpoint import CheckpointPolicy, load_checkpoint, random_checkpoint
+    from isac_cosim.sim.loop import CoSimulation
+    from isac_cosim.traffic.fake import FakeBackend
+
+    two_worlds.limit_coverage(monkeypatch)
+    cfg = load_config(None, ["radio.n_resource_units=16", "radio.cluster_size=1", "agents.base_policy=ttc",
+                             "time.warmup_s=0", "agents.request_learner=ddpg", "agents.request_base=ttc"])
+    layout = replace(_FakeEnv(0.0, cfg, _base(cfg)[0]).layout, n_rsu=1)
+    ckpt = load_checkpoint(random_checkpoint(tmp_path / "r.pt", layout, seed=3, agents=cfg.agents))
+
+    class Trace:
+        def __init__(self, policy) -> None:
+            self.policy, self.items = policy, []
+
+        def on_long_slot(self, record) -> None:
+            self.items += [self.policy.agents.cav_obs.copy(), np.asarray(record.controls.u_mps2).copy()]
+
+        def on_short_slot(self, record) -> None:
+            self.items += [record.request_cav_rows.copy(), record.request_target_rows.copy()]
+
+    runs = []
+    for hidden in two_worlds.SPEEDS_MPS:
+        policy = CheckpointPolicy(ckpt, _base(cfg)[0], ckpt.apply_action_mode(cfg), 4)
+        assert policy.requests_of is not None
+        trace = Trace(policy)
+        sim = CoSimulation(FakeBackend(two_worlds.world(hidden), road_m=10_000, n_lanes=3), list(two_worlds.RSU), cfg,
+                           policy, [trace])
+        sim.run(2.5)
+        hid = int(np.flatnonzero(sim.snapshot.ids == "hidden")[0])
+        runs.append((trace.items, sim.snapshot.speed_mps[hid]))
+    (a, va), (b, vb) = runs
+    assert abs(va - vb) > 3.0, "the two worlds do differ"
+    assert any(x.size for x in a if x.dtype.kind == "i"), "requests were made"
     assert len(a) == len(b)
     for xa, xb in zip(a, b):
         np.testing.assert_array_equal(xa, xb)
