@@ -26,7 +26,10 @@ them, so a zero action reproduces that baseline exactly (step-0 identity).
 
 Actions (float32 ``Box(−1, 1)``; values outside are clipped and counted in ``info["clipped"]``): CAV (2,) and RSU
 (2·S,), residuals on the base's decisions, see ``env/actions.py``. Applied on the ``long`` phase; ignored on the
-others. What was executed, in action units, is :attr:`EnvCore.cav_executed` (what a replay buffer stores).
+others. What was executed, in action units, is :attr:`EnvCore.cav_executed` (what a replay buffer stores). With
+``agents.request_learner`` ≠ none a third action, the request residuals (N, C) on the priority of
+``agents.request_base``, is read on the ``long`` phase and used in the slot's T short-term slots; its reward, the
+decision improvement at the next decision (MODEL 14.4), is ``StepResult.request_reward`` (``env/requests.py``).
 
 Observations (float32; the table of named features with their scales and ranges is ``env/features.py``, listed
 in ``docs/observations.md``; :func:`cav_feature_names`, :func:`rsu_feature_names`):
