@@ -22,7 +22,8 @@ an input of a decision). For CAV v after SUMO executed slot τ, at τ + 1:
     r_v = ρ_v·(|u(k⁻) − u*| − |u(k⁺) − u*|) + (z_max − z_emerg)·(1[e(k⁻) ≠ e*] − 1[e(k⁺) ≠ e*]),
     ρ_v = 1 + 4·1[Ξ_true < 2Ξ_th],
 
-u, e the command and emergency flag of the controller of MODEL 7.4 (``controller.heuristic_controls``), k⁺ the CAV's
+u, e the command and emergency flag of the controller of MODEL 7.4 (``controller.heuristic_controls``, evaluated
+for the CAVs that received a report only, :func:`controls_on`), k⁺ the CAV's
 knowledge at τ + 1 (what it has, the reports delivered in slot τ included), k⁻ the same knowledge without the ISAC
 reports delivered in slot τ, u*, e* the controller on the truth (the ``genie`` knowledge, :func:`truth_knowledge`),
 Ξ_true the true TTC to the true predecessor and Ξ_th its risk threshold (MODEL 7.5).
@@ -46,14 +47,14 @@ import numpy as np
 
 from isac_cosim import safety
 from isac_cosim.config import Config
-from isac_cosim.control.controller import heuristic_controls, may_enter
+from isac_cosim.control.controller import anticipative_terms, may_enter, signal_inputs
 from isac_cosim.control.decision_voi import decision_voi_bound_bits
 from isac_cosim.control.planning import not_refreshed
 from isac_cosim.growable import PairIndex
 from isac_cosim.sim.neighbours import nearest
 from isac_cosim.sim.perception import relative_to, tracking
 from isac_cosim.sim.perception.knowledge import KNOWLEDGE_COLUMNS, Knowledge
-from isac_cosim.sim.types import SOURCE_ONBOARD, KnownVehicles, LongTermView, Relative, ShortTermView
+from isac_cosim.sim.types import SOURCE_ONBOARD, KnownVehicles, LongTermView, Observers, Relative, ShortTermView
 
 REQUEST_BASES = ("voi_decision", "ttc")
 """The base priorities of ``agents.request_base``."""
@@ -210,18 +211,26 @@ def items_per_cav(keys: np.ndarray, cav_index: np.ndarray) -> np.ndarray:
     return np.bincount(order[pos[hit]], minlength=n).astype(np.int64)
 
 
-def controls_on(view: LongTermView, known: KnownVehicles, rel: Relative | None, config: Config
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """(u (n_cav,), e (n_cav,)): the controller of MODEL 7.4 (``controller.heuristic_controls``) on ``view`` with the
-    knowledge ``known`` (``rel`` its lane-frame view, None: computed), restricted to the pairs that can enter the law
-    (``controller.may_enter``: the others never change u or e, so the result is the same, at a fraction of the cost
-    for the truth's 200 m neighbourhoods)."""
-    rel = relative_to(known, view.observers) if rel is None else rel
-    keep = may_enter(known, rel, view.observers, config.control)
-    if not keep.all():
-        known = known.take(keep)
-        rel = Relative(*[getattr(rel, f.name)[keep] for f in fields(Relative)])
-    u, _, e = heuristic_controls(replace(view, known=known, relative=rel), config)
+def controls_on(view: LongTermView, known: KnownVehicles, rel: Relative | None, config: Config,
+                cavs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(u, e) of the CAVs at positions ``cavs`` (sorted; None: all of the view's) under the controller of MODEL 7.4
+    (``controller.anticipative_terms``, the u and emergency flag of ``heuristic_controls``) with the knowledge
+    ``known`` (``rel`` its lane-frame view, None: computed). Only those CAVs' pairs that can enter the law are
+    evaluated (``controller.may_enter``: the others never change u or e; the law of one CAV does not depend on the
+    others'), so the result equals the controller on the whole view, at a fraction of the cost (tested)."""
+    obs = view.observers
+    n = obs.speed_mps.size
+    cavs = np.arange(n) if cavs is None else np.asarray(cavs, np.int64)
+    pos = np.full(n, -1, np.int64)
+    pos[cavs] = np.arange(cavs.size)
+    rel = relative_to(known, obs) if rel is None else rel
+    keep = (pos[known.cav] >= 0) & may_enter(known, rel, obs, config.control)
+    sub = known.take(keep)
+    sub = replace(sub, cav=pos[sub.cav])
+    sub_rel = Relative(*[getattr(rel, f.name)[keep] for f in fields(Relative)])
+    sub_obs = Observers(*[getattr(obs, f.name)[cavs] for f in fields(Observers)])
+    free, gap, stop = (x[cavs] for x in signal_inputs(view, config))
+    u, e, _ = anticipative_terms(sub, sub_rel, sub_obs, free, gap, stop, config)
     return u, e
 
 
@@ -247,10 +256,14 @@ def decision_improvement(view: LongTermView, known_minus: KnownVehicles, config:
     the reward is exactly 0 where it is 0 (None: computed everywhere). Reads the truth: a training signal only."""
     n = view.cav_rows.size
     items = np.ones(n, np.int64) if items is None else np.asarray(items, np.int64)
+    got = np.flatnonzero(items > 0)
+    zero = np.zeros(n)
+    if got.size == 0:
+        return RequestReward(zero, zero.copy(), zero.copy(), np.ones(n), items)
     dyn = config.traffic.dynamics
-    u_plus, e_plus = controls_on(view, view.known, view.relative, config)
-    u_minus, e_minus = controls_on(view, known_minus, None, config)
-    u_star, e_star = controls_on(view, truth_knowledge(view, config.perception.share_range_m), None, config)
+    u_plus, e_plus = controls_on(view, view.known, view.relative, config, got)
+    u_minus, e_minus = controls_on(view, known_minus, None, config, got)
+    u_star, e_star = controls_on(view, truth_knowledge(view, config.perception.share_range_m), None, config, got)
     snap, rows = view.snapshot, view.cav_rows
     v = snap.speed_mps[rows]
     lead = snap.leader_index[rows]
@@ -259,12 +272,12 @@ def decision_improvement(view: LongTermView, known_minus: KnownVehicles, config:
     gap = np.where(has, snap.gap_m[rows], np.inf)
     ttc = np.where(has, safety.time_to_collision_s(np.maximum(gap, 0.0), v, v_l), np.inf)
     rho = 1.0 + RISK_WEIGHT * (ttc < 2.0 * safety.risk_threshold_s(v, config.safety))
-    gain = np.abs(u_minus - u_star) - np.abs(u_plus - u_star)
-    flag = (e_minus != e_star).astype(float) - (e_plus != e_star).astype(float)
     span = dyn.accel_max_mps2 - dyn.emergency_accel_mps2
-    got = items > 0
-    total = np.where(got, rho * gain + span * flag, 0.0)
-    return RequestReward(total, np.where(got, gain, 0.0), np.where(got, flag, 0.0), rho, items)
+    gain, flag = zero.copy(), zero.copy()
+    gain[got] = np.abs(u_minus - u_star) - np.abs(u_plus - u_star)
+    flag[got] = (e_minus != e_star).astype(float) - (e_plus != e_star).astype(float)
+    total = np.where(items > 0, rho * gain + span * flag, 0.0)
+    return RequestReward(total, gain, flag, rho, items)
 
 
 # ---------------------------------------------------------------------------------------------- environment side

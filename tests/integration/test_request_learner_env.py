@@ -123,8 +123,8 @@ def test_no_ground_truth_reaches_the_learned_requests(monkeypatch, request_base)
 
 
 def test_the_controller_on_the_pairs_that_may_enter_is_the_controller():
-    """``controls_on`` (the reward's three controller calls) drops the pairs that cannot enter the law: the same u
-    and emergency flag as the controller on the whole knowledge, on tiny's views and on the truth."""
+    """``controls_on`` (the reward's three controller calls) evaluates a subset of the CAVs on the pairs that can enter
+    the law: the same u and emergency flag as the controller on the whole view, on tiny's views and on the truth."""
     from isac_cosim.control.controller import heuristic_controls
     from isac_cosim.env.requests import controls_on, truth_knowledge
     from isac_cosim.sim.perception import relative_to
@@ -139,12 +139,15 @@ def test_the_controller_on_the_pairs_that_may_enter_is_the_controller():
             if env.t == 0 and env.view is not None:
                 view = env.view
                 truth = truth_knowledge(view, cfg.perception.share_range_m)
+                some = np.flatnonzero(np.arange(view.cav_rows.size) % 2 == 0)
                 for known, rel in ((view.known, view.relative), (truth, None)):
                     full = replace(view, known=known, relative=relative_to(known, view.observers))
                     u, _, e = heuristic_controls(full, cfg)
-                    u2, e2 = controls_on(view, known, rel, cfg)
-                    np.testing.assert_array_equal(u, u2)
-                    np.testing.assert_array_equal(e, e2)
+                    for cavs in (None, some):
+                        u2, e2 = controls_on(view, known, rel, cfg, cavs)
+                        sel = slice(None) if cavs is None else cavs
+                        np.testing.assert_array_equal(u[sel], u2)
+                        np.testing.assert_array_equal(e[sel], e2)
                 checked += 1
             env.step(np.zeros((lay.n_cav, 2)), np.zeros((lay.n_rsu, lay.rsu_act_dim)))
         assert checked > 10
