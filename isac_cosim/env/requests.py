@@ -88,15 +88,18 @@ def learned_requests(base, view: ShortTermView, residual: np.ndarray, scale: flo
 
 # ---------------------------------------------------------------------------------------------- truth
 def truth_knowledge(view: LongTermView, radius_m: float,
-                    pairs: tuple[np.ndarray, np.ndarray] | None = None) -> KnownVehicles:
-    """Exact tracks (zero covariance) from SUMO's truth: every vehicle within ``radius_m`` of each CAV, or the given
-    (CAV position, snapshot row) ``pairs``. For the upper-bound baselines (MODEL 12) and the request reward only."""
+                    pairs: tuple[np.ndarray, np.ndarray] | None = None, cavs: np.ndarray | None = None
+                    ) -> KnownVehicles:
+    """Exact tracks (zero covariance) from SUMO's truth: every vehicle within ``radius_m`` of each CAV (of the CAV
+    positions ``cavs`` only, sorted, where given), or the given (CAV position, snapshot row) ``pairs``. For the
+    upper-bound baselines (MODEL 12) and the request reward only."""
     snap, rows = view.snapshot, view.cav_rows
     if pairs is None:
-        idx, _ = nearest(snap.pos_m[rows, :2], snap.pos_m[:, :2], snap.n_vehicles, radius_m)
-        idx = np.where(idx == rows[:, None], -1, idx)
-        cav, col = np.nonzero(idx >= 0)
-        target = idx[cav, col]
+        which = np.arange(rows.size) if cavs is None else np.asarray(cavs, np.int64)
+        idx, _ = nearest(snap.pos_m[rows[which], :2], snap.pos_m[:, :2], snap.n_vehicles, radius_m)
+        idx = np.where(idx == rows[which][:, None], -1, idx)
+        at, col = np.nonzero(idx >= 0)
+        cav, target = which[at], idx[at, col]
     else:
         cav, target = pairs
     order = np.lexsort((target, cav))
@@ -223,7 +226,9 @@ def controls_on(view: LongTermView, known: KnownVehicles, rel: Relative | None, 
     cavs = np.arange(n) if cavs is None else np.asarray(cavs, np.int64)
     pos = np.full(n, -1, np.int64)
     pos[cavs] = np.arange(cavs.size)
-    rel = relative_to(known, obs) if rel is None else rel
+    if rel is None:  # the lane-frame view of the selected CAVs' pairs only
+        known = known.take(pos[known.cav] >= 0)
+        rel = relative_to(known, obs)
     keep = (pos[known.cav] >= 0) & may_enter(known, rel, obs, config.control)
     sub = known.take(keep)
     sub = replace(sub, cav=pos[sub.cav])
@@ -263,7 +268,8 @@ def decision_improvement(view: LongTermView, known_minus: KnownVehicles, config:
     dyn = config.traffic.dynamics
     u_plus, e_plus = controls_on(view, view.known, view.relative, config, got)
     u_minus, e_minus = controls_on(view, known_minus, None, config, got)
-    u_star, e_star = controls_on(view, truth_knowledge(view, config.perception.share_range_m), None, config, got)
+    truth = truth_knowledge(view, config.perception.share_range_m, cavs=got)
+    u_star, e_star = controls_on(view, truth, None, config, got)
     snap, rows = view.snapshot, view.cav_rows
     v = snap.speed_mps[rows]
     lead = snap.leader_index[rows]
@@ -389,8 +395,9 @@ class RequestLearning:
             cav_index = next_view.vehicle_index[next_view.cav_rows]
             keys, repl = self.log.counterfactual(sim.perception.knowledge, sim.perception.last_onboard, cav_index,
                                                  next_view.vehicle_index, snap.length_m, snap.width_m, snap.time_s)
-            k_minus = without_delivered(next_view.known, cav_index, keys, repl)
             n_items = items_per_cav(keys, cav_index)
+            known = next_view.known
+            k_minus = without_delivered(known.take(n_items[known.cav] > 0), cav_index, keys, repl)
             r = decision_improvement(next_view, k_minus, self.config, n_items)
             pos = {v: i for i, v in enumerate(next_view.cav_ids)}
             for slot, vid in zip(slots.tolist(), acted_ids):
