@@ -23,7 +23,7 @@ from isac_cosim.sim.types import Candidates, Controls, LeaderView, LongTermView,
 from isac_cosim.traffic.setup import PreparedRun
 
 __all__ = ["Candidates", "Controls", "LeaderView", "LongTermView", "Policy", "RadioPlan", "ShortTermView",
-           "make_base_policy", "make_policy", "policy_names"]
+           "make_base_policy", "make_policy", "make_request_base", "policy_names"]
 
 
 def policy_names() -> list[str]:
@@ -45,7 +45,7 @@ def make_policy(name: str, config: Config, *, run: PreparedRun | None = None) ->
         checkpoint.check_layout(SimpleNamespace(**layout_dims(config)))
         meaning = checkpoint.apply_action_mode(config)
         n_slots = config.agents.n_cav_slots or (estimate_cav_slots(run) if run is not None else None)
-        return CheckpointPolicy(checkpoint, make_base_policy(meaning), meaning, n_slots)
+        return CheckpointPolicy(checkpoint, make_base_policy(meaning), meaning, n_slots, make_request_base(meaning))
     try:
         cls = BASELINES[name]
     except KeyError:
@@ -61,3 +61,13 @@ def make_base_policy(config: Config) -> Policy:
         known = ", ".join(sorted(BASELINES))
         raise UserError(f"agents.base_policy: expected one of {known}, got {name!r}")
     return BASELINES[name](config)
+
+
+def make_request_base(config: Config) -> Policy | None:
+    """The baseline whose priority the request learner's residual acts on (``agents.request_base``, MODEL 14.4), built
+    from ``config``; None where there is no request learner or where it is the base policy itself (``EnvCore`` then
+    uses that one)."""
+    agents = config.agents
+    if agents.request_learner == "none" or agents.request_base == agents.base_policy:
+        return None
+    return BASELINES[agents.request_base](config)
