@@ -51,9 +51,9 @@ def record_windows(duration_s: float, warmup_s: float, seed: int) -> tuple[list,
     original_scatter, original_plugin = tracker_module.window_scatter, tracker_module.plugin_voi
     pending: dict = {}
 
-    def scatter(samples, valid=None):
-        pending["samples"] = np.array(samples)
-        return original_scatter(samples, valid)
+    def scatter(samples, valid=None, rows=None):
+        pending["samples"] = np.array(samples if rows is None else np.asarray(samples)[rows])
+        return original_scatter(samples, valid, rows)
 
     def plugin(n, scat, own_dim, cand_dim, floor, method="mi"):
         bits, stderr, bound = original_plugin(n, scat, own_dim, cand_dim, floor, method)
