@@ -233,6 +233,12 @@ class PerceptionConfig:
     fov_short_half_deg: float = _knob(50.0, "half-angle of the short-range sector about the heading [deg]",
                                       lambda v: 0 < v <= 180, "a number in (0, 180]")
     range_short_m: float = _pos(40.0, "range of the short-range sector [m]")
+    range_side_m: float = _nonneg(30.0, "corner radars (MODEL 7.4a): all around the CAV within this range, seen from "
+                                  "its centre [m]; 0 = none")
+    fov_rear_half_deg: float = _knob(15.0, "half-angle of the rear corner radars' sector about the backward heading "
+                                     "[deg]", lambda v: 0 < v <= 90, "a number in (0, 90]")
+    range_rear_m: float = _nonneg(80.0, "range of the rear sector, seen from the CAV's centre [m]; 0 = none (with "
+                                  "range_side_m = 0: no corner radars, the CAV sees nothing behind it)")
     visible_fraction: float = _knob(0.3, "a target is seen iff at least this share of its angular extent, from the "
                                     "front-bumper centre, is inside the field of view and not covered by nearer "
                                     "vehicles", lambda v: 0 < v <= 1, "a number in (0, 1]")
@@ -311,6 +317,23 @@ class ControlConfig:
                                   "are followed from their predicted entry [s]")
     react_s: float = _nonneg(0.3, "δ_react_cav of the emergency rule: estimated TTC < δ_react_cav + ϑ/|z_emerg| "
                              "brakes at z_emerg [s]")
+    lane_change: bool = _knob(True, "route-following lane changes of the CAVs (MODEL 7.4a, control/lanes.py); "
+                              "False = lane keeping only (SUMO still makes no lane change for a CAV)")
+    lane_change_b_safe_mps2: float = _pos(4.0, "b_safe of the MOBIL safety criterion: a lane change is accepted iff "
+                                          "the new follower's and the CAV's IDM deceleration stay below it [m/s²]")
+    lane_change_idm_accel_mps2: float = _pos(1.5, "IDM maximum acceleration a of the gap check's deceleration "
+                                             "estimate [m/s²]")
+    lane_change_idm_decel_mps2: float = _pos(2.0, "IDM comfortable deceleration b of the gap check's estimate; also "
+                                             "the strongest braking used to fall behind a target gap [m/s²]")
+    lane_change_omega_rps: float = _pos(1.0, "natural frequency of the lateral loop during a lane change [rad/s]")
+    lane_change_lat_speed_mps: float = _pos(1.5, "bound on the lateral speed of a lane change [m/s]")
+    lane_change_urgency_m: float = _pos(200.0, "a route-needed change becomes urgent (the CAV slows behind the target "
+                                        "gap) within this distance of where it must be done [m]")
+    lane_change_per_change_m: float = _pos(40.0, "road length reserved per lane change still needed [m]")
+    lane_end_margin_m: float = _nonneg(5.0, "a CAV in a lane that does not continue its route stops this far before "
+                                       "the lane end [m]")
+    phantom_speed_factor: float = _pos(1.1, "the unseen road behind the CAV's rear sensors' reach holds a vehicle at "
+                                       "this factor × the CAV's allowed speed (the gap check's worst case) [-]")
     stop_at_signals: bool = _knob(True, "treat a red (or a yellow the CAV can stop for at |z_min|) traffic light "
                                   "ahead as a stopped vehicle at its stop line (signal phase and timing over V2X, "
                                   "MODEL 7.2)")

@@ -17,6 +17,9 @@ arrays (n,) per CAV and (P,) per pair.
 * Emergency rule: an estimated TTC to any relevant vehicle below δ_react_cav + ϑ_v/|z_emerg| commands u = z_emerg;
   for vehicles ahead in the lane only where the lane assignment is confident (``perception.confidently_in_lane``:
   tyre-limit braking is not triggered by a neighbour whose lateral position is poorly known).
+* Lateral decisions (MODEL 7.4a, ``control/lanes.py``): route-following lane changes with MOBIL gap acceptance on
+  the CAV's knowledge, the stop before a lane end that does not continue the route, the slow-down behind a target
+  gap; they bound u from above (never below an emergency brake) and steer with the lane-change loop.
 * Lane keeping: the linearised lateral dynamics q̈ ≈ ϑ² α / D_v closed with a critically damped loop of natural
   frequency ω: α = −D_v (ω² q + 2ω ϑ ψ) / ϑ², clipped to ±α_max.
 
@@ -31,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from isac_cosim.config import Config, ControlConfig, DynamicsConfig, SafetyConfig
+from isac_cosim.control.lanes import LARGE_OFFSET_FRACTION, lane_change_steer, lane_decisions
 from isac_cosim.safety import spacing_error_m
 from isac_cosim.sim.perception import confidently_in_lane, in_lane_ahead
 from isac_cosim.sim.types import KnownVehicles, LongTermView, Observers, Relative
@@ -235,8 +239,29 @@ def heuristic_terms(view: LongTermView, config: Config) -> tuple[np.ndarray, np.
     """:func:`heuristic_controls` and the :class:`Relevance` of the view's known pairs (what the decision VoI of
     MODEL 8.1 compares against, ``decision_voi.decision_voi_bits``)."""
     snap, rows = view.snapshot, view.cav_rows
-    u, emergency, relevance_ = anticipative_terms(view.known, view.relative, view.observers,
-                                                  *signal_inputs(view, config), config)
+    inputs = signal_inputs(view, config)
+    u, emergency, relevance_ = anticipative_terms(view.known, view.relative, view.observers, *inputs, config)
     alpha = lane_keeping_steer(snap.lateral_offset_m[rows], view.heading_rel_rad, snap.speed_mps[rows],
                                config.control, config.traffic.dynamics)
+    if config.control.lane_change and snap.route_lanes_m.shape[1] and rows.size:
+        u, alpha = _with_lane_changes(view, config, inputs[0], u, alpha, emergency)
     return u, alpha, emergency, relevance_
+
+
+def _with_lane_changes(view: LongTermView, config: Config, free_speed_mps: np.ndarray, u: np.ndarray,
+                       alpha: np.ndarray, emergency: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """u and α (n,) with the lateral decisions of MODEL 7.4a (``control/lanes.py``): the longitudinal bound (lane
+    end, target gap, new leader) below the law's u (not below an emergency brake), the lane-change loop where the CAV
+    changes lanes or returns from a large offset."""
+    snap, rows = view.snapshot, view.cav_rows
+    dec = lane_decisions(view.known, view.relative, view.observers, snap.route_lanes_m[rows], snap.lane_index[rows],
+                         free_speed_mps, config)
+    dyn = config.traffic.dynamics
+    bounded = np.clip(np.minimum(u, dec.u_limit_mps2), dyn.accel_min_mps2, dyn.accel_max_mps2)
+    u = np.where(emergency, u, bounded)
+    q = snap.lateral_offset_m[rows]
+    steer = dec.changing | (np.abs(q) > LARGE_OFFSET_FRACTION * snap.lane_width_m[rows])
+    if steer.any():
+        alpha = np.where(steer, lane_change_steer(q, dec.target_offset_m, view.heading_rel_rad, snap.speed_mps[rows],
+                                                  config), alpha)
+    return u, alpha

@@ -65,17 +65,41 @@ OVERRIDE_SPEED_MPS = 0.1
 """A realised speed this far from the commanded one counts as SUMO overriding the CAV (MODEL 7.2) [m/s]."""
 OVERRIDE_LATERAL_M = 0.1
 """A realised lateral position this far from the commanded one counts as an override (MODEL 7.2) [m]."""
+OVERRIDE_NEAR_M = 30.0
+"""An override within this distance of a lane end counts as caused by it (MODEL 7.4a): by the junction (SUMO's right
+of way) where the lane continues the CAV's route, by the lane end where it does not [m]."""
+CAUSE_OTHER, CAUSE_JUNCTION, CAUSE_LANE_END = 0, 1, 2
 
 
 @dataclass(frozen=True)
 class _Commanded:
     """What the CAVs commanded in the last long-term slot, for the override check: ids (n,), end speed, lateral road
-    position (lane centre + offset + commanded shift) and edge (n,)."""
+    position (lane centre + offset + commanded shift), edge (n,) and where an override would come from (n,) int
+    (``CAUSE_*``)."""
 
     cav_ids: tuple[str, ...]
     speed_mps: np.ndarray
     lateral_m: np.ndarray
     edge: np.ndarray
+    cause: np.ndarray
+
+
+def _override_cause(snap: TrafficSnapshot, rows: np.ndarray) -> np.ndarray:
+    """(n,) int ``CAUSE_*`` of the CAVs at ``rows``: on a junction lane or near a lane end that continues the route:
+    junction; near the end of a lane that does not continue it: lane end; else other (MODEL 7.4a)."""
+    lane = snap.lane_id[rows]
+    internal = np.array([str(x).startswith(":") for x in lane.tolist()], bool)
+    near = snap.lane_end_m[rows] < OVERRIDE_NEAR_M
+    cont = snap.route_lanes_m[rows]
+    wrong = np.zeros(rows.size, bool)
+    if cont.shape[1]:
+        j = np.clip(snap.lane_index[rows], 0, cont.shape[1] - 1)
+        own = cont[np.arange(rows.size), j]
+        valid = ~np.isnan(cont)
+        best = np.max(np.where(valid, cont, -np.inf), axis=1)
+        with np.errstate(invalid="ignore"):
+            wrong = ~np.isnan(own) & (own < best - 1.0)
+    return np.where(near & wrong, CAUSE_LANE_END, np.where(internal | near, CAUSE_JUNCTION, CAUSE_OTHER))
 
 
 def _edges(lane_ids: np.ndarray) -> np.ndarray:
@@ -144,6 +168,7 @@ class CoSimulation:
         self._collisions = safety.CollisionEvents()
         self._commanded: _Commanded | None = None
         self._leader_before: dict[str, str] = {}
+        self._teleported: set[str] = set()
 
     @property
     def _long(self) -> LongSlotState:
@@ -188,8 +213,12 @@ class CoSimulation:
 
     def summary(self) -> dict:
         """The run summary so far (``metrics.json`` without the wall time); see :func:`run_summary`."""
-        return run_summary(self.truth, self.own_view, self.stats, list(self._roles.values()), self.sim_seconds,
-                           len(self.rsu_ids))
+        out = run_summary(self.truth, self.own_view, self.stats, list(self._roles.values()), self.sim_seconds,
+                          len(self.rsu_ids))
+        notes = getattr(self.backend, "notes", None)
+        if notes:
+            out["run_notes"] = list(notes)
+        return out
 
     # ------------------------------------------------------------------------------------------ one slot τ
     def step(self) -> bool:
@@ -263,7 +292,8 @@ class CoSimulation:
                 controls.u_mps2, controls.alpha_rad, self.long_slot_s, self.n_short, controls.emergency)
         self._kinematics = (v_end, dq)
         lateral_m = snap.lane_center_m[cav_rows] + snap.lateral_offset_m[cav_rows] + dq
-        self._commanded = _Commanded(cav_ids, v_end, lateral_m, _edges(snap.lane_id[cav_rows]))
+        self._commanded = _Commanded(cav_ids, v_end, lateral_m, _edges(snap.lane_id[cav_rows]),
+                                     _override_cause(snap, cav_rows))
         self._last_u.set(state.vehicle_index[cav_rows], np.asarray(controls.u_mps2, float))
         state.broadcasts = self._queue_broadcasts(snap, cav_rows, controls, view.cav_broadcast_rows)
         candidates = self._scored_candidates(view.candidates, controls)
@@ -307,6 +337,17 @@ class CoSimulation:
             rows = snap.index_of(new)
             self._roles.update(zip(new, snap.role_labels()[rows].tolist()))
             self._is_cav.update(zip(new, snap.is_cav[rows].tolist()))
+            labels = snap.role_labels()[rows]
+            self.stats.cav_departed += int(np.count_nonzero(labels == "CAV"))
+            self.stats.hdv_departed += int(np.count_nonzero(labels == "HDV"))
+        self._teleported.update(ev.teleport_start)
+        for vid in ev.arrived:
+            role = self._roles.get(vid)
+            if vid not in self._teleported and role in ("CAV", "HDV"):
+                if role == "CAV":
+                    self.stats.cav_arrived += 1
+                else:
+                    self.stats.hdv_arrived += 1
         if ev.arrived:
             gone = list(ev.arrived)
             index = self.registry.indices(gone)
@@ -338,7 +379,12 @@ class CoSimulation:
         lateral = snap.lane_center_m[r] + snap.lateral_offset_m[r]
         lateral_off = same_edge & (np.abs(lateral - cmd.lateral_m[here]) > OVERRIDE_LATERAL_M)
         self.stats.override_checked += int(r.size)
-        self.stats.override_slots += int(np.count_nonzero(speed_off | lateral_off))
+        off = speed_off | lateral_off
+        self.stats.override_slots += int(np.count_nonzero(off))
+        cause = cmd.cause[here][off]
+        self.stats.override_junction += int(np.count_nonzero(cause == CAUSE_JUNCTION))
+        self.stats.override_lane_end += int(np.count_nonzero(cause == CAUSE_LANE_END))
+        self.stats.override_other += int(np.count_nonzero(cause == CAUSE_OTHER))
 
     def _count_cutins(self, snap: TrafficSnapshot) -> None:
         """MODEL 7.5 ``cutin_conflicts``: a CAV's predecessor is a new vehicle with Ξ < Ξ_th at that moment."""

@@ -141,6 +141,16 @@ class RunStats:
     """CAV long-term slots in which SUMO's realisation could be compared with the commanded motion (MODEL 7.2)."""
     override_slots: int = 0
     """... of which SUMO's speed or lateral position differed from the model's by more than the tolerance."""
+    override_junction: int = 0
+    """... of those, by cause (MODEL 7.4a): at a junction (on it, or within ``OVERRIDE_NEAR_M`` of a lane end that
+    continues the route: SUMO's right of way), at the end of a lane that does not continue the route, other."""
+    override_lane_end: int = 0
+    override_other: int = 0
+    cav_departed: int = 0
+    """CAVs (and below HDVs) that entered the network, and those of them that reached the end of their route."""
+    cav_arrived: int = 0
+    hdv_departed: int = 0
+    hdv_arrived: int = 0
 
     def __post_init__(self) -> None:
         self._voi_chunks: list[np.ndarray] = []
@@ -200,6 +210,10 @@ class RunStats:
             "rear_cr_ratio": self.rear_risky / self.rear_instances if self.rear_instances else 0.0,
             "rear_instances": self.rear_instances,
             "sumo_override_ratio": self.override_slots / self.override_checked if self.override_checked else 0.0,
+            **{f"override_{k}": getattr(self, f"override_{k}") / self.override_checked if self.override_checked
+               else 0.0 for k in ("junction", "lane_end", "other")},
+            "cav_arrival_ratio": self.cav_arrived / self.cav_departed if self.cav_departed else float("nan"),
+            "hdv_arrival_ratio": self.hdv_arrived / self.hdv_departed if self.hdv_departed else float("nan"),
             "teleports": self.teleports,
         }
 

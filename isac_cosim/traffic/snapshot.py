@@ -64,6 +64,12 @@ class TrafficSnapshot:
       class is not a road vehicle (``traffic/roles.py``) are other traffic: never CAVs, and not HDVs either,
       though they move, occlude and can be sensed. Backends that know no classes leave it out: every row is then
       ``passenger``.
+    * ``route_lanes_m``: (V, K) float64, for a CAV on a normal edge with K ≥ its edge's lane count, the distance
+      along its route it can drive from where it is in each lane of its edge (by lane index) without a lane change
+      (``traffic/lanemap.py``: ∞ far enough, −∞ a lane its class may not use, NaN no such lane / not a CAV / on a
+      junction); the CAV's navigation map and own route (MODEL 7.4a), no other vehicle in it. Backends without a
+      map leave it out: (V, 0). ``lane_end_m``: (V,) float64, a CAV's distance from its front to the end of its lane
+      (+inf where not known: HDVs, backends without a map).
 
     Leaders, followers, allowed speeds and traffic lights are queried for CAVs (the vehicles whose safety is
     measured, MODEL 7); HDV rows hold −1 / '' / +inf / NaN there.
@@ -94,10 +100,16 @@ class TrafficSnapshot:
     follower_gap_m: np.ndarray
     events: TrafficEvents = field(default_factory=TrafficEvents)
     vclass: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
+    route_lanes_m: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
+    lane_end_m: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
 
     def __post_init__(self) -> None:
         if self.vclass is None:
             object.__setattr__(self, "vclass", np.full(self.ids.shape[0], DEFAULT_VCLASS, dtype=object))
+        if self.route_lanes_m is None:
+            object.__setattr__(self, "route_lanes_m", np.zeros((self.ids.shape[0], 0)))
+        if self.lane_end_m is None:
+            object.__setattr__(self, "lane_end_m", np.full(self.ids.shape[0], np.inf))
 
     @property
     def n_vehicles(self) -> int:

@@ -21,15 +21,16 @@ import numpy as np
 
 from isac_cosim.errors import ScenarioError
 from isac_cosim.traffic.headless import headless_config
+from isac_cosim.traffic.lanemap import RouteLaneMap
 from isac_cosim.traffic.roles import RoleMarker
 from isac_cosim.traffic.scenario import Scenario
 from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot, leader_rows
 
-CAV_LANE_CHANGE_MODE = 0b0000_0000_0001
-"""SUMO lane-change-mode bits for CAVs (MODEL 7.2): strategic lane changes only where the route needs them and they
-do not conflict with TraCI (counted by ``sumo_override_ratio`` when they happen), no cooperative, speed-gain,
-keep-right or sublane-alignment changes of SUMO's own, and TraCI's sublane requests executed without SUMO's
-collision avoidance (bits 8-9 = 0): SUMO does not veto a CAV's lateral command from the ground truth."""
+CAV_LANE_CHANGE_MODE = 0b0000_0000_0000
+"""SUMO lane-change-mode bits for CAVs (MODEL 7.2, 7.4a): no lane-change decision of SUMO's own (no strategic,
+cooperative, speed-gain, keep-right or sublane-alignment change: every lane change is the CAV's, ``control/lanes.py``),
+and TraCI's sublane requests executed without SUMO's collision avoidance (bits 8-9 = 0): SUMO does not veto a CAV's
+lateral command from the ground truth."""
 
 _ACTIVE: list[SumoBackend] = []
 
@@ -73,6 +74,12 @@ class SumoBackend:
         self._vclass: dict[str, str] = {}
         self._min_gap: dict[str, float] = {}
         self._lane_centre: dict[str, tuple[float, float]] = {}
+        self._route: dict[str, tuple[str, ...]] = {}
+        self._lane_length: dict[str, float] = {}
+        self._lane_map: RouteLaneMap | None = None
+        self._max_lanes = 0
+        self.notes: list[str] = []
+        """Run notes found while stepping (a CAV route that cannot be followed, once per vehicle)."""
         self._running = False
         self.time_s = scenario.begin_s
 
@@ -114,7 +121,9 @@ class SumoBackend:
         c = ls.constants if hasattr(ls, "constants") else ls
         self._vars = [c.VAR_POSITION3D, c.VAR_SPEED, c.VAR_ACCELERATION, c.VAR_ANGLE, c.VAR_LANE_ID,
                       c.VAR_LANE_INDEX, c.VAR_LANEPOSITION_LAT, c.VAR_LENGTH, c.VAR_WIDTH]
-        self._cav_vars = self._vars + [c.VAR_ALLOWED_SPEED]
+        self._cav_vars = self._vars + [c.VAR_ALLOWED_SPEED, c.VAR_LANEPOSITION, c.VAR_ROUTE_INDEX]
+        self._lane_map = RouteLaneMap(self.scenario.net)
+        self._max_lanes = max((len(e.getLanes()) for e in self.scenario.net.getEdges()), default=0)
         self._c = c
         ls.simulation.subscribe([c.VAR_DEPARTED_VEHICLES_IDS, c.VAR_ARRIVED_VEHICLES_IDS,
                                  c.VAR_TELEPORT_STARTING_VEHICLES_IDS, c.VAR_TELEPORT_ENDING_VEHICLES_IDS])
@@ -159,6 +168,7 @@ class SumoBackend:
             self._vclass[vid] = vclass
             if cav:
                 veh.subscribe(vid, self._cav_vars)
+                self._on_cav_route(vid, tuple(veh.getRoute(vid)), vclass)
                 veh.subscribeLeader(vid, self.leader_lookahead_m)
                 veh.setSpeedMode(vid, self.cav_speed_mode)
                 if self.lateral_enabled:
@@ -182,6 +192,7 @@ class SumoBackend:
             self._vtype.pop(vid, None)
             self._vclass.pop(vid, None)
             self._min_gap.pop(vid, None)
+            self._route.pop(vid, None)
         collisions = tuple((col.collider, col.victim, col.type) for col in ls.simulation.getCollisions())
         events = TrafficEvents(departed, arrived, tuple(sim[c.VAR_TELEPORT_STARTING_VEHICLES_IDS]),
                                tuple(sim[c.VAR_TELEPORT_ENDING_VEHICLES_IDS]), collisions)
@@ -226,6 +237,7 @@ class SumoBackend:
                 tls_dist[i] = tls[0][2]
                 tls_state[i] = tls[0][3]
         lane_ids = [r[c.VAR_LANE_ID] for r in rows]
+        route_lanes, lane_end = self._route_lanes(ids_list, rows, is_cav, lane_ids)
         return TrafficSnapshot(
             time_s=self.time_s, ids=ids, is_cav=is_cav,
             vtype=np.array([self._vtype.get(v, "") for v in ids_list], dtype=object),
@@ -244,7 +256,45 @@ class SumoBackend:
             lane_center_m=np.fromiter((self._lane_geometry(k)[0] for k in lane_ids), float, n),
             lane_width_m=np.fromiter((self._lane_geometry(k)[1] for k in lane_ids), float, n),
             tls_distance_m=tls_dist, tls_state=tls_state, follower_index=leader_rows(ids, follower_id),
-            follower_gap_m=follower_gap, events=events)
+            follower_gap_m=follower_gap, events=events, route_lanes_m=route_lanes,
+            lane_end_m=lane_end)
+
+    def _on_cav_route(self, vid: str, route: tuple[str, ...], vclass: str) -> None:
+        """Keep a departing CAV's route (its own navigation, MODEL 7.4a); a route that cannot be followed (no lane of
+        an edge connects to the next route edge) becomes one run note."""
+        self._route[vid] = route
+        if self._lane_map is not None:
+            broken = self._lane_map.broken_at(route, vclass or "passenger")
+            if broken >= 0:
+                self.notes.append(f"CAV {vid!r}: its route cannot be followed: no lane of edge {route[broken]!r} "
+                                  f"connects to {route[broken + 1]!r}; it stops at the lane end")
+
+    def _route_lanes(self, ids_list: list[str], rows: list, is_cav: np.ndarray, lane_ids: list[str]
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """``TrafficSnapshot.route_lanes_m`` (V, K) and ``lane_end_m`` (V,) from each CAV's route, route index and
+        lane position."""
+        c = self._c
+        out = np.full((len(ids_list), self._max_lanes), math.nan)
+        lane_end = np.full(len(ids_list), math.inf)
+        lane_map = self._lane_map
+        if lane_map is None:
+            return out, lane_end
+        for i in np.flatnonzero(is_cav).tolist():
+            lane = lane_ids[i]
+            length = self._lane_length.get(lane)
+            if length is None:
+                length = self._lane_length[lane] = _libsumo().lane.getLength(lane)
+            lane_end[i] = length - rows[i][c.VAR_LANEPOSITION]
+            route = self._route.get(ids_list[i])
+            if not route or lane.startswith(":"):
+                continue
+            index = int(rows[i][c.VAR_ROUTE_INDEX])
+            if not 0 <= index < len(route) or lane.rpartition("_")[0] != route[index]:
+                continue
+            cont = lane_map.continuation_m(route, index, self._vclass.get(ids_list[i], "") or "passenger")
+            k = min(cont.size, self._max_lanes)
+            out[i, :k] = cont[:k] - rows[i][c.VAR_LANEPOSITION]
+        return out, lane_end
 
     def _lane_geometry(self, lane_id: str) -> tuple[float, float]:
         """(lateral coordinate of a lane's centre from the right edge of its edge, lane width), cached per lane."""

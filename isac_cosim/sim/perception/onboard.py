@@ -5,7 +5,8 @@ Once per long-term slot, for every CAV:
 1. neighbours: every other vehicle within the long range of its viewpoint (its front-bumper centre), found with
    the x-sorted window of ``selection.x_window``;
 2. visibility: the visible fraction of each neighbour's rectangle (``occlusion.visible_fractions``); visible iff it
-   reaches ``perception.visible_fraction``;
+   reaches ``perception.visible_fraction``; with corner radars (MODEL 7.4a: ``perception.range_rear_m``,
+   ``range_side_m``) a second sweep from the CAV's centre looking backward, the larger fraction counting;
 3. confirmation: a target is reported only once it has been visible in ``perception.confirm_slots`` consecutive
    long-term slots (association by vehicle id, a stated simplification);
 4. measurement: the target's centre position and velocity in network coordinates with independent Gaussian
@@ -82,7 +83,9 @@ class OnboardSensors:
         heading = snap.heading_rad[cav_rows]
         h = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         view = snap.pos_m[cav_rows, :2] + 0.5 * snap.length_m[cav_rows, None] * h
-        reach = max(cfg.range_long_m, cfg.range_short_m) + 0.5 * float(snap.length_m.max(initial=0.0)) + 1e-6
+        reach = (max(cfg.range_long_m, cfg.range_short_m, cfg.range_rear_m + float(snap.length_m.max(initial=0.0)),
+                     cfg.range_side_m + float(snap.length_m.max(initial=0.0)))
+                 + 0.5 * float(snap.length_m.max(initial=0.0)) + 1e-6)
         xy = snap.pos_m[:, :2]
         cols, inside = x_window(view[:, 0], xy[:, 0], reach)
         d2 = (xy[cols, 0] - view[:, 0, None]) ** 2 + (xy[cols, 1] - view[:, 1, None]) ** 2
@@ -94,7 +97,35 @@ class OnboardSensors:
         fraction, rng = visible_fractions(offsets, targets, view, heading, xy, snap.heading_rad, snap.length_m,
                                           snap.width_m, np.radians(cfg.fov_long_half_deg), cfg.range_long_m,
                                           np.radians(cfg.fov_short_half_deg), cfg.range_short_m)
+        rear_reach = max(cfg.range_rear_m, cfg.range_side_m)
+        if rear_reach > 0 and targets.size:
+            fraction, rng = self._corner_radars(snap, cav_rows, cav_of, targets, fraction, rng, rear_reach)
         return Visibility(cav_of, targets, fraction, rng, fraction >= cfg.visible_fraction - 1e-12)
+
+    def _corner_radars(self, snap: TrafficSnapshot, cav_rows: np.ndarray, cav_of: np.ndarray, targets: np.ndarray,
+                       fraction: np.ndarray, rng: np.ndarray, reach_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """The corner radars of MODEL 7.4a: seen from the CAV's centre looking backward, a rear sector
+        ±``fov_rear_half_deg`` to ``range_rear_m`` and all around within ``range_side_m`` (what crosses straight
+        ahead of the centre is the forward sensors'), with the same occlusion sweep; a pair's fraction (E,) is the
+        larger of the two views', its range that view's."""
+        cfg = self.cfg
+        centre = snap.pos_m[cav_rows, :2]
+        back = snap.heading_rad[cav_rows] + np.pi
+        d2 = ((snap.pos_m[targets, :2] - centre[cav_of]) ** 2).sum(axis=1)
+        lim = reach_m + 0.5 * float(snap.length_m.max(initial=0.0))
+        near = np.flatnonzero(d2 <= lim * lim)
+        if near.size == 0:
+            return fraction, rng
+        counts = np.bincount(cav_of[near], minlength=cav_rows.size)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        f2, r2 = visible_fractions(offsets, targets[near], centre, back, snap.pos_m[:, :2], snap.heading_rad,
+                                   snap.length_m, snap.width_m, np.radians(cfg.fov_rear_half_deg), cfg.range_rear_m,
+                                   np.pi - 1e-9, cfg.range_side_m)
+        better = f2 > fraction[near]
+        fraction, rng = fraction.copy(), rng.copy()
+        fraction[near[better]] = f2[better]
+        rng[near[better]] = r2[better]
+        return fraction, rng
 
     def measure(self, snap: TrafficSnapshot, cav_rows: np.ndarray, vehicle_index: np.ndarray) -> OnboardMeasurements:
         """Confirmed, noisy measurements of this long-term slot (steps 1–4). ``vehicle_index`` (V,) maps snapshot
