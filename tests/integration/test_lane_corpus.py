@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 import sumolib
-
 from test_scenario_corpus import isac_run, random_trips, read_json, sumocfg
 
 pytestmark = [pytest.mark.sumo, pytest.mark.slow]
