@@ -334,6 +334,19 @@ class ControlConfig:
                                        "the lane end [m]")
     phantom_speed_factor: float = _pos(1.1, "the unseen road behind the CAV's rear sensors' reach holds a vehicle at "
                                        "this factor × the CAV's allowed speed (the gap check's worst case) [-]")
+    junction_yield: bool = _knob(True, "yield at unsignalised junctions by the network's right of way to the foes "
+                                 "the CAV knows of, and approach a yielding link slowly (MODEL 7.4b, "
+                                 "control/junctions.py); False = SUMO's right of way only")
+    junction_time_gap_s: float = _nonneg(2.0, "a known foe that reaches its stop line within the CAV's time to clear "
+                                         "the junction plus this gap makes the CAV yield [s]")
+    junction_approach_speed_mps: float = _nonneg(5.0, "a CAV approaches a yielding link no faster than it can brake "
+                                                 "to this speed at the stop line [m/s]")
+    junction_decel_mps2: float = _pos(2.0, "deceleration of that approach bound [m/s²]")
+    junction_accel_mps2: float = _pos(1.5, "acceleration assumed for the CAV's time to clear a junction [m/s²]")
+    junction_lookahead_m: float = _pos(100.0, "the junction rules apply within this distance of the stop line; foes "
+                                       "are looked for this far up their lanes [m]")
+    junction_inside_m: float = _nonneg(15.0, "a foe up to this far past its stop line (inside the junction) still "
+                                       "counts [m]")
     stop_at_signals: bool = _knob(True, "treat a red (or a yellow the CAV can stop for at |z_min|) traffic light "
                                   "ahead as a stopped vehicle at its stop line (signal phase and timing over V2X, "
                                   "MODEL 7.2)")

@@ -20,6 +20,9 @@ arrays (n,) per CAV and (P,) per pair.
 * Lateral decisions (MODEL 7.4a, ``control/lanes.py``): route-following lane changes with MOBIL gap acceptance on
   the CAV's knowledge, the stop before a lane end that does not continue the route, the slow-down behind a target
   gap; they bound u from above (never below an emergency brake) and steer with the lane-change loop.
+* Unsignalised junctions (MODEL 7.4b, ``control/junctions.py``): a CAV whose next link yields by the network's right
+  of way approaches it at a speed from which it can stop at the stop line and stops there for the foes it knows of
+  that reach the junction within its clearing time plus a gap; an upper bound on u as well.
 * Lane keeping: the linearised lateral dynamics q̈ ≈ ϑ² α / D_v closed with a critically damped loop of natural
   frequency ω: α = −D_v (ω² q + 2ω ϑ ψ) / ϑ², clipped to ±α_max.
 
@@ -34,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from isac_cosim.config import Config, ControlConfig, DynamicsConfig, SafetyConfig
+from isac_cosim.control.junctions import junction_decisions
 from isac_cosim.control.lanes import LARGE_OFFSET_FRACTION, lane_change_steer, lane_decisions
 from isac_cosim.safety import spacing_error_m
 from isac_cosim.sim.perception import confidently_in_lane, in_lane_ahead
@@ -245,7 +249,22 @@ def heuristic_terms(view: LongTermView, config: Config) -> tuple[np.ndarray, np.
                                config.control, config.traffic.dynamics)
     if config.control.lane_change and snap.route_lanes_m.shape[1] and rows.size:
         u, alpha = _with_lane_changes(view, config, inputs[0], u, alpha, emergency)
+    if config.control.junction_yield and snap.junctions is not None and rows.size:
+        u = _with_junctions(view, config, u, emergency)
     return u, alpha, emergency, relevance_
+
+
+def _with_junctions(view: LongTermView, config: Config, u: np.ndarray, emergency: np.ndarray) -> np.ndarray:
+    """u (n,) with the junction rules of MODEL 7.4b (``control/junctions.py``): the approach bound of a yielding link
+    and the stop for a known foe, below the law's u (not below an emergency brake)."""
+    snap, rows = view.snapshot, view.cav_rows
+    dec = junction_decisions(view.known, view.observers, snap.junction_link[rows], snap.lane_end_m[rows],
+                             snap.junctions, config)
+    if not dec.approaching.any():
+        return u
+    dyn = config.traffic.dynamics
+    bounded = np.clip(np.minimum(u, dec.u_limit_mps2), dyn.accel_min_mps2, dyn.accel_max_mps2)
+    return np.where(emergency, u, bounded)
 
 
 def _with_lane_changes(view: LongTermView, config: Config, free_speed_mps: np.ndarray, u: np.ndarray,

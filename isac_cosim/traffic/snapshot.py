@@ -7,10 +7,14 @@ backend returns them; every consumer that keeps state across slots keys it by ``
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from isac_cosim.traffic.roles import DEFAULT_VCLASS, ROAD_VEHICLE_CLASSES
+
+if TYPE_CHECKING:
+    from isac_cosim.traffic.junctions import JunctionMap
 
 HDV = 0
 CAV = 1
@@ -70,6 +74,11 @@ class TrafficSnapshot:
       junction); the CAV's navigation map and own route (MODEL 7.4a), no other vehicle in it. Backends without a
       map leave it out: (V, 0). ``lane_end_m``: (V,) float64, a CAV's distance from its front to the end of its lane
       (+inf where not known: HDVs, backends without a map).
+    * ``junction_link``: (V,) int64, for a CAV on a normal edge, the index of the unsignalised-junction link from its
+      lane to the next edge of its route in ``junctions`` (``traffic/junctions.py``: the junction's right of way and
+      the foe lanes of the link; MODEL 7.4b), −1 where none (a lane that does not connect, a signal, the route's
+      last edge, not a CAV, backends without a map). ``junctions``: that table (``JunctionMap``, the map, shared by
+      all snapshots of a run) or None.
 
     Leaders, followers, allowed speeds and traffic lights are queried for CAVs (the vehicles whose safety is
     measured, MODEL 7); HDV rows hold −1 / '' / +inf / NaN there.
@@ -102,6 +111,8 @@ class TrafficSnapshot:
     vclass: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
     route_lanes_m: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
     lane_end_m: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
+    junction_link: np.ndarray = None  # type: ignore[assignment]  # filled in __post_init__ when not given
+    junctions: JunctionMap | None = None
 
     def __post_init__(self) -> None:
         if self.vclass is None:
@@ -110,6 +121,8 @@ class TrafficSnapshot:
             object.__setattr__(self, "route_lanes_m", np.zeros((self.ids.shape[0], 0)))
         if self.lane_end_m is None:
             object.__setattr__(self, "lane_end_m", np.full(self.ids.shape[0], np.inf))
+        if self.junction_link is None:
+            object.__setattr__(self, "junction_link", np.full(self.ids.shape[0], -1, np.int64))
 
     @property
     def n_vehicles(self) -> int:

@@ -21,6 +21,7 @@ import numpy as np
 
 from isac_cosim.errors import ScenarioError
 from isac_cosim.traffic.headless import headless_config
+from isac_cosim.traffic.junctions import JunctionMap
 from isac_cosim.traffic.lanemap import RouteLaneMap
 from isac_cosim.traffic.roles import RoleMarker
 from isac_cosim.traffic.scenario import Scenario
@@ -77,6 +78,7 @@ class SumoBackend:
         self._route: dict[str, tuple[str, ...]] = {}
         self._lane_length: dict[str, float] = {}
         self._lane_map: RouteLaneMap | None = None
+        self._junctions: JunctionMap | None = None
         self._max_lanes = 0
         self.notes: list[str] = []
         """Run notes found while stepping (a CAV route that cannot be followed, once per vehicle)."""
@@ -123,6 +125,7 @@ class SumoBackend:
                       c.VAR_LANE_INDEX, c.VAR_LANEPOSITION_LAT, c.VAR_LENGTH, c.VAR_WIDTH]
         self._cav_vars = self._vars + [c.VAR_ALLOWED_SPEED, c.VAR_LANEPOSITION, c.VAR_ROUTE_INDEX]
         self._lane_map = RouteLaneMap(self.scenario.net)
+        self._junctions = JunctionMap(self.scenario.net)
         self._max_lanes = max((len(e.getLanes()) for e in self.scenario.net.getEdges()), default=0)
         self._c = c
         ls.simulation.subscribe([c.VAR_DEPARTED_VEHICLES_IDS, c.VAR_ARRIVED_VEHICLES_IDS,
@@ -237,7 +240,7 @@ class SumoBackend:
                 tls_dist[i] = tls[0][2]
                 tls_state[i] = tls[0][3]
         lane_ids = [r[c.VAR_LANE_ID] for r in rows]
-        route_lanes, lane_end = self._route_lanes(ids_list, rows, is_cav, lane_ids)
+        route_lanes, lane_end, junction_link = self._route_lanes(ids_list, rows, is_cav, lane_ids)
         return TrafficSnapshot(
             time_s=self.time_s, ids=ids, is_cav=is_cav,
             vtype=np.array([self._vtype.get(v, "") for v in ids_list], dtype=object),
@@ -257,7 +260,7 @@ class SumoBackend:
             lane_width_m=np.fromiter((self._lane_geometry(k)[1] for k in lane_ids), float, n),
             tls_distance_m=tls_dist, tls_state=tls_state, follower_index=leader_rows(ids, follower_id),
             follower_gap_m=follower_gap, events=events, route_lanes_m=route_lanes,
-            lane_end_m=lane_end)
+            lane_end_m=lane_end, junction_link=junction_link, junctions=self._junctions)
 
     def _on_cav_route(self, vid: str, route: tuple[str, ...], vclass: str) -> None:
         """Keep a departing CAV's route (its own navigation, MODEL 7.4a); a route that cannot be followed (no lane of
@@ -270,15 +273,16 @@ class SumoBackend:
                                   f"connects to {route[broken + 1]!r}; it stops at the lane end")
 
     def _route_lanes(self, ids_list: list[str], rows: list, is_cav: np.ndarray, lane_ids: list[str]
-                     ) -> tuple[np.ndarray, np.ndarray]:
-        """``TrafficSnapshot.route_lanes_m`` (V, K) and ``lane_end_m`` (V,) from each CAV's route, route index and
-        lane position."""
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``TrafficSnapshot.route_lanes_m`` (V, K), ``lane_end_m`` (V,) and ``junction_link`` (V,) from each CAV's
+        route, route index and lane position."""
         c = self._c
         out = np.full((len(ids_list), self._max_lanes), math.nan)
         lane_end = np.full(len(ids_list), math.inf)
-        lane_map = self._lane_map
+        link = np.full(len(ids_list), -1, np.int64)
+        lane_map, junctions = self._lane_map, self._junctions
         if lane_map is None:
-            return out, lane_end
+            return out, lane_end, link
         for i in np.flatnonzero(is_cav).tolist():
             lane = lane_ids[i]
             length = self._lane_length.get(lane)
@@ -294,7 +298,9 @@ class SumoBackend:
             cont = lane_map.continuation_m(route, index, self._vclass.get(ids_list[i], "") or "passenger")
             k = min(cont.size, self._max_lanes)
             out[i, :k] = cont[:k] - rows[i][c.VAR_LANEPOSITION]
-        return out, lane_end
+            if junctions is not None and index + 1 < len(route):
+                link[i] = junctions.link(lane, route[index + 1])
+        return out, lane_end, link
 
     def _lane_geometry(self, lane_id: str) -> tuple[float, float]:
         """(lateral coordinate of a lane's centre from the right edge of its edge, lane width), cached per lane."""

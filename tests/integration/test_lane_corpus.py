@@ -4,6 +4,7 @@ change for a CAV; the CAVs must change lanes themselves, and none may end in an 
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import subprocess
 from pathlib import Path
@@ -15,6 +16,16 @@ from test_scenario_corpus import isac_run, random_trips, read_json, sumocfg
 pytestmark = [pytest.mark.sumo, pytest.mark.slow]
 
 LANE_END_STOP = re.compile(r"emergency stop at the end of lane")
+CLASSIFY = Path(__file__).resolve().parents[2] / "scripts" / "classify_collisions.py"
+
+
+def classify_run(run: Path) -> dict:
+    """``scripts/classify_collisions.py`` on a run directory."""
+    spec = importlib.util.spec_from_file_location("classify_collisions", CLASSIFY)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.classify_run(run)
 
 RAMP_NODES = """<nodes><node id="a" x="0" y="0"/><node id="b" x="600" y="0"/><node id="c" x="800" y="0"/>
 <node id="d" x="1400" y="0"/><node id="r" x="300" y="-60"/></nodes>"""
@@ -70,3 +81,21 @@ def test_cavs_change_lanes_along_their_route(capsys, tmp_path, build):
     for key in ("override_junction", "override_other", "cav_arrival_ratio", "hdv_arrival_ratio"):
         assert key in metrics
     assert metrics["collisions_lateral"] == 0
+    faults = classify_run(out)
+    assert len(faults["collisions"]) == metrics["collisions"]
+    assert faults["cav_at_fault"] == 0, faults["collisions"]
+
+
+def test_collision_lines_of_sumo_log_are_read_once_per_collision():
+    spec = importlib.util.spec_from_file_location("classify_collisions", CLASSIFY)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    log = """Warning: Vehicle '40'; junction collision with vehicle '5', lane=':B1_14_0', gap=-1.00, latGap=0.00, time=15.90, stage=move.
+Warning: Vehicle '40'; junction collision with vehicle '5', lane=':B1_14_0', gap=-1.00, latGap=0.00, time=16.00, stage=move.
+Warning: Vehicle '146'; collision with vehicle '153', lane='A1B1_0', gap=-4.71, latGap=-1.80, time=52.00, stage=move.
+Warning: Vehicle '36'; side collision with vehicle '174', lane='A1B5_0', gap=-1.00, latGap=-0.10, time=46.60, stage=move.
+"""  # noqa: E501
+    events = module.read_collisions(log)
+    assert [(e["collider"], e["victim"], e["kind"]) for e in events] == [
+        ("40", "5", "junction"), ("146", "153", "collision"), ("36", "174", "side")]

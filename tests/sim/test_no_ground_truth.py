@@ -17,13 +17,15 @@ from agents.baselines import BASELINES
 from isac_cosim.config import load_config
 from isac_cosim.sim.loop import CoSimulation
 from isac_cosim.traffic.fake import FakeBackend, FakeVehicle
-from two_worlds import COVERAGE_M, RSU, world
+from two_worlds import COVERAGE_M, FAR_LANE, RSU, RoutedFakeBackend, routed_world, world
 
 
-def decisions(policy: str, hidden_speed_mps: float, slots: int = 25) -> list:
+def decisions(policy: str, hidden_speed_mps: float, slots: int = 25, routed: bool = False) -> list:
     cfg = load_config(None, ["radio.n_resource_units=16", "radio.cluster_size=1"])
     pol = BASELINES[policy](cfg)
-    sim = CoSimulation(FakeBackend(world(hidden_speed_mps), road_m=10_000, n_lanes=3), RSU, cfg, pol)
+    backend = (RoutedFakeBackend(routed_world(hidden_speed_mps), road_m=10_000, n_lanes=FAR_LANE + 1) if routed
+               else FakeBackend(world(hidden_speed_mps), road_m=10_000, n_lanes=3))
+    sim = CoSimulation(backend, RSU, cfg, pol)
     sim.selection.coverage_m = min(sim.selection.coverage_m, COVERAGE_M)
     sim.start()
     out = []
@@ -41,7 +43,20 @@ def decisions(policy: str, hidden_speed_mps: float, slots: int = 25) -> list:
             sim.commit_short(req, plan)
         sim.finish_long()
     hidden = int(np.flatnonzero(sim.snapshot.ids == "hidden")[0])
+    if routed:
+        return out, sim.snapshot.speed_mps[hidden], sim
     return out, sim.snapshot.speed_mps[hidden]
+
+
+def assert_same(a: list, b: list) -> None:
+    assert len(a) == len(b)
+    for da, db in zip(a, b):
+        assert da[0] == db[0]
+        for xa, xb in zip(da[1:], db[1:]):
+            if xa is None:
+                assert xb is None
+            else:
+                np.testing.assert_array_equal(xa, xb)
 
 
 TRUTHLESS = sorted(name for name, cls in BASELINES.items() if not cls.reads_truth)
@@ -58,14 +73,27 @@ def test_a_vehicle_no_sensor_can_measure_changes_no_decision(policy):
     a, speed_a = decisions(policy, 8.0)
     b, speed_b = decisions(policy, 14.0)
     assert abs(speed_a - speed_b) > 3.0, "the two worlds do differ"
-    assert len(a) == len(b)
-    for da, db in zip(a, b):
-        assert da[0] == db[0]
-        for xa, xb in zip(da[1:], db[1:]):
-            if xa is None:
-                assert xb is None
-            else:
-                np.testing.assert_array_equal(xa, xb)
+    assert_same(a, b)
+
+
+ROUTED = ["none", "all", "voi"]
+"""The lateral and junction decisions are the controller's, shared by every baseline: three paths of knowledge
+(on-board only, every report, the VoI's choice) are enough."""
+
+
+@pytest.mark.parametrize("policy", ROUTED)
+def test_lane_changes_and_junction_yields_use_no_ground_truth(policy):
+    """The routed scene (MODEL 7.4a/b): the CAV changes lanes on its own gap check and yields at the junction by its
+    right of way, identically in two worlds that differ only in a foe approaching the junction that nothing
+    measures."""
+    a, speed_a, sim = decisions(policy, 8.0, slots=30, routed=True)
+    b, speed_b, _ = decisions(policy, 14.0, slots=30, routed=True)
+    assert abs(speed_a - speed_b) > 3.0, "the two worlds do differ"
+    assert_same(a, b)
+    cav = int(np.flatnonzero(sim.snapshot.ids == "cav")[0])
+    assert sim.snapshot.lane_index[cav] >= 1, "the CAV changed lanes"
+    assert any(d[0] == "controls" and d[2][0] != 0.0 for d in a), "it steered"
+    assert any(d[0] == "controls" and d[1][0] < 0.0 for d in a), "it slowed for the junction"
 
 
 def test_the_genie_sees_the_hidden_car_and_decides_differently():
