@@ -15,17 +15,17 @@ last rule: any link with conflicts):
   braking at ``control.junction_decel_mps2``: u ≤ (v_b − ϑ)/T_a, v_b = √(v_a² + 2 b max(d − ϑT_a, 0)), T_a = 1 s;
   from v_a it can stop within v_a²/(2|z_min|) of the line, before the conflict area of most junctions.
 * Yield: a known vehicle (its track, never the truth) is a foe of the link when it is on one of the link's foe
-  lanes (its centre within half the foe lane's width plus half its own width, plus :data:`GAP_CONFIDENCE` standard
-  deviations of its position, of the foe lane's axis, extended upstream to ``control.junction_lookahead_m``), at
-  most ``control.junction_inside_m`` past that lane's stop line, and moving toward the junction (its speed along the
-  lane at least half its speed, or stopped). Its time to the stop line is t_f = max(a − ℓ/2 − kσ_a, 0) / max(v_a +
-  kσ_v, 0.1 m/s) (a its distance along the axis, ℓ its length, v_a its speed along the axis: estimates taken on the
-  unsafe side, k = :data:`GAP_CONFIDENCE`). The CAV's time to clear the junction from where it is, accelerating at
-  ``control.junction_accel_mps2``: t_c = (√(ϑ² + 2 a_c s) − ϑ)/a_c, s = d + the link's length across the junction +
-  the CAV's length. The CAV yields iff some foe has t_f < t_c + ``control.junction_time_gap_s`` (for a mutual
-  relation, equal rank, only if the foe also reaches its stop line first) and it can still stop before the line
-  (ϑ²/(2|z_min|) ≤ d; otherwise it is committed and goes on): it stops at the line (the CTH law toward a stopped
-  vehicle there, the signal stop of MODEL 7.4).
+  lanes with the right of way (``foe_prior``): its centre within half the foe lane's width plus half its own width
+  plus :data:`GAP_CONFIDENCE` standard deviations of its position from the lane's axis (extended upstream to
+  ``control.junction_lookahead_m``), at most ``control.junction_inside_m`` past that lane's stop line, and moving
+  toward the junction (its speed along the lane at least half its speed, or stopped). Its time to the stop line is
+  t_f = max(a − ℓ/2 − kσ_a, 0) / max(v_a + kσ_v, 0.1 m/s) (a its distance along the axis, ℓ its length, v_a its
+  speed along the axis: estimates taken on the unsafe side, k = :data:`GAP_CONFIDENCE`). The CAV's time to clear
+  the junction from where it is, accelerating at ``control.junction_accel_mps2``: t_c = (√(ϑ² + 2 a_c s) − ϑ)/a_c,
+  s = d + the link's length across the junction + the CAV's length. The CAV yields iff some foe has t_f < t_c +
+  ``control.junction_time_gap_s`` (for a mutual relation, equal rank, only if the foe also reaches its stop line
+  first) and it can still stop before the line (ϑ²/(2|z_min|) ≤ d; otherwise it is committed and goes on): it stops
+  at the line (the CTH law toward a stopped vehicle there, the signal stop of MODEL 7.4).
 * Inside the junction: on any link (priority ones too) a known vehicle already past the stop line of a conflicting
   link's lane (its front, less kσ, beyond the line, at most ``control.junction_inside_m``) and moving across
   (faster than :data:`MOVING_MPS` along that lane; one stopped inside is waiting, for this CAV perhaps) makes the
@@ -33,8 +33,12 @@ last rule: any link with conflicts):
 * Links at traffic lights and links without conflicts are not touched; a CAV on a junction lane has passed its
   decision.
 
-SUMO's own right of way (speed-mode bit 8, ``traffic.cav_speed_mode``) stays on as the backstop: where it still
-stops a CAV this counts as ``override_junction`` (``sim/loop.py``).
+What a CAV cannot see it cannot yield to: a foe beyond its sensors' reach that neither V2X nor an RSU report tells
+of is not in its knowledge (on the spider of the lane corpus the junctions are wider than the corner radars' 30 m);
+the approach bound is all the caution it has then. SUMO's own right of way (speed-mode bit 8,
+``traffic.cav_speed_mode``) stays set; where SUMO still stops a CAV at a junction this counts as
+``override_junction`` (``sim/loop.py``). With the safe-speed bit off SUMO did not stop a CAV in any run measured for
+issue 21 (``override_junction`` = 0): these rules are what keeps a CAV out of an occupied junction.
 """
 
 from __future__ import annotations

@@ -9,10 +9,11 @@ Batched over n CAVs (arrays (n,)) and their P known pairs (arrays (P,), ``KnownV
   and the distance left to make them is its own lane's value. The urgency grows linearly from 0 to 1 over the last
   ``control.lane_change_urgency_m`` before that point (less ``control.lane_change_per_change_m`` per change).
 * Gap acceptance (MOBIL safety criterion, Kesting, Treiber & Helbing 2007): the change to the adjacent lane is
-  accepted iff the IDM deceleration of every known vehicle behind in the target lane (the new follower, with the CAV
-  as its leader) and of the CAV behind every known vehicle ahead in it stays below b_safe, no known vehicle is
-  alongside, and the unseen road behind the reach of the CAV's rear sensors (``perception.range_rear_m``, or the
-  shadow of a known vehicle behind it in its own lane) could not hide a vehicle at ``control.phantom_speed_factor`` ×
+  accepted iff the IDM deceleration of every known vehicle behind in the target lane (in it, or moving into it
+  within :data:`LATERAL_HORIZON_S`: the new follower, with the CAV as its leader) and of the CAV behind every known
+  vehicle ahead in it stays below b_safe, no known vehicle is alongside, and the unseen road behind the reach of
+  the CAV's rear sensors (``perception.range_rear_m``, or the shadow of a known vehicle behind it in its own lane)
+  could not hide a vehicle at ``control.phantom_speed_factor`` ×
   the CAV's allowed speed that would have to brake harder. Estimates enter on the unsafe side: gaps less, and the
   follower's speed more, :data:`GAP_CONFIDENCE` standard deviations. The IDM deceleration (interaction term only)
   is a·(1 − (s*/s)²), s* = s₀ + ϑT + ϑΔϑ/(2√(ab)), with s₀ = d₀, T = T_v of MODEL 7.5.
@@ -39,6 +40,9 @@ from isac_cosim.sim.types import KnownVehicles, Observers, Relative
 
 GAP_CONFIDENCE = 2.0
 """Standard deviations by which a gap check takes each estimate on the unsafe side."""
+LATERAL_HORIZON_S = 2.0
+"""A known vehicle whose lateral speed estimate (bounded by the lane-change speed) takes it into the target lane
+within this time counts as in it [s]."""
 COMMIT_FRACTION = 0.25
 """A lane change whose lateral offset has passed this share of the lane width toward the target is completed."""
 WANTED_TOLERANCE_M = 1.0
@@ -152,7 +156,13 @@ def gap_check(known: KnownVehicles, rel: Relative, obs: Observers, direction: np
     sd_v = np.sqrt(np.maximum(rel.speed_var_m2ps2, 0.0))
     half_w = 0.5 * w[c]
     reach = 0.5 * known.width_m + k * sd_q
-    in_target = (d[c] != 0) & (np.abs(rel.lane_offset_m - target) < half_w + reach)
+    # in the target lane now, or moving into it within LATERAL_HORIZON_S (a vehicle two lanes over that changes
+    # into the same lane)
+    drift = np.clip(rel.lateral_speed_mps, -config.control.lane_change_lat_speed_mps,
+                    config.control.lane_change_lat_speed_mps) * LATERAL_HORIZON_S
+    ahead_lat = np.abs(rel.lane_offset_m - target)
+    moved_lat = np.abs(rel.lane_offset_m + drift - target)
+    in_target = (d[c] != 0) & (np.minimum(ahead_lat, moved_lat) < half_w + reach)
     in_own = np.abs(rel.lane_offset_m) < half_w
     cav_len = obs.length_m[c]
     ahead = rel.gap_m - k * sd_gap > 0.0

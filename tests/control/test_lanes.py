@@ -126,3 +126,14 @@ def test_lane_change_steer_bounds_the_lateral_speed():
     psi = CFG.control.lane_change_lat_speed_mps / 10.0
     alpha = lane_change_steer(np.zeros(1), np.full(1, LANE_W), np.full(1, psi), np.full(1, 10.0), CFG)
     assert alpha[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_rejects_a_gap_a_vehicle_two_lanes_over_is_moving_into():
+    # alongside, two lanes to the left: not in the target lane, unless it moves right into it (both would merge
+    # into the same lane)
+    still = known((0.0, 2 * LANE_W, 10.0))
+    assert check(still).safe[0]
+    moving = known((0.0, 2 * LANE_W, 10.0))
+    x = moving.x.copy()
+    x[0, 3] = -1.5
+    assert not check(dataclasses.replace(moving, x=x)).safe[0]
