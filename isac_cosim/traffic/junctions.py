@@ -116,6 +116,18 @@ class JunctionMap:
                 self.foe_mutual[ell, k] = mutual
                 self.foe_valid[ell, k] = True
 
+    _ARRAYS = ("yields", "has_foes", "cross_m", "foe_end_xy_m", "foe_dir", "foe_length_m", "foe_width_m", "foe_prior",
+               "foe_mutual", "foe_valid")
+
+    def __eq__(self, other: object) -> bool:
+        """Equal tables (the same network read twice gives equal ones)."""
+        if not isinstance(other, JunctionMap):
+            return NotImplemented
+        return self._link == other._link and all(np.array_equal(getattr(self, k), getattr(other, k))
+                                                 for k in self._ARRAYS)
+
+    __hash__ = None  # type: ignore[assignment]  # mutable arrays: not hashable
+
     @property
     def n_links(self) -> int:
         """L, the number of links in the table."""
