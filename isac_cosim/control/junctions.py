@@ -100,25 +100,34 @@ def junction_decisions(known: KnownVehicles, obs: Observers, link: np.ndarray, s
     inside_foe = np.zeros(n, bool)
     sel = np.flatnonzero(active[known.cav])
     if sel.size and junctions.foe_valid.shape[1]:
+        # only pairs within reach of one of the link's foe stop lines can matter
         cav = known.cav[sel]
         lk = safe_ell[cav]
         end = junctions.foe_end_xy_m[lk]  # (p, F, 2)
+        rel = end - known.x[sel, None, :2]
+        reach = np.maximum(junctions.foe_length_m[lk], c.junction_lookahead_m)
+        close = (junctions.foe_valid[lk] & ((rel ** 2).sum(axis=2) <= (reach + c.junction_inside_m + 50.0) ** 2)
+                 ).any(axis=1)
+        sel, cav, lk, end, rel, reach = sel[close], cav[close], lk[close], end[close], rel[close], reach[close]
+    if sel.size and junctions.foe_valid.shape[1]:
         axis = junctions.foe_dir[lk]
+        ax, ay = axis[..., 0], axis[..., 1]
         x = known.x[sel]
-        rel = end - x[:, None, :2]
-        along = np.einsum("pfk,pfk->pf", rel, axis)
-        lateral = rel[..., 0] * axis[..., 1] - rel[..., 1] * axis[..., 0]
-        pos_cov = known.p[sel][:, :2, :2]
-        vel_cov = known.p[sel][:, 2:4, 2:4]
-        normal = np.stack([axis[..., 1], -axis[..., 0]], axis=-1)
-        sd_along = np.sqrt(np.maximum(np.einsum("pfk,pkl,pfl->pf", axis, pos_cov, axis), 0.0))
-        sd_lat = np.sqrt(np.maximum(np.einsum("pfk,pkl,pfl->pf", normal, pos_cov, normal), 0.0))
-        sd_v = np.sqrt(np.maximum(np.einsum("pfk,pkl,pfl->pf", axis, vel_cov, axis), 0.0))
-        v_along = np.einsum("pfk,pk->pf", axis, x[:, 2:4])
+        cov = known.p[sel]
+        along = rel[..., 0] * ax + rel[..., 1] * ay
+        lateral = rel[..., 0] * ay - rel[..., 1] * ax
+
+        def var(i: int, j: int, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+            """(p, F) variance of u·(state i, j) for the unit vectors (u, w) per foe lane."""
+            return (u ** 2 * cov[:, i, i, None] + 2.0 * u * w * cov[:, i, j, None] + w ** 2 * cov[:, j, j, None])
+
+        sd_along = np.sqrt(np.maximum(var(0, 1, ax, ay), 0.0))
+        sd_lat = np.sqrt(np.maximum(var(0, 1, ay, -ax), 0.0))
+        sd_v = np.sqrt(np.maximum(var(2, 3, ax, ay), 0.0))
+        v_along = ax * x[:, 2, None] + ay * x[:, 3, None]
         speed = np.hypot(x[:, 2], x[:, 3])[:, None]
         k = GAP_CONFIDENCE
         half = 0.5 * known.length_m[sel][:, None]
-        reach = np.maximum(junctions.foe_length_m[lk], c.junction_lookahead_m)
         on_lane = (junctions.foe_valid[lk]
                    & (np.abs(lateral) < 0.5 * junctions.foe_width_m[lk] + 0.5 * known.width_m[sel][:, None]
                       + k * sd_lat)
