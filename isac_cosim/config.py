@@ -233,6 +233,14 @@ class PerceptionConfig:
     fov_short_half_deg: float = _knob(50.0, "half-angle of the short-range sector about the heading [deg]",
                                       lambda v: 0 < v <= 180, "a number in (0, 180]")
     range_short_m: float = _pos(40.0, "range of the short-range sector [m]")
+    range_side_m: float = _nonneg(0.0, "corner radars (MODEL 7.4a): all around the CAV within this range, seen from "
+                                  "its centre [m]; 0 = none (the default until the lane-change controller is the "
+                                  "default; issue 21 uses 30)")
+    fov_rear_half_deg: float = _knob(15.0, "half-angle of the rear corner radars' sector about the backward heading "
+                                     "[deg]", lambda v: 0 < v <= 90, "a number in (0, 90]")
+    range_rear_m: float = _nonneg(0.0, "range of the rear sector, seen from the CAV's centre [m]; 0 = none (with "
+                                  "range_side_m = 0, the default: no corner radars, the CAV sees nothing behind it; "
+                                  "issue 21 uses 80)")
     visible_fraction: float = _knob(0.3, "a target is seen iff at least this share of its angular extent, from the "
                                     "front-bumper centre, is inside the field of view and not covered by nearer "
                                     "vehicles", lambda v: 0 < v <= 1, "a number in (0, 1]")
@@ -311,6 +319,38 @@ class ControlConfig:
                                   "are followed from their predicted entry [s]")
     react_s: float = _nonneg(0.3, "δ_react_cav of the emergency rule: estimated TTC < δ_react_cav + ϑ/|z_emerg| "
                              "brakes at z_emerg [s]")
+    lane_change: bool = _knob(False, "route-following lane changes decided by the CAVs on their own knowledge (MODEL "
+                              "7.4a, control/lanes.py; SUMO then makes no lane change for a CAV: lane-change mode 0); "
+                              "False (the default, as before 2026-12-24) = lane keeping, the route-needed changes left "
+                              "to SUMO's strategic model (lane-change mode 1)")
+    lane_change_b_safe_mps2: float = _pos(4.0, "b_safe of the MOBIL safety criterion: a lane change is accepted iff "
+                                          "the new follower's and the CAV's IDM deceleration stay below it [m/s²]")
+    lane_change_idm_accel_mps2: float = _pos(1.5, "IDM maximum acceleration a of the gap check's deceleration "
+                                             "estimate [m/s²]")
+    lane_change_idm_decel_mps2: float = _pos(2.0, "IDM comfortable deceleration b of the gap check's estimate; also "
+                                             "the strongest braking used to fall behind a target gap [m/s²]")
+    lane_change_omega_rps: float = _pos(1.0, "natural frequency of the lateral loop during a lane change [rad/s]")
+    lane_change_lat_speed_mps: float = _pos(1.5, "bound on the lateral speed of a lane change [m/s]")
+    lane_change_urgency_m: float = _pos(200.0, "a route-needed change becomes urgent (the CAV slows behind the target "
+                                        "gap) within this distance of where it must be done [m]")
+    lane_change_per_change_m: float = _pos(40.0, "road length reserved per lane change still needed [m]")
+    lane_end_margin_m: float = _nonneg(5.0, "a CAV in a lane that does not continue its route stops this far before "
+                                       "the lane end [m]")
+    phantom_speed_factor: float = _pos(1.1, "the unseen road behind the CAV's rear sensors' reach holds a vehicle at "
+                                       "this factor × the CAV's allowed speed (the gap check's worst case) [-]")
+    junction_yield: bool = _knob(False, "yield at unsignalised junctions by the network's right of way to the foes "
+                                 "the CAV knows of, and approach a yielding link slowly (MODEL 7.4b, "
+                                 "control/junctions.py); False = SUMO's right of way only")
+    junction_time_gap_s: float = _nonneg(2.0, "a known foe that reaches its stop line within the CAV's time to clear "
+                                         "the junction plus this gap makes the CAV yield [s]")
+    junction_approach_speed_mps: float = _nonneg(5.0, "a CAV approaches a yielding link no faster than it can brake "
+                                                 "to this speed at the stop line [m/s]")
+    junction_decel_mps2: float = _pos(2.0, "deceleration of that approach bound [m/s²]")
+    junction_accel_mps2: float = _pos(1.5, "acceleration assumed for the CAV's time to clear a junction [m/s²]")
+    junction_lookahead_m: float = _pos(100.0, "the junction rules apply within this distance of the stop line; foes "
+                                       "are looked for this far up their lanes [m]")
+    junction_inside_m: float = _nonneg(15.0, "a foe up to this far past its stop line (inside the junction) still "
+                                       "counts [m]")
     stop_at_signals: bool = _knob(True, "treat a red (or a yellow the CAV can stop for at |z_min|) traffic light "
                                   "ahead as a stopped vehicle at its stop line (signal phase and timing over V2X, "
                                   "MODEL 7.2)")
@@ -348,6 +388,14 @@ class RewardConfig:
     w_crb: float = _nonneg(1.0, "RSU: weight of the normalised CRB sum")
     w_rate: float = _nonneg(1.0, "RSU: penalty per violated rate constraint")
 
+
+CAV_NAVIGATION: tuple[str, ...] = ("control.lane_change=true", "control.junction_yield=true",
+                                   "perception.range_side_m=30", "perception.range_rear_m=80")
+"""The overrides (``--set`` syntax) that turn on the CAVs' own navigation of issue 21 (MODEL 7.4a/b): route-following
+lane changes with the MOBIL gap check, junction yielding and the corner radars that the gap check needs. Off by
+default until it is measured on the README's tables (it changes every result on urban_4lane); on any other network,
+pass them: ``isac-cosim run NET.sumocfg --set control.lane_change=true --set control.junction_yield=true --set
+perception.range_side_m=30 --set perception.range_rear_m=80``."""
 
 @dataclass(frozen=True)
 class AgentsConfig:

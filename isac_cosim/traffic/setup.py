@@ -75,7 +75,9 @@ def make_backend(run: PreparedRun, log_file: Path | None = None, isolate: bool |
                        lateral_resolution_m=effective_lateral_resolution(run.scenario, cfg.traffic),
                        cav_speed_mode=cfg.traffic.cav_speed_mode, collision_action=cfg.traffic.collision_action,
                        car_following=cfg.traffic.car_following, warmup_s=cfg.time.warmup_s,
-                       extra_args=cfg.traffic.sumo_args, log_file=log_file)
+                       extra_args=cfg.traffic.sumo_args, log_file=log_file,
+                       cav_lane_changes=cfg.control.lane_change,
+                       cav_navigation=cfg.control.lane_change or cfg.control.junction_yield)
 
 
 def _backend_in_child(sumocfg: str, route_files: list[str], config: Config, log_file: Path | None):
