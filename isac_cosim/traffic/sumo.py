@@ -23,14 +23,22 @@ import numpy as np
 
 from isac_cosim.errors import ScenarioError
 from isac_cosim.traffic.headless import headless_config
+from isac_cosim.traffic.junctions import JunctionMap
+from isac_cosim.traffic.lanemap import RouteLaneMap
 from isac_cosim.traffic.roles import RoleMarker
 from isac_cosim.traffic.scenario import Scenario
 from isac_cosim.traffic.snapshot import TrafficEvents, TrafficSnapshot
 
-CAV_LANE_CHANGE_MODE = 0b0000_0000_0001
-"""SUMO lane-change-mode bits for CAVs (MODEL 7.2): strategic lane changes only where the route needs them and they
-do not conflict with TraCI (counted by ``sumo_override_ratio`` when they happen), no cooperative, speed-gain,
-keep-right or sublane-alignment changes of SUMO's own, and TraCI's sublane requests executed without SUMO's
+CAV_LANE_CHANGE_MODE_SUMO = 0b0000_0000_0001
+"""SUMO lane-change-mode bits for CAVs without their own lane changes (``control.lane_change: false``, the default;
+MODEL 7.2): strategic lane changes only where the route needs them and they do not conflict with TraCI (counted by
+``sumo_override_ratio`` when they happen), no cooperative, speed-gain, keep-right or sublane-alignment changes of
+SUMO's own, and TraCI's sublane requests executed without SUMO's collision avoidance (bits 8-9 = 0)."""
+
+CAV_LANE_CHANGE_MODE = 0b0000_0000_0000
+"""SUMO lane-change-mode bits for CAVs that change lanes themselves (``control.lane_change: true``; MODEL 7.2,
+7.4a): no lane-change decision of SUMO's own (no strategic, cooperative, speed-gain, keep-right or sublane-alignment
+change: every lane change is the CAV's, ``control/lanes.py``), and TraCI's sublane requests executed without SUMO's
 collision avoidance (bits 8-9 = 0): SUMO does not veto a CAV's lateral command from the ground truth."""
 
 _ACTIVE: list[SumoBackend] = []
@@ -54,7 +62,11 @@ class SumoBackend:
                  lateral_resolution_m: float | None, cav_speed_mode: int = 25, collision_action: str = "warn",
                  car_following: str = "", warmup_s: float = 0.0, leader_lookahead_m: float = 200.0,
                  follower_lookback_m: float = 100.0,
-                 cav_max_speed_lat_mps: float = 5.0, extra_args: Sequence[str] = (), log_file: Path | None = None):
+                 cav_max_speed_lat_mps: float = 5.0, extra_args: Sequence[str] = (), log_file: Path | None = None,
+                 cav_lane_changes: bool = False, cav_navigation: bool = False):
+        """``cav_lane_changes``: the CAVs make every lane change themselves (lane-change mode 0, else SUMO's strategic
+        changes stay on); ``cav_navigation``: the snapshot carries each CAV's route lanes, lane end and junction link
+        (``control.lane_change`` or ``control.junction_yield``; off, none of it is computed)."""
         self.scenario = scenario
         self.roles = roles
         self.seed = seed
@@ -70,11 +82,20 @@ class SumoBackend:
         self.cav_max_speed_lat_mps = cav_max_speed_lat_mps
         self.extra_args = tuple(extra_args)
         self.log_file = log_file
+        self.cav_lane_changes = cav_lane_changes
+        self.cav_navigation = cav_navigation or cav_lane_changes
         self._cav: dict[str, bool] = {}
         self._vtype: dict[str, str] = {}
         self._vclass: dict[str, str] = {}
         self._min_gap: dict[str, float] = {}
         self._lane_centre: dict[str, tuple[float, float]] = {}
+        self._route: dict[str, tuple[str, ...]] = {}
+        self._lane_length: dict[str, float] = {}
+        self._lane_map: RouteLaneMap | None = None
+        self._junctions: JunctionMap | None = None
+        self._max_lanes = 0
+        self.notes: list[str] = []
+        """Run notes found while stepping (a CAV route that cannot be followed, once per vehicle)."""
         self._running = False
         self.time_s = scenario.begin_s
 
@@ -117,6 +138,11 @@ class SumoBackend:
         self._vars = [c.VAR_POSITION3D, c.VAR_SPEED, c.VAR_ACCELERATION, c.VAR_ANGLE, c.VAR_LANE_ID,
                       c.VAR_LANE_INDEX, c.VAR_LANEPOSITION_LAT, c.VAR_LENGTH, c.VAR_WIDTH]
         self._cav_vars = self._vars + [c.VAR_ALLOWED_SPEED]
+        if self.cav_navigation:
+            self._cav_vars += [c.VAR_LANEPOSITION, c.VAR_ROUTE_INDEX]
+            self._lane_map = RouteLaneMap(self.scenario.net)
+            self._junctions = JunctionMap(self.scenario.net)
+            self._max_lanes = max((len(e.getLanes()) for e in self.scenario.net.getEdges()), default=0)
         self._c = c
         ls.simulation.subscribe([c.VAR_DEPARTED_VEHICLES_IDS, c.VAR_ARRIVED_VEHICLES_IDS,
                                  c.VAR_TELEPORT_STARTING_VEHICLES_IDS, c.VAR_TELEPORT_ENDING_VEHICLES_IDS])
@@ -161,10 +187,13 @@ class SumoBackend:
             self._vclass[vid] = vclass
             if cav:
                 veh.subscribe(vid, self._cav_vars)
+                if self.cav_navigation:
+                    self._on_cav_route(vid, tuple(veh.getRoute(vid)), vclass)
                 veh.subscribeLeader(vid, self.leader_lookahead_m)
                 veh.setSpeedMode(vid, self.cav_speed_mode)
                 if self.lateral_enabled:
-                    veh.setLaneChangeMode(vid, CAV_LANE_CHANGE_MODE)
+                    veh.setLaneChangeMode(vid, CAV_LANE_CHANGE_MODE if self.cav_lane_changes
+                                          else CAV_LANE_CHANGE_MODE_SUMO)
                     veh.setMaxSpeedLat(vid, self.cav_max_speed_lat_mps)
                     veh.setParameter(vid, "laneChangeModel.lcAccelLat", "100")
             else:
@@ -184,6 +213,7 @@ class SumoBackend:
             self._vtype.pop(vid, None)
             self._vclass.pop(vid, None)
             self._min_gap.pop(vid, None)
+            self._route.pop(vid, None)
         collisions = tuple((col.collider, col.victim, col.type) for col in ls.simulation.getCollisions())
         events = TrafficEvents(departed, arrived, tuple(sim[c.VAR_TELEPORT_STARTING_VEHICLES_IDS]),
                                tuple(sim[c.VAR_TELEPORT_ENDING_VEHICLES_IDS]), collisions)
@@ -241,6 +271,7 @@ class SumoBackend:
         known = self._lane_centre
         lane_center, lane_width = np.array([known.get(k) or self._lane_geometry(k) for k in lane_ids],
                                            float).reshape(n, 2).T.copy()
+        route_lanes, lane_end, junction_link = self._route_lanes(ids_list, rows, is_cav, lane_ids)
         return TrafficSnapshot(
             time_s=self.time_s, ids=ids, is_cav=is_cav,
             vtype=np.array(list(map(self._vtype.get, ids_list, repeat(""))), dtype=object).reshape(n),
@@ -250,7 +281,48 @@ class SumoBackend:
             lateral_offset_m=lateral, length_m=length, leader_index=leader_index, leader_id=leader_id, gap_m=gap,
             allowed_speed_mps=allowed, width_m=width, lane_center_m=lane_center, lane_width_m=lane_width,
             tls_distance_m=tls_dist, tls_state=tls_state, follower_index=follower_index,
-            follower_gap_m=follower_gap, events=events)
+            follower_gap_m=follower_gap, events=events, route_lanes_m=route_lanes,
+            lane_end_m=lane_end, junction_link=junction_link, junctions=self._junctions)
+
+    def _on_cav_route(self, vid: str, route: tuple[str, ...], vclass: str) -> None:
+        """Keep a departing CAV's route (its own navigation, MODEL 7.4a); a route that cannot be followed (no lane of
+        an edge connects to the next route edge) becomes one run note."""
+        self._route[vid] = route
+        if self._lane_map is not None:
+            broken = self._lane_map.broken_at(route, vclass or "passenger")
+            if broken >= 0:
+                self.notes.append(f"CAV {vid!r}: its route cannot be followed: no lane of edge {route[broken]!r} "
+                                  f"connects to {route[broken + 1]!r}; it stops at the lane end")
+
+    def _route_lanes(self, ids_list: list[str], rows: list, is_cav: np.ndarray, lane_ids: list[str]
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``TrafficSnapshot.route_lanes_m`` (V, K), ``lane_end_m`` (V,) and ``junction_link`` (V,) from each CAV's
+        route, route index and lane position."""
+        c = self._c
+        out = np.full((len(ids_list), self._max_lanes), math.nan)
+        lane_end = np.full(len(ids_list), math.inf)
+        link = np.full(len(ids_list), -1, np.int64)
+        lane_map, junctions = self._lane_map, self._junctions
+        if lane_map is None:
+            return out, lane_end, link
+        for i in np.flatnonzero(is_cav).tolist():
+            lane = lane_ids[i]
+            length = self._lane_length.get(lane)
+            if length is None:
+                length = self._lane_length[lane] = _libsumo().lane.getLength(lane)
+            lane_end[i] = length - rows[i][c.VAR_LANEPOSITION]
+            route = self._route.get(ids_list[i])
+            if not route or lane.startswith(":"):
+                continue
+            index = int(rows[i][c.VAR_ROUTE_INDEX])
+            if not 0 <= index < len(route) or lane.rpartition("_")[0] != route[index]:
+                continue
+            cont = lane_map.continuation_m(route, index, self._vclass.get(ids_list[i], "") or "passenger")
+            k = min(cont.size, self._max_lanes)
+            out[i, :k] = cont[:k] - rows[i][c.VAR_LANEPOSITION]
+            if junctions is not None and index + 1 < len(route):
+                link[i] = junctions.link(lane, route[index + 1])
+        return out, lane_end, link
 
     def _lane_geometry(self, lane_id: str) -> tuple[float, float]:
         """(lateral coordinate of a lane's centre from the right edge of its edge, lane width), cached per lane."""
