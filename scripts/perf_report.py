@@ -180,9 +180,17 @@ def write_page(result: dict, page: Path, fig_files: list[Path]) -> None:
         if fig is not None:
             lines += ["", f"![{fig.stem}]({rel}/{fig.name})"]
         lines.append("")
-    lines += ["The bare loop does not depend on RSUs or K (SUMO knows neither): in those tables it is the same "
-              "V ≈ 300 loop measured again beside each setting. Reproduce with `python scripts/perf_report.py` (about "
-              f"{len(result['rows'])} co-simulation runs per round); the raw numbers go to `--json`.", ""]
+    measured = {r["group"] for r in result["rows"]}
+    missing = [g for g in GROUPS if g not in measured]
+    if missing:
+        lines += ["Not measured in this run (`--groups`): the tables against "
+                  + " and ".join(GROUPS[g][0] for g in missing) + "; the last ones measured are in this page's git "
+                  "history.", ""]
+    lines += (["The bare loop does not depend on RSUs or K (SUMO knows neither): in those tables it is the same "
+               "V ≈ 300 loop measured again beside each setting. "] if {"rsus", "resource_units"} & measured else [""])
+    lines[-1] += (f"Reproduce with `python scripts/perf_report.py` (about {len(result['rows'])} co-simulation runs per "
+                  "round); the raw numbers go to `--json`.")
+    lines.append("")
     page.parent.mkdir(parents=True, exist_ok=True)
     page.write_text("\n".join(lines))
 
